@@ -19,26 +19,11 @@ need a horizontal position estimate (a GPS fix in air; under water dead reckonin
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum
 
 from firmware_sim.autopilot.medium import Medium
+from protocols.modes import Mode, mode_name
 
-
-class Mode(IntEnum):
-    """HEARTBEAT.custom_mode values."""
-
-    STABILIZE = 0
-    ALT_HOLD = 2
-    AUTO = 3
-    GUIDED = 4
-    LOITER = 5
-    RTL = 6
-    LAND = 9
-    AQUA_MANUAL = 100
-    AQUA_DEPTH_HOLD = 101
-    AQUA_AUTO = 102
-    AQUA_SURFACE = 103
-    AQUA_GUIDED = 104
+__all__ = ["MODES", "Mode", "ModeInfo", "check_mode_change", "family", "is_aquatic", "mode_name"]
 
 
 AIR = "air"
@@ -75,14 +60,6 @@ MODES: dict[Mode, ModeInfo] = {m.mode: m for m in (
     ModeInfo(Mode.AQUA_GUIDED, WATER, True, True, False,
              "go to a commanded point and depth"),
 )}
-
-
-def mode_name(mode: int) -> str:
-    """The mode's name, or "MODE_<n>" for a number that is not a mode."""
-    try:
-        return Mode(mode).name
-    except ValueError:
-        return f"MODE_{mode}"
 
 
 def family(mode: Mode) -> str:
