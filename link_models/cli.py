@@ -21,7 +21,7 @@ from dataclasses import replace
 from typing import NoReturn
 
 EXIT_USAGE = 2
-NOT_BUILT = ("fault", "status", "relay")
+NOT_BUILT = ("fault", "status")
 
 
 class UsageError(Exception):
@@ -76,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the air path runs over (default water)")
     b.add_argument("--json", action="store_true", help="print JSON instead of text")
     b.set_defaults(handler=_cmd_budget)
+    _add_relay_parser(sub)
     for name in NOT_BUILT:
         sub.add_parser(name, help="not built yet", add_help=False)
     return parser
@@ -163,6 +164,42 @@ def _cmd_budget(args: argparse.Namespace) -> int:
         for name, value, unit in x.lines():
             print(f"  {name:<38} {_fmt(value, unit)}")
     return 0
+
+
+def _add_relay_parser(sub: argparse._SubParsersAction) -> None:
+    r = sub.add_parser("relay", help="relay UDP MAVLink through a band's link model",
+                       description="A UDP relay between any MAVLink vehicle and ground station "
+                       "that applies a band's link model, with the geometry from the vehicle's "
+                       "own GLOBAL_POSITION_INT (docs/link_models.md, 'Relay').")
+    r.add_argument("--band", required=True, help="2g4 or 40m")
+    r.add_argument("--vehicle", required=True, metavar="CONN",
+                   help="vehicle side: udpin:HOST:PORT (listen where the vehicle sends; reply to "
+                   "its source) or udpout:HOST:PORT (send to a listening vehicle)")
+    r.add_argument("--ground", required=True, metavar="CONN",
+                   help="ground side: udpout:HOST:PORT (send to the GCS's port; accept its "
+                   "replies) or udpin:HOST:PORT (listen for a GCS)")
+    r.add_argument("--water", default="fresh", help="fresh, brackish, sea or oil (default fresh)")
+    r.add_argument("--seed", type=int, default=0, help="random seed of the channel (default 0)")
+    r.add_argument("--ground-antenna", metavar="N,E,HEIGHT",
+                   help="ground antenna: metres north and east of home, height above the water "
+                   "(default 0,0,2)")
+    r.add_argument("--home", metavar="LAT,LON",
+                   help="home (degrees); default the vehicle's first GLOBAL_POSITION_INT")
+    r.add_argument("--radio-status", action="store_true",
+                   help="inject RADIO_STATUS each second on both sides, as SiK radios do")
+    r.set_defaults(handler=_cmd_relay)
+
+
+def _cmd_relay(args: argparse.Namespace) -> int:
+    from link_models.relay_udp import EndpointError, open_relay, serve
+
+    try:
+        relay = open_relay(band=args.band, vehicle=args.vehicle, ground=args.ground,
+                           water=args.water, seed=args.seed, ground_antenna=args.ground_antenna,
+                           home=args.home, radio_status=args.radio_status)
+    except EndpointError as exc:
+        raise UsageError(f"amphib-link relay: {exc}") from None
+    return serve(relay)
 
 
 def _fmt(value: float, unit: str) -> str:
