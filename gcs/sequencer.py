@@ -1,0 +1,421 @@
+"""The amphibious mission sequencer: a plan from ``missions``, flown phase by phase.
+
+For each phase (``missions.to_missions``): upload its mission and verify it; switch to the
+phase's mode (AUTO in air, AQUA_AUTO in water; the switch is guarded by the vehicle and retried
+over whichever link is up); arm if needed; follow it to the end; for a phase that ends with a
+landing, wait until the vehicle is down (on the water, floating, or on the ground).
+
+Dark periods are expected under water: when a band goes silent the sequencer reports it and
+keeps waiting; only the phase's deadline (its estimated time times ``margin`` plus ``slack_s``,
+in simulated seconds) ends the wait. Every step has a timeout and retries; a failure takes the
+abort path (surface if in water, then RTL) and the run ends with the reason.
+
+Events are ``SequencerEvent`` values: each is logged as one line, handed to ``on_event`` and
+published on ``amphib/gcs/<sysid>/state`` by whoever listens (the CLI does). Times in events
+are wall seconds since the start; ``sim_s`` is the vehicle's own clock (time_boot_ms), which
+runs ``speedup`` times faster against a sped-up SITL.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import missions
+from gcs.errors import GcsError
+from gcs.station import GroundStation
+from gcs.vehicle import Vehicle, same_mission
+from missions import Medium, PhaseMission, Plan
+from protocols.base import mavlink
+from protocols.modes import Mode
+
+M = mavlink
+AIR, SURFACE, SUBMERGED, GROUND = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class SequencerEvent:
+    """One thing that happened. ``kind``: start, phase, step, item, link, done, abort, error,
+    warning. ``phase`` is the phase index (None outside phases)."""
+
+    wall_s: float
+    sim_s: float | None
+    kind: str
+    text: str
+    phase: int | None = None
+    phase_name: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def line(self) -> str:
+        where = "" if self.phase is None else f" [{self.phase}:{self.phase_name}]"
+        return f"{self.wall_s:7.1f} s {self.kind:<7}{where} {self.text}"
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Timeouts:
+    """Simulated seconds unless named otherwise."""
+
+    margin: float = 2.0  # a phase may take this many times its estimate ...
+    slack_s: float = 60.0  # ... plus this
+    settle_s: float = 30.0  # to be down and still after a landing
+    surface_s: float = 60.0  # for the abort path's surfacing
+    mode_attempts: int = 4  # tries of a guarded mode switch
+    mode_retry_s: float = 2.0  # wait between them
+    links_s: float = 15.0  # wall: for a first link at the start
+
+
+@dataclass
+class PhaseReport:
+    index: int
+    name: str
+    medium: str
+    ok: bool = False
+    wall_s: float = 0.0
+    sim_s: float | None = None
+    estimated_s: float | None = None
+    items: int = 0
+    reached: list[int] = field(default_factory=list)
+    dark: list[dict[str, Any]] = field(default_factory=list)
+    error: str | None = None
+
+
+@dataclass
+class FlightSummary:
+    plan: str
+    sysid: int
+    ok: bool
+    reason: str | None
+    wall_s: float
+    phases: list[PhaseReport]
+    batteries: dict[str, Any]
+    links: dict[str, Any]
+    events: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def lines(self) -> list[str]:
+        out = [f"plan {self.plan!r} on vehicle {self.sysid}: "
+               f"{'completed' if self.ok else 'FAILED: ' + str(self.reason)} "
+               f"in {self.wall_s:.1f} s"]
+        for p in self.phases:
+            sim = "" if p.sim_s is None else f", {p.sim_s:.1f} s simulated"
+            est = "" if p.estimated_s is None else f" (estimated {p.estimated_s:.1f} s)"
+            dark = "; dark: " + ", ".join(f"{d['band']} {d['duration_s']:.1f} s"
+                                          for d in p.dark) if p.dark else ""
+            status = "ok" if p.ok else f"failed: {p.error}"
+            out.append(f"  phase {p.index} {p.name} ({p.medium}): {status}, {p.wall_s:.1f} s"
+                       f"{sim}{est}, {len(set(p.reached))}/{p.items} items{dark}")
+        for bid, b in self.batteries.items():
+            out.append(f"  battery {bid}: {b.get('consumed_mah')} mAh used, "
+                       f"{b.get('remaining_pct')} % left")
+        for name, s in self.links.items():
+            out.append(f"  link {name}: received {s['received']}, lost {s['lost']}")
+        return out
+
+
+EventCallback = Callable[[SequencerEvent], None]
+
+
+class Sequencer:
+    """Flies ``plan`` with ``vehicle`` (see the module docstring)."""
+
+    def __init__(self, station: GroundStation, vehicle: Vehicle, plan: Plan, *,
+                 on_event: EventCallback | None = None, timeouts: Timeouts | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.station, self.vehicle, self.plan = station, vehicle, plan
+        self.timeouts = timeouts or Timeouts()
+        self._on_event = on_event
+        self._log = log
+        self.events: list[SequencerEvent] = []
+        self._t0 = time.monotonic()
+        self._phase: PhaseMission | None = None
+        self._reports: list[PhaseReport] = []
+        self._dark_since: dict[str, float] = {}
+        self._rate_ref: tuple[float, int] | None = None  # (wall, boot_ms) to measure speedup
+        self.speedup = 1.0
+        self._missions: tuple[PhaseMission, ...] = ()
+        self._estimates: dict[int, float] = {}
+        station.on_link_change(self._link_changed)
+
+    # -- events --
+
+    def _sim_s(self) -> float | None:
+        b = self.vehicle.state.boot_ms
+        return None if b is None else b / 1e3
+
+    def emit(self, kind: str, text: str, **data: Any) -> SequencerEvent:
+        pm = self._phase
+        event = SequencerEvent(round(time.monotonic() - self._t0, 3), self._sim_s(), kind, text,
+                               None if pm is None else pm.index,
+                               None if pm is None else pm.name, data)
+        self.events.append(event)
+        if self._log is not None:
+            self._log(event.line())
+        if self._on_event is not None:
+            self._on_event(event)
+        return event
+
+    def _link_changed(self, sysid: int, link: str, up: bool) -> None:
+        if sysid != self.vehicle.sysid:
+            return
+        now = time.monotonic()
+        if not up:
+            self._dark_since[link] = now
+            expected = self.vehicle.state.medium == SUBMERGED or (
+                self._phase is not None and self._phase.medium is Medium.AQUATIC)
+            self.emit("link", f"{link} lost" + (" (expected under water)" if expected else ""),
+                      band=link, up=False, expected=expected)
+            return
+        since = self._dark_since.pop(link, None)
+        if since is None:
+            return
+        dark_s = now - since
+        self.emit("link", f"{link} back after {dark_s:.1f} s dark", band=link, up=True,
+                  dark_s=round(dark_s, 2))
+        if self._reports and self._phase is not None:
+            self._reports[-1].dark.append({"band": link, "start_s": round(since - self._t0, 2),
+                                           "duration_s": round(dark_s, 2)})
+
+    def _measure_rate(self) -> None:
+        b = self.vehicle.state.boot_ms
+        if b is None:
+            return
+        now = time.monotonic()
+        if self._rate_ref is None:
+            self._rate_ref = (now, b)
+            return
+        dt = now - self._rate_ref[0]
+        if dt >= 2.0:
+            rate = (b - self._rate_ref[1]) / 1e3 / dt
+            if 0.05 < rate < 1000:
+                self.speedup = rate
+            self._rate_ref = (now, b)
+
+    def wall(self, sim_s: float) -> float:
+        """Simulated seconds as wall seconds at the measured speedup."""
+        return sim_s / max(self.speedup, 1e-3)
+
+    # -- waiting --
+
+    async def _wait(self, predicate: Callable[[], bool], sim_timeout_s: float, what: str,
+                    each: Callable[[], None] | None = None) -> None:
+        deadline = time.monotonic() + self.wall(sim_timeout_s)
+        while not predicate():
+            self._measure_rate()
+            if each is not None:
+                each()
+            if time.monotonic() > deadline:
+                s = self.vehicle.state
+                raise GcsError(f"timed out after {sim_timeout_s:.0f} s (simulated) waiting for "
+                               f"{what} (mode {s.mode_name}, medium {s.medium_name})")
+            await asyncio.sleep(0.05)
+
+    def _any_link_up(self) -> bool:
+        return any(s.up for s in self.station.link_states(self.vehicle.sysid).values())
+
+    # -- steps --
+
+    async def _mode(self, mode: Mode) -> None:
+        """A guarded switch, retried: the vehicle may not yet see itself floating."""
+        last: GcsError | None = None
+        for attempt in range(1, self.timeouts.mode_attempts + 1):
+            if self.vehicle.state.mode == mode:
+                return
+            try:
+                await self.vehicle.set_mode(mode, confirm_s=self.wall(10.0) + 2.0)
+                self.emit("step", f"mode {mode.name}", mode=mode.name)
+                return
+            except GcsError as exc:
+                last = exc
+                self.emit("warning", f"mode {mode.name}, try {attempt}: {exc}")
+                await asyncio.sleep(self.wall(self.timeouts.mode_retry_s))
+        raise GcsError(f"could not switch to {mode.name}: {last}")
+
+    async def _upload(self, pm: PhaseMission) -> None:
+        await self._wait(self._any_link_up, 120.0, "a live link to upload over")
+        for attempt in (1, 2, 3):
+            try:
+                await self.vehicle.upload_mission(pm.items)
+                self.emit("step", f"uploaded {len(pm.items)} items and verified them",
+                          items=len(pm.items), link=self.station.best_link(self.vehicle.sysid))
+                return
+            except GcsError as exc:
+                if attempt == 3:
+                    raise
+                self.emit("warning", f"upload try {attempt}: {exc}")
+
+    async def _follow(self, pm: PhaseMission, first_seq: int = 1) -> None:
+        """Until the vehicle says the mission is complete (and, if it ends in a landing, is
+        down); reports each item as it becomes current."""
+        s = self.vehicle.state
+        report = self._reports[-1]
+        last = len(pm.items) - 1
+        shown = {"seq": -1}
+        start_reached = len(s.reached)
+
+        def progress() -> None:
+            for seq in s.reached[start_reached:]:
+                if seq not in report.reached:
+                    report.reached.append(seq)
+            if s.mission_seq is not None and s.mission_seq != shown["seq"] and \
+                    s.mission_total == len(pm.items) and 0 < s.mission_seq <= last:
+                shown["seq"] = s.mission_seq
+                j = pm.plan_item[s.mission_seq]
+                what = "" if j is None else \
+                    f" ({missions.model.item_type_name(self.plan.phases[pm.index].items[j])})"
+                self.emit("item", f"item {s.mission_seq} of {last}{what}",
+                          seq=s.mission_seq, total=last, links=self._link_summary())
+
+        def complete() -> bool:
+            return (s.mission_total == len(pm.items)
+                    and s.mission_state == M.MISSION_STATE_COMPLETE) or last in s.reached[
+                        start_reached:]
+
+        estimate = self._estimates.get(pm.index, 60.0)
+        budget = estimate * self.timeouts.margin + self.timeouts.slack_s
+        await self._wait(complete, budget, f"phase {pm.name!r} to complete", progress)
+        progress()
+        if pm.items[-1].command == M.MAV_CMD_NAV_LAND or \
+                pm.items[-1].command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            await self._wait(lambda: s.landed_state == M.MAV_LANDED_STATE_ON_GROUND and
+                             s.medium in (SURFACE, GROUND), self.timeouts.settle_s,
+                             "the vehicle to be down")
+        elif pm.medium is Medium.AQUATIC:
+            await self._wait(lambda: s.medium == SURFACE, self.timeouts.surface_s,
+                             "the vehicle to float at the surface")
+
+    def _link_summary(self) -> dict[str, bool]:
+        return {n: st.up for n, st in self.station.link_states(self.vehicle.sysid).items()}
+
+    async def _fly_phase(self, pm: PhaseMission, resume_seq: int | None = None) -> None:
+        s = self.vehicle.state
+        self._phase = pm
+        report = PhaseReport(pm.index, pm.name, pm.medium.value, items=len(pm.items) - 1,
+                             estimated_s=self._estimates.get(pm.index))
+        self._reports.append(report)
+        t0, sim0 = time.monotonic(), self._sim_s()
+        self.emit("phase", f"{pm.medium.value} phase {pm.name!r}: {len(pm.items) - 1} items",
+                  medium=pm.medium.value)
+        try:
+            if resume_seq is None:
+                await self._upload(pm)
+            target = Mode.AUTO if pm.medium is Medium.AERIAL else Mode.AQUA_AUTO
+            if pm.medium is Medium.AQUATIC and s.medium not in (SURFACE, SUBMERGED):
+                raise GcsError(f"an aquatic phase needs the vehicle in the water, but it is "
+                               f"{s.medium_name}")
+            if resume_seq is None and s.mode == target:
+                # Already in the mode with a new mission: leave and re-enter to start it.
+                holder = Mode.LOITER if target is Mode.AUTO else Mode.AQUA_DEPTH_HOLD
+                await self._mode(holder)
+            await self._mode(target)
+            if not s.armed:
+                await self.vehicle.arm()
+                self.emit("step", "armed")
+            await self._follow(pm)
+            report.ok = True
+        except GcsError as exc:
+            report.error = str(exc)
+            raise
+        finally:
+            report.wall_s = round(time.monotonic() - t0, 2)
+            sim1 = self._sim_s()
+            if sim0 is not None and sim1 is not None:
+                report.sim_s = round(sim1 - sim0, 2)
+        self.emit("phase", f"phase {pm.name!r} done in {report.wall_s:.1f} s", ok=True)
+
+    async def _abort(self, why: str) -> None:
+        """Bring the vehicle somewhere safe: surface if in water, then RTL."""
+        s = self.vehicle.state
+        self.emit("abort", f"aborting: {why}")
+        try:
+            if s.medium == SUBMERGED or s.aquatic_mode:
+                await self._mode(Mode.AQUA_SURFACE)
+                await self._wait(lambda: s.medium == SURFACE, self.timeouts.surface_s,
+                                 "the vehicle to surface")
+                self.emit("step", "surfaced")
+            if s.medium in (AIR,) or (s.medium == SURFACE and s.armed):
+                await self._mode(Mode.RTL)
+                self.emit("step", "RTL")
+        except GcsError as exc:
+            self.emit("error", f"abort path incomplete: {exc}")
+
+    # -- the run --
+
+    def preflight(self) -> None:
+        """Checks before anything is sent: the plan is valid and within the batteries."""
+        report = missions.check(self.plan)
+        for issue in report.warnings:
+            self.emit("warning", str(issue))
+        if not report.ok:
+            raise GcsError("the plan does not validate: " + "; ".join(str(i) for i in
+                                                                        report.errors))
+        assert report.estimate is not None
+        self._estimates = {p.index: p.duration_s for p in report.estimate.phases}
+        self._missions = missions.to_missions(self.plan)
+
+    async def _resume_point(self) -> tuple[int, int | None]:
+        """(phase index, None) to start fresh, or the phase whose mission the vehicle holds
+        and is flying, with its current seq."""
+        held = await self.vehicle.download_mission()
+        s = self.vehicle.state
+        for pm in self._missions:
+            if same_mission(held, pm.items):
+                done = s.mission_state == M.MISSION_STATE_COMPLETE
+                if done:
+                    self.emit("step", f"resume: phase {pm.name!r} already complete")
+                    return pm.index + 1, None
+                self.emit("step", f"resume: the vehicle is flying phase {pm.name!r} at item "
+                          f"{s.mission_seq}")
+                return pm.index, s.mission_seq
+        raise GcsError("cannot resume: the vehicle's mission matches no phase of this plan")
+
+    async def run(self, *, resume: bool = False) -> FlightSummary:
+        self._t0 = time.monotonic()
+        reason: str | None = None
+        try:
+            self.preflight()
+            await self._wait(self._any_link_up, self.timeouts.links_s * self.speedup,
+                             "a live link")
+            self.emit("start", f"flying plan {self.plan.metadata.name!r}: "
+                      f"{len(self._missions)} phases", links=self._link_summary())
+            first, seq = (await self._resume_point()) if resume else (0, None)
+            for pm in self._missions[first:]:
+                await self._fly_phase(pm, resume_seq=seq if pm.index == first else None)
+            self._phase = None
+            self.emit("done", "every phase succeeded")
+        except GcsError as exc:
+            reason = str(exc)
+            self.emit("error", reason)
+            await self._abort(reason)
+        return self.summary(reason)
+
+    def summary(self, reason: str | None) -> FlightSummary:
+        s = self.vehicle.state
+        return FlightSummary(
+            plan=self.plan.metadata.name, sysid=self.vehicle.sysid, ok=reason is None,
+            reason=reason, wall_s=round(time.monotonic() - self._t0, 2),
+            phases=list(self._reports),
+            batteries={str(i): {"consumed_mah": b.consumed_mah,
+                                "remaining_pct": b.remaining_pct, "voltage_v": b.voltage_v}
+                       for i, b in sorted(s.batteries.items())},
+            links={n: st.as_dict() for n, st in
+                   self.station.link_states(self.vehicle.sysid).items()},
+            events=len(self.events))
+
+
+async def fly(station: GroundStation, plan: Plan, *, sysid: int | None = None,
+              on_event: EventCallback | None = None, resume: bool = False,
+              timeouts: Timeouts | None = None,
+              log: Callable[[str], None] | None = None) -> FlightSummary:
+    """Wait for the vehicle and fly ``plan`` with it (the whole job in one call)."""
+    vehicle = await station.wait_vehicle(sysid)
+    return await Sequencer(station, vehicle, plan, on_event=on_event, timeouts=timeouts,
+                           log=log).run(resume=resume)
+

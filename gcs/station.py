@@ -1,0 +1,298 @@
+"""The ground station: named links to one or more vehicles, and what flows over them (asyncio).
+
+    async with GroundStation.for_instance(0) as gs:     # 2g4, 40m and wired of instance 0
+        vehicle = await gs.wait_vehicle()
+        await vehicle.set_mode("GUIDED"); await vehicle.arm(); await vehicle.takeoff(3.0)
+
+Every link is a transport (``gcs.transport``), a MAVLink parser and encoder of its own, a
+``LinkMonitor`` and optionally a tlog. We send HEARTBEAT (type GCS) at 1 Hz on every link and
+TIMESYNC once a second to measure each link's round trip. A message that arrives on several
+links is handled once (the vehicle sends its events on every link); every copy still counts as
+life for its own link. Each vehicle, discovered by its system id, gets a ``Vehicle`` handle
+whose protocol clients (``protocols``) send on the best live link at the moment of sending, so
+a command goes out on 40 MHz the moment 2.4 GHz dies.
+
+Time is the event loop's monotonic clock (``clock`` can replace it); tlog stamps are wall time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from gcs.errors import GcsError
+from gcs.link import LinkMonitor, LinkState, best_link
+from gcs.transport import Transport, make_transport
+from gcs.vehicle import Vehicle
+from protocols.base import mavlink
+
+M = mavlink
+GCS_SYSID = 255
+GCS_COMPID = M.MAV_COMP_ID_MISSIONPLANNER  # 190, as MAVProxy and QGroundControl use
+HEARTBEAT_INTERVAL_S = 1.0
+TICK_S = 0.02
+DEDUP_WINDOW_S = 0.5
+LINK_ORDER = ("wired", "2g4", "40m")
+
+MessageCallback = Callable[[str, mavlink.MAVLink_message], None]
+LinkCallback = Callable[[int, str, bool], None]
+
+
+def instance_links(instance: int = 0, links: Iterable[str] = ("2g4", "40m", "wired"),
+                   host: str = "127.0.0.1") -> dict[str, str]:
+    """Connection strings for SITL instance ``I``'s ground ports (DESIGN.md §3)."""
+    ports = {"2g4": 14550 + 10 * instance, "40m": 14551 + 10 * instance,
+             "wired": 14540 + instance}
+    out = {}
+    for name in links:
+        if name not in ports:
+            raise GcsError(f"unknown link {name!r}; links are 2g4, 40m and wired")
+        out[name] = f"udpin:{host}:{ports[name]}"
+    return out
+
+
+@dataclass
+class _Link:
+    name: str
+    url: str
+    transport: Transport
+    parser: mavlink.MAVLink
+    encoder: mavlink.MAVLink
+    monitor: LinkMonitor
+    tlog: Any = None  # gcs.tlog.TlogWriter
+    sent: int = 0
+
+
+class GroundStation:
+    """See the module docstring. ``links`` maps a link name to a connection string."""
+
+    def __init__(self, links: Mapping[str, str], *, sysid: int = GCS_SYSID,
+                 compid: int = GCS_COMPID, tlog_dir: Path | str | None = None,
+                 link_timeout_s: float | None = None, signing_key: bytes | None = None,
+                 clock: Callable[[], float] | None = None) -> None:
+        if not links:
+            raise GcsError("a ground station needs at least one link")
+        if not 1 <= sysid <= 255:
+            raise GcsError(f"ground station system id {sysid} is not 1-255")
+        self.sysid, self.compid = sysid, compid
+        self.tlog_dir = None if tlog_dir is None else Path(tlog_dir)
+        self.signing_key = signing_key
+        self._clock = clock
+        self._link_timeout_s = link_timeout_s
+        self._urls = dict(links)
+        self.links: dict[str, _Link] = {}
+        self.vehicles: dict[int, Vehicle] = {}
+        self._seen: dict[tuple[Any, ...], tuple[float, str]] = {}
+        self._message_callbacks: list[MessageCallback] = []
+        self._link_callbacks: list[LinkCallback] = []
+        self._link_up: dict[tuple[int, str], bool] = {}
+        self._new_vehicle = asyncio.Event()
+        self._tasks: list[asyncio.Task[None]] = []
+        self._next_heartbeat = 0.0
+        self.duplicates = 0
+
+    @classmethod
+    def for_instance(cls, instance: int = 0, links: Iterable[str] = ("2g4", "40m", "wired"),
+                     **kwargs: Any) -> GroundStation:
+        return cls(instance_links(instance, links), **kwargs)
+
+    # -- lifetime --
+
+    def now(self) -> float:
+        return self._clock() if self._clock is not None else asyncio.get_running_loop().time()
+
+    async def start(self) -> GroundStation:
+        for name, url in self._urls.items():
+            parser = mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            encoder = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
+            if self.signing_key is not None:
+                for m in (parser, encoder):
+                    m.signing.secret_key = self.signing_key
+                    m.signing.link_id = len(self.links)
+                encoder.signing.sign_outgoing = True
+            monitor = LinkMonitor(name, self.sysid,
+                                  **({} if self._link_timeout_s is None
+                                     else {"timeout_s": self._link_timeout_s}))
+            link = _Link(name, url, make_transport(url, lambda d, n=name: self._on_data(n, d)),
+                         parser, encoder, monitor)
+            if self.tlog_dir is not None:
+                from gcs.tlog import TlogWriter
+                self.tlog_dir.mkdir(parents=True, exist_ok=True)
+                link.tlog = TlogWriter(self.tlog_dir / f"{name}.tlog")
+            self.links[name] = link
+        try:
+            for link in self.links.values():
+                await link.transport.open()
+        except Exception:
+            await self.close()
+            raise
+        self._tasks.append(asyncio.create_task(self._ticker(), name="gcs ticker"))
+        return self
+
+    async def close(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        self._tasks.clear()
+        for link in self.links.values():
+            await link.transport.close()
+            if link.tlog is not None:
+                link.tlog.close()
+                link.tlog = None
+
+    async def __aenter__(self) -> GroundStation:
+        return await self.start()
+
+    async def __aexit__(self, exc_type: type[BaseException] | None,
+                        exc: BaseException | None, tb: TracebackType | None) -> None:
+        await self.close()
+
+    # -- discovery and state --
+
+    async def wait_vehicle(self, sysid: int | None = None, timeout_s: float = 15.0) -> Vehicle:
+        """The vehicle with ``sysid`` (or the first one heard), once its HEARTBEAT arrives."""
+        deadline = self.now() + timeout_s
+        while True:
+            if sysid is None and self.vehicles:
+                return next(iter(self.vehicles.values()))
+            if sysid is not None and sysid in self.vehicles:
+                return self.vehicles[sysid]
+            left = deadline - self.now()
+            if left <= 0:
+                who = "any vehicle" if sysid is None else f"vehicle {sysid}"
+                where = ", ".join(f"{n} {lk.url}" for n, lk in self.links.items())
+                raise GcsError(f"no heartbeat from {who} within {timeout_s:g} s on {where}")
+            self._new_vehicle.clear()
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._new_vehicle.wait(), min(left, 0.5))
+
+    def link_states(self, sysid: int | None = None) -> dict[str, LinkState]:
+        now = self.now()
+        return {n: lk.monitor.state(now, sysid) for n, lk in self.links.items()}
+
+    def best_link(self, sysid: int) -> str | None:
+        return best_link({n: lk.monitor for n, lk in self.links.items()}, self.now(), sysid,
+                         LINK_ORDER)
+
+    def on_message(self, callback: MessageCallback) -> None:
+        """Call ``callback(link, msg)`` for every message after deduplication."""
+        self._message_callbacks.append(callback)
+
+    def on_link_change(self, callback: LinkCallback) -> None:
+        """Call ``callback(sysid, link, up)`` when a vehicle's link goes up or down."""
+        self._link_callbacks.append(callback)
+
+    # -- sending --
+
+    def send(self, msg: mavlink.MAVLink_message, *, sysid: int | None = None,
+             link: str | None = None) -> str | None:
+        """Send on ``link``, else on ``sysid``'s best live link, else on every link.
+        Returns the link used (None: all)."""
+        if link is None and sysid is not None:
+            link = self.best_link(sysid)
+        targets = [self.links[link]] if link is not None else list(self.links.values())
+        for lk in targets:
+            self._send_on(lk, msg)
+        return link
+
+    def _send_on(self, lk: _Link, msg: mavlink.MAVLink_message) -> None:
+        frame = msg.pack(lk.encoder)
+        if lk.transport.send(frame):
+            lk.sent += 1
+            if lk.tlog is not None:
+                lk.tlog.write(frame, time.time_ns() // 1000)
+
+    # -- receiving --
+
+    def _on_data(self, name: str, data: bytes) -> None:
+        lk = self.links[name]
+        now = self.now()
+        try:
+            msgs = lk.parser.parse_buffer(data) or []
+        except mavlink.MAVError:
+            return
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            if lk.tlog is not None:
+                lk.tlog.write(bytes(msg.get_msgbuf()), time.time_ns() // 1000)
+            for reply in lk.monitor.observe(msg, now):
+                self._send_on(lk, reply)
+            self._update_link_flag(msg.get_srcSystem(), name, True)
+            if self._duplicate(name, msg, now):
+                self.duplicates += 1
+                continue
+            self._dispatch(name, msg, now)
+
+    def _duplicate(self, name: str, msg: mavlink.MAVLink_message, now: float) -> bool:
+        # The same message from the same sender on another link within the window. Copies on
+        # the same link pass: the vehicle may legitimately repeat itself (re-requests).
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_msgId(),
+               bytes(msg.get_payload() or b""))
+        seen = self._seen.get(key)
+        self._seen[key] = (now, name) if seen is None or seen[1] == name or \
+            now - seen[0] > DEDUP_WINDOW_S else seen
+        return seen is not None and seen[1] != name and now - seen[0] <= DEDUP_WINDOW_S
+
+    def _dispatch(self, name: str, msg: mavlink.MAVLink_message, now: float) -> None:
+        sysid = msg.get_srcSystem()
+        vehicle = self.vehicles.get(sysid)
+        if vehicle is None:
+            if msg.get_type() != "HEARTBEAT" or msg.type == M.MAV_TYPE_GCS or \
+                    msg.get_srcComponent() != M.MAV_COMP_ID_AUTOPILOT1:
+                return
+            vehicle = self.vehicles[sysid] = Vehicle(self, sysid)
+            self._new_vehicle.set()
+        vehicle._receive(msg, now)
+        for callback in self._message_callbacks:
+            callback(name, msg)
+
+    def _update_link_flag(self, sysid: int, name: str, up: bool) -> None:
+        key = (sysid, name)
+        if self._link_up.get(key) == up or sysid == self.sysid:
+            return
+        self._link_up[key] = up
+        if sysid in self.vehicles or up:
+            for callback in self._link_callbacks:
+                callback(sysid, name, up)
+
+    # -- timers --
+
+    async def _ticker(self) -> None:
+        while True:
+            now = self.now()
+            if now >= self._next_heartbeat:
+                self._next_heartbeat = now + HEARTBEAT_INTERVAL_S
+                hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                 M.MAV_STATE_ACTIVE, 3)
+                for lk in self.links.values():
+                    self._send_on(lk, hb)
+            for lk in self.links.values():
+                sync = lk.monitor.due_timesync(now)
+                if sync is not None and lk.monitor.last_heard:
+                    self._send_on(lk, sync)
+                for sysid in list(lk.monitor.last_heard):
+                    if not lk.monitor.is_up(now, sysid):
+                        self._update_link_flag(sysid, lk.name, False)
+            self._expire_seen(now)
+            for vehicle in list(self.vehicles.values()):
+                vehicle._tick(now)
+            await asyncio.sleep(TICK_S)
+
+    def _expire_seen(self, now: float) -> None:
+        if len(self._seen) < 2048:
+            return
+        self._seen = {k: v for k, v in self._seen.items() if now - v[0] <= DEDUP_WINDOW_S}
+
+    def round_trip_s(self, sysid: int) -> float | None:
+        name = self.best_link(sysid)
+        return None if name is None else self.links[name].monitor.rtt_s

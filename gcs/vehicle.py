@@ -1,0 +1,250 @@
+"""One vehicle as the ground station drives it: async commands, parameters and missions.
+
+The protocol logic is the sans-IO clients of ``protocols`` (the same cores the SITL's servers
+and the tests use); this module only feeds them messages and time, sends what they return on
+the vehicle's best live link, and turns their results into awaited values. A refusal or a
+timeout raises ``GcsError`` with the command's name, the MAV_RESULT and the vehicle's
+STATUSTEXT, e.g. ``MAV_CMD_DO_SET_MODE denied: AQUA_AUTO refused: not floating (flying)``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+from gcs.errors import GcsError
+from gcs.state import VehicleState
+from protocols.base import Peer, mavlink
+from protocols.command import CommandClient, CommandResult
+from protocols.mission import MissionClient, MissionItem, TransferResult
+from protocols.modes import Mode, parse_mode
+from protocols.params import (
+    ParamClient,
+    ParamFetchResult,
+    ParamReadResult,
+    ParamResult,
+    ParamWriteResult,
+)
+
+if TYPE_CHECKING:
+    from gcs.station import GroundStation
+
+M = mavlink
+FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (ArduPilot)
+
+
+def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
+    """Same mission, to the precision MISSION_ITEM_INT carries (floats compared as float32)."""
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b, strict=True):
+        for name in MissionItem.__dataclass_fields__:
+            u, v = getattr(x, name), getattr(y, name)
+            if isinstance(u, float) or isinstance(v, float):
+                if not (math.isclose(float(u), float(v), rel_tol=1e-6, abs_tol=1e-6)
+                        or (math.isnan(u) and math.isnan(v))):
+                    return False
+            elif u != v:
+                return False
+    return True
+
+
+class Vehicle:
+    """A vehicle the ground station has heard (see the module docstring)."""
+
+    def __init__(self, station: GroundStation, sysid: int) -> None:
+        self.station = station
+        self.sysid = sysid
+        self.state = VehicleState(sysid)
+        target = Peer(sysid, M.MAV_COMP_ID_AUTOPILOT1)
+        own = (station.sysid, station.compid)
+        self.commands = CommandClient(*own, target)
+        self.params = ParamClient(*own, target)
+        self.mission = MissionClient(target, Peer(*own), download_window=4)
+        self._command_waiters: dict[int, asyncio.Future[CommandResult]] = {}
+        self._param_waiters: list[tuple[Callable[[ParamResult], bool],
+                                        asyncio.Future[ParamResult]]] = []
+        self._mission_waiter: asyncio.Future[TransferResult] | None = None
+        self._mission_lock = asyncio.Lock()
+        self._listeners: list[Callable[[mavlink.MAVLink_message], None]] = []
+
+    # -- plumbing --
+
+    def _send(self, msgs: Sequence[mavlink.MAVLink_message]) -> None:
+        for msg in msgs:
+            self.station.send(msg, sysid=self.sysid)
+
+    def _receive(self, msg: mavlink.MAVLink_message, now: float) -> None:
+        self.state.update(msg, now)
+        self._send(self.commands.receive(msg, now))
+        self._send(self.params.receive(msg, now))
+        self._send(self.mission.receive(msg, now))
+        for listener in list(self._listeners):
+            listener(msg)
+        self._collect()
+
+    def _tick(self, now: float) -> None:
+        rtt = self.station.round_trip_s(self.sysid)
+        if rtt is not None:
+            self.commands.set_round_trip(rtt)
+            self.params.set_round_trip(rtt)
+            self.mission.set_round_trip(rtt)
+        self._send(self.commands.tick(now))
+        self._send(self.params.tick(now))
+        self._send(self.mission.tick(now))
+        self._collect()
+
+    def _collect(self) -> None:
+        for result in self.commands.take_results():
+            fut = self._command_waiters.pop(result.command, None)
+            if fut is not None and not fut.done():
+                fut.set_result(result)
+        for presult in self.params.take_results():
+            for i, (match, pfut) in enumerate(self._param_waiters):
+                if match(presult) and not pfut.done():
+                    pfut.set_result(presult)
+                    del self._param_waiters[i]
+                    break
+        w = self._mission_waiter
+        if w is not None and not self.mission.busy and self.mission.result is not None \
+                and not w.done():
+            w.set_result(self.mission.result)
+            self._mission_waiter = None
+
+    def on_message(self, callback: Callable[[mavlink.MAVLink_message], None]) -> None:
+        """Call ``callback(msg)`` for every (deduplicated) message from this vehicle."""
+        self._listeners.append(callback)
+
+    # -- commands --
+
+    async def command(self, command: int, params: Sequence[float] = (), *,
+                      check: bool = True, use_int: bool = False,
+                      frame: int = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) -> CommandResult:
+        """Send a command and wait for its final ACK (retries and IN_PROGRESS handled by the
+        core). ``check``: raise GcsError unless ACCEPTED."""
+        if self.commands.in_flight(command):
+            raise GcsError(f"{mavlink.enums['MAV_CMD'][command].name} is already in flight")
+        fut: asyncio.Future[CommandResult] = asyncio.get_running_loop().create_future()
+        self._command_waiters[command] = fut
+        self._send(self.commands.start(command, params, self.station.now(), use_int=use_int,
+                                       frame=frame))
+        result = await fut
+        if check and not result.ok:
+            raise GcsError(result.error or f"{result.command_name} failed")
+        return result
+
+    async def arm(self, force: bool = False) -> None:
+        await self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, FORCE_MAGIC if force else 0))
+
+    async def disarm(self, force: bool = False) -> None:
+        await self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (0, FORCE_MAGIC if force else 0))
+
+    async def set_mode(self, mode: str | int, *, confirm_s: float = 5.0) -> None:
+        """DO_SET_MODE with the custom mode; waits until a HEARTBEAT shows it (``confirm_s``)."""
+        try:
+            wanted = parse_mode(mode)
+        except ValueError as exc:
+            raise GcsError(str(exc)) from None
+        await self.command(M.MAV_CMD_DO_SET_MODE,
+                           (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(wanted)))
+        if confirm_s > 0:
+            await self.wait_for(lambda s: s.mode == wanted, confirm_s,
+                                f"the heartbeat to show {wanted.name}")
+
+    async def takeoff(self, alt_m: float) -> None:
+        await self.command(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt_m))
+
+    async def land(self) -> None:
+        await self.set_mode(Mode.LAND)
+
+    async def rtl(self) -> None:
+        await self.set_mode(Mode.RTL)
+
+    async def mission_start(self, first: int = 0, last: int = 0) -> None:
+        await self.command(M.MAV_CMD_MISSION_START, (first, last))
+
+    async def wait_for(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
+                       what: str) -> None:
+        """Wait until ``predicate(state)``; GcsError naming ``what`` after ``timeout_s``."""
+        deadline = self.station.now() + timeout_s
+        while not predicate(self.state):
+            if self.station.now() >= deadline:
+                raise GcsError(f"vehicle {self.sysid}: timed out after {timeout_s:g} s waiting "
+                               f"for {what} (mode {self.state.mode_name}, medium "
+                               f"{self.state.medium_name})")
+            await asyncio.sleep(0.02)
+
+    # -- parameters --
+
+    async def _param_op(self, msgs: list[mavlink.MAVLink_message],
+                        match: Callable[[ParamResult], bool]) -> ParamResult:
+        fut: asyncio.Future[ParamResult] = asyncio.get_running_loop().create_future()
+        self._param_waiters.append((match, fut))
+        self._send(msgs)
+        return await fut
+
+    async def fetch_params(self) -> dict[str, float]:
+        """Every parameter (gaps re-requested by index)."""
+        result = await self._param_op(self.params.start_fetch_all(self.station.now()),
+                                      lambda r: isinstance(r, ParamFetchResult))
+        if not result.ok:
+            raise GcsError(f"vehicle {self.sysid}: parameter fetch failed: {result.error}")
+        assert isinstance(result, ParamFetchResult)
+        return dict(result.values)
+
+    async def read_param(self, name: str) -> float:
+        result = await self._param_op(
+            self.params.start_read(name, self.station.now()),
+            lambda r: isinstance(r, ParamReadResult) and r.request == name)
+        if not result.ok:
+            raise GcsError(f"vehicle {self.sysid}: reading {name} failed: {result.error}")
+        assert isinstance(result, ParamReadResult) and result.value is not None
+        return result.value
+
+    async def set_param(self, name: str, value: float) -> float:
+        """Set and verify by the echo; returns the value the vehicle now holds."""
+        result = await self._param_op(
+            self.params.start_set(name, value, self.station.now()),
+            lambda r: isinstance(r, ParamWriteResult) and r.name == name)
+        if not result.ok:
+            raise GcsError(f"vehicle {self.sysid}: setting {name} failed: {result.error}")
+        assert isinstance(result, ParamWriteResult) and result.value is not None
+        return result.value
+
+    # -- missions --
+
+    async def _mission_op(self, start: Callable[[float], list[mavlink.MAVLink_message]],
+                          what: str) -> TransferResult:
+        async with self._mission_lock:
+            fut: asyncio.Future[TransferResult] = asyncio.get_running_loop().create_future()
+            self._mission_waiter = fut
+            self._send(start(self.station.now()))
+            result = await fut
+        if not result.ok:
+            why = result.reason or "cancelled"
+            raise GcsError(f"vehicle {self.sysid}: mission {what} failed: {why}")
+        return result
+
+    async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True) -> None:
+        """Upload; with ``verify``, download it again and check the vehicle holds exactly it."""
+        items = list(items)
+        await self._mission_op(lambda now: self.mission.start_upload(items, now), "upload")
+        if verify:
+            held = await self.download_mission()
+            if not same_mission(held, items):
+                raise GcsError(f"vehicle {self.sysid}: mission verification failed: the "
+                               f"vehicle holds {len(held)} items that differ from the "
+                               f"{len(items)} sent")
+
+    async def download_mission(self) -> list[MissionItem]:
+        result = await self._mission_op(self.mission.start_download, "download")
+        return list(result.items or ())
+
+    async def clear_mission(self) -> None:
+        await self._mission_op(self.mission.start_clear, "clear")
+
+    async def set_current(self, seq: int) -> None:
+        await self._mission_op(lambda now: self.mission.start_set_current(seq, now),
+                               "set current")
