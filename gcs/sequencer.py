@@ -65,6 +65,7 @@ class Timeouts:
     slack_s: float = 60.0  # ... plus this
     settle_s: float = 30.0  # to be down and still after a landing
     surface_s: float = 60.0  # for the abort path's surfacing
+    arm_s: float = 30.0  # for pre-arm checks to pass
     mode_attempts: int = 4  # tries of a guarded mode switch
     mode_retry_s: float = 2.0  # wait between them
     links_s: float = 15.0  # wall: for a first link at the start
@@ -238,6 +239,21 @@ class Sequencer:
                 await asyncio.sleep(self.wall(self.timeouts.mode_retry_s))
         raise GcsError(f"could not switch to {mode.name}: {last}")
 
+    async def _arm(self) -> None:
+        """Arm, waiting out pre-arm checks that are not yet passed (the estimator settling,
+        as ArduPilot's "PreArm: ..." answers TEMPORARILY_REJECTED) for ``arm_s``."""
+        deadline = time.monotonic() + self.wall(self.timeouts.arm_s)
+        while True:
+            result = await self.vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0),
+                                                check=False)
+            if result.ok:
+                self.emit("step", "armed")
+                return
+            if result.result != M.MAV_RESULT_TEMPORARILY_REJECTED or \
+                    time.monotonic() > deadline:
+                raise GcsError(result.error or "arming failed")
+            await asyncio.sleep(self.wall(1.0))
+
     async def _upload(self, pm: PhaseMission) -> None:
         await self._wait(self._any_link_up, 120.0, "a live link to upload over")
         for attempt in (1, 2, 3):
@@ -316,8 +332,7 @@ class Sequencer:
                 await self._mode(holder)
             await self._mode(target)
             if not s.armed:
-                await self.vehicle.arm()
-                self.emit("step", "armed")
+                await self._arm()
             await self._follow(pm)
             report.ok = True
         except GcsError as exc:
