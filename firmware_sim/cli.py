@@ -153,6 +153,15 @@ def _run_config(args: argparse.Namespace):
         fluid(args.water)
     except UnknownFluidError as exc:
         problems.append(f"--water: {exc}")
+    for option, endpoints in (("--zenoh-listen", args.zenoh_listen),
+                              ("--zenoh-connect", args.zenoh_connect)):
+        for endpoint in endpoints:
+            proto, sep, where = endpoint.partition("/")
+            if not sep or not proto or not where:
+                problems.append(f"{option} {endpoint!r}: expected a zenoh endpoint such as "
+                                "tcp/127.0.0.1:7450")
+    if args.no_zenoh and (args.zenoh_listen or args.zenoh_connect):
+        problems.append("--no-zenoh: cannot be combined with --zenoh-listen or --zenoh-connect")
     if args.duration is not None and not args.duration > 0:
         problems.append(f"--duration {args.duration}: must be > 0 s")
     try:
@@ -175,7 +184,10 @@ def _run_config(args: argparse.Namespace):
                       water=args.water,
                       state_dir=Path(args.state_dir) if args.state_dir else None,
                       wipe=args.wipe, seed=args.seed, signing_key=key, gcs_host=args.gcs_host,
-                      outs=outs, binds=binds, vehicle_params=overrides)
+                      outs=outs, binds=binds, vehicle_params=overrides,
+                      zenoh=not args.no_zenoh,
+                      zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
+                      zenoh_connect=tuple(args.zenoh_connect))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -222,6 +234,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="send LINK (2g4, 40m, wired) somewhere else than its default port")
     run.add_argument("--bind", action="append", default=[], metavar="LINK=HOST:PORT",
                      help="bind LINK's local socket to this address (default any free port)")
+    run.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                     help="simulation plane: listen here instead of tcp/127.0.0.1:(7450 + I); "
+                          "repeatable")
+    run.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                     help="simulation plane: also join this zenoh router (or peer); repeatable")
+    run.add_argument("--no-zenoh", action="store_true",
+                     help="no simulation plane (no truth, link state or fault injection)")
     run.add_argument("--duration", type=float, default=None, metavar="S",
                      help="stop after S simulated seconds")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -400,10 +400,14 @@ class ParamServer:
             return self._on_read(msg)
         return self._on_set(msg)
 
-    def tick(self, now: float) -> list[mavlink.MAVLink_message]:
-        """The next values of a paced list stream (at most ``max_per_tick``)."""
+    def tick(self, now: float, limit: int | None = None) -> list[mavlink.MAVLink_message]:
+        """The next values of a paced list stream: at most ``max_per_tick``, and at most
+        ``limit`` if given (a radio's flow control: what its transmit buffer has room for)."""
         out: list[mavlink.MAVLink_message] = []
-        while self._stream and (self.max_per_tick is None or len(out) < self.max_per_tick):
+        cap = self.max_per_tick
+        if limit is not None:
+            cap = max(0, limit) if cap is None else min(cap, max(0, limit))
+        while self._stream and (cap is None or len(out) < cap):
             out.append(self.value_message_at(self._stream.popleft()))
         return out
 

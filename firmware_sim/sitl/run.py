@@ -10,10 +10,15 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from firmware_sim.sitl.pacing import Pacer
+from firmware_sim.sitl.udp import PortInUseError
 from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig
 from protocols.base import mavlink
+
+if TYPE_CHECKING:
+    from firmware_sim.sitl.zenoh_plane import ZenohPlane
 
 
 def _log(line: str) -> None:
@@ -30,6 +35,34 @@ def describe(sitl: Sitl) -> str:
     return f"sysid {sitl.config.sysid}, speedup {speed}: " + ", ".join(parts)
 
 
+def open_plane(sitl: Sitl, log: Callable[[str], None]) -> ZenohPlane | None:
+    """The zenoh simulation plane, or None when it is off. A listen endpoint given with
+    ``--zenoh-listen`` that is taken is an error (``PortInUseError``); the default instance
+    endpoint taken (another SITL on the same instance) is a warning and no plane."""
+    config = sitl.config
+    if not config.zenoh:
+        return None
+    import zenoh
+
+    from firmware_sim.sitl.zenoh_plane import ZenohPlane
+
+    listen = config.zenoh_endpoints()
+    try:
+        plane = ZenohPlane.open(sitl, listen, config.zenoh_connect)
+    except zenoh.ZError as exc:
+        where = ", ".join(listen)
+        reason = "in use" if "in use" in str(exc) else str(exc).split(" at /")[0]
+        if config.zenoh_listen is not None:
+            raise PortInUseError(98, f"zenoh: cannot listen on {where}: {reason}") from None
+        log(f"zenoh: cannot listen on {where} ({reason}; another SITL on instance "
+            f"{config.instance}?): simulation plane off; use --instance or --zenoh-listen")
+        return None
+    log(f"zenoh: listening on {', '.join(listen)}"
+        + (f", connected to {', '.join(config.zenoh_connect)}" if config.zenoh_connect else "")
+        + f"; keys amphib/{config.sysid}/...")
+    return plane
+
+
 def run(config: SitlConfig, duration_s: float | None = None,
         log: Callable[[str], None] = _log) -> int:
     """Run until SIGINT/SIGTERM or ``duration_s`` of simulated time; returns the exit code."""
@@ -40,6 +73,11 @@ def run(config: SitlConfig, duration_s: float | None = None,
         nonlocal stop
         stop = True
 
+    try:
+        plane = open_plane(sitl, log)
+    except BaseException:
+        sitl.close()
+        raise
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     log(describe(sitl))
     pacer = Pacer(config.speedup, time.monotonic())
@@ -47,6 +85,8 @@ def run(config: SitlConfig, duration_s: float | None = None,
         while not stop and (duration_s is None or sitl.time_s < duration_s):
             for _ in range(COMMS_DIVIDER):
                 sitl.step()
+            if plane is not None:
+                plane.service(sitl.time_s)
             lag = pacer.check(sitl.time_s, time.monotonic())
             if lag is not None:
                 sitl.statustext(mavlink.MAV_SEVERITY_WARNING,
@@ -58,6 +98,8 @@ def run(config: SitlConfig, duration_s: float | None = None,
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if plane is not None:
+            plane.close()
         sitl.close()
     log(f"stopped at {sitl.time_s:.1f} s simulated")
     return 0

@@ -12,6 +12,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.closed_loop import ClosedLoop
@@ -22,7 +23,10 @@ from firmware_sim.sitl.link_seam import LinkSeam
 from firmware_sim.sitl.persistence import StateDir
 from firmware_sim.sitl.udp import Address, UdpEndpoint
 from firmware_sim.vehicle.battery import MAV_BATTERY_TYPE_LIPO, MAV_BATTERY_TYPE_NIMH
+from firmware_sim.vehicle.dynamics import D_HULL_DEPTH
+from firmware_sim.vehicle.medium import Medium
 from firmware_sim.vehicle.params import VehicleParams, build_params
+from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat, rotate
 from firmware_sim.world.fluids import fluid
 from firmware_sim.world.world import World
 from link_models.channel import BandChannel, make_channels
@@ -34,6 +38,11 @@ from protocols.params import ParamServer
 M = mavlink
 LINKS = ("2g4", "40m", "wired")
 COMMS_DIVIDER = 4  # service the endpoints every 4 physics steps: 100 Hz at 400 Hz
+# A parameter list streamed over a radio may fill its transmit buffer up to this share, leaving
+# the rest for telemetry bursts (the 40 MHz streams peak at 426 of 1024 bytes): SiK-style flow
+# control by the radio's free buffer (RADIO_STATUS.txbuf), as ArduPilot paces bulk transfers.
+PARAM_QUEUE_SHARE = 0.4
+PARAM_FRAME_MAX_BYTES = 50  # a PARAM_VALUE frame: MAVLink 2 header, 25-byte payload, CRC, signature
 
 
 @dataclass(frozen=True)
@@ -54,6 +63,19 @@ class SitlConfig:
     binds: dict[str, Address] = field(default_factory=dict)  # local addresses (default any)
     vehicle_params: dict[str, str] = field(default_factory=dict)
     rate_hz: float = 400.0
+    # The simulation plane (DESIGN.md §5): on unless zenoh is False; listens on
+    # zenoh_listen (None: tcp/127.0.0.1:(7450 + instance)) and joins zenoh_connect.
+    zenoh: bool = True
+    zenoh_listen: tuple[str, ...] | None = None
+    zenoh_connect: tuple[str, ...] = ()
+
+    def zenoh_endpoints(self) -> tuple[str, ...]:
+        """Where the simulation plane listens."""
+        from link_models.zenoh_session import instance_endpoint
+
+        if self.zenoh_listen is not None:
+            return self.zenoh_listen
+        return (instance_endpoint(self.instance),)
 
     def ground_address(self, link: str) -> Address:
         """Where the vehicle sends ``link``'s traffic (DESIGN.md §3 port table)."""
@@ -182,7 +204,8 @@ class Sitl:
                     self.log(f"internal error handling {msg.get_type()} on {link}: "
                              f"{type(exc).__name__}: {exc}")
             self._outbox[link].extend(self.command_servers[link].tick(now))
-            self._outbox[link].extend(self.param_servers[link].tick(now))
+            if link not in self.channels:  # radio links are paced by their buffer, below
+                self._outbox[link].extend(self.param_servers[link].tick(now))
         self._outbox[self._mission_link].extend(self.mission.tick(now))
         self._after_protocols()
         self._drain_autopilot_events()
@@ -196,6 +219,20 @@ class Sitl:
             if self._outbox[link]:
                 ep.send(self._outbox[link], now)
                 self._outbox[link] = []
+            channel = self.channels.get(link)
+            if channel is not None and self.param_servers[link].streaming:
+                self._stream_params(ep, channel, now)
+
+    def _stream_params(self, ep: MavEndpoint, channel: BandChannel, now: float) -> None:
+        """The next values of a parameter list over a radio, while its transmit buffer has room
+        (after this tick's telemetry), so a PARAM_REQUEST_LIST never overflows the radio."""
+        server = self.param_servers[ep.name]
+        limit = PARAM_QUEUE_SHARE * channel.band.queue_bytes - PARAM_FRAME_MAX_BYTES
+        most = server.max_per_tick if server.max_per_tick is not None else 1 << 30
+        for _ in range(most):
+            if not server.streaming or channel.queue_bytes("down", now) > limit:
+                break
+            ep.send(server.tick(now, limit=1), now)
 
     def _handle(self, ep: MavEndpoint, msg, now: float) -> None:
         kind = msg.get_type()
@@ -280,6 +317,47 @@ class Sitl:
         self.autopilot.set_current(seq)
         self.broadcast([self.mission.current_message()])
         return True
+
+    def truth(self) -> dict[str, Any]:
+        """The physics' ground truth now (``amphib/<sysid>/truth``, DESIGN.md §5), JSON-ready:
+        not the estimate the telemetry carries."""
+        sim = self.sim
+        x = sim.state
+        north, east, down = (float(v) for v in x[0:3])
+        lat, lon, alt = self.home.ned_to_geodetic(north, east, down)
+        q = x[3:7]
+        roll, pitch, yaw = (math.degrees(float(a)) for a in quat_to_euler(q))
+        vel = rotate(quat_to_rotmat(q), x[7:10])
+        medium = Medium(sim.medium)
+        active = self.autopilot.active_battery
+
+        def battery(reading: Any, ident: int, name: str) -> dict[str, Any]:
+            return {"id": ident, "name": name, "voltage_v": round(reading.voltage_v, 4),
+                    "current_a": round(reading.current_a, 4),
+                    "consumed_mah": round(reading.consumed_mah, 3),
+                    "remaining_pct": round(reading.remaining_pct, 3),
+                    "active": ident == active}
+
+        return {
+            "sysid": self.config.sysid,
+            "time_s": round(self.time_s, 6),
+            "time_boot_ms": self.time_boot_ms,
+            "position": {"lat_deg": lat, "lon_deg": lon, "alt_amsl_m": round(alt, 4),
+                         "north_m": round(north, 4), "east_m": round(east, 4),
+                         "down_m": round(down, 4)},
+            "attitude": {"roll_deg": round(roll, 3), "pitch_deg": round(pitch, 3),
+                         "yaw_deg": round(yaw % 360.0, 3),
+                         "quaternion_wxyz": [round(float(v), 6) for v in q]},
+            "velocity_ned_m_s": [round(float(v), 4) for v in vel],
+            "rates_body_rad_s": [round(float(v), 4) for v in x[10:13]],
+            "medium": int(medium),
+            "medium_name": medium.name.lower(),
+            "depth_m": round(float(sim.diag[D_HULL_DEPTH]), 4),
+            "batteries": [battery(sim.aerial_reading, 0, "aerial"),
+                          battery(sim.aquatic_reading, 1, "aquatic")],
+            "armed": self.autopilot.armed,
+            "mode": int(self.autopilot.mode),
+        }
 
     def message_now(self, msg_id: int) -> list:
         """The message ``msg_id`` as of now (for MAV_CMD_REQUEST_MESSAGE)."""
