@@ -22,6 +22,7 @@ import contextlib
 import math
 import select
 import socket
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ RECV_BYTES = 65535
 BATCH = 256  # datagrams read from one socket before the core is polled
 MAX_WAIT_S = 0.5  # the longest select sleep (checks the stop condition)
 SOCKET_BUFFER_BYTES = 4 << 20
+PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
 
 class EndpointError(ValueError):
@@ -85,6 +87,21 @@ class _Side:
     sock: socket.socket
     peer: tuple[str, int] | None
     stats: SideStats = field(default_factory=SideStats)
+
+
+def tighten_timer_slack(slack_ns: int = 1000) -> bool:
+    """Ask Linux to wake this thread within ``slack_ns`` of its timeouts (the default slack
+    is 50 µs, which with a virtual machine's timer latency made the relay's ``select`` wake
+    about 110 µs late instead of about 50). Best effort: False where it cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_TIMERSLACK, slack_ns, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def _open(name: str, ep: Endpoint) -> _Side:
@@ -162,6 +179,7 @@ class UdpRelay:
 
     def run(self, duration_s: float | None = None) -> None:
         end = math.inf if duration_s is None else self.now() + duration_s
+        tighten_timer_slack()
         self._stop = False
         while not self._stop and self.now() < end:
             self.step(MAX_WAIT_S if duration_s is None else min(MAX_WAIT_S, end - self.now()))
@@ -299,7 +317,6 @@ def serve(relay: UdpRelay) -> int:
     stderr. The command line's main loop."""
     import json
     import signal
-    import sys
 
     def on_signal(signum: int, frame: object) -> None:
         raise _SignalledError
