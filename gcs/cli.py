@@ -1,13 +1,319 @@
-"""``amphib-gcs``: the ground station (not built yet)."""
+"""``amphib-gcs``: the ground station's command line (DESIGN.md §6).
+
+    amphib-gcs fly PLAN [--instance I] [--out DIR] [--resume] [--json]
+    amphib-gcs upload FILE [--phase N]        .toml (one phase), .waypoints or .plan
+    amphib-gcs download FILE                  .waypoints or .plan, by extension
+    amphib-gcs status [--json]
+    amphib-gcs check PLAN [--json]            comms-aware prediction, no vehicle needed
+    amphib-gcs plot TLOG [TLOG ...] -o out.png
+
+Vehicle commands connect to instance I's ground ports (``--instance``, default 0; ``--links``
+picks which) or to explicit ``--connect LINK=URL`` connection strings (``udpin:HOST:PORT``,
+``udpout:HOST:PORT``, ``tcp:HOST:PORT``). A user's mistake or a failed operation is one line
+on stderr and a non-zero exit: 1 when the operation failed, 2 for bad usage.
+"""
 
 from __future__ import annotations
 
+import argparse
+import asyncio
+import contextlib
+import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Awaitable, Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from gcs.errors import GcsError
+from gcs.station import GroundStation, instance_links
+from gcs.transport import ConnectionStringError, parse_connection
+
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A mistake on the command line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _connection_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--instance", type=int, default=0, metavar="I",
+                   help="SITL instance whose ground ports to use (default 0)")
+    p.add_argument("--links", default="2g4,40m,wired",
+                   help="which of instance I's links to open (default 2g4,40m,wired)")
+    p.add_argument("--connect", action="append", default=[], metavar="LINK=URL",
+                   help="a link by connection string, e.g. 2g4=udpin:127.0.0.1:14550 "
+                   "(repeatable; replaces --instance/--links)")
+    p.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the "
+                   "first vehicle heard)")
+    p.add_argument("--timeout", type=float, default=15.0, metavar="S",
+                   help="seconds to wait for the vehicle (default 15)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="amphib-gcs", description="Ground station for the aero-amphibious "
+                     "vehicle: fly plans phase by phase over several links.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    f = sub.add_parser("fly", help="fly a mission plan to the end")
+    f.add_argument("plan", type=Path)
+    f.add_argument("--out", type=Path, help="write tlogs, a plot and summary.json here")
+    f.add_argument("--resume", action="store_true",
+                   help="pick up the mission from the vehicle's current state")
+    f.add_argument("--json", action="store_true", help="print the summary as JSON")
+    f.add_argument("--zenoh-connect", action="append", default=None, metavar="ENDPOINT",
+                   help="publish the ground station's state through this zenoh endpoint "
+                   "(default: instance I's, tcp/127.0.0.1:7450+I)")
+    f.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
+    _connection_options(f)
+    u = sub.add_parser("upload", help="upload a mission (.waypoints, .plan, or a .toml phase)")
+    u.add_argument("file", type=Path)
+    u.add_argument("--phase", type=int, default=0, help="the .toml plan's phase (default 0)")
+    _connection_options(u)
+    d = sub.add_parser("download", help="download the vehicle's mission to a file")
+    d.add_argument("file", type=Path)
+    _connection_options(d)
+    s = sub.add_parser("status", help="show the vehicle and its links")
+    s.add_argument("--json", action="store_true")
+    s.add_argument("--listen", type=float, default=2.0, metavar="S",
+                   help="seconds of traffic to gather first (default 2)")
+    _connection_options(s)
+    c = sub.add_parser("check", help="predict a plan: links per leg, dark periods, energy")
+    c.add_argument("plan")
+    c.add_argument("--json", action="store_true")
+    pl = sub.add_parser("plot", help="plot tlogs: altitude/depth, links, modes, track",
+                        add_help=False)
+    pl.add_argument("rest", nargs=argparse.REMAINDER)
+    return parser
+
+
+def _links(args: argparse.Namespace) -> dict[str, str]:
+    if args.connect:
+        out: dict[str, str] = {}
+        for spec in args.connect:
+            name, sep, url = spec.partition("=")
+            if not sep or not name:
+                raise UsageError(f"amphib-gcs: --connect {spec!r}: expected LINK=URL")
+            try:
+                parse_connection(url)
+            except ConnectionStringError as exc:
+                raise UsageError(f"amphib-gcs: --connect {name}: {exc}") from None
+            out[name] = url
+        return out
+    names = [n.strip() for n in args.links.split(",") if n.strip()]
+    if args.instance < 0:
+        raise UsageError(f"amphib-gcs: --instance {args.instance}: must be 0 or more")
+    try:
+        return instance_links(args.instance, names)
+    except GcsError as exc:
+        raise UsageError(f"amphib-gcs: --links: {exc}") from None
+
+
+async def _with_vehicle(args: argparse.Namespace, job: Callable[..., Awaitable[int]],
+                        tlog_dir: Path | None = None) -> int:
+    async with GroundStation(_links(args), tlog_dir=tlog_dir) as gs:
+        vehicle = await gs.wait_vehicle(args.sysid, args.timeout)
+        return await job(gs, vehicle)
+
+
+def _load_plan(path: Path) -> Any:
+    import missions
+    if not path.exists():
+        raise GcsError(f"{path}: no such file")
+    try:
+        return missions.load(path)
+    except missions.PlanError as exc:
+        raise GcsError(str(exc).replace("\n", "; ")) from None
+    except ValueError as exc:
+        raise GcsError(f"{path}: {exc}") from None
+
+
+def _fly(args: argparse.Namespace) -> int:
+    from gcs.sequencer import Sequencer
+    plan = _load_plan(args.plan)
+    out: Path | None = args.out
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    publisher = _StatePublisher.maybe(args)
+
+    def progress(line: str) -> None:
+        if not args.json:
+            print(line, flush=True)
+
+    async def job(gs: GroundStation, vehicle: Any) -> int:
+        seq = Sequencer(gs, vehicle, plan, log=progress,
+                        on_event=None if publisher is None else
+                        (lambda ev: publisher.publish(vehicle, gs, ev)))
+        summary = await seq.run(resume=args.resume)
+        data = summary.as_dict()
+        if out is not None:
+            (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
+        if args.json:
+            print(json.dumps(data, indent=2))
+        else:
+            print("\n".join(summary.lines()))
+        return 0 if summary.ok else EXIT_FAILED
+
+    try:
+        code = asyncio.run(_with_vehicle(args, job, tlog_dir=out))
+    finally:
+        if publisher is not None:
+            publisher.close()
+    if out is not None:
+        _plot_quietly(out)
+    return code
+
+
+def _plot_quietly(out: Path) -> None:
+    """The flight's plot beside its tlogs, when the plot extra is installed."""
+    try:
+        from gcs.plot import PlotError, plot_flight
+    except ImportError:
+        return
+    tlogs = sorted(out.glob("*.tlog"))
+    if not tlogs:
+        return
+    try:
+        plot_flight(tlogs, out / "flight.png")
+        print(f"wrote {out / 'flight.png'}")
+    except (PlotError, ImportError) as exc:
+        print(f"amphib-gcs: no plot: {exc}", file=sys.stderr)
+
+
+class _StatePublisher:
+    """Publishes the ground station's view on ``amphib/gcs/<sysid>/state`` (DESIGN.md §5)
+    through the SITL's zenoh endpoint; silent if zenoh is not reachable."""
+
+    def __init__(self, session: Any) -> None:
+        self.session = session
+
+    @classmethod
+    def maybe(cls, args: argparse.Namespace) -> _StatePublisher | None:
+        if args.no_zenoh:
+            return None
+        try:
+            from link_models.zenoh_session import instance_endpoint, open_session
+            session = open_session(connect=args.zenoh_connect or
+                                   [instance_endpoint(args.instance)])
+        except Exception:  # the simulation plane is optional for a ground station
+            return None
+        return cls(session)
+
+    def publish(self, vehicle: Any, gs: GroundStation, event: Any) -> None:
+        payload = {"event": event.as_dict(), "vehicle": vehicle.state.summary(),
+                   "links": {n: s.as_dict() for n, s in gs.link_states(vehicle.sysid).items()}}
+        from link_models.zenoh_session import gcs_state_key
+        with contextlib.suppress(Exception):  # publishing must never stop a flight
+            self.session.put(gcs_state_key(vehicle.sysid), json.dumps(payload))
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.session.close()
+
+
+def _upload(args: argparse.Namespace) -> int:
+    import missions
+    path: Path = args.file
+    if not path.exists():
+        raise GcsError(f"{path}: no such file")
+    try:
+        if missions.format_of(path) == "toml":
+            plan = _load_plan(path)
+            phases = missions.to_missions(plan)
+            if not 0 <= args.phase < len(phases):
+                raise GcsError(f"{path}: no phase {args.phase} (the plan has {len(phases)})")
+            items = phases[args.phase].items
+        else:
+            items = missions.mission_items(path)
+    except missions.PlanError as exc:
+        raise GcsError(str(exc).replace("\n", "; ")) from None
+    except ValueError as exc:
+        raise GcsError(f"{path}: {exc}") from None
+
+    async def job(gs: GroundStation, vehicle: Any) -> int:
+        await vehicle.upload_mission(items)
+        print(f"uploaded {len(items)} items to vehicle {vehicle.sysid} and verified them")
+        return 0
+
+    return asyncio.run(_with_vehicle(args, job))
+
+
+def _download(args: argparse.Namespace) -> int:
+    import missions
+    path: Path = args.file
+    try:
+        fmt = missions.format_of(path)
+    except ValueError as exc:
+        raise GcsError(str(exc)) from None
+    if fmt not in ("wpl", "qgc"):
+        raise GcsError(f"{path}: download writes .waypoints or .plan")
+
+    async def job(gs: GroundStation, vehicle: Any) -> int:
+        items = await vehicle.download_mission()
+        text = missions.dumps_wpl(items) if fmt == "wpl" else missions.dumps_qgc_plan(items)
+        path.write_text(text)
+        print(f"downloaded {len(items)} items from vehicle {vehicle.sysid} to {path}")
+        return 0
+
+    return asyncio.run(_with_vehicle(args, job))
+
+
+def _status(args: argparse.Namespace) -> int:
+    async def job(gs: GroundStation, vehicle: Any) -> int:
+        await asyncio.sleep(max(0.0, args.listen))
+        links = gs.link_states(vehicle.sysid)
+        if args.json:
+            print(json.dumps({"vehicle": vehicle.state.summary(),
+                              "links": {n: s.as_dict() for n, s in links.items()}}, indent=2))
+            return 0
+        s = vehicle.state
+        where = "no position" if s.lat_deg is None else \
+            f"{s.lat_deg:.6f}, {s.lon_deg:.6f}, {s.relative_alt_m:+.2f} m"
+        print(f"vehicle {s.sysid}: {s.mode_name}, {'armed' if s.armed else 'disarmed'}, "
+              f"{s.medium_name}, {where}")
+        for bid, b in sorted(s.batteries.items()):
+            print(f"  battery {bid}: {b.voltage_v} V, {b.remaining_pct} %, "
+                  f"{b.consumed_mah} mAh used")
+        for st in links.values():
+            print(f"  {st.short()}")
+        return 0
+
+    return asyncio.run(_with_vehicle(args, job))
+
+
+def _check(args: argparse.Namespace) -> int:
+    from missions.predict import check_main
+    return check_main(args.plan, args.json)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Say that the ground station is not built yet, and exit 2."""
-    print("amphib-gcs: the ground station is not built yet (see the open issues); "
-          "amphib-sitl model-report and amphib-sitl demo work now", file=sys.stderr)
-    return 2
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        if argv[:1] == ["plot"]:
+            try:
+                from gcs.plot import plot_main
+            except ImportError as exc:
+                raise GcsError(f"plot needs the plot extra (pip install "
+                               f"'amphib[plot]'): {exc}") from None
+            return plot_main(argv[1:])
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help(sys.stderr)
+            return EXIT_USAGE
+        run = {"fly": _fly, "upload": _upload, "download": _download, "status": _status,
+               "check": _check}[args.command]
+        return run(args)
+    except UsageError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_USAGE
+    except GcsError as exc:
+        print(f"amphib-gcs: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("amphib-gcs: interrupted", file=sys.stderr)
+        return 130
