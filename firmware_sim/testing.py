@@ -4,8 +4,10 @@
         port = sitl.ground_port("wired")   # listen here (udpin) to talk to the vehicle
 
 The vehicle is the UDP client: it sends each link to a ground port on 127.0.0.1 that this
-helper picks free; the test (or MAVProxy, MAVSDK, pymavlink) listens there. Everything is on
-loopback. Teardown sends SIGTERM, waits, then kills.
+helper picks free; the test (or MAVProxy, MAVSDK, pymavlink) listens there. Its zenoh
+simulation plane listens on a free TCP port too (``zenoh_endpoint``; connect a session there,
+or use ``fault_client()``). Everything is on loopback. Teardown sends SIGTERM, waits, then
+kills.
 """
 
 from __future__ import annotations
@@ -19,6 +21,10 @@ import sys
 import threading
 from pathlib import Path
 from types import TracebackType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import zenoh
 
 LINKS = ("2g4", "40m", "wired")
 _READY = re.compile(r"amphib-sitl: sysid (\d+), speedup ")
@@ -31,11 +37,19 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 class SitlProcess:
     """``amphib-sitl`` started as ``python -m firmware_sim`` with its own ports and state."""
 
     def __init__(self, state_dir: Path, *, speedup: float = 1.0, sysid: int = 1, seed: int = 0,
-                 extra_args: tuple[str, ...] = (), start_timeout_s: float = 60.0) -> None:
+                 extra_args: tuple[str, ...] = (), start_timeout_s: float = 60.0,
+                 zenoh: bool = True) -> None:
         self.state_dir = Path(state_dir)
         self.speedup = speedup
         self.sysid = sysid
@@ -45,6 +59,8 @@ class SitlProcess:
                      "--seed", str(seed), "--state-dir", str(self.state_dir)]
         for link, port in self.ports.items():
             self.args += ["--out", f"{link}=127.0.0.1:{port}"]
+        self.zenoh_port = free_tcp_port() if zenoh else None
+        self.args += ["--zenoh-listen", self.zenoh_endpoint] if zenoh else ["--no-zenoh"]
         self.args += list(extra_args)
         self.start_timeout_s = start_timeout_s
         self.proc: subprocess.Popen[str] | None = None
@@ -58,6 +74,23 @@ class SitlProcess:
             if m:
                 return m.group(1), int(m.group(2))
         raise LookupError(f"no address for {link} in the SITL log")
+
+    @property
+    def zenoh_endpoint(self) -> str:
+        """Where its simulation plane listens (connect a zenoh session here)."""
+        if self.zenoh_port is None:
+            raise LookupError("this SITL runs without its zenoh plane")
+        return f"tcp/127.0.0.1:{self.zenoh_port}"
+
+    def open_zenoh(self) -> zenoh.Session:
+        """A loopback zenoh session connected to this SITL (close it when done)."""
+        from link_models.zenoh_session import open_session, wait_for_peer
+
+        session = open_session(connect=[self.zenoh_endpoint])
+        if not wait_for_peer(session, 5.0):
+            session.close()
+            raise RuntimeError(f"the SITL's zenoh plane at {self.zenoh_endpoint} did not answer")
+        return session
 
     def ground_port(self, link: str) -> int:
         """The port the vehicle sends ``link`` to (listen there)."""

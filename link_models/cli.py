@@ -6,8 +6,17 @@
                        [--surface water|ground] [--json]
 
 ``budget`` prints the link budget line by line (powers, losses per segment, noise, margin,
-PER). ``fault``, ``status`` and ``relay`` are not built yet: they say so and exit 2. A user's
-mistake is one line on stderr and exit 2, never a traceback.
+PER).
+
+    amphib-link fault [--instance I] [--zenoh-connect EP] [--sysid N] --band 2g4|40m KIND
+                      [--duration S] [--direction up|down|both] [--after S] [magnitudes] [--json]
+    amphib-link fault ... --band B clear [--kind K] [--direction D] [--id N]
+    amphib-link status [--instance I] [--zenoh-connect EP] [--sysid N] [--json]
+
+``fault`` and ``status`` find the SITL on the zenoh simulation plane (DESIGN.md §5): they
+connect to instance I's endpoint (tcp/127.0.0.1:(7450 + I)), or to a router with
+``--zenoh-connect``. A user's mistake is one line on stderr and exit 2; a SITL that is not
+there, or refuses, is one line and exit 1; never a traceback.
 """
 
 from __future__ import annotations
@@ -21,7 +30,8 @@ from dataclasses import replace
 from typing import NoReturn
 
 EXIT_USAGE = 2
-NOT_BUILT = ("fault", "status")
+EXIT_PLANE = 1  # no SITL answered, or it refused the request
+NOT_BUILT: tuple[str, ...] = ()
 
 
 class UsageError(Exception):
@@ -77,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print JSON instead of text")
     b.set_defaults(handler=_cmd_budget)
     _add_relay_parser(sub)
+    _add_plane_parsers(sub)
     for name in NOT_BUILT:
         sub.add_parser(name, help="not built yet", add_help=False)
     return parser
@@ -202,6 +213,226 @@ def _cmd_relay(args: argparse.Namespace) -> int:
     return serve(relay)
 
 
+# -- fault and status: the simulation plane ----------------------------------------------------
+_MAGNITUDE_OPTIONS = (  # option, Fault field, type, help
+    ("--extra-loss-db", "extra_loss_db", "DB", "degrade: dB taken off the budget"),
+    ("--loss-probability", "loss_probability", "P", "degrade: extra independent loss, 0..1"),
+    ("--extra-latency", "extra_latency_s", "S", "degrade: added latency (s)"),
+    ("--burst-p", "burst_p", "P", "degrade: Gilbert-Elliott good->bad probability"),
+    ("--burst-r", "burst_r", "P", "degrade: Gilbert-Elliott bad->good probability"),
+    ("--probability", "probability", "P", "corrupt, duplicate, reorder: share of frames"),
+    ("--bit-flips", "bit_flips", "N", "corrupt: bits flipped per frame (1..64)"),
+    ("--delay", "delay_s", "S", "duplicate: gap between copies; reorder: hold-back (s)"),
+    ("--bit-rate", "bit_rate_bps", "BPS", "bandwidth: the air rate while it lasts (b/s)"),
+)
+FAULT_KIND_CHOICES = ("blackout", "degrade", "corrupt", "duplicate", "reorder", "bandwidth",
+                      "clear")
+
+
+def _add_plane_options(p: argparse.ArgumentParser, sysid_help: str) -> None:
+    p.add_argument("--instance", type=int, default=0, metavar="I",
+                   help="the SITL instance: connect to tcp/127.0.0.1:(7450 + I) (default 0)")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="connect here instead (a zenoh router or a SITL's --zenoh-listen); "
+                   "repeatable")
+    p.add_argument("--sysid", type=int, default=None, metavar="N", help=sysid_help)
+    p.add_argument("--timeout", type=_finite, default=3.0, metavar="S",
+                   help="wall-clock seconds to wait for the SITL (default 3)")
+    p.add_argument("--json", action="store_true", help="print the SITL's JSON reply")
+
+
+def _add_plane_parsers(sub: argparse._SubParsersAction) -> None:
+    f = sub.add_parser("fault", help="inject or clear a link fault in a running SITL",
+                       description="Inject a fault on one band of a running SITL (through its "
+                       "zenoh fault queryable), or clear faults (KIND clear). Durations are "
+                       "simulated seconds; the SITL's reply says what is active now.")
+    _add_plane_options(f, "the vehicle's MAVLink system id (default 1 + instance)")
+    f.add_argument("--band", required=True, choices=("2g4", "40m"), help="2g4 or 40m")
+    f.add_argument("kind", metavar="KIND", choices=FAULT_KIND_CHOICES,
+                   help=", ".join(FAULT_KIND_CHOICES))
+    f.add_argument("--duration", type=_finite, default=None, metavar="S",
+                   help="how long, simulated seconds (default until cleared)")
+    f.add_argument("--after", type=_finite, default=None, metavar="S",
+                   help="start S simulated seconds from now (default at once)")
+    f.add_argument("--direction", default=None, choices=("up", "down", "both"),
+                   help="down = vehicle to ground, up = ground to vehicle (default both; "
+                   "for clear: every direction)")
+    for option, field, metavar, help_ in _MAGNITUDE_OPTIONS:
+        f.add_argument(option, dest=field, type=_finite, default=None, metavar=metavar,
+                       help=help_)
+    f.add_argument("--kind", dest="clear_kind", default=None,
+                   choices=FAULT_KIND_CHOICES[:-1], help="clear: only faults of this kind")
+    f.add_argument("--id", dest="clear_id", type=int, default=None, metavar="N",
+                   help="clear: only the fault with this id")
+    f.set_defaults(handler=_cmd_fault)
+    s = sub.add_parser("status", help="live link state and active faults of a running SITL",
+                       description="Live link state per band and direction (RSSI, SNR, PER, "
+                       "counters, up/down) and the active faults, from a running SITL.")
+    _add_plane_options(s, "the vehicle's MAVLink system id (default every SITL that answers)")
+    s.set_defaults(handler=_cmd_status)
+
+
+def _plane_endpoints(args: argparse.Namespace, command: str) -> list[str]:
+    from link_models.zenoh_session import instance_endpoint
+
+    if not 0 <= args.instance <= 99:
+        raise UsageError(f"amphib-link {command}: --instance must be within 0..99")
+    if args.sysid is not None and not 1 <= args.sysid <= 254:
+        raise UsageError(f"amphib-link {command}: --sysid must be within 1..254")
+    if not args.timeout > 0.0:
+        raise UsageError(f"amphib-link {command}: --timeout must be > 0 s")
+    for ep in args.zenoh_connect:
+        proto, sep, where = ep.partition("/")
+        if not (sep and proto and where):
+            raise UsageError(f"amphib-link {command}: --zenoh-connect {ep!r}: expected a "
+                             "zenoh endpoint such as tcp/127.0.0.1:7447")
+    return list(args.zenoh_connect) or [instance_endpoint(args.instance)]
+
+
+class _PlaneError(Exception):
+    """No SITL, or a refusal: one line for stderr, exit 1."""
+
+
+def _open_plane(args: argparse.Namespace, command: str):
+    import zenoh
+
+    from link_models.zenoh_session import open_session, wait_for_peer
+
+    endpoints = _plane_endpoints(args, command)
+    try:
+        session = open_session(connect=endpoints)
+    except zenoh.ZError as exc:
+        raise UsageError(f"amphib-link {command}: cannot open a zenoh session to "
+                         f"{', '.join(endpoints)}: {str(exc).split(' at /')[0]}") from None
+    if not wait_for_peer(session, min(args.timeout, 2.0)):
+        session.close()
+        hint = ("" if args.zenoh_connect else
+                f" (is amphib-sitl --instance {args.instance} running?)")
+        raise _PlaneError(f"amphib-link {command}: no SITL answered at "
+                            f"{', '.join(endpoints)}{hint}")
+    return session
+
+
+def _fault_body(args: argparse.Namespace) -> dict:
+    from link_models.faults import Fault, FaultError
+
+    if args.kind == "clear":
+        given = [o for o, field, _m, _h in _MAGNITUDE_OPTIONS if getattr(args, field) is not None]
+        if args.duration is not None or args.after is not None:
+            given += ["--duration" if args.duration is not None else "--after"]
+        if given:
+            raise UsageError(f"amphib-link fault: clear takes --kind, --direction or --id, "
+                             f"not {given[0]}")
+        if args.clear_id is not None and (args.clear_kind or args.direction):
+            raise UsageError("amphib-link fault: clear by --id, or by --kind/--direction, "
+                             "not both")
+        body: dict = {"op": "clear"}
+        if args.clear_kind is not None:
+            body["kind"] = args.clear_kind
+        if args.direction is not None:
+            body["direction"] = args.direction
+        if args.clear_id is not None:
+            body["id"] = args.clear_id
+        return body
+    if args.clear_kind is not None or args.clear_id is not None:
+        raise UsageError("amphib-link fault: --kind and --id go with KIND clear")
+    fields: dict = {"kind": args.kind, "direction": args.direction or "both"}
+    if args.duration is not None:
+        fields["duration_s"] = args.duration
+    for _o, field, _m, _h in _MAGNITUDE_OPTIONS:
+        value = getattr(args, field)
+        if value is not None:
+            fields[field] = int(value) if field == "bit_flips" and value.is_integer() else value
+    if args.after is not None and args.after < 0.0:
+        raise UsageError("amphib-link fault: --after must be >= 0 s")
+    try:
+        fault = Fault.from_dict(fields)  # the SITL checks again; say what is wrong first
+    except FaultError as exc:
+        raise UsageError(f"amphib-link fault: {exc}") from None
+    if args.after is not None:
+        return {"op": "schedule", "schedule": [{"after_s": args.after,
+                                                "fault": fault.to_dict()}]}
+    return {"op": "inject", "fault": fault.to_dict()}
+
+
+def _describe_fault(f: dict) -> str:
+    extra = {k: v for k, v in f.items()
+             if k not in ("id", "kind", "direction", "start_s", "duration_s", "end_s")}
+    until = "until cleared" if f.get("end_s") is None else f"until {f['end_s']:.2f} s"
+    mags = "".join(f", {k} {v:g}" for k, v in extra.items())
+    return f"#{f['id']} {f['kind']} ({f['direction']}{mags}) from {f['start_s']:.2f} s {until}"
+
+
+def _faults_lines(reply: dict, indent: str = "  ") -> list[str]:
+    lines = [f"{indent}active: {_describe_fault(f)}" for f in reply.get("active", [])]
+    lines += [f"{indent}pending: {_describe_fault(f)}" for f in reply.get("pending", [])]
+    return lines or [f"{indent}no faults"]
+
+
+def _cmd_fault(args: argparse.Namespace) -> int:
+    from link_models.zenoh_session import FaultClient, FaultRefusedError, NoSitlError
+
+    body = _fault_body(args)
+    sysid = 1 + args.instance if args.sysid is None else args.sysid
+    session = _open_plane(args, "fault")
+    try:
+        reply = FaultClient(session, sysid, timeout_s=args.timeout).request(args.band, body)
+    except NoSitlError as exc:
+        raise _PlaneError(f"amphib-link fault: {exc}") from None
+    except FaultRefusedError as exc:
+        raise _PlaneError(f"amphib-link fault: refused by sysid {sysid}: {exc.reason}") \
+            from None
+    finally:
+        session.close()
+    if args.json:
+        print(json.dumps(reply, indent=2))
+        return 0
+    done = (f"added {', '.join(f'#{i}' for i in reply['added'])}" if reply["op"] != "clear"
+            else f"cleared {reply['removed']}")
+    print(f"sysid {sysid} {args.band} at {reply['time_s']:.2f} s: {done}")
+    for line in _faults_lines(reply):
+        print(line)
+    return 0
+
+
+def _state_line(name: str, d: dict) -> str:
+    c = d["counters"]
+    return (f"  {name:<4} {'up' if d['up'] else 'DOWN':<4}  RSSI {d['rssi_dbm']:7.1f} dBm  "
+            f"SNR {d['snr_db']:6.1f} dB  PER {d['per']:.3f}  delivered {c['delivered']}/"
+            f"{c['offered']}  lost {c['lost']}  queue-dropped {c['dropped_queue']}  "
+            f"queue {d['queue_bytes']} B")
+
+
+def _cmd_status(args: argparse.Namespace) -> int:
+    from link_models.zenoh_session import FaultClient
+
+    sysid = args.sysid
+    session = _open_plane(args, "status")
+    try:
+        client = FaultClient(session, sysid or 0, timeout_s=args.timeout)
+        key = f"amphib/{'*' if sysid is None else sysid}/link/*/fault"
+        replies = [r for r in client.query(key, {"op": "list"}) if r.get("ok") is not False]
+    finally:
+        session.close()
+    if not replies:
+        who = "no SITL" if sysid is None else f"no SITL with sysid {sysid}"
+        raise _PlaneError(f"amphib-link status: {who} answered on {key}")
+    replies.sort(key=lambda r: (r.get("sysid", 0), r.get("band", "")))
+    if args.json:
+        print(json.dumps(replies, indent=2))
+        return 0
+    for r in replies:
+        link = r["link"]
+        g = link["geometry"]
+        where = f"{g['depth_m']:.2f} m deep" if g["in_water"] else "in air"
+        print(f"sysid {r['sysid']} {r['band']} at {r['time_s']:.2f} s (antenna {where}):")
+        print(_state_line("down", link["down"]))
+        print(_state_line("up", link["up"]))
+        for line in _faults_lines(r):
+            print(line)
+    return 0
+
+
 def _fmt(value: float, unit: str) -> str:
     if unit == "":
         return f"{value:.3g}"
@@ -229,5 +460,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_USAGE
+    except _PlaneError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_PLANE
     except BrokenPipeError:  # `amphib-link budget ... | head`
         return 0
