@@ -11,7 +11,10 @@ and 2 m up) and the ground station (it listens where the relay's ``udpout`` grou
   air time, Gilbert-Elliott, PER, latency and jitter). The real 2g4 band could not carry that
   much by physics (1 Mb/s with a 130 µs gap per air packet: about 1,370 ATTITUDE frames/s), so
   this case runs the 2g4 model with a 100 Mb/s air rate, no gap and a 1 MB buffer: the relay,
-  not the modelled radio, is then the limit.
+  not the modelled radio, is then the limit. On a shared 2-core machine the rate swings with
+  the load, so ``relay_cpu_us_per_datagram`` also gives the relay process's CPU time (user +
+  system, from /proc) per forwarded datagram over the same window: 1e6 over it is the rate
+  with a core to itself.
 - ``relay_added_latency_ms_median``: the real 2g4 band with its jitter set to 0, one frame
   every 2 ms for 2 s; each frame's time from the vehicle's ``sendto`` to the ground's
   ``recvfrom`` minus the modelled delay (its air time + the band's 2 ms latency), median.
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import os
 import socket
 import statistics
 import time
@@ -102,7 +106,17 @@ def _socket(timeout: float | None) -> socket.socket:
     return s
 
 
-def _throughput() -> float:
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux /proc; nan elsewhere)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _throughput() -> tuple[float, float]:
     ground, vehicle = _socket(0.005), _socket(None)
     relay = _Relay("fast", ground.getsockname()[1])
     try:
@@ -115,10 +129,15 @@ def _throughput() -> float:
         t_count = t_start + WARMUP_S
         t_end = t_count + THROUGHPUT_S
         i = 0
+        cpu0 = None
+        pid = relay.proc.pid
+        assert pid is not None
         while True:
             now = time.perf_counter()
             if now >= t_end:
                 break
+            if cpu0 is None and now >= t_count:
+                cpu0 = _cpu_s(pid)
             while sent - received < WINDOW:
                 send(frames[i], dest)
                 i = (i + 1) % len(frames)
@@ -130,7 +149,8 @@ def _throughput() -> float:
                     counted += 1
             except TimeoutError:
                 received = sent  # the rest were lost on the modelled link: forgive them
-        return counted / THROUGHPUT_S
+        cpu = _cpu_s(pid) - (math.nan if cpu0 is None else cpu0)
+        return counted / THROUGHPUT_S, cpu / max(counted, 1) * 1e6
     finally:
         relay.close()
         ground.close()
@@ -194,13 +214,14 @@ def _loopback_us() -> float:
 
 
 def run() -> dict[str, dict]:
-    rate = _throughput()
+    rate, cpu_us = _throughput()
     latency = _added_latency_ms()
     loop = _loopback_us()
     return {
-        "relay_forwarded_datagrams_per_s": {"value": round(rate, -1) if math.isfinite(rate)
-                                            else rate, "unit": "datagrams/s",
+        "relay_forwarded_datagrams_per_s": {"value": round(rate, -1), "unit": "datagrams/s",
                                             "target": TARGET_DATAGRAMS_PER_S, "peer": None},
+        "relay_cpu_us_per_datagram": {"value": round(cpu_us, 1), "unit": "us",
+                                      "target": None, "peer": None},
         "relay_added_latency_ms_median": {"value": round(latency, 3), "unit": "ms",
                                           "target": TARGET_ADDED_LATENCY_MS, "peer": None},
         "loopback_one_way_us_median": {"value": round(loop, 1), "unit": "us", "target": None,
