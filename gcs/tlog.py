@@ -33,6 +33,7 @@ Writing policy (``TlogWriter``):
   flight) raises ``OSError``, so a bad ``--out`` directory is reported up front.
 - Programming errors (an empty frame, a negative time, writing after ``close``) raise
   ``ValueError``.
+- Not thread-safe: a writer has one owner (the ground station's event loop).
 """
 
 from __future__ import annotations

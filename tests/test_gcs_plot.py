@@ -211,20 +211,32 @@ def test_a_dive_draws_without_a_warning(tmp_path):
 
 
 def test_dark_periods_are_gaps_longer_than_the_link_loss_time(tmp_path):
+    """Only what the vehicle sends lights a link, and only its autopilot's HEARTBEAT
+    (component 1) gives the mode."""
     mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
     hb = bytes(m.MAVLink_heartbeat_message(2, 3, 0, 4, 3, 3).pack(mav))
     t0 = 1_700_000_000_000_000
     gaps = [0.0, 0.5, 1.0, 1.5 + LINK_LOSS_S, 2.0 + LINK_LOSS_S, 10.0]
+    gcs_hb = bytes(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, 8, 0, 0, 0, 3).pack(
+        m.MAVLink(None, srcSystem=255, srcComponent=190)))
+    camera_hb = bytes(m.MAVLink_heartbeat_message(m.MAV_TYPE_CAMERA, 8, 0, 3, 0, 3).pack(
+        m.MAVLink(None, srcSystem=1, srcComponent=100)))
     with TlogWriter(tmp_path / "2g4.tlog") as log:
         for g in gaps:
+            if g == 10.0:
+                log.write(camera_hb, t0 + 9_000_000)  # the vehicle's camera: heard, no mode
             log.write(hb, t0 + round(g * 1e6))
+            log.write(gcs_hb, t0 + round(g * 1e6))  # ours: no sign of the vehicle, no mode
     with TlogWriter(tmp_path / "40m.tlog") as log:  # a link that never heard the vehicle
         log.write(bytes(m.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(
             m.MAVLink(None, srcSystem=255, srcComponent=190))), t0)
     s = extract_series([tmp_path / "2g4.tlog", tmp_path / "40m.tlog"])
-    assert s.links["2g4"].dark_periods == [(1.0, 1.5 + LINK_LOSS_S), (2.0 + LINK_LOSS_S, 10.0)]
+    assert s.sysid == 1
+    assert s.links["2g4"].dark_periods == [(1.0, 1.5 + LINK_LOSS_S), (2.0 + LINK_LOSS_S, 9.0)]
     assert s.links["40m"].dark_periods == [(0.0, 10.0)]
     assert s.mode_names == ["GUIDED"] and s.modes[0].end_s == 10.0
+    t, rate = s.links["2g4"].rate(s.duration_s)
+    assert list(t) == list(range(10)) and rate.sum() == len(gaps) + 1
 
 
 def test_plot_main_errors_are_one_line(tmp_path, capsys, monkeypatch):
