@@ -8,6 +8,8 @@ Connection strings, as pymavlink's:
   (the ground side's usual form: the GCS listens on 14550);
 - ``udp:HOST:PORT`` is ``udpin``, as in pymavlink.
 
+HOST is an IPv4 address or a name that resolves to one.
+
 So ``--vehicle udpin:127.0.0.1:14540 --ground udpout:127.0.0.1:14550`` puts the relay between a
 vehicle that sends to 14540 and a GCS listening on 14550.
 
@@ -106,7 +108,7 @@ def tighten_timer_slack(slack_ns: int = 1000) -> bool:
 
 def _open(name: str, ep: Endpoint) -> _Side:
     try:
-        infos = socket.getaddrinfo(ep.host, ep.port, type=socket.SOCK_DGRAM)
+        infos = socket.getaddrinfo(ep.host, ep.port, socket.AF_INET, socket.SOCK_DGRAM)
     except OSError as exc:
         raise EndpointError(f"{name} {ep}: cannot resolve {ep.host!r}: "
                             f"{exc.strerror or exc}") from None
@@ -120,7 +122,7 @@ def _open(name: str, ep: Endpoint) -> _Side:
             sock.bind(address)
             peer = None
         else:
-            sock.bind(("::", 0) if family == socket.AF_INET6 else ("0.0.0.0", 0))
+            sock.bind(("0.0.0.0", 0))
             peer = address[:2]
         sock.setblocking(False)
     except OSError as exc:
