@@ -19,8 +19,9 @@ plan's water:
   faults), and **dark** elsewhere. A band with no ground antenna is dark everywhere (its
   margin is None).
 
-Where the state changes between two samples the change is found by bisection along the
-segment, so the dark periods' start and length do not depend on the sampling step. A dark
+A segment's duration is spread evenly along it (the estimate gives a segment's time, not its
+speed profile). Where the state changes between two samples the change is found by bisection
+along the segment, so the dark periods' start and length do not depend on the sampling step. A dark
 period shorter than the step between two samples that are both up can be missed.
 
 Pure: no I/O except ``check_main``, the command-line edge, which reads the file, prints and
@@ -625,7 +626,8 @@ def format_table(pred: Prediction, *, with_warnings: bool = True) -> str:
             until = ("to the end of the plan" if d.to_end else
                      f"until phases[{d.end_phase}].items[{d.end_item}] at {_where(d.end)}")
             worst = ("" if d.worst_margin_db is None
-                     else f", worst margin {max(d.worst_margin_db, -999):+.0f} dB")
+                     else ", worst margin below -999 dB" if d.worst_margin_db < -999
+                     else f", worst margin {d.worst_margin_db:+.0f} dB")
             lines.append(f"  {d.band}{who}: dark at {d.start_time_s:.1f} s for "
                          f"{_time(d.duration_s)}, from {d.where} {d.kind} at {_where(d.start)} "
                          f"{until}{worst}")
@@ -658,7 +660,7 @@ def check_main(path: str, as_json: bool = False) -> int:
         print(Issue(f"cannot predict the links: {exc}", source=path), file=sys.stderr)
         return 2
     if as_json:
-        print(json.dumps(pred.to_json(), indent=1))
+        print(json.dumps(pred.to_json(), indent=2))
     else:
         for w in warnings:
             print(w, file=sys.stderr)
