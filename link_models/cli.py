@@ -8,6 +8,14 @@
 ``budget`` prints the link budget line by line (powers, losses per segment, noise, margin,
 PER).
 
+    amphib-link relay --band 2g4|40m --vehicle udpin:HOST:PORT --ground udpout:HOST:PORT
+                      [--water W] [--seed N] [--ground-antenna N,E,HEIGHT] [--home LAT,LON]
+                      [--radio-status]
+
+``relay`` forwards UDP MAVLink between a vehicle and a ground station through the band's link
+model, the geometry from the vehicle's GLOBAL_POSITION_INT (``link_models.relay``,
+``link_models.relay_udp``), until interrupted.
+
     amphib-link fault [--instance I] [--zenoh-connect EP] [--sysid N] --band 2g4|40m KIND
                       [--duration S] [--direction up|down|both] [--after S] [magnitudes] [--json]
     amphib-link fault ... --band B clear [--kind K] [--direction D] [--id N]
