@@ -13,10 +13,12 @@ $(PY):
 
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet -e .
+	$(PY) -m firmware_sim.vehicle.aot build
 	touch $@
 
 $(TEST_STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet -e '.[test,plot]'
+	$(PY) -m firmware_sim.vehicle.aot build
 	touch $(STAMP) $@
 
 demo: $(STAMP)

@@ -740,7 +740,18 @@ def design_gains(p: VehicleParams = DEFAULT_PARAMS, world: World | None = None
     Raises ``linearize.TrimError`` if the vehicle cannot hover or cannot hold a depth (then
     there is nothing to linearise about) and ``DesignError`` if a loop cannot meet its target
     with positive gains and a stable closed loop.
+
+    The default vehicle's gains in each water type come from ``gains_cache`` (designed ahead
+    of time by this same code, so a running vehicle needs no scipy); any other is designed.
     """
+    from firmware_sim.control import gains_cache
+
+    cached = gains_cache.lookup(p, world)
+    return cached if cached is not None else _design(p, world)
+
+
+def _design(p: VehicleParams, world: World | None) -> AutopilotGains:
+    """``design_gains`` without the cache."""
     models = operating_models(p, world)
     loops: dict[str, LoopGains] = {}
     for name, (ch, d) in designed_loops(p, world).items():

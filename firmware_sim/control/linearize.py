@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from firmware_sim.vehicle.dynamics import derivative
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
@@ -236,6 +235,8 @@ def hover_trim(p: VehicleParams = DEFAULT_PARAMS, w: WorldParams | None = None,
     def residual(c: np.ndarray) -> np.ndarray:
         return acceleration_residual(*assemble(c), p, w)
 
+    from scipy.optimize import least_squares  # only to trim (gains are cached, see design)
+
     sol = least_squares(residual, guess, bounds=(0.0, 1.0), x_scale=0.1, xtol=1e-15,
                         ftol=1e-15, gtol=1e-15)
     xx, uu = assemble(sol.x)
@@ -285,6 +286,8 @@ def depth_trim(p: VehicleParams = DEFAULT_PARAMS, w: WorldParams | None = None,
         return acceleration_residual(*assemble(c), p, w)
 
     bound = np.array([1.0, 1.0, 1.0, 0.5 * np.pi, 0.5 * np.pi])
+    from scipy.optimize import least_squares  # only to trim (gains are cached, see design)
+
     sol = least_squares(residual, guess, bounds=(-bound, bound), x_scale=0.1, xtol=1e-15,
                         ftol=1e-15, gtol=1e-15)
     xx, uu = assemble(sol.x)

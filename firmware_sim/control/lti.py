@@ -22,9 +22,15 @@ share of the reference, which matters for absolute references such as depth or h
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import linalg, signal
+
+if TYPE_CHECKING:
+    from scipy import signal
+
+# scipy is imported where it is used (step responses, invariant zeros, reports): a running
+# vehicle with cached gains never loads it.
 
 
 @dataclass(frozen=True)
@@ -260,6 +266,8 @@ class StepMetrics:
 def step_metrics(sys: StateSpaceModel, output: int = 0, n_points: int = 6000) -> StepMetrics:
     """Step metrics of a stable closed loop, simulated with scipy.signal.step on a horizon of
     ten time constants of its slowest pole."""
+    from scipy import signal
+
     poles = np.linalg.eigvals(sys.A)
     slowest = float(np.min(np.abs(poles.real)))
     t_end = min(10.0 / max(slowest, 1e-3), 600.0)
@@ -294,6 +302,8 @@ def zeros_poles_gain(sys: StateSpaceModel, output: int = 0, cancel_tol: float = 
     (relative) of a pole cancels it, which removes the exact pole-zero pairs that prefilters
     and cascades create. The gain is matched at a real frequency beyond every root.
     """
+    from scipy import linalg
+
     A, B = sys.A, sys.B
     C, D = sys.C[output:output + 1], sys.D[output:output + 1]
     n = A.shape[0]
@@ -336,5 +346,7 @@ def to_transfer_function(sys: StateSpaceModel, output: int = 0
 
 def transfer_function(sys: StateSpaceModel, output: int = 0) -> signal.TransferFunction:
     """The minimal transfer function of one output as a scipy.signal.TransferFunction."""
+    from scipy import signal
+
     num, den = to_transfer_function(sys, output)
     return signal.TransferFunction(num, den)

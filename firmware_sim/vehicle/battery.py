@@ -90,7 +90,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import brentq
 
 from firmware_sim.vehicle.dynamics import D_ROTOR_SHAFT_POWER
 from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
@@ -512,6 +511,8 @@ def calibrate_thruster_efficiency(p: VehicleParams, world: World | None = None,
         raise ValueError(f"even a lossless thruster cannot cruise for {target_min} min")
     if gap(lo) > 0.0:
         raise ValueError(f"the cruise lasts over {target_min} min at any efficiency")
+    from scipy.optimize import brentq  # here only: the running vehicle never calibrates
+
     return float(brentq(gap, lo, hi, xtol=1e-7))
 
 

@@ -10,14 +10,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross
 from firmware_sim.vehicle.rotation import rotate, rotate_back
 from firmware_sim.world.terrain import obstacle_force, terrain_elevation
 
 
-@njit(cache=True)
+@kernel
 def feet_body(p) -> np.ndarray:
     """(4, 3) foot positions in the body frame (m)."""
     s, h = p.gear_half_span_m, p.gear_height_m
@@ -29,7 +29,7 @@ def feet_body(p) -> np.ndarray:
     return feet
 
 
-@njit(cache=True)
+@kernel
 def contact_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray, p, w
                   ) -> tuple[np.ndarray, np.ndarray, float]:
     """Body-frame force (N) and moment (N m) from the ground and the bridge, and the total

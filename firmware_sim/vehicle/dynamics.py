@@ -13,7 +13,6 @@ theirs as they leave it (smoothly, over a band), so the state never jumps across
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from firmware_sim.vehicle.contact import contact_loads
 from firmware_sim.vehicle.hydro import (
@@ -22,6 +21,7 @@ from firmware_sim.vehicle.hydro import (
     point_depth,
     point_wetness,
 )
+from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross, inertia_diagonal
 from firmware_sim.vehicle.rotation import quat_derivative, quat_to_rotmat, rotate, rotate_back
 from firmware_sim.vehicle.rotors import (
@@ -56,7 +56,7 @@ D_HULL_DEPTH = 13  # m, depth of the hull centre below the surface (negative abo
 N_DIAG = 14
 
 
-@njit(cache=True)
+@kernel
 def actuator_rates(x: np.ndarray, u: np.ndarray, p) -> tuple[np.ndarray, np.ndarray]:
     """First-order rotor speed and thruster thrust rates, commands clamped to their limits."""
     omega_dot = np.empty(4)
@@ -72,7 +72,7 @@ def actuator_rates(x: np.ndarray, u: np.ndarray, p) -> tuple[np.ndarray, np.ndar
     return omega_dot, thrust_dot
 
 
-@njit(cache=True)
+@kernel
 def rotor_air_factors(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) -> np.ndarray:
     """Each rotor's aerodynamic effectiveness: 1 in air, 0 with its hub under water."""
     hubs = rotor_positions(p)
@@ -83,7 +83,7 @@ def rotor_air_factors(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p)
     return air
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1, P, W -> UniTuple(a1, 2)")
 def evaluate(x: np.ndarray, u: np.ndarray, p, w) -> tuple[np.ndarray, np.ndarray]:
     """State derivative ẋ and the diagnostics vector at (x, u)."""
     pos = x[POS:POS + 3]
@@ -145,7 +145,7 @@ def evaluate(x: np.ndarray, u: np.ndarray, p, w) -> tuple[np.ndarray, np.ndarray
     return dx, diag
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1, P, W -> a1")
 def derivative(x: np.ndarray, u: np.ndarray, p, w) -> np.ndarray:
     """ẋ = f(x, u) (see the module docstring)."""
     dx, _ = evaluate(x, u, p, w)

@@ -16,20 +16,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross
 from firmware_sim.vehicle.rotation import rotate_back
 from firmware_sim.world.terrain import smoothstep
 
 
-@njit(cache=True)
+@kernel
 def hull_centre_body(p) -> np.ndarray:
     """Hull (and full-immersion buoyancy) centre in the body frame (m)."""
     return np.array([0.0, 0.0, -p.buoyancy_centre_height_m])
 
 
-@njit(cache=True)
+@kernel(aot="a1, a2, b1, P -> Tuple((f8, a1))")
 def hull_immersion(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p
                    ) -> tuple[float, np.ndarray]:
     """Immersed volume fraction f in [0, 1] and the centre of buoyancy (body frame, m);
@@ -52,7 +52,7 @@ def hull_immersion(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p
     return fraction, cob
 
 
-@njit(cache=True)
+@kernel
 def point_wetness(depth: float, band: float, wet_surface: bool) -> float:
     """0 well above the surface, 1 well below, smooth over ±band around z = 0."""
     if not wet_surface:
@@ -60,13 +60,13 @@ def point_wetness(depth: float, band: float, wet_surface: bool) -> float:
     return smoothstep((depth + band) / (2.0 * band))
 
 
-@njit(cache=True)
+@kernel
 def point_depth(pos: np.ndarray, rotmat: np.ndarray, r_body: np.ndarray) -> float:
     """World z (depth below the surface, m) of a body-fixed point."""
     return pos[2] + rotmat[2, 0] * r_body[0] + rotmat[2, 1] * r_body[1] + rotmat[2, 2] * r_body[2]
 
 
-@njit(cache=True)
+@kernel
 def thruster_layout(p) -> tuple[np.ndarray, np.ndarray]:
     """(3, 3) thruster positions and unit force directions in the body frame: heave (+z),
     rear left and rear right (+x)."""
@@ -82,7 +82,7 @@ def thruster_layout(p) -> tuple[np.ndarray, np.ndarray]:
     return pos, axis
 
 
-@njit(cache=True)
+@kernel(aot="a1, a2, b1, P -> a1")
 def thruster_wetness(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) -> np.ndarray:
     """Fraction of each aquatic thruster's force available (0 in air, 1 in water)."""
     layout, _ = thruster_layout(p)
@@ -93,7 +93,7 @@ def thruster_wetness(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) 
     return out
 
 
-@njit(cache=True)
+@kernel
 def hydro_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray,
                 thrusts: np.ndarray, wet_surface: bool, p, w
                 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
@@ -131,7 +131,7 @@ def hydro_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.nda
     return force, moment, f, wet
 
 
-@njit(cache=True)
+@kernel
 def added_mass(f: float, p) -> tuple[np.ndarray, np.ndarray]:
     """Diagonal added mass (kg) and added inertia (kg m²) at immersed fraction f."""
     lin = f * np.array([p.added_mass_x_kg, p.added_mass_y_kg, p.added_mass_z_kg])

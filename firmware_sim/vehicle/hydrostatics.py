@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scipy.optimize import brentq
-
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.world.world import GRAVITY_M_S2
 
@@ -48,6 +46,8 @@ def floating_equilibrium(p: VehicleParams, density_kg_m3: float) -> Floating:
         raise SinksError(
             f"the vehicle ({p.mass_kg:g} kg) outweighs the {density_kg_m3:g} kg/m³ fluid its "
             f"hull displaces ({density_kg_m3 * p.hull_volume_m3:.3f} kg): it sinks")
+    from scipy.optimize import brentq  # here only: the autopilot needs just the functions above
+
     # The ellipsoid's immersed fraction is s²(3 - 2s) for normalised immersion s.
     s = brentq(lambda s: s * s * (3.0 - 2.0 * s) - fraction, 0.0, 1.0, xtol=1e-15)
     c = p.hull_semi_z_m

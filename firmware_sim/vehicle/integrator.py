@@ -6,15 +6,15 @@ The quaternion is renormalised after every step; everything else is plain classi
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
 
 from firmware_sim.vehicle.dynamics import derivative
+from firmware_sim.vehicle.kernels import kernel, prange
 from firmware_sim.vehicle.state import N_STATE, QUAT
 
 DEFAULT_RATE_HZ = 400.0
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1, f8, P, W -> a1")
 def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
     """One RK4 step of length dt (s) with input u held constant."""
     k1 = derivative(x, u, p, w)
@@ -27,7 +27,7 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel(aot="a1, a2, f8, P, W -> a2")
 def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p, w) -> np.ndarray:
     """Integrate from x0 with inputs[k] held over step k; returns (n + 1, N_STATE) states."""
     n = inputs.shape[0]
@@ -40,7 +40,7 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p, w) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1, i8, f8, P, W -> a1")
 def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p, w) -> np.ndarray:
     """Integrate n steps with a constant input; returns only the final state."""
     x = x0.copy()
@@ -49,7 +49,7 @@ def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p, w) ->
     return x
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def step_batch(xs: np.ndarray, us: np.ndarray, n: int, dt: float, p, w) -> np.ndarray:
     """Advance a batch of vehicles (rows of xs, inputs us) n RK4 steps each, in parallel."""
     out = np.empty_like(xs)

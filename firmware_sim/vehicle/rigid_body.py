@@ -8,12 +8,12 @@ eq. 20: I ν̇ + ν × (I ν) + Γ = τ           (angular, body frame)
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rotors import gyroscopic_torque
 
 
-@njit(cache=True)
+@kernel
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for 3-vectors."""
     out = np.empty(3)
@@ -23,13 +23,13 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel
 def inertia_diagonal(p) -> np.ndarray:
     """(Ixx, Iyy, Izz) of eqs. 9-11 (kg m²)."""
     return np.array([p.ixx, p.iyy, p.izz])
 
 
-@njit(cache=True)
+@kernel
 def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p) -> np.ndarray:
     """Eq. 21: ν̇ = I⁻¹(-ν × (I ν) - Γ + τ), body rates (rad/s²)."""
     inertia = inertia_diagonal(p)
@@ -37,7 +37,7 @@ def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p) 
     return rhs / inertia
 
 
-@njit(cache=True)
+@kernel
 def world_acceleration(rotmat: np.ndarray, thrust: float, gravity: float, mass: float
                        ) -> np.ndarray:
     """Eq. 19 in NED: ξ̈ = g ẑ - (T/m) R ẑ (m/s²), thrust along body -z, no drag."""

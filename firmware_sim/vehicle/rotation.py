@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from firmware_sim.vehicle.kernels import kernel
 
 
-@njit(cache=True)
+@kernel(aot="a1 -> a2")
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix body -> world of the unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -31,7 +32,7 @@ def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     return r
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1 -> a1")
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a ⊗ b."""
     out = np.empty(4)
@@ -42,7 +43,7 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1 -> a1")
 def quat_derivative(q: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """q̇ = ½ q ⊗ (0, ν) for body rates ν (rad/s)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -55,7 +56,7 @@ def quat_derivative(q: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel(aot="f8, f8, f8 -> a1")
 def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
     """Unit quaternion of ZYX Euler angles (rad)."""
     cr, sr = math.cos(phi / 2.0), math.sin(phi / 2.0)
@@ -69,7 +70,7 @@ def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
     return q
 
 
-@njit(cache=True)
+@kernel(aot="a1 -> a1")
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (φ, θ, ψ) in rad; θ in [-π/2, π/2], φ and ψ in (-π, π]."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -82,7 +83,7 @@ def quat_to_euler(q: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel(aot="f8, f8, f8 -> a2")
 def euler_to_rotmat(phi: float, theta: float, psi: float) -> np.ndarray:
     """The paper's eq. 6: R = Rz(ψ) Ry(θ) Rx(φ), body -> world."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -101,7 +102,7 @@ def euler_to_rotmat(phi: float, theta: float, psi: float) -> np.ndarray:
     return r
 
 
-@njit(cache=True)
+@kernel
 def w_eta(phi: float, theta: float) -> np.ndarray:
     """The paper's eq. 8: ν = W_η η̇."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -116,7 +117,7 @@ def w_eta(phi: float, theta: float) -> np.ndarray:
     return w
 
 
-@njit(cache=True)
+@kernel
 def w_eta_inv(phi: float, theta: float) -> np.ndarray:
     """The paper's eq. 7: η̇ = W_η⁻¹ ν. Singular at θ = ±π/2."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -132,7 +133,7 @@ def w_eta_inv(phi: float, theta: float) -> np.ndarray:
     return w
 
 
-@njit(cache=True)
+@kernel
 def w_eta_inv_dot(phi: float, theta: float, phi_dot: float, theta_dot: float) -> np.ndarray:
     """d/dt W_η⁻¹ (the matrix of eq. 23, differentiated correctly)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -149,7 +150,7 @@ def w_eta_inv_dot(phi: float, theta: float, phi_dot: float, theta_dot: float) ->
     return d
 
 
-@njit(cache=True)
+@kernel(aot="a2, a1 -> a1")
 def rotate(r: np.ndarray, v: np.ndarray) -> np.ndarray:
     """r @ v for a 3x3 matrix (hand-written: numba sends @ to BLAS, slow at this size)."""
     out = np.empty(3)
@@ -158,7 +159,7 @@ def rotate(r: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@kernel(aot="a2, a1 -> a1")
 def rotate_back(r: np.ndarray, v: np.ndarray) -> np.ndarray:
     """r.T @ v for a 3x3 matrix: world -> body when r is body -> world."""
     out = np.empty(3)

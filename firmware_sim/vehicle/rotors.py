@@ -18,10 +18,11 @@ forward, 2 right, 3 aft, 4 left) and spins with sense s_i about body z: s = (s13
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from firmware_sim.vehicle.kernels import kernel
 
 
-@njit(cache=True)
+@kernel
 def rotor_positions(p) -> np.ndarray:
     """(4, 3) rotor hub positions in the body frame (m)."""
     arm, h = p.arm_length_m, p.rotor_height_m
@@ -35,26 +36,26 @@ def rotor_positions(p) -> np.ndarray:
     return r
 
 
-@njit(cache=True)
+@kernel
 def rotor_spins(p) -> np.ndarray:
     """Spin sense of each rotor about body z (+1 clockwise seen from above)."""
     s = p.rotor_spin_13
     return np.array([s, -s, s, -s])
 
 
-@njit(cache=True)
+@kernel
 def rotor_thrusts(omega: np.ndarray, p) -> np.ndarray:
     """Eq. 12: f_i = k ω_i² (N)."""
     return p.lift_constant * omega * omega
 
 
-@njit(cache=True)
+@kernel
 def total_thrust(omega: np.ndarray, p) -> float:
     """Eq. 15: T = k Σ ω_i² (N), along body -z."""
     return float(np.sum(rotor_thrusts(omega, p)))
 
 
-@njit(cache=True)
+@kernel
 def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) -> np.ndarray:
     """Eq. 16 with correct signs: body torque (τ_x, τ_y, τ_z) in FRD (N m)."""
     r = rotor_positions(p)
@@ -69,13 +70,13 @@ def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) 
     return tau
 
 
-@njit(cache=True)
+@kernel
 def omega_gamma(omega: np.ndarray) -> float:
     """ω_Γ = ω1 - ω2 + ω3 - ω4 (rad/s)."""
     return omega[0] - omega[1] + omega[2] - omega[3]
 
 
-@njit(cache=True)
+@kernel
 def gyroscopic_torque(nu: np.ndarray, omega: np.ndarray, p) -> np.ndarray:
     """Γ = ν × (I_M s13 ω_Γ ẑ), the term that eq. 20 moves to the left-hand side (N m)."""
     h = p.rotor_inertia * p.rotor_spin_13 * omega_gamma(omega)

@@ -8,10 +8,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from firmware_sim.vehicle.kernels import kernel
 
 
-@njit(cache=True)
+@kernel(aot="f8 -> f8")
 def smoothstep(s: float) -> float:
     """3s² - 2s³ on [0, 1], clamped: C¹, and exactly the immersed volume fraction of a sphere
     (or an ellipsoid) whose normalised immersion is s."""
@@ -22,7 +23,7 @@ def smoothstep(s: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
 
-@njit(cache=True)
+@kernel(aot="f8, f8, a2 -> f8")
 def signed_distance_to_water(north: float, east: float, polygon: np.ndarray) -> float:
     """Distance (m) to the waterline polygon: positive inside the water, negative on land."""
     n = polygon.shape[0]
@@ -44,7 +45,7 @@ def signed_distance_to_water(north: float, east: float, polygon: np.ndarray) -> 
     return best if inside else -best
 
 
-@njit(cache=True)
+@kernel(aot="f8, f8, W -> f8")
 def terrain_elevation(north: float, east: float, w) -> float:
     """Ground (or bed) elevation above the water surface (m): the bank slopes smoothly from
     the waterline to land_elevation on one side and to -water_depth on the other."""
@@ -54,13 +55,13 @@ def terrain_elevation(north: float, east: float, w) -> float:
     return -w.water_depth * smoothstep(d / w.bank_width)
 
 
-@njit(cache=True)
+@kernel(aot="f8, f8, W -> b1")
 def water_here(north: float, east: float, w) -> bool:
     """True where the surface above the point is water."""
     return signed_distance_to_water(north, east, w.water_polygon) > 0.0
 
 
-@njit(cache=True)
+@kernel(aot="a1, a1, f8, f8, f8, W -> a1")
 def obstacle_force(pos: np.ndarray, vel_world: np.ndarray, radius: float, stiffness: float,
                    damping: float, w) -> np.ndarray:
     """Penalty force (N, world) on a sphere of ``radius`` at ``pos`` from the bridge piers

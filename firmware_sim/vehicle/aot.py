@@ -1,0 +1,139 @@
+"""Build the physics kernels ahead of time into a CPython extension that needs only numpy.
+
+    python -m firmware_sim.vehicle.aot build [--force]   # make runs this after installing
+    python -m firmware_sim.vehicle.aot status
+
+``build`` compiles every kernel declared with ``@kernel(aot=...)`` (see ``kernels``) with
+numba's ``pycc`` into ``firmware_sim/vehicle/_aot_kernels_<hash>.<ext>``, the hash being that of
+the kernels' sources, and removes the builds of other sources. It does nothing when the build
+of the current sources exists (unless ``--force``). The extension is compiled from the same
+Python functions numba JIT-compiles: one source of truth for the physics. It takes about a
+minute and needs a C compiler and the Python headers (numba's pycc calls them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.machinery
+import os
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from firmware_sim.vehicle import kernels
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def load_kernel_modules() -> dict[str, kernels.Kernel[..., Any]]:
+    """Import every module that defines kernels; the registry of all kernels."""
+    import firmware_sim.vehicle.contact
+    import firmware_sim.vehicle.dynamics
+    import firmware_sim.vehicle.hydro
+    import firmware_sim.vehicle.integrator
+    import firmware_sim.vehicle.rigid_body
+    import firmware_sim.vehicle.rotation
+    import firmware_sim.vehicle.rotors
+    import firmware_sim.world.terrain  # noqa: F401
+
+    return dict(kernels.REGISTRY)
+
+
+def exported() -> list[kernels.Kernel[..., Any]]:
+    """The kernels the AOT extension exports, in name order."""
+    return sorted((k for k in load_kernel_modules().values() if k.aot_signature is not None),
+                  key=lambda k: k.name)
+
+
+def extension_path(name: str | None = None) -> Path:
+    """Where the extension of the current sources (or of module ``name``) lives."""
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    return PACKAGE_DIR / f"{name or kernels.aot_module_name()}{suffix}"
+
+
+def stale_builds() -> list[Path]:
+    """AOT builds in the package from other sources."""
+    current = extension_path().name
+    return sorted(p for p in PACKAGE_DIR.glob(f"{kernels.AOT_PREFIX}*") if p.name != current)
+
+
+def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
+    """The numba signature of a kernel's ``aot`` declaration."""
+    from numba import typeof, types
+
+    from firmware_sim.vehicle.params import DEFAULT_PARAMS
+    from firmware_sim.world.world import World
+
+    names: dict[str, Any] = {
+        "f8": types.float64, "i8": types.int64, "b1": types.boolean,
+        "a1": types.float64[::1], "a2": types.float64[:, ::1],
+        "P": typeof(DEFAULT_PARAMS), "W": typeof(World().compiled()),
+        "Tuple": types.Tuple, "UniTuple": types.UniTuple,
+    }
+    args, result = signature
+    return eval(result, {"__builtins__": {}}, names)(*(names[a] for a in args))
+
+
+def build(force: bool = False, log: Any = print) -> Path:
+    """Compile the exported kernels (see the module docstring); the extension's path."""
+    target = extension_path()
+    if target.exists() and not force:
+        log(f"{target.name}: up to date")
+        return target
+    from numba.core.errors import NumbaPendingDeprecationWarning
+
+    with warnings.catch_warnings():
+        # numba 0.57+ marks pycc "pending deprecation" (its replacement is not released).
+        warnings.filterwarnings("ignore", category=NumbaPendingDeprecationWarning,
+                                message=".*'pycc' module is pending deprecation")
+        from numba.pycc import CC
+
+    t0 = time.monotonic()
+    name = kernels.aot_module_name()
+    cc = CC(name)
+    for k in exported():
+        assert k.aot_signature is not None
+        cc.export(k.name, numba_signature(k.aot_signature))(k.py_func)
+    with tempfile.TemporaryDirectory(dir=PACKAGE_DIR, prefix=".aot-build-") as tmp:
+        cc.output_dir = tmp
+        cc.compile()
+        built = Path(tmp) / target.name
+        os.replace(built, target)  # atomic: a process importing it sees all or nothing
+    for old in stale_builds():
+        old.unlink(missing_ok=True)
+    log(f"{target.name}: built {len(cc._exported_functions)} kernels in "
+        f"{time.monotonic() - t0:.0f} s")
+    return target
+
+
+def status() -> str:
+    """One line per fact: mode, the current sources' build, stale builds."""
+    target = extension_path()
+    lines = [f"mode: {kernels.mode()} ({kernels.MODE_ENV})",
+             f"sources hash: {kernels.source_hash()}",
+             f"build: {target.name} {'present' if target.exists() else 'missing'}"]
+    lines += [f"stale build: {p.name}" for p in stale_builds()]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m firmware_sim.vehicle.aot",
+                                     description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="compile the exported kernels (if not up to date)")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    sub.add_parser("status", help="say whether the build of the current sources exists")
+    args = parser.parse_args(argv)
+    if args.command == "build":
+        build(force=args.force)
+    else:
+        print(status())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
