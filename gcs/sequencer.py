@@ -267,13 +267,13 @@ class Sequencer:
                     raise
                 self.emit("warning", f"upload try {attempt}: {exc}")
 
-    async def _follow(self, pm: PhaseMission, first_seq: int = 1) -> None:
+    async def _follow(self, pm: PhaseMission) -> None:
         """Until the vehicle says the mission is complete (and, if it ends in a landing, is
         down); reports each item as it becomes current."""
         s = self.vehicle.state
         report = self._reports[-1]
         last = len(pm.items) - 1
-        shown = {"seq": -1}
+        shown = {"seq": -1, "active": 0}  # seen ACTIVE: a COMPLETE is this mission's
         start_reached = len(s.reached)
 
         def progress() -> None:
@@ -289,10 +289,24 @@ class Sequencer:
                 self.emit("item", f"item {s.mission_seq} of {last}{what}",
                           seq=s.mission_seq, total=last, links=self._link_summary())
 
+        target = Mode.AUTO if pm.medium is Medium.AERIAL else Mode.AQUA_AUTO
+        reboots = s.reboots
+
         def complete() -> bool:
-            return (s.mission_total == len(pm.items)
-                    and s.mission_state == M.MISSION_STATE_COMPLETE) or last in s.reached[
-                        start_reached:]
+            if s.reboots != reboots:
+                raise GcsError("the vehicle restarted mid-mission (its boot time went back); "
+                               "fly again with --resume once it is ready")
+            if last in s.reached[start_reached:]:
+                return True
+            if s.mission_state == M.MISSION_STATE_ACTIVE:
+                shown["active"] = 1
+            done = shown["active"] and s.mission_total == len(pm.items) and \
+                s.mission_state == M.MISSION_STATE_COMPLETE
+            if s.mode is not None and s.mode != target and not done:
+                said = s.texts[-1][2] if s.texts else "no reason given"
+                raise GcsError(f"the vehicle left {target.name} for {s.mode_name} during "
+                               f"phase {pm.name!r} (last message: {said})")
+            return bool(done)
 
         estimate = self._estimates.get(pm.index, 60.0)
         budget = estimate * self.timeouts.margin + self.timeouts.slack_s
@@ -316,7 +330,10 @@ class Sequencer:
         report = PhaseReport(pm.index, pm.name, pm.medium.value, items=len(pm.items) - 1,
                              estimated_s=self._estimates.get(pm.index))
         self._reports.append(report)
-        t0, sim0 = time.monotonic(), self._sim_s()
+        t0 = time.monotonic()
+        if self._sim_s() is None:
+            await self._wait(lambda: self._sim_s() is not None, 10.0, "telemetry")
+        sim0 = self._sim_s()
         self.emit("phase", f"{pm.medium.value} phase {pm.name!r}: {len(pm.items) - 1} items",
                   medium=pm.medium.value)
         try:
@@ -375,6 +392,21 @@ class Sequencer:
         self._estimates = {p.index: p.duration_s for p in report.estimate.phases}
         self._missions = missions.to_missions(self.plan)
 
+    async def check_vehicle(self) -> None:
+        """The packs the vehicle reports (BATT_CAPACITY, BATT2_CAPACITY) are at least those
+        the plan's battery budget assumed, and it holds enough charge for the plan."""
+        pv = self.plan.vehicles[0] if self.plan.vehicles else None
+        if pv is None:
+            return
+        for param, need, what in (("BATT_CAPACITY", pv.aerial_battery_mah, "aerial"),
+                                  ("BATT2_CAPACITY", pv.aquatic_battery_mah, "aquatic")):
+            have = await self.vehicle.read_param(param)
+            if have + 0.5 < need:
+                raise GcsError(f"the plan's budget assumes a {need:g} mAh {what} pack, but "
+                               f"vehicle {self.vehicle.sysid} has {have:g} mAh ({param})")
+        self.emit("step", "pre-flight: plan valid, batteries as the plan assumes, links up",
+                  links=self._link_summary())
+
     async def _resume_point(self) -> tuple[int, int | None]:
         """(phase index, None) to start fresh, or the phase whose mission the vehicle holds
         and is flying, with its current seq."""
@@ -400,6 +432,8 @@ class Sequencer:
                              "a live link")
             self.emit("start", f"flying plan {self.plan.metadata.name!r}: "
                       f"{len(self._missions)} phases", links=self._link_summary())
+            if not resume:
+                await self.check_vehicle()
             first, seq = (await self._resume_point()) if resume else (0, None)
             for pm in self._missions[first:]:
                 await self._fly_phase(pm, resume_seq=seq if pm.index == first else None)

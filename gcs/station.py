@@ -75,6 +75,7 @@ class GroundStation:
     def __init__(self, links: Mapping[str, str], *, sysid: int = GCS_SYSID,
                  compid: int = GCS_COMPID, tlog_dir: Path | str | None = None,
                  link_timeout_s: float | None = None, signing_key: bytes | None = None,
+                 heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
                  clock: Callable[[], float] | None = None) -> None:
         if not links:
             raise GcsError("a ground station needs at least one link")
@@ -85,6 +86,9 @@ class GroundStation:
         self.signing_key = signing_key
         self._clock = clock
         self._link_timeout_s = link_timeout_s
+        # 1 Hz as every GCS; faster against a sped-up SITL, whose FS_GCS_TIMEOUT counts
+        # simulated seconds.
+        self.heartbeat_interval_s = heartbeat_interval_s
         self._urls = dict(links)
         self.links: dict[str, _Link] = {}
         self.vehicles: dict[int, Vehicle] = {}
@@ -271,7 +275,7 @@ class GroundStation:
         while True:
             now = self.now()
             if now >= self._next_heartbeat:
-                self._next_heartbeat = now + HEARTBEAT_INTERVAL_S
+                self._next_heartbeat = now + self.heartbeat_interval_s
                 hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                  M.MAV_STATE_ACTIVE, 3)
                 for lk in self.links.values():
