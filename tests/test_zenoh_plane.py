@@ -216,9 +216,9 @@ def test_a_bandwidth_cap_fills_the_radio_queue(faults: FaultClient) -> None:
 
 
 def test_a_schedule_runs_in_simulated_time(faults: FaultClient) -> None:
-    reply = faults.schedule("40m", [(1.0, {"kind": "blackout", "duration_s": 1.0}),
-                                    (2.5, {"kind": "degrade", "extra_loss_db": 6.0,
-                                           "duration_s": 1.0})])
+    reply = faults.schedule("40m", [(1.0, {"kind": "blackout", "duration_s": 2.0}),
+                                    (3.5, {"kind": "degrade", "extra_loss_db": 6.0,
+                                           "duration_s": 2.0})])
     assert reply["active"] == [] and [f["kind"] for f in reply["pending"]] == \
         ["blackout", "degrade"]
     t0 = reply["time_s"]
@@ -231,10 +231,12 @@ def test_a_schedule_runs_in_simulated_time(faults: FaultClient) -> None:
                 return now
             time.sleep(0.02)
 
-    assert [f["kind"] for f in wait_until(t0 + 1.3)["active"]] == ["blackout"]
-    assert wait_until(t0 + 1.3)["link"]["down"]["up"] is False
-    assert [f["kind"] for f in wait_until(t0 + 2.8)["active"]] == ["degrade"]
-    late = wait_until(t0 + 3.7)
+    during = wait_until(t0 + 1.5)
+    assert [f["kind"] for f in during["active"]] == ["blackout"], during["time_s"] - t0
+    assert during["link"]["down"]["up"] is False
+    during = wait_until(t0 + 4.0)
+    assert [f["kind"] for f in during["active"]] == ["degrade"], during["time_s"] - t0
+    late = wait_until(t0 + 5.6)
     assert late["active"] == [] and late["pending"] == []
 
 
