@@ -1,0 +1,318 @@
+"""The ahead-of-time physics and the cached gains: what lets the SITL run without numba or scipy.
+
+- the AOT extension computes what the numba JIT computes (the same Python source compiled
+  twice) in air, at the surface, submerged, on the ground and against the bridge;
+- a stale or missing build falls back to the JIT, never to wrong code;
+- a real SITL process maps neither numba, llvmlite nor scipy, and runs the AOT extension;
+- the committed gains equal a fresh design, and the parameters the cache ignores are really
+  ignored by the design.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from firmware_sim.control import gains_cache
+from firmware_sim.control.design import AutopilotGains, _design
+from firmware_sim.testing import SitlProcess
+from firmware_sim.vehicle import aot, kernels
+from firmware_sim.vehicle.dynamics import derivative, evaluate
+from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
+from firmware_sim.vehicle.hydrostatics import floating_equilibrium, neutral_heave_thrust_n
+from firmware_sim.vehicle.integrator import rk4_step, simulate, simulate_constant
+from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
+from firmware_sim.vehicle.params import replace
+from firmware_sim.vehicle.rotation import (
+    euler_to_quat,
+    euler_to_rotmat,
+    quat_derivative,
+    quat_multiply,
+    quat_to_euler,
+    quat_to_rotmat,
+    rotate,
+    rotate_back,
+)
+from firmware_sim.vehicle.sim import standing_state
+from firmware_sim.vehicle.state import make_input, make_state
+from firmware_sim.world.terrain import (
+    obstacle_force,
+    signed_distance_to_water,
+    smoothstep,
+    terrain_elevation,
+    water_here,
+)
+from firmware_sim.world.world import World, dry_land, open_water
+
+DT = 0.0025
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def built() -> None:
+    """A fresh AOT build of the current sources (built now if missing or stale: ``make``
+    builds it after install, and a source edit since makes it stale)."""
+    if kernels.mode() == "jit":
+        pytest.skip("AMPHIB_KERNELS=jit")
+    if kernels.aot_module() is None:
+        subprocess.run([sys.executable, "-m", "firmware_sim.vehicle.aot", "build"], check=True,
+                       capture_output=True, timeout=900)
+        kernels.aot_module.cache_clear()
+    assert kernels.aot_module() is not None
+
+
+def _both(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
+    compiled = k.aot
+    assert compiled is not None, f"{k.name} has no AOT export"
+    return compiled(*args), k.jit(*args)
+
+
+def _same(a: Any, b: Any) -> None:
+    """Equal to rounding (in practice bit for bit: one source, one LLVM)."""
+    if isinstance(a, tuple):
+        assert isinstance(b, tuple) and len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _same(x, y)
+        return
+    np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float),
+                               rtol=1e-12, atol=1e-13)
+
+
+NEUTRAL = neutral_heave_thrust_n(P, 998.2)
+FLOAT_Z = floating_equilibrium(P, 998.2).centre_of_mass_depth_m
+HOVER = math.sqrt(P.mass_kg * 9.80665 / (4.0 * P.lift_constant))
+
+# (name, state, input, world): every regime the dynamics distinguish.
+CASES = [
+    ("air", make_state(position_ned=(0.0, 0.0, -10.0), euler_rad=(0.2, -0.1, 1.0),
+                       velocity_body=(2.0, -1.0, 0.5), rates_body=(0.3, -0.2, 0.1),
+                       rotor_speeds=(HOVER, HOVER * 1.02, HOVER * 0.98, HOVER)),
+     make_input(rotors=(0.7, 0.72, 0.69, 0.71)), dry_land()),
+    ("surface", make_state(position_ned=(20.0, 0.0, FLOAT_Z), euler_rad=(0.05, 0.08, -0.4),
+                           velocity_body=(0.2, 0.05, 0.02), rates_body=(0.1, 0.05, -0.2),
+                           thrusts=(0.1, 0.05, -0.05)),
+     make_input(heave=0.2, rear_left=0.3, rear_right=-0.2), World()),
+    ("splashing", make_state(position_ned=(20.0, 0.0, -0.03), euler_rad=(0.3, -0.2, 0.0),
+                             velocity_body=(0.5, 0.0, 1.0), rotor_speeds=(400.0,) * 4),
+     make_input(rotors=(0.4,) * 4), open_water("sea")),
+    ("submerged", make_state(position_ned=(25.0, 3.0, 1.5), euler_rad=(0.1, 0.1, 2.0),
+                             velocity_body=(0.25, 0.02, -0.03), rates_body=(0.0, 0.1, 0.2),
+                             thrusts=(NEUTRAL, 0.1, 0.12)),
+     make_input(heave=NEUTRAL / P.heave_thrust_max_n, rear_left=0.4, rear_right=0.5), World()),
+    ("ground", standing_state(P, World(), north_m=-2.0, heading_rad=0.3),
+     make_input(rotors=(0.3,) * 4), World()),
+    ("pier", make_state(position_ned=(16.0, 20.0 - 0.7, -1.0), velocity_body=(0.0, 1.0, 0.0),
+                        rotor_speeds=(HOVER,) * 4),
+     make_input(rotors=(0.7,) * 4), World()),
+]
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize(("name", "x", "u", "world"), CASES, ids=[c[0] for c in CASES])
+def test_aot_dynamics_equal_jit(built, name, x, u, world):
+    w = world.compiled()
+    _same(*_both(evaluate, x, u, P, w))
+    _same(*_both(derivative, x, u, P, w))
+    _same(*_both(rk4_step, x, u, DT, P, w))
+    _same(*_both(simulate_constant, x, u, 800, DT, P, w))
+    rng = np.random.default_rng(len(name))
+    inputs = np.clip(u + 0.1 * rng.standard_normal((200, u.size)), -1.0, 1.0)
+    _same(*_both(simulate, x, inputs, DT, P, w))
+    rotmat = quat_to_rotmat(x[3:7] / np.linalg.norm(x[3:7]))
+    wet = bool(water_here(x[0], x[1], w))
+    _same(*_both(hull_immersion, x[0:3], rotmat, wet, P))
+    _same(*_both(thruster_wetness, x[0:3], rotmat, wet, P))
+    _same(*_both(obstacle_force, x[0:3], rotate(rotmat, x[7:10]), P.collision_radius_m,
+                 8000.0, 60.0, w))
+
+
+def test_aot_terrain_and_rotations_equal_jit(built):
+    w = World().compiled()
+    rng = np.random.default_rng(7)
+    for north, east in rng.uniform(-10.0, 50.0, (40, 2)):
+        for k in (terrain_elevation, water_here):
+            a, j = _both(k, north, east, w)
+            assert a == j
+        _same(*_both(signed_distance_to_water, north, east, w.water_polygon))
+    for s in (-0.5, 0.0, 0.3, 1.0, 2.0):
+        _same(*_both(smoothstep, s))
+    for _ in range(40):
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        v = rng.standard_normal(3)
+        e = rng.uniform(-1.5, 1.5, 3)
+        _same(*_both(quat_to_rotmat, q))
+        _same(*_both(quat_to_euler, q))
+        _same(*_both(quat_multiply, q, rng.standard_normal(4)))
+        _same(*_both(quat_derivative, q, v))
+        _same(*_both(euler_to_quat, *e))
+        _same(*_both(euler_to_rotmat, *e))
+        r = quat_to_rotmat(q)
+        _same(*_both(rotate, r, v))
+        _same(*_both(rotate_back, r, v))
+
+
+def test_every_export_is_built_and_called_through_its_checks(built):
+    module = kernels.aot_module()
+    for k in aot.exported():
+        assert hasattr(module, k.name)
+        assert k.aot is not None
+    # Arguments are converted the way the compiled code needs them (any other buffer would be
+    # read as float64 C-contiguous, silently wrong): lists, ints, strided views.
+    x, u = CASES[0][1], CASES[0][2]
+    w = dry_land().compiled()
+    strided = np.repeat(x, 2)[::2]
+    assert not strided.flags.c_contiguous
+    _same(rk4_step.aot(strided, list(u), DT, P, w), rk4_step.jit(x, u, DT, P, w))
+    _same(euler_to_quat.aot(0, 1, 0), euler_to_quat.jit(0.0, 1.0, 0.0))
+    with pytest.raises(TypeError):
+        rk4_step.aot(x.reshape(4, 5), u, DT, P, w)
+    with pytest.raises(TypeError):
+        rk4_step.aot(x, u, DT, tuple(P), w)
+
+
+def test_kernel_sources_cover_every_kernel_module():
+    registry = aot.load_kernel_modules()
+    package = ROOT / "firmware_sim"
+    for k in registry.values():
+        rel = Path(sys.modules[k.py_func.__module__].__file__).resolve().relative_to(package)
+        assert str(rel) in kernels.SOURCES, f"{k.name}: {rel} not hashed"
+
+
+def _kernel_probe(setup: str) -> dict[str, Any]:
+    code = (
+        "import json, sys\n"
+        "from firmware_sim.vehicle import kernels\n"
+        f"{setup}\n"
+        "from firmware_sim.vehicle.integrator import rk4_step\n"
+        "from firmware_sim.vehicle.state import make_state, make_input\n"
+        "from firmware_sim.vehicle.params import DEFAULT_PARAMS\n"
+        "from firmware_sim.world.world import World\n"
+        "x = rk4_step(make_state(), make_input(), 0.0025, DEFAULT_PARAMS, World().compiled())\n"
+        "print(json.dumps({'numba': 'numba' in sys.modules, 'z': float(x[2]),\n"
+        "                  'aot': kernels.aot_module() is not None}))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.timeout(600)
+def test_stale_build_falls_back_to_jit(built):
+    fresh = _kernel_probe("")
+    assert fresh["aot"] and not fresh["numba"]
+    # Other sources (as after an edit of the physics): their build does not exist, so the
+    # kernels run on numba, with the same result.
+    stale = _kernel_probe("kernels.source_hash = lambda: '0' * 16")
+    assert not stale["aot"] and stale["numba"]
+    assert stale["z"] == fresh["z"]
+
+
+def _mapped_packages(pid: int) -> set[str]:
+    """Which of numba, llvmlite and scipy have a file mapped into process ``pid``."""
+    found = set()
+    maps = Path(f"/proc/{pid}/maps").read_text()
+    for name in ("numba", "llvmlite", "scipy"):
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        where = str(Path(next(iter(spec.submodule_search_locations))).resolve()) + "/"
+        if where in maps or where.replace(f"/{name}/", f"/{name}.libs/") in maps:
+            found.add(name)
+    return found
+
+
+@pytest.mark.timeout(900)
+def test_sitl_process_runs_without_numba_llvmlite_or_scipy(built, tmp_path):
+    with SitlProcess(tmp_path / "state", speedup=4.0) as sitl:
+        assert sitl.proc is not None
+        link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{sitl.ground_port('wired')}")
+        try:
+            assert link.wait_heartbeat(timeout=30) is not None
+            time.sleep(3.0)  # 12 s of simulated flight software
+            assert link.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
+        finally:
+            link.close()
+        maps = Path(f"/proc/{sitl.proc.pid}/maps").read_text()
+        assert kernels.aot_module_name() in maps  # the physics is the AOT extension
+        assert _mapped_packages(sitl.proc.pid) == set()
+        assert sitl.proc.poll() is None
+
+
+def test_the_closed_loop_imports_neither_numba_nor_scipy(built):
+    code = (
+        "import json, sys\n"
+        "from firmware_sim.autopilot.closed_loop import ClosedLoop\n"
+        "loop = ClosedLoop.start()\n"
+        "loop.run(2.0)\n"
+        "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules}\n"
+        "                        & {'numba', 'llvmlite', 'scipy'})))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+# --------------------------------------------------------------------------------------------
+# The cached gains
+
+
+def _close(a: Any, b: Any, where: str = "gains") -> None:
+    if dataclasses.is_dataclass(a):
+        assert type(a) is type(b), where
+        for f in dataclasses.fields(a):
+            _close(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, tuple):
+        assert isinstance(b, tuple) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _close(x, y, f"{where}[{i}]")
+    elif isinstance(a, float | complex) and not isinstance(a, bool):
+        assert abs(a - b) <= 1e-9 * max(abs(a), abs(b)) + 1e-12, f"{where}: {a} != {b}"
+    else:
+        assert a == b, where
+
+
+@pytest.mark.timeout(600)
+def test_cached_gains_equal_a_fresh_design():
+    data = json.loads(gains_cache.CACHE_PATH.read_text())
+    assert data["sources"] == gains_cache.sources_hash(), (
+        "the design or the physics changed: python -m firmware_sim.control.gains_cache write")
+    assert len(data["designs"]) == len(gains_cache.cached_designs())
+    for water, p, world in gains_cache.cached_designs():
+        cached = gains_cache.lookup(p, world)
+        assert cached is not None, water
+        _close(cached, _design(p, world), f"gains[{water}]")
+
+
+def test_gains_round_trip_through_json():
+    g = gains_cache.lookup(P, None)
+    assert isinstance(g, AutopilotGains)
+    again = gains_cache.decode(AutopilotGains, json.loads(json.dumps(gains_cache.encode(g))))
+    assert again == g
+
+
+@pytest.mark.timeout(600)
+def test_parameters_the_cache_ignores_do_not_change_the_design():
+    # No source the design runs reads them ...
+    sources = [ROOT / "firmware_sim" / rel for rel in gains_cache.SOURCES + kernels.SOURCES
+               if rel != "control/gains_cache.py"]
+    for name in gains_cache.BATTERY_ONLY:
+        for path in sources:
+            assert name not in path.read_text(), f"{path.name} reads {name}"
+    # ... and the design with all of them changed is the default design.
+    changed = replace(P, lipo_capacity_mah=3000.0, nimh_capacity_mah=500.0,
+                      thruster_efficiency=0.3, motor_efficiency=0.5,
+                      lipo_internal_resistance_ohm=0.05, nimh_internal_resistance_ohm=0.3,
+                      aerial_avionics_current_a=0.5, aquatic_avionics_current_a=0.3)
+    assert gains_cache.key(changed, None) == gains_cache.key(P, None)
+    _close(_design(changed, None), gains_cache.lookup(P, None))
+    assert gains_cache.key(replace(P, mass_kg=0.5), None) != gains_cache.key(P, None)
