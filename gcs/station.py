@@ -30,7 +30,7 @@ from gcs.errors import GcsError
 from gcs.link import LinkMonitor, LinkState, best_link
 from gcs.transport import Transport, make_transport
 from gcs.vehicle import Vehicle
-from protocols.base import mavlink
+from protocols.base import encode, mavlink
 
 M = mavlink
 GCS_SYSID = 255
@@ -209,7 +209,7 @@ class GroundStation:
         return link
 
     def _send_on(self, lk: _Link, msg: mavlink.MAVLink_message) -> None:
-        frame = msg.pack(lk.encoder)
+        frame = encode(msg, lk.encoder)
         if lk.transport.send(frame):
             lk.sent += 1
             if lk.tlog is not None:

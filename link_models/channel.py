@@ -294,11 +294,12 @@ class BandChannel:
     def _status_frame(self, side: str, now: float) -> bytes:
         if self._sik is None:
             from link_models.radio_status import SIK_COMPONENT_ID, SIK_SYSTEM_ID
-            from protocols.base import mavlink
+            from protocols.base import encode, mavlink
             self._sik = {s: mavlink.MAVLink(None, srcSystem=SIK_SYSTEM_ID,
                                             srcComponent=SIK_COMPONENT_ID)
                          for s in ("ground", "vehicle")}
-        return bytes(self.radio_status(side, now).to_message().pack(self._sik[side]))
+        from protocols.base import encode
+        return encode(self.radio_status(side, now).to_message(), self._sik[side])
 
     def next_delivery_s(self, direction: str | None = None) -> float:
         """When the next held datagram falls due (inf if none): of one direction or both.

@@ -13,7 +13,20 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-__all__ = ["LocalProtocolError", "Peer", "RemoteProtocolError", "mavlink"]
+__all__ = ["LocalProtocolError", "Peer", "RemoteProtocolError", "encode", "mavlink"]
+
+
+def encode(msg: mavlink.MAVLink_message, mav: mavlink.MAVLink) -> bytes:
+    """One frame of ``msg`` from ``mav``'s system, with the next sequence number.
+
+    ``msg.pack(mav)`` alone stamps ``mav.seq`` without advancing it (pymavlink advances it in
+    ``MAVLink.send``, which needs a file); every frame would then carry the same sequence
+    number and the receiver could not count losses."""
+    frame = bytes(msg.pack(mav))
+    mav.seq = (mav.seq + 1) % 256
+    mav.total_packets_sent += 1
+    mav.total_bytes_sent += len(frame)
+    return frame
 
 
 @dataclass(frozen=True)

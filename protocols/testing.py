@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Iterable
 
-from protocols.base import mavlink
+from protocols.base import encode, mavlink
 
 
 class MockClock:
@@ -42,11 +42,11 @@ class MemoryLink:
 
     def send_from_a(self, msgs: Iterable[mavlink.MAVLink_message]) -> None:
         for msg in msgs:
-            self.pending_to_b.append(bytes(msg.pack(self._enc_a)))
+            self.pending_to_b.append(encode(msg, self._enc_a))
 
     def send_from_b(self, msgs: Iterable[mavlink.MAVLink_message]) -> None:
         for msg in msgs:
-            self.pending_to_a.append(bytes(msg.pack(self._enc_b)))
+            self.pending_to_a.append(encode(msg, self._enc_b))
 
     def receive_at_b(self) -> list[mavlink.MAVLink_message]:
         return self._drain(self.pending_to_b, self._dec_b)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from firmware_sim.sitl.link_seam import LinkSeam, PassThrough
 from firmware_sim.sitl.streams import StreamSchedule
 from firmware_sim.sitl.udp import UdpEndpoint
-from protocols.base import mavlink
+from protocols.base import encode, mavlink
 
 LINK_IDS = {"wired": 0, "2g4": 1, "40m": 2}
 
@@ -59,7 +59,7 @@ class MavEndpoint:
 
     def send(self, msgs: list[mavlink.MAVLink_message], now: float) -> None:
         for msg in msgs:
-            frame = bytes(msg.pack(self._enc))
+            frame = encode(msg, self._enc)
             for out in self.seam.downlink(frame, now):
                 self.udp.send(out)
 
