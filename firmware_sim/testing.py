@@ -87,9 +87,12 @@ class SitlProcess:
         from link_models.zenoh_session import open_session, wait_for_peer
 
         session = open_session(connect=[self.zenoh_endpoint])
-        if not wait_for_peer(session, 5.0):
+        if not wait_for_peer(session, 15.0):
             session.close()
-            raise RuntimeError(f"the SITL's zenoh plane at {self.zenoh_endpoint} did not answer")
+            alive = self.proc is not None and self.proc.poll() is None
+            raise RuntimeError(f"the SITL's zenoh plane at {self.zenoh_endpoint} did not answer "
+                               f"(SITL {'running' if alive else 'exited'}): "
+                               + " | ".join(self.log_lines[-5:]))
         return session
 
     def ground_port(self, link: str) -> int:

@@ -7,6 +7,8 @@ import pytest
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.world.world import World, WorldParams, dry_land, open_water
 
+pytest_plugins = ["pytester"]  # tests/test_pytest_plugin.py runs small user suites
+
 
 @pytest.fixture(scope="session")
 def params() -> VehicleParams:
