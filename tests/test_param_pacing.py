@@ -71,7 +71,7 @@ def test_a_param_list_over_40m_arrives_whole_with_no_queue_drop() -> None:
         assert stats.dropped_queue == 0
         assert peak <= channel.band.queue_bytes
         assert len(retried) <= stats.lost  # only what the channel lost was asked again
-        # 9.6 kb/s: the list takes about a second and a half, not one 10 ms tick.
+        # 9.6 kb/s: the list takes about 2.3 s, not one 10 ms tick.
         done = list_done_s if list_done_s is not None else last_new_s
         assert 1.0 + 1.0 < done < 1.0 + 10.0
         assert PARAM_QUEUE_SHARE < 1.0
