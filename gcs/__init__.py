@@ -1,1 +1,13 @@
-"""gcs package."""
+"""The ground station: links, protocol clients, the amphibious sequencer (docs/gcs.md).
+
+    async with GroundStation.for_instance(0) as gs:
+        summary = await fly(gs, missions.load_ready("smoke"), on_event=print)
+"""
+
+from gcs.errors import GcsError
+from gcs.sequencer import FlightSummary, Sequencer, SequencerEvent, Timeouts, fly
+from gcs.station import GroundStation, instance_links
+from gcs.vehicle import Vehicle
+
+__all__ = ["FlightSummary", "GcsError", "GroundStation", "Sequencer", "SequencerEvent",
+           "Timeouts", "Vehicle", "fly", "instance_links"]

@@ -1,0 +1,65 @@
+"""``make demo``: a SITL and the bridge-inspection plan, flown end to end over the radios.
+
+The ground station holds only the two radio links (2g4 and 40m), so everything it sees has
+passed through the link models: the 2.4 GHz link goes dark when the vehicle dives and the
+40 MHz link carries it under water. Tlogs, the plot and summary.json land in ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import missions
+from gcs.errors import GcsError
+from gcs.sequencer import fly
+from gcs.station import GroundStation
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from firmware_sim.testing import SitlProcess
+
+    p = argparse.ArgumentParser(prog="python -m gcs.demo", description=__doc__)
+    p.add_argument("--plan", default="bridge_inspection", help="a ready plan's name or a file")
+    p.add_argument("--speedup", type=float, default=3.0)
+    p.add_argument("--out", type=Path, default=Path("demo-out"))
+    args = p.parse_args(argv)
+    plan = missions.load(args.plan) if Path(args.plan).exists() else \
+        missions.load_ready(args.plan)
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    print(f"starting a SITL at {args.speedup:g}x and flying {plan.metadata.name!r} over the "
+          f"2g4 and 40m radios", flush=True)
+    with tempfile.TemporaryDirectory() as state, \
+            SitlProcess(Path(state), speedup=args.speedup) as sitl:
+        links = {n: f"udpin:127.0.0.1:{sitl.ground_port(n)}" for n in ("2g4", "40m")}
+
+        async def run() -> object:
+            async with GroundStation(links, tlog_dir=args.out) as gs:
+                return await fly(gs, plan, log=lambda line: print(line, flush=True))
+
+        try:
+            summary = asyncio.run(run())
+        except GcsError as exc:
+            print(f"demo: {exc}", file=sys.stderr)
+            return 1
+    (args.out / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
+    try:
+        from gcs.plot import plot_flight
+        plot_flight(sorted(args.out.glob("*.tlog")), args.out / "flight.png")
+        print(f"wrote {args.out}/flight.png")
+    except ImportError:
+        print("no plot: the plot extra (matplotlib) is not installed")
+    print("\n".join(summary.lines()))
+    print(f"tlogs, plot and summary.json in {args.out}/ ({time.monotonic() - t0:.0f} s wall)")
+    return 0 if summary.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
