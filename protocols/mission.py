@@ -31,6 +31,7 @@ __all__ = [
     "ARDUPILOT_REREQUEST_S",
     "DEFAULT_COMMANDS",
     "DEFAULT_FRAMES",
+    "MAX_REPEATED_REQUESTS",
     "SPEC_ACK_TIMEOUT_S",
     "SPEC_ITEM_TIMEOUT_S",
     "SPEC_RETRIES",
@@ -71,6 +72,11 @@ SPEC_ITEM_TIMEOUT_S = 0.25  # spec per-item timeout and QGC's retry timeout
 SPEC_RETRIES = 5  # spec, QGC and MAVSDK
 ARDUPILOT_REREQUEST_S = 1.0  # ArduPilot re-requests an upload item after about 1 s
 ARDUPILOT_GIVE_UP_S = 8.0  # ... and cancels the upload after 8 s without progress
+# Requests an uploading client answers without the vehicle asking for anything new before it
+# concludes the vehicle is stuck (a vehicle asking for item 0 forever would otherwise keep the
+# upload alive forever). A healthy vehicle re-requests about once a second and gives up after
+# 8 s, so even a lossy, duplicating link stays far below this.
+MAX_REPEATED_REQUESTS = 24
 
 
 def _result_name(result: int) -> str:
@@ -922,6 +928,7 @@ class MissionClient:
         self._items: tuple[MissionItem, ...] = ()
         self._highest_legacy = False  # the highest item went out as a legacy MISSION_ITEM
         self._highest_sent = -1
+        self._repeats = 0  # requests since the vehicle last asked for a new item
         # download
         self._got: list[MissionItem | None] = []
         self._in_flight: dict[int, tuple[float, int]] = {}  # seq -> (sent at s, sends)
@@ -981,6 +988,7 @@ class MissionClient:
         self._items = tuple(items)
         self._highest_legacy = False
         self._highest_sent = -1
+        self._repeats = 0
         return [self._count_message()]
 
     def start_download(self, now: float, mission_type: int = MISSION) -> list[Msg]:
@@ -1154,6 +1162,16 @@ class MissionClient:
         if not 0 <= seq < len(self._items):
             return []  # not an item we have: a stale or corrupt request
         legacy = msg.get_type() == "MISSION_REQUEST"
+        if seq > self._highest_sent:
+            self._repeats = 0
+        else:
+            self._repeats += 1
+            if self._repeats > MAX_REPEATED_REQUESTS:
+                why = (f"vehicle asked {self._repeats} times for items already sent (item "
+                       f"{seq}, after item {self._highest_sent}) without asking for a new one")
+                out = self._cancel_messages()
+                self._finish(False, CANCELLED, reason=MissionTransferError(why, CANCELLED))
+                return out
         if seq >= self._highest_sent:
             self._highest_sent = seq
             self._highest_legacy = legacy
@@ -1196,6 +1214,19 @@ class MissionClient:
         self._got = [None] * count
         self._next = 0
         return self._fill_window(now)
+
+    def _d_count_again(self, msg: Msg, now: float) -> list[Msg]:
+        # The same count again answers a resent MISSION_REQUEST_LIST. Another count means the
+        # vehicle's mission changed under us: what we have is part of a mission it no longer
+        # holds, and carrying on would return a mix of two missions.
+        if msg.count == len(self._got):
+            return []
+        why = (f"vehicle changed its mission count mid-download ({len(self._got)}, then "
+               f"{msg.count}); download again")
+        out = self._cancel_messages()
+        self._finish(False, mavlink.MAV_MISSION_ERROR, reason=MissionTransferError(
+            why, mavlink.MAV_MISSION_ERROR))
+        return out
 
     def _d_item(self, msg: Msg, now: float) -> list[Msg]:
         try:
@@ -1252,6 +1283,7 @@ _CLIENT_TABLE: dict[tuple[_St, str], _ClientHandler] = {
     (_St.DOWNLOAD_COUNT, "MISSION_COUNT"): MissionClient._d_count,
     (_St.DOWNLOAD_COUNT, "MISSION_ACK"): MissionClient._nack,
     (_St.DOWNLOAD_COUNT, "TIMEOUT"): MissionClient._resend_list,
+    (_St.DOWNLOAD_ITEMS, "MISSION_COUNT"): MissionClient._d_count_again,
     (_St.DOWNLOAD_ITEMS, "MISSION_ITEM_INT"): MissionClient._d_item,
     (_St.DOWNLOAD_ITEMS, "MISSION_ITEM"): MissionClient._d_item,
     (_St.DOWNLOAD_ITEMS, "MISSION_ACK"): MissionClient._nack,
