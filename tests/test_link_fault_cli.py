@@ -140,8 +140,11 @@ def test_instance_addresses_the_default_endpoint(tmp_path) -> None:
     del proc.args[i:i + 2]  # listen where instance I does by default
     proc.args += ["--instance", str(instance)]
     with proc:
-        assert any(f"listening on tcp/127.0.0.1:{ZENOH_BASE_PORT + instance}" in line
-                   for line in proc.log_lines)
+        deadline = time.monotonic() + 10.0  # logged just after the endpoints line
+        while not any(f"listening on tcp/127.0.0.1:{ZENOH_BASE_PORT + instance}" in line
+                      for line in proc.log_lines):
+            assert time.monotonic() < deadline, proc.log_lines
+            time.sleep(0.02)
         r = link("fault", "--instance", str(instance), "--band", "40m", "degrade",
                  "--loss-probability", "0.5")  # sysid defaults to 1 + instance
         assert r.returncode == 0, r.stderr

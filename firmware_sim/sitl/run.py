@@ -73,13 +73,16 @@ def run(config: SitlConfig, duration_s: float | None = None,
         nonlocal stop
         stop = True
 
+    plane_lines: list[str] = []  # logged after the endpoints line, which comes first
     try:
-        plane = open_plane(sitl, log)
+        plane = open_plane(sitl, plane_lines.append)
     except BaseException:
         sitl.close()
         raise
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     log(describe(sitl))
+    for line in plane_lines:
+        log(line)
     pacer = Pacer(config.speedup, time.monotonic())
     try:
         while not stop and (duration_s is None or sitl.time_s < duration_s):
