@@ -1,8 +1,10 @@
 """Physics-only RK4 speed: steps per second for one vehicle and for a batch of 100.
 
-Method: each case is warmed up (numba compiles and caches), then timed with
-time.perf_counter over a fixed number of steps, five times; the median is reported. Physics
-only: no sensors, no autopilot, no I/O.
+Method: each case is warmed up (numba compiles and caches, or the AOT extension loads), then
+timed with time.perf_counter over a fixed number of steps, five times; the median is reported.
+Physics only: no sensors, no autopilot, no I/O. The kernels are what the SITL runs (the AOT
+extension when built, see ``firmware_sim.vehicle.kernels``; each result says which), and the
+flying case is also timed on numba's JIT for comparison. The batch is JIT only (``prange``).
 """
 
 from __future__ import annotations
@@ -58,10 +60,17 @@ def run() -> dict[str, dict]:
         "rk4_steps_per_s_submerged": (_submerged(), open_water().compiled()),
         "rk4_steps_per_s_default_world_river": (_submerged(), World().compiled()),
     }
+    physics = "aot" if simulate_constant.aot is not None else "jit"
     for name, ((x, u), w) in cases.items():
         rate = _median_rate(lambda x=x, u=u, w=w: simulate_constant(x, u, n, DT, P, w), n)
         results[name] = {"value": round(rate), "unit": "steps/s", "target": TARGET_STEPS_PER_S,
-                         "peer": None}
+                         "peer": None, "physics": physics}
+    (x, u), w = cases["rk4_steps_per_s_air"]
+    jit = simulate_constant.jit
+    rate = _median_rate(lambda: jit(x, u, n, DT, P, w), n)
+    results["rk4_steps_per_s_air_jit"] = {"value": round(rate), "unit": "steps/s",
+                                          "target": TARGET_STEPS_PER_S, "peer": None,
+                                          "physics": "jit"}
 
     (x, u), w = _hover(), dry_land().compiled()
     calls = 20_000
@@ -73,7 +82,8 @@ def run() -> dict[str, dict]:
 
     rate = _median_rate(from_python, calls)
     results["rk4_steps_per_s_called_from_python"] = {
-        "value": round(rate), "unit": "steps/s", "target": TARGET_STEPS_PER_S, "peer": None}
+        "value": round(rate), "unit": "steps/s", "target": TARGET_STEPS_PER_S, "peer": None,
+        "physics": physics}
 
     batch, steps = 100, 4_000
     xs = np.tile(x, (batch, 1))
@@ -82,7 +92,7 @@ def run() -> dict[str, dict]:
     rate = _median_rate(lambda: step_batch(xs, us, steps, DT, P, w), batch * steps)
     results["rk4_vehicle_steps_per_s_batch_100"] = {
         "value": round(rate), "unit": "vehicle-steps/s", "target": batch * DEFAULT_RATE_HZ,
-        "peer": None}
+        "peer": None, "physics": "jit"}
     for value in results.values():
         value["real_time_factor_at_400_hz"] = round(value["value"] / DEFAULT_RATE_HZ, 1)
     return results

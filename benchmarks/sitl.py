@@ -3,8 +3,11 @@ at their default rates, sending UDP to sinks on loopback.
 
 - flat out: simulated seconds per wall second over 60 s of simulated time after a warm-up,
   measured in a fresh process (target 25x);
-- at real time: a SITL subprocess run for 20 wall seconds after start-up; its CPU time over that
-  window from /proc (target at most 10 % of a core) and its resident memory (target 80 MB).
+- at real time: a SITL subprocess (``amphib-sitl`` as ``python -m firmware_sim``, what a user
+  runs) for 20 wall seconds after start-up; its CPU time over that window from /proc (target at
+  most 10 % of a core) and its resident memory, VmRSS of /proc/<pid>/status at the end of the
+  window (target 80 MB), with its peak (VmHWM) and which compiled physics it mapped (the AOT
+  extension, or numba's JIT and LLVM).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import time
 from pathlib import Path
 
 from firmware_sim.testing import SitlProcess
+from firmware_sim.vehicle import kernels
 
 FLAT_OUT = r"""
 import json, socket, time
@@ -42,7 +46,9 @@ for i in range(steps):
             except BlockingIOError:
                 pass
 wall = time.perf_counter() - t0
-print(json.dumps({"speedup": 60.0 / wall, "step_us": wall / steps * 1e6}))
+from firmware_sim.vehicle import kernels
+physics = "aot" if kernels.aot_module() is not None else "jit"
+print(json.dumps({"speedup": 60.0 / wall, "step_us": wall / steps * 1e6, "physics": physics}))
 """
 
 
@@ -58,22 +64,32 @@ def _proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / ticks  # utime + stime
 
 
-def _proc_rss_mb(pid: int) -> float:
+def _proc_status_mb(pid: int, field: str = "VmRSS") -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(f"{field}:"):
             return int(line.split()[1]) / 1024.0
     return float("nan")
 
 
-def _real_time(tmp: Path) -> tuple[float, float]:
+def _proc_physics(pid: int) -> str:
+    """"aot" if the process maps the AOT extension of the current sources, "jit" if it maps
+    numba's LLVM, else "?"."""
+    maps = Path(f"/proc/{pid}/maps").read_text()
+    if kernels.aot_module_name() in maps:
+        return "aot"
+    return "jit" if "libllvmlite" in maps else "?"
+
+
+def _real_time(tmp: Path) -> dict:
     with SitlProcess(tmp, speedup=1.0) as sitl:
         assert sitl.proc is not None
+        pid = sitl.proc.pid
         time.sleep(3.0)  # past start-up
-        c0, w0 = _proc_cpu_s(sitl.proc.pid), time.monotonic()
+        c0, w0 = _proc_cpu_s(pid), time.monotonic()
         time.sleep(20.0)
-        cpu = (_proc_cpu_s(sitl.proc.pid) - c0) / (time.monotonic() - w0)
-        rss = _proc_rss_mb(sitl.proc.pid)
-    return 100.0 * cpu, rss
+        cpu = (_proc_cpu_s(pid) - c0) / (time.monotonic() - w0)
+        return {"cpu_pct": 100.0 * cpu, "rss_mb": _proc_status_mb(pid),
+                "peak_mb": _proc_status_mb(pid, "VmHWM"), "physics": _proc_physics(pid)}
 
 
 def run() -> dict[str, dict]:
@@ -81,13 +97,16 @@ def run() -> dict[str, dict]:
 
     flat = _flat_out()
     with tempfile.TemporaryDirectory() as tmp:
-        cpu_pct, rss_mb = _real_time(Path(tmp))
+        real = _real_time(Path(tmp))
     return {
         "sitl_speedup_flat_out": {"value": round(flat["speedup"], 1), "unit": "x real time",
                                   "target": 25.0, "peer": None,
-                                  "step_us": round(flat["step_us"], 1)},
-        "sitl_cpu_at_real_time": {"value": round(cpu_pct, 1), "unit": "% of a core",
+                                  "step_us": round(flat["step_us"], 1),
+                                  "physics": flat["physics"]},
+        "sitl_cpu_at_real_time": {"value": round(real["cpu_pct"], 1), "unit": "% of a core",
                                   "target": 10.0, "peer": None},
-        "sitl_rss_at_real_time": {"value": round(rss_mb, 1), "unit": "MB", "target": 80.0,
-                                  "peer": None},
+        "sitl_rss_at_real_time": {"value": round(real["rss_mb"], 1), "unit": "MB",
+                                  "target": 80.0, "peer": None,
+                                  "peak_mb": round(real["peak_mb"], 1),
+                                  "physics": real["physics"]},
     }

@@ -31,7 +31,7 @@ from firmware_sim.vehicle import aot, kernels
 from firmware_sim.vehicle.dynamics import derivative, evaluate
 from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium, neutral_heave_thrust_n
-from firmware_sim.vehicle.integrator import rk4_step, simulate, simulate_constant
+from firmware_sim.vehicle.integrator import rk4_step, simulate, simulate_constant, step_evaluate
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from firmware_sim.vehicle.params import replace
 from firmware_sim.vehicle.rotation import (
@@ -125,6 +125,7 @@ def test_aot_dynamics_equal_jit(built, name, x, u, world):
     _same(*_both(evaluate, x, u, P, w))
     _same(*_both(derivative, x, u, P, w))
     _same(*_both(rk4_step, x, u, DT, P, w))
+    _same(*_both(step_evaluate, x, u, DT, P, w))
     _same(*_both(simulate_constant, x, u, 800, DT, P, w))
     rng = np.random.default_rng(len(name))
     inputs = np.clip(u + 0.1 * rng.standard_normal((200, u.size)), -1.0, 1.0)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from firmware_sim.vehicle.dynamics import derivative
+from firmware_sim.vehicle.dynamics import derivative, evaluate
 from firmware_sim.vehicle.kernels import kernel, prange
 from firmware_sim.vehicle.state import N_STATE, QUAT
 
@@ -25,6 +25,16 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
     q = out[QUAT:QUAT + 4]
     out[QUAT:QUAT + 4] = q / np.sqrt(np.sum(q * q))
     return out
+
+
+@kernel(aot="a1, a1, f8, P, W -> UniTuple(a1, 3)")
+def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p, w
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``rk4_step`` then ``evaluate`` at the new state: (x', ẋ(x', u), diagnostics), in one
+    call from Python (what ``VehicleSim.step`` needs each step)."""
+    out = rk4_step(x, u, dt, p, w)
+    dx, diag = evaluate(out, u, p, w)
+    return out, dx, diag
 
 
 @kernel(aot="a1, a2, f8, P, W -> a2")

@@ -8,7 +8,7 @@ import numpy as np
 
 from firmware_sim.vehicle import battery
 from firmware_sim.vehicle.dynamics import D_THRUSTER_THRUST, D_THRUSTER_WET, evaluate
-from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ, rk4_step
+from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ, step_evaluate
 from firmware_sim.vehicle.medium import Medium, classify
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.vehicle.state import N_INPUT, make_state
@@ -51,9 +51,9 @@ class VehicleSim:
         over that period (a battery monitor samples at 10-50 Hz; their state moves slowly)."""
         p = self.params
         self.input = np.asarray(u, dtype=np.float64)
-        self.state = rk4_step(self.state, self.input, self.dt_s, p, self.world_params)
+        self.state, self.xdot, self.diag = step_evaluate(self.state, self.input, self.dt_s, p,
+                                                         self.world_params)
         self.time_s += self.dt_s
-        self.xdot, self.diag = evaluate(self.state, self.input, p, self.world_params)
         diag = self.diag
         # The rotors' power changes within a step (30 ms motors): average it; the thrusters'
         # (100 ms) is sampled once per period.
