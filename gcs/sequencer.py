@@ -108,7 +108,7 @@ class FlightSummary:
         for p in self.phases:
             sim = "" if p.sim_s is None else f", {p.sim_s:.1f} s simulated"
             est = "" if p.estimated_s is None else f" (estimated {p.estimated_s:.1f} s)"
-            dark = "; dark: " + ", ".join(f"{d['band']} {d['duration_s']:.1f} s"
+            dark = "; dark: " + ", ".join(f"{d['band']} {d['sim_duration_s']:.1f} s"
                                           for d in p.dark) if p.dark else ""
             status = "ok" if p.ok else f"failed: {p.error}"
             out.append(f"  phase {p.index} {p.name} ({p.medium}): {status}, {p.wall_s:.1f} s"
@@ -168,7 +168,9 @@ class Sequencer:
             return
         now = time.monotonic()
         if not up:
-            self._dark_since[link] = now
+            # Dark since the last message heard, not since the loss was declared.
+            monitor = self.station.links[link].monitor
+            self._dark_since[link] = monitor.last_heard.get(sysid, now)
             expected = self.vehicle.state.medium == SUBMERGED or (
                 self._phase is not None and self._phase.medium is Medium.AQUATIC)
             self.emit("link", f"{link} lost" + (" (expected under water)" if expected else ""),
@@ -178,11 +180,13 @@ class Sequencer:
         if since is None:
             return
         dark_s = now - since
-        self.emit("link", f"{link} back after {dark_s:.1f} s dark", band=link, up=True,
-                  dark_s=round(dark_s, 2))
+        sim_s = dark_s * self.speedup
+        self.emit("link", f"{link} back after {dark_s:.1f} s dark ({sim_s:.1f} s simulated)",
+                  band=link, up=True, dark_s=round(dark_s, 2), sim_dark_s=round(sim_s, 2))
         if self._reports and self._phase is not None:
             self._reports[-1].dark.append({"band": link, "start_s": round(since - self._t0, 2),
-                                           "duration_s": round(dark_s, 2)})
+                                           "duration_s": round(dark_s, 2),
+                                           "sim_duration_s": round(sim_s, 2)})
 
     def _measure_rate(self) -> None:
         b = self.vehicle.state.boot_ms
@@ -273,7 +277,8 @@ class Sequencer:
         s = self.vehicle.state
         report = self._reports[-1]
         last = len(pm.items) - 1
-        shown = {"seq": -1, "active": 0}  # seen ACTIVE: a COMPLETE is this mission's
+        # "active": seen ACTIVE, so a COMPLETE is this mission's; "left_at": left its mode
+        shown: dict[str, float] = {"seq": -1, "active": 0}
         start_reached = len(s.reached)
 
         def progress() -> None:
@@ -303,9 +308,15 @@ class Sequencer:
             done = shown["active"] and s.mission_total == len(pm.items) and \
                 s.mission_state == M.MISSION_STATE_COMPLETE
             if s.mode is not None and s.mode != target and not done:
-                said = s.texts[-1][2] if s.texts else "no reason given"
-                raise GcsError(f"the vehicle left {target.name} for {s.mode_name} during "
-                               f"phase {pm.name!r} (last message: {said})")
+                # Give the rest of the telemetry a moment: a restarted vehicle's first
+                # HEARTBEAT (STABILIZE) comes before the boot time that says it restarted.
+                left = shown.setdefault("left_at", time.monotonic())
+                if time.monotonic() - left > 0.5:
+                    said = s.texts[-1][2] if s.texts else "no reason given"
+                    raise GcsError(f"the vehicle left {target.name} for {s.mode_name} during "
+                                   f"phase {pm.name!r} (last message: {said})")
+            else:
+                shown.pop("left_at", None)
             return bool(done)
 
         estimate = self._estimates.get(pm.index, 60.0)
@@ -412,6 +423,8 @@ class Sequencer:
         and is flying, with its current seq."""
         held = await self.vehicle.download_mission()
         s = self.vehicle.state
+        await self._wait(lambda: s.mission_state is not None and s.mode is not None, 10.0,
+                         "the vehicle's MISSION_CURRENT and HEARTBEAT")
         for pm in self._missions:
             if same_mission(held, pm.items):
                 done = s.mission_state == M.MISSION_STATE_COMPLETE
@@ -420,7 +433,7 @@ class Sequencer:
                     return pm.index + 1, None
                 self.emit("step", f"resume: the vehicle is flying phase {pm.name!r} at item "
                           f"{s.mission_seq}")
-                return pm.index, s.mission_seq
+                return pm.index, s.mission_seq or 0
         raise GcsError("cannot resume: the vehicle's mission matches no phase of this plan")
 
     async def run(self, *, resume: bool = False) -> FlightSummary:

@@ -88,7 +88,7 @@ class VehicleState:
             self.heading_deg = msg.hdg / 100.0
 
     def _boot(self, boot_ms: int) -> None:
-        if self.boot_ms is not None and boot_ms + 5000 < self.boot_ms:
+        if self.boot_ms is not None and boot_ms + 1000 < self.boot_ms:
             self.reboots += 1
         self.boot_ms = boot_ms
 

@@ -53,7 +53,7 @@ def test_smoke_plan_over_the_radios_fails_over_to_40m_when_2g4_dives(tmp_path: P
     assert [p.ok for p in summary.phases] == [True, True, True]
     dip = summary.phases[1]
     assert dip.medium == "aquatic" and [d["band"] for d in dip.dark] == ["2g4"]
-    assert 1.0 < dip.dark[0]["duration_s"] < 15.0
+    assert 2.0 < dip.dark[0]["sim_duration_s"] < 30.0
     assert seen["best"] == "40m" and seen["medium"] == "SUBMERGED"
     assert seen["read"] == 400.0  # answered over 40 MHz while 2.4 GHz was dark
     # Every phase's mission items were reached, and loss is now counted from sequence numbers.
@@ -95,7 +95,9 @@ def test_blackout_of_both_radios_under_water_is_waited_out(tmp_path: Path) -> No
     dip = summary.phases[1]
     bands = {d["band"] for d in dip.dark}
     assert bands == {"2g4", "40m"}, dip.dark
-    assert max(d["duration_s"] for d in dip.dark if d["band"] == "40m") > 2.0
+    # An 8 s (simulated) blackout, seen from the last message before to the first after.
+    dark_40m = max(d["sim_duration_s"] for d in dip.dark if d["band"] == "40m")
+    assert 6.0 < dark_40m < 14.0, dip.dark
 
 
 def test_resume_after_the_ground_station_restarts(tmp_path: Path) -> None:
@@ -139,7 +141,7 @@ def test_a_vehicle_restart_mid_mission_is_a_clear_failure(tmp_path: Path) -> Non
             vehicle = await gs.wait_vehicle()
 
             def on_event(event: SequencerEvent) -> None:
-                if event.kind == "item" and event.phase == 0 and not restarted:
+                if event.kind == "item" and event.data.get("seq") == 2 and not restarted:
                     first.stop()
                     restarted.append(SitlProcess(tmp_path, speedup=3,
                                                  extra_args=same_ports).start())
