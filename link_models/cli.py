@@ -39,7 +39,6 @@ from typing import NoReturn
 
 EXIT_USAGE = 2
 EXIT_PLANE = 1  # no SITL answered, or it refused the request
-NOT_BUILT: tuple[str, ...] = ()
 
 
 class UsageError(Exception):
@@ -96,15 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(handler=_cmd_budget)
     _add_relay_parser(sub)
     _add_plane_parsers(sub)
-    for name in NOT_BUILT:
-        sub.add_parser(name, help="not built yet", add_help=False)
     return parser
-
-
-def _not_built(command: str) -> int:
-    print(f"amphib-link {command}: not built yet (see the open issues); "
-          "amphib-link budget works now", file=sys.stderr)
-    return EXIT_USAGE
 
 
 def _budget_inputs(args: argparse.Namespace):
@@ -457,8 +448,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args_list:
         parser.print_usage(sys.stderr)
         return EXIT_USAGE
-    if args_list[0] in NOT_BUILT:
-        return _not_built(args_list[0])
     try:
         args = parser.parse_args(args_list)
         if getattr(args, "handler", None) is None:

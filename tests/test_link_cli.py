@@ -55,11 +55,14 @@ def test_mistakes_are_one_line_and_exit_2(argv: list[str], reason: str,
     assert len(err.splitlines()) == 1 and "Traceback" not in err
 
 
-@pytest.mark.parametrize("command", ["fault", "status", "relay"])
-def test_other_commands_are_not_built_yet(command: str,
-                                          capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(("command", "missing"), [("fault", "--band, KIND"),
+                                                  ("relay", "--band, --vehicle, --ground")])
+def test_other_commands_say_what_is_missing(command: str, missing: str,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
     assert main([command, "--sysid", "1"]) == 2
-    assert "not built yet" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"the following arguments are required: {missing}" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_python_dash_m() -> None:
