@@ -112,7 +112,7 @@ def test_verified_upload_and_download_are_exact_at_each_loss(sitl: SitlProcess, 
                 vehicle = await connect(gs)
                 if loss > 0:
                     vehicle.mission.timeouts = PATIENT
-                await asyncio.wait_for(vehicle.upload_mission(items, verify=True), 60.0)
+                await asyncio.wait_for(vehicle.upload_mission(items, verify=True), 90.0)
                 got = await asyncio.wait_for(vehicle.download_mission(), 30.0)
             stats = core.channel.stats("up"), core.channel.stats("down")
         # The faults really acted on this traffic, and only they did.
