@@ -20,7 +20,7 @@ import sys
 import tempfile
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,7 +78,7 @@ def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
     return eval(result, {"__builtins__": {}}, names)(*(names[a] for a in args))
 
 
-def build(force: bool = False, log: Any = print) -> Path:
+def build(force: bool = False, log: Callable[[str], None] = print) -> Path:
     """Compile the exported kernels (see the module docstring); the extension's path."""
     target = extension_path()
     if target.exists() and not force:
@@ -95,7 +95,8 @@ def build(force: bool = False, log: Any = print) -> Path:
     t0 = time.monotonic()
     name = kernels.aot_module_name()
     cc = CC(name)
-    for k in exported():
+    todo = exported()
+    for k in todo:
         assert k.aot_signature is not None
         cc.export(k.name, numba_signature(k.aot_signature))(k.py_func)
     with tempfile.TemporaryDirectory(dir=PACKAGE_DIR, prefix=".aot-build-") as tmp:
@@ -105,7 +106,7 @@ def build(force: bool = False, log: Any = print) -> Path:
         os.replace(built, target)  # atomic: a process importing it sees all or nothing
     for old in stale_builds():
         old.unlink(missing_ok=True)
-    log(f"{target.name}: built {len(cc._exported_functions)} kernels in "
+    log(f"{target.name}: built {len(todo)} kernels in "
         f"{time.monotonic() - t0:.0f} s")
     return target
 

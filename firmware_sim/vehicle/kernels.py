@@ -34,7 +34,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Generic, ParamSpec, TypeVar
+from typing import Any, Generic, ParamSpec, TypeVar, overload
 
 import numpy as np
 
@@ -266,6 +266,15 @@ class Kernel(Generic[Args, Result]):
         from numba.core import types
 
         return types.Dispatcher(self.jit)
+
+
+@overload
+def kernel(fn: Callable[Args, Result]) -> Kernel[Args, Result]: ...
+
+
+@overload
+def kernel(*, aot: str | None = None, parallel: bool = False
+           ) -> Callable[[Callable[Args, Result]], Kernel[Args, Result]]: ...
 
 
 def kernel(fn: Callable[Args, Result] | None = None, *, aot: str | None = None,
