@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
-from firmware_sim.world.fluids import UnknownFluidError, fluid
+from firmware_sim.world.fluids import FLUIDS, UnknownFluidError, fluid
 from firmware_sim.world.world import World
 
 EXIT_USAGE = 2
@@ -116,6 +116,28 @@ def _parse_links(items: Sequence[str], option: str) -> dict:
     return out
 
 
+def _plan_world(path: str, water: str | None):
+    """(world, home, None) from a plan file's [world] and [home], or (None, None, why)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    import missions
+    from missions.geometry import build_world
+
+    if not Path(path).is_file():
+        return None, None, "no such file"
+    try:
+        plan = missions.load(path)
+    except missions.PlanError as exc:
+        return None, None, str(exc).splitlines()[0]
+    except ValueError as exc:
+        return None, None, str(exc)
+    world = build_world(plan)
+    if water is not None and water in FLUIDS:  # an unknown one is reported with --water
+        world = replace(world, fluid=fluid(water))
+    return world, plan.home, None
+
+
 def _run_config(args: argparse.Namespace):
     from pathlib import Path
 
@@ -149,8 +171,16 @@ def _run_config(args: argparse.Namespace):
                 raise ValueError
         except ValueError:
             problems.append("--signing-key: must be 64 hexadecimal digits (32 bytes)")
+    world = None
+    if args.world is not None:
+        world, plan_home, problem = _plan_world(args.world, args.water)
+        if problem:
+            problems.append(f"--world {args.world}: {problem}")
+        elif args.home is None and plan_home is not None:
+            home = plan_home
+    water = args.water or (world.fluid.name if world is not None else "fresh")
     try:
-        fluid(args.water)
+        fluid(water)
     except UnknownFluidError as exc:
         problems.append(f"--water: {exc}")
     for option, endpoints in (("--zenoh-listen", args.zenoh_listen),
@@ -181,7 +211,7 @@ def _run_config(args: argparse.Namespace):
     if problems:
         raise UsageError(problems)
     return SitlConfig(sysid=sysid, instance=args.instance, speedup=speedup, home=home,
-                      water=args.water,
+                      water=water, world=world,
                       state_dir=Path(args.state_dir) if args.state_dir else None,
                       wipe=args.wipe, seed=args.seed, signing_key=key, gcs_host=args.gcs_host,
                       outs=outs, binds=binds, vehicle_params=overrides,
@@ -217,8 +247,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="simulated seconds per wall second, or max (default 1)")
     run.add_argument("--home", default=None, metavar="LAT,LON,ALT,HDG",
                      help="home: degrees, degrees, metres AMSL of the water, heading degrees")
-    run.add_argument("--water", default="fresh", metavar="TYPE",
-                     help="fluid preset: fresh, brackish, sea, oil (default fresh)")
+    run.add_argument("--water", default=None, metavar="TYPE",
+                     help="fluid preset: fresh, brackish, sea, oil (default fresh, or the "
+                     "--world plan's)")
+    run.add_argument("--world", default=None, metavar="PLAN",
+                     help="fly in the world a mission plan describes (its water region, "
+                     "depth, fluid, bridge) and from its home, unless --home/--water say")
     run.add_argument("--state-dir", default=None, metavar="DIR",
                      help="keep parameters and the mission here across restarts")
     run.add_argument("--wipe", action="store_true",

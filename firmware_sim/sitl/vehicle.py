@@ -54,6 +54,7 @@ class SitlConfig:
     speedup: float = 1.0
     home: Home = DEFAULT_HOME
     water: str = "fresh"
+    world: World | None = None  # None: the default river world with ``water``
     state_dir: Path | None = None
     wipe: bool = False
     seed: int = 0
@@ -103,7 +104,8 @@ class Sitl:
         self.time_s = 0.0
         self._epoch_us = wall_epoch_us
         self._steps = 0
-        self.world = World(fluid=fluid(config.water))
+        self.world = config.world if config.world is not None else \
+            World(fluid=fluid(config.water))
         self.params: VehicleParams = build_params(config.vehicle_params)
         self.home = config.home
         self.state_dir = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir \
