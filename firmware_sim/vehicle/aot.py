@@ -6,14 +6,15 @@
 ``build`` compiles every kernel declared with ``@kernel(aot=...)`` (see ``kernels``) with
 numba's ``pycc`` into ``firmware_sim/vehicle/_aot_kernels_<hash>.<ext>``, the hash being that of
 the kernels' sources, and removes the builds of other sources. It does nothing when the build
-of the current sources exists (unless ``--force``). The extension is compiled from the same
-Python functions numba JIT-compiles: one source of truth for the physics. It takes about a
-minute and needs a C compiler and the Python headers (numba's pycc calls them).
+of the current sources exists and loads (unless ``--force``). The extension is compiled from
+the same Python functions numba JIT-compiles: one source of truth for the physics. It takes
+20 s to a minute and needs a C compiler and the Python headers (numba's pycc calls them).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import importlib.machinery
 import os
 import sys
@@ -61,6 +62,16 @@ def stale_builds() -> list[Path]:
     return sorted(p for p in PACKAGE_DIR.glob(f"{kernels.AOT_PREFIX}*") if p.name != current)
 
 
+def importable() -> bool:
+    """Whether the build of the current sources exists and loads (it may not after numpy or
+    the interpreter changed under it)."""
+    try:
+        importlib.import_module(f"{kernels.PACKAGE}.{kernels.aot_module_name()}")
+    except ImportError:
+        return False
+    return True
+
+
 def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
     """The numba signature of a kernel's ``aot`` declaration."""
     from numba import typeof, types
@@ -81,7 +92,7 @@ def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
 def build(force: bool = False, log: Callable[[str], None] = print) -> Path:
     """Compile the exported kernels (see the module docstring); the extension's path."""
     target = extension_path()
-    if target.exists() and not force:
+    if target.exists() and not force and importable():
         log(f"{target.name}: up to date")
         return target
     from numba.core.errors import NumbaPendingDeprecationWarning
@@ -114,9 +125,10 @@ def build(force: bool = False, log: Callable[[str], None] = print) -> Path:
 def status() -> str:
     """One line per fact: mode, the current sources' build, stale builds."""
     target = extension_path()
+    state = "missing" if not target.exists() else "loads" if importable() else "does not load"
     lines = [f"mode: {kernels.mode()} ({kernels.MODE_ENV})",
              f"sources hash: {kernels.source_hash()}",
-             f"build: {target.name} {'present' if target.exists() else 'missing'}"]
+             f"build: {target.name} {state}"]
     lines += [f"stale build: {p.name}" for p in stale_builds()]
     return "\n".join(lines)
 
