@@ -12,7 +12,7 @@ $(PY):
 	$(PY) -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet -e .
+	$(PY) -m pip install --quiet -e '.[plot]'
 	$(PY) -m firmware_sim.vehicle.aot build
 	touch $@
 
@@ -21,8 +21,10 @@ $(TEST_STAMP): pyproject.toml | $(PY)
 	$(PY) -m firmware_sim.vehicle.aot build
 	touch $(STAMP) $@
 
+# A SITL and the ground station flying the bridge-inspection plan over the radio links;
+# tlogs, plot and summary in demo-out/. (`amphib-sitl demo` runs the physics scenarios.)
 demo: $(STAMP)
-	$(VENV)/bin/amphib-sitl demo
+	$(PY) -m gcs.demo --out demo-out
 
 test: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
