@@ -164,6 +164,56 @@ def test_aot_terrain_and_rotations_equal_jit(built):
         _same(*_both(rotate_back, r, v))
 
 
+def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
+    """Arguments for every exported kernel (random, within each one's meaning)."""
+    _, x, u, world = CASES[rng.integers(len(CASES))]
+    w = world.compiled()
+    q = rng.standard_normal(4)
+    q /= np.linalg.norm(q)
+    r = quat_to_rotmat(q)
+    v, v2 = rng.standard_normal(3), rng.standard_normal(3)
+    e = tuple(rng.uniform(-1.4, 1.4, 3))
+    omega = rng.uniform(0.0, 900.0, 4)
+    ne = tuple(rng.uniform(-10.0, 50.0, 2))
+    pos = np.array([*ne, rng.uniform(-1.0, 1.0)])
+    return {
+        "rk4_step": (x, u, DT, P, w), "step_evaluate": (x, u, DT, P, w),
+        "simulate_constant": (x, u, 100, DT, P, w),
+        "simulate": (x, np.clip(u + 0.1 * rng.standard_normal((50, u.size)), -1, 1), DT, P, w),
+        "evaluate": (x, u, P, w), "derivative": (x, u, P, w),
+        "smoothstep": (rng.uniform(-0.5, 1.5),),
+        "signed_distance_to_water": (*ne, w.water_polygon),
+        "terrain_elevation": (*ne, w), "water_here": (*ne, w),
+        "obstacle_force": (np.array([16.0, 19.5, -1.0]) + 0.3 * v, v2, 0.17, 8000.0, 60.0, w),
+        "quat_to_rotmat": (q,), "quat_to_euler": (q,), "quat_multiply": (q, q[::-1].copy()),
+        "quat_derivative": (q, v), "euler_to_quat": e, "euler_to_rotmat": e,
+        "rotate": (r, v), "rotate_back": (r, v), "w_eta": e[:2], "w_eta_inv": e[:2],
+        "w_eta_inv_dot": (*e[:2], *v[:2]),
+        "hull_immersion": (pos, r, bool(rng.integers(2)), P),
+        "thruster_wetness": (pos, r, bool(rng.integers(2)), P),
+        "cross": (v, v2), "angular_acceleration": (v, 0.01 * v2, omega, P),
+        "world_acceleration": (r, float(rng.uniform(0.0, 10.0)), 9.80665, P.mass_kg),
+        "rotor_thrusts": (omega, P), "total_thrust": (omega, P),
+        "rotor_torques": (omega, rng.standard_normal(4) * 100.0, rng.uniform(0, 1, 4), P),
+        "omega_gamma": (omega,), "gyroscopic_torque": (v, omega, P),
+    }
+
+
+EXPORTS = sorted(_examples(np.random.default_rng(0)))
+
+
+def test_the_examples_cover_every_export():
+    assert sorted(k.name for k in aot.exported()) == EXPORTS
+
+
+@pytest.mark.parametrize("name", EXPORTS)
+def test_every_aot_export_equals_jit(built, name):
+    k = kernels.REGISTRY[name]
+    rng = np.random.default_rng(sum(map(ord, name)))
+    for _ in range(10):
+        _same(*_both(k, *_examples(rng)[name]))
+
+
 def test_every_export_is_built_and_called_through_its_checks(built):
     module = kernels.aot_module()
     for k in aot.exported():
@@ -246,7 +296,8 @@ def test_sitl_process_runs_without_numba_llvmlite_or_scipy(built, tmp_path):
             link.close()
         maps = Path(f"/proc/{sitl.proc.pid}/maps").read_text()
         assert kernels.aot_module_name() in maps  # the physics is the AOT extension
-        assert _mapped_packages(sitl.proc.pid) == set()
+        loaded = _mapped_packages(sitl.proc.pid)
+        assert loaded == set(), f"{loaded} loaded (scipy: are the cached gains up to date?)"
         assert sitl.proc.poll() is None
 
 

@@ -13,7 +13,7 @@ from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rotors import gyroscopic_torque
 
 
-@kernel
+@kernel(aot="a1, a1 -> a1")
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for 3-vectors."""
     out = np.empty(3)
@@ -29,7 +29,7 @@ def inertia_diagonal(p) -> np.ndarray:
     return np.array([p.ixx, p.iyy, p.izz])
 
 
-@kernel
+@kernel(aot="a1, a1, a1, P -> a1")
 def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p) -> np.ndarray:
     """Eq. 21: ν̇ = I⁻¹(-ν × (I ν) - Γ + τ), body rates (rad/s²)."""
     inertia = inertia_diagonal(p)
@@ -37,7 +37,7 @@ def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p) 
     return rhs / inertia
 
 
-@kernel
+@kernel(aot="a2, f8, f8, f8 -> a1")
 def world_acceleration(rotmat: np.ndarray, thrust: float, gravity: float, mass: float
                        ) -> np.ndarray:
     """Eq. 19 in NED: ξ̈ = g ẑ - (T/m) R ẑ (m/s²), thrust along body -z, no drag."""

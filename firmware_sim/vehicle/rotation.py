@@ -102,7 +102,7 @@ def euler_to_rotmat(phi: float, theta: float, psi: float) -> np.ndarray:
     return r
 
 
-@kernel
+@kernel(aot="f8, f8 -> a2")
 def w_eta(phi: float, theta: float) -> np.ndarray:
     """The paper's eq. 8: ν = W_η η̇."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -117,7 +117,7 @@ def w_eta(phi: float, theta: float) -> np.ndarray:
     return w
 
 
-@kernel
+@kernel(aot="f8, f8 -> a2")
 def w_eta_inv(phi: float, theta: float) -> np.ndarray:
     """The paper's eq. 7: η̇ = W_η⁻¹ ν. Singular at θ = ±π/2."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -133,7 +133,7 @@ def w_eta_inv(phi: float, theta: float) -> np.ndarray:
     return w
 
 
-@kernel
+@kernel(aot="f8, f8, f8, f8 -> a2")
 def w_eta_inv_dot(phi: float, theta: float, phi_dot: float, theta_dot: float) -> np.ndarray:
     """d/dt W_η⁻¹ (the matrix of eq. 23, differentiated correctly)."""
     cf, sf = math.cos(phi), math.sin(phi)

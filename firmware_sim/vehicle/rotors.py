@@ -43,19 +43,19 @@ def rotor_spins(p) -> np.ndarray:
     return np.array([s, -s, s, -s])
 
 
-@kernel
+@kernel(aot="a1, P -> a1")
 def rotor_thrusts(omega: np.ndarray, p) -> np.ndarray:
     """Eq. 12: f_i = k ω_i² (N)."""
     return p.lift_constant * omega * omega
 
 
-@kernel
+@kernel(aot="a1, P -> f8")
 def total_thrust(omega: np.ndarray, p) -> float:
     """Eq. 15: T = k Σ ω_i² (N), along body -z."""
     return float(np.sum(rotor_thrusts(omega, p)))
 
 
-@kernel
+@kernel(aot="a1, a1, a1, P -> a1")
 def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) -> np.ndarray:
     """Eq. 16 with correct signs: body torque (τ_x, τ_y, τ_z) in FRD (N m)."""
     r = rotor_positions(p)
@@ -70,13 +70,13 @@ def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) 
     return tau
 
 
-@kernel
+@kernel(aot="a1 -> f8")
 def omega_gamma(omega: np.ndarray) -> float:
     """ω_Γ = ω1 - ω2 + ω3 - ω4 (rad/s)."""
     return omega[0] - omega[1] + omega[2] - omega[3]
 
 
-@kernel
+@kernel(aot="a1, a1, P -> a1")
 def gyroscopic_torque(nu: np.ndarray, omega: np.ndarray, p) -> np.ndarray:
     """Γ = ν × (I_M s13 ω_Γ ẑ), the term that eq. 20 moves to the left-hand side (N m)."""
     h = p.rotor_inertia * p.rotor_spin_13 * omega_gamma(omega)
