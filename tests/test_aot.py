@@ -55,6 +55,10 @@ from firmware_sim.world.terrain import (
 )
 from firmware_sim.world.world import World, dry_land, open_water
 
+# The first test to need the AOT build may have to build it (20 s here, a minute on a slow
+# machine); the SITL and the fresh gains designs take a while too.
+pytestmark = pytest.mark.timeout(900)
+
 DT = 0.0025
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -118,7 +122,6 @@ CASES = [
 ]
 
 
-@pytest.mark.timeout(900)
 @pytest.mark.parametrize(("name", "x", "u", "world"), CASES, ids=[c[0] for c in CASES])
 def test_aot_dynamics_equal_jit(built, name, x, u, world):
     w = world.compiled()
@@ -258,7 +261,6 @@ def _kernel_probe(setup: str) -> dict[str, Any]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.timeout(600)
 def test_stale_build_falls_back_to_jit(built):
     fresh = _kernel_probe("")
     assert fresh["aot"] and not fresh["numba"]
@@ -283,7 +285,6 @@ def _mapped_packages(pid: int) -> set[str]:
     return found
 
 
-@pytest.mark.timeout(900)
 def test_sitl_process_runs_without_numba_llvmlite_or_scipy(built, tmp_path):
     with SitlProcess(tmp_path / "state", speedup=4.0) as sitl:
         assert sitl.proc is not None
@@ -333,7 +334,6 @@ def _close(a: Any, b: Any, where: str = "gains") -> None:
         assert a == b, where
 
 
-@pytest.mark.timeout(600)
 def test_cached_gains_equal_a_fresh_design():
     data = json.loads(gains_cache.CACHE_PATH.read_text())
     assert data["sources"] == gains_cache.sources_hash(), (
@@ -352,7 +352,6 @@ def test_gains_round_trip_through_json():
     assert again == g
 
 
-@pytest.mark.timeout(600)
 def test_parameters_the_cache_ignores_do_not_change_the_design():
     # No source the design runs reads them ...
     sources = [ROOT / "firmware_sim" / rel for rel in gains_cache.SOURCES + kernels.SOURCES
