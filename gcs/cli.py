@@ -196,10 +196,16 @@ class _StatePublisher:
         if args.no_zenoh:
             return None
         try:
-            from link_models.zenoh_session import instance_endpoint, open_session
+            from link_models.zenoh_session import instance_endpoint, open_session, wait_for_peer
+            # A client: everything it publishes goes through the SITL (a router) or the
+            # router given, to whoever subscribes there.
             session = open_session(connect=args.zenoh_connect or
-                                   [instance_endpoint(args.instance)])
+                                   [instance_endpoint(args.instance)], mode="client")
+            wait_for_peer(session, 2.0)  # so the first events are not published to nobody
         except Exception:  # the simulation plane is optional for a ground station
+            print("amphib-gcs: no zenoh router or SITL at "
+                  f"{', '.join(args.zenoh_connect or [f'instance {args.instance}'])}: the "
+                  "ground station's state is not published", file=sys.stderr)
             return None
         return cls(session)
 

@@ -261,8 +261,12 @@ class ZenohPlane:
     def open(cls, sitl: Any, listen: Sequence[str], connect: Sequence[str] = (),
              **kwargs: Any) -> ZenohPlane:
         """Open a loopback-only session (``link_models.zenoh_session``) and the plane on it.
-        Raises ``zenoh.ZError`` if zenoh refuses (a listen port in use)."""
-        session = open_session(listen=list(listen), connect=list(connect))
+        Raises ``zenoh.ZError`` if zenoh refuses (a listen port in use).
+
+        The session is a router: the tools that connect to this SITL (``amphib-link``, the
+        ground station, a test) have no listeners of their own, so peers could not reach
+        each other; through a router the ground station's ``amphib/gcs/...`` reaches them."""
+        session = open_session(listen=list(listen), connect=list(connect), mode="router")
         try:
             return cls(sitl, session, owns_session=True, **kwargs)
         except BaseException:

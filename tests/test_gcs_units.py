@@ -1,0 +1,155 @@
+"""Ground-station pieces on their own: connection strings, link health, deduplication, state."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import time
+
+import pytest
+
+from firmware_sim.testing import free_udp_port
+from gcs.link import LINK_TIMEOUT_S, LinkMonitor, best_link
+from gcs.state import VehicleState
+from gcs.station import GroundStation
+from gcs.transport import ConnectionStringError, Endpoint, parse_connection
+from protocols.base import encode, mavlink
+
+M = mavlink
+
+
+def _vehicle(sysid: int = 1) -> mavlink.MAVLink:
+    return M.MAVLink(None, srcSystem=sysid, srcComponent=1)
+
+
+def _decode(frames: list[bytes]) -> list[mavlink.MAVLink_message]:
+    dec = M.MAVLink(None)
+    out = []
+    for f in frames:
+        out += dec.parse_buffer(f) or []
+    return out
+
+
+def _heartbeat() -> mavlink.MAVLink_message:
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                       M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3, 4, 3)
+
+
+@pytest.mark.parametrize(("text", "endpoint"), [
+    ("udpin:127.0.0.1:14550", Endpoint("udpin", "127.0.0.1", 14550)),
+    ("udp:0.0.0.0:14540", Endpoint("udpin", "0.0.0.0", 14540)),
+    ("udpout:localhost:14551", Endpoint("udpout", "localhost", 14551)),
+    ("tcp:127.0.0.1:5760", Endpoint("tcp", "127.0.0.1", 5760)),
+])
+def test_connection_strings(text: str, endpoint: Endpoint) -> None:
+    assert parse_connection(text) == endpoint
+
+
+@pytest.mark.parametrize(("text", "says"), [
+    ("serial:/dev/ttyUSB0", "expected udpin:HOST:PORT"),
+    ("udpin:14550", "expected udpin:HOST:PORT"),
+    ("udpout:127.0.0.1:port", "port 'port' is not a number"),
+    ("udpout:127.0.0.1:70000", "port 70000 is out of range"),
+])
+def test_bad_connection_strings_say_what(text: str, says: str) -> None:
+    with pytest.raises(ConnectionStringError, match=says):
+        parse_connection(text)
+
+
+def test_loss_is_counted_from_sequence_gaps_and_radio_status_is_no_sign_of_life() -> None:
+    enc = _vehicle()
+    frames = [encode(_heartbeat(), enc) for _ in range(100)]
+    kept = frames[:20] + frames[50:]  # 30 lost in the middle
+    mon = LinkMonitor("2g4")
+    for i, msg in enumerate(_decode(kept)):
+        mon.observe(msg, i * 0.01)
+    assert (mon.received, mon.lost) == (70, 30)
+    assert mon.loss_pct(1.0) == pytest.approx(30.0)
+    # A SiK radio's own RADIO_STATUS keeps coming after the vehicle went silent: still down.
+    sik = M.MAVLink(None, srcSystem=51, srcComponent=68)
+    status = _decode([encode(M.MAVLink_radio_status_message(200, 180, 0, 40, 35, 0, 0), sik)])
+    t_last = 0.69
+    assert mon.is_up(t_last + LINK_TIMEOUT_S - 0.01, 1)
+    mon.observe(status[0], t_last + LINK_TIMEOUT_S + 0.05)
+    assert not mon.is_up(t_last + LINK_TIMEOUT_S + 0.05, 1)
+    assert (mon.rssi, mon.remrssi) == (200, 180)
+
+
+def test_timesync_round_trip_and_answers() -> None:
+    mon = LinkMonitor("40m")
+    request = mon.due_timesync(10.0)
+    assert request is not None and request.tc1 == 0 and mon.due_timesync(10.5) is None
+    answer = _decode([encode(M.MAVLink_timesync_message(123_000, request.ts1), _vehicle())])
+    assert mon.observe(answer[0], 10.2) == []
+    assert mon.rtt_s == pytest.approx(0.2)
+    asked = _decode([encode(M.MAVLink_timesync_message(0, 777), _vehicle())])
+    reply = mon.observe(asked[0], 11.0)
+    assert len(reply) == 1 and reply[0].ts1 == 777 and reply[0].tc1 == 11_000_000_000
+
+
+def test_best_link_prefers_wired_then_2g4_then_40m_then_the_last_heard() -> None:
+    mons = {n: LinkMonitor(n) for n in ("40m", "2g4", "wired")}
+    assert best_link(mons, 0.0, 1) is None
+    hb = _decode([encode(_heartbeat(), _vehicle())])[0]
+    for n in mons:
+        mons[n].observe(hb, 1.0)
+    assert best_link(mons, 1.5, 1) == "wired"
+    mons["wired"].last_heard[1] = -10.0
+    assert best_link(mons, 1.5, 1) == "2g4"
+    mons["2g4"].last_heard[1] = -5.0
+    assert best_link(mons, 1.5, 1) == "40m"
+    assert best_link(mons, 100.0, 1) == "40m"  # none live: the one heard last
+
+
+def test_vehicle_state_ignores_other_ground_stations_and_sees_a_restart() -> None:
+    state = VehicleState(1)
+    gcs = M.MAVLink(None, srcSystem=1, srcComponent=190)
+    other = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    for msg in _decode([encode(other, gcs), encode(_heartbeat(), _vehicle())]):
+        state.update(msg, 0.0)
+    assert state.mode_name == "AUTO"
+    enc = _vehicle()
+    for boot_ms in (5000, 9000, 1200):
+        gpi = M.MAVLink_global_position_int_message(boot_ms, 517463000, -12585000, 54_500,
+                                                    -1500, 0, 0, 0, 9000)
+        state.update(_decode([encode(gpi, enc)])[0], 0.0)
+    assert state.reboots == 1 and state.relative_alt_m == -1.5
+    medium = M.MAVLink_named_value_int_message(0, b"MEDIUM", 2)
+    state.update(_decode([encode(medium, enc)])[0], 0.0)
+    assert state.medium_name == "SUBMERGED" and state.depth_m == 1.5
+
+
+def test_a_message_on_two_links_is_handled_once_and_loss_is_declared_in_time() -> None:
+    ports = {"2g4": free_udp_port(), "40m": free_udp_port()}
+
+    async def run() -> tuple[int, int, list[tuple[str, bool, float]]]:
+        links = {n: f"udpin:127.0.0.1:{p}" for n, p in ports.items()}
+        changes: list[tuple[str, bool, float]] = []
+        texts: list[str] = []
+        async with GroundStation(links) as gs:
+            gs.on_link_change(lambda sysid, link, up: changes.append(
+                (link, up, time.monotonic())))
+            gs.on_message(lambda link, msg: texts.append(msg.get_type()))
+            encs = {n: _vehicle() for n in ports}  # one encoder per radio, as the SITL has
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.bind(("127.0.0.1", 0))
+                text = M.MAVLink_statustext_message(6, b"Splashdown: floating")
+                for n, p in ports.items():
+                    s.sendto(encode(_heartbeat(), encs[n]), ("127.0.0.1", p))
+                    s.sendto(encode(text, encs[n]), ("127.0.0.1", p))
+                # The same text again on one link a moment later: a real repeat, kept.
+                await asyncio.sleep(0.1)
+                s.sendto(encode(text, encs["2g4"]), ("127.0.0.1", ports["2g4"]))
+                # 40m keeps talking; 2g4 falls silent now.
+                t_silent = time.monotonic()
+                for _ in range(40):
+                    await asyncio.sleep(0.05)
+                    s.sendto(encode(_heartbeat(), encs["40m"]), ("127.0.0.1", ports["40m"]))
+                return texts.count("STATUSTEXT"), gs.duplicates, [
+                    (lk, up, t - t_silent) for lk, up, t in changes]
+
+    n_texts, duplicates, changes = asyncio.run(run())
+    assert n_texts == 2 and duplicates >= 2
+    downs = [(lk, t) for lk, up, t in changes if not up]
+    assert [lk for lk, _ in downs] == ["2g4"]
+    assert LINK_TIMEOUT_S - 0.1 < downs[0][1] < LINK_TIMEOUT_S + 0.3
