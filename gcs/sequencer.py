@@ -291,8 +291,10 @@ class Sequencer:
                 j = pm.plan_item[s.mission_seq]
                 what = "" if j is None else \
                     f" ({missions.model.item_type_name(self.plan.phases[pm.index].items[j])})"
-                self.emit("item", f"item {s.mission_seq} of {last}{what}",
-                          seq=s.mission_seq, total=last, links=self._link_summary())
+                links = self._link_summary()
+                radios = " ".join(f"{n} {'up' if up else 'DOWN'}" for n, up in links.items())
+                self.emit("item", f"item {s.mission_seq} of {last}{what}  [{radios}]",
+                          seq=s.mission_seq, total=last, links=links)
 
         target = Mode.AUTO if pm.medium is Medium.AERIAL else Mode.AQUA_AUTO
         reboots = s.reboots

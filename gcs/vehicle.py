@@ -18,7 +18,7 @@ from gcs.errors import GcsError
 from gcs.state import VehicleState
 from protocols.base import Peer, mavlink
 from protocols.command import CommandClient, CommandResult
-from protocols.mission import MissionClient, MissionItem, TransferResult
+from protocols.mission import MissionClient, MissionItem, MissionTimeouts, TransferResult
 from protocols.modes import Mode, parse_mode
 from protocols.params import (
     ParamClient,
@@ -33,6 +33,11 @@ if TYPE_CHECKING:
 
 M = mavlink
 FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (ArduPilot)
+# Resends per mission message before giving up. The spec's 5 lose one item in 500 at 20 %
+# loss each way (0.36^6), so a 200-item transfer would fail a third of the time; with 15 a
+# transfer fails only when the link is really gone, which NO_LINK_S tells sooner.
+MISSION_RETRIES = 15
+NO_LINK_S = 10.0  # a transfer with no live link for this long is cancelled
 
 
 def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
@@ -62,7 +67,10 @@ class Vehicle:
         own = (station.sysid, station.compid)
         self.commands = CommandClient(*own, target)
         self.params = ParamClient(*own, target)
-        self.mission = MissionClient(target, Peer(*own), download_window=4)
+        self.mission = MissionClient(target, Peer(*own), download_window=4,
+                                     timeouts=MissionTimeouts(retries=MISSION_RETRIES))
+        self._no_link_since: float | None = None
+        self._no_link_reason: str | None = None
         self._command_waiters: dict[int, asyncio.Future[CommandResult]] = {}
         self._param_waiters: list[tuple[Callable[[ParamResult], bool],
                                         asyncio.Future[ParamResult]]] = []
@@ -94,7 +102,19 @@ class Vehicle:
         self._send(self.commands.tick(now))
         self._send(self.params.tick(now))
         self._send(self.mission.tick(now))
+        self._watch_links(now)
         self._collect()
+
+    def _watch_links(self, now: float) -> None:
+        """Cancel a mission transfer that has had no live link for NO_LINK_S."""
+        if any(s.up for s in self.station.link_states(self.sysid).values()):
+            self._no_link_since = None
+            return
+        if self._no_link_since is None:
+            self._no_link_since = now
+        elif self.mission.busy and now - self._no_link_since >= NO_LINK_S:
+            self._send(self.mission.cancel(now))
+            self._no_link_reason = f"no live link to vehicle {self.sysid} for {NO_LINK_S:g} s"
 
     def _collect(self) -> None:
         for result in self.commands.take_results():
@@ -218,12 +238,13 @@ class Vehicle:
     async def _mission_op(self, start: Callable[[float], list[mavlink.MAVLink_message]],
                           what: str) -> TransferResult:
         async with self._mission_lock:
+            self._no_link_reason = None
             fut: asyncio.Future[TransferResult] = asyncio.get_running_loop().create_future()
             self._mission_waiter = fut
             self._send(start(self.station.now()))
             result = await fut
         if not result.ok:
-            why = result.reason or "cancelled"
+            why = result.reason or self._no_link_reason or "cancelled"
             raise GcsError(f"vehicle {self.sysid}: mission {what} failed: {why}")
         return result
 

@@ -88,8 +88,10 @@ class FakeVehicle(asyncio.DatagramProtocol):
 @contextlib.asynccontextmanager
 async def bad_vehicle(script: Script, ack_s: float | None = None
                       ) -> AsyncIterator[tuple[Vehicle, FakeVehicle]]:
-    """A ground station and the scripted vehicle it discovered. ``ack_s`` shortens the mission
-    client's ack timeout (1.5 s) for tests that wait out all 5 retries; the logic is the same."""
+    """A ground station and the scripted vehicle it discovered. The mission client gets the
+    spec's 5 retries (the ground station uses more, for lossy radios) so that the tests that
+    wait them out stay short; ``ack_s`` shortens its ack timeout (1.5 s) too. The logic is
+    the same."""
     port = free_udp_port()
     async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
         loop = asyncio.get_running_loop()
@@ -98,8 +100,8 @@ async def bad_vehicle(script: Script, ack_s: float | None = None
         beat = asyncio.create_task(fake.heartbeat())
         try:
             vehicle = await gs.wait_vehicle(1, timeout_s=5.0)
-            if ack_s is not None:
-                vehicle.mission.timeouts = MissionTimeouts(ack_s=ack_s)
+            vehicle.mission.timeouts = MissionTimeouts(retries=5) if ack_s is None else \
+                MissionTimeouts(ack_s=ack_s, retries=5)
             yield vehicle, fake
         finally:
             beat.cancel()

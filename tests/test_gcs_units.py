@@ -153,3 +153,28 @@ def test_a_message_on_two_links_is_handled_once_and_loss_is_declared_in_time() -
     downs = [(lk, t) for lk, up, t in changes if not up]
     assert [lk for lk, _ in downs] == ["2g4"]
     assert LINK_TIMEOUT_S - 0.1 < downs[0][1] < LINK_TIMEOUT_S + 0.3
+
+
+def test_a_transfer_with_no_live_link_is_cancelled_with_the_reason(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import gcs.vehicle
+    from gcs.errors import GcsError
+    from protocols.mission import MissionItem
+
+    monkeypatch.setattr(gcs.vehicle, "NO_LINK_S", 1.0)
+    port = free_udp_port()
+
+    async def run() -> tuple[str, float]:
+        async with GroundStation({"2g4": f"udpin:127.0.0.1:{port}"}) as gs:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.bind(("127.0.0.1", 0))
+                s.sendto(encode(_heartbeat(), _vehicle()), ("127.0.0.1", port))
+                vehicle = await gs.wait_vehicle(1, 5.0)
+                t0 = time.monotonic()  # the vehicle never answers again: it dived
+                with pytest.raises(GcsError) as err:
+                    await vehicle.upload_mission([MissionItem(0, 0, 16)])
+                return str(err.value), time.monotonic() - t0
+
+    message, took = asyncio.run(run())
+    assert message == ("vehicle 1: mission upload failed: no live link to vehicle 1 for 1 s")
+    assert took < LINK_TIMEOUT_S + 1.0 + 0.5
