@@ -38,6 +38,7 @@ FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (Ar
 # transfer fails only when the link is really gone, which NO_LINK_S tells sooner.
 MISSION_RETRIES = 15
 NO_LINK_S = 10.0  # a transfer with no live link for this long is cancelled
+BYTEWISE_AUTOPILOTS = frozenset({M.MAV_AUTOPILOT_PX4, M.MAV_AUTOPILOT_GENERIC})
 
 
 def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
@@ -86,6 +87,9 @@ class Vehicle:
 
     def _receive(self, msg: mavlink.MAVLink_message, now: float) -> None:
         self.state.update(msg, now)
+        if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
+            # PX4 and MAVSDK's servers send integer parameters byte-wise, ArduPilot C-cast.
+            self.params.bytewise = msg.autopilot in BYTEWISE_AUTOPILOTS
         self._send(self.commands.receive(msg, now))
         self._send(self.params.receive(msg, now))
         self._send(self.mission.receive(msg, now))

@@ -75,8 +75,10 @@ __all__ = [
     "decode_param_id",
     "encode_param_id",
     "f32",
+    "from_wire",
     "param_type_name",
     "same_f32",
+    "to_wire",
 ]
 
 log = logging.getLogger(__name__)
@@ -102,6 +104,35 @@ _TABLE_TYPES = frozenset({REAL32, *_INT_RANGES})
 
 
 # --- encoding helpers ----------------------------------------------------------------------
+
+_BYTEWISE_FORMATS = {
+    mavlink.MAV_PARAM_TYPE_UINT8: "<B3x", mavlink.MAV_PARAM_TYPE_INT8: "<b3x",
+    mavlink.MAV_PARAM_TYPE_UINT16: "<H2x", mavlink.MAV_PARAM_TYPE_INT16: "<h2x",
+    mavlink.MAV_PARAM_TYPE_UINT32: "<I", mavlink.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+def from_wire(value: float, param_type: int, bytewise: bool) -> float:
+    """A PARAM_VALUE's ``param_value`` as the number it stands for.
+
+    ArduPilot casts integers to float (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST); PX4 and
+    MAVSDK's param_server put the integer's bytes in the float's
+    (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE): read as a float, 1 is then 1.4e-45."""
+    fmt = _BYTEWISE_FORMATS.get(param_type)
+    if not bytewise or fmt is None:
+        return value
+    return float(struct.unpack(fmt, struct.pack("<f", value))[0])
+
+
+def to_wire(value: float, param_type: int, bytewise: bool) -> float:
+    """The ``param_value`` to send for ``value`` (the inverse of ``from_wire``)."""
+    fmt = _BYTEWISE_FORMATS.get(param_type)
+    if not bytewise or fmt is None or not math.isfinite(value) or value != int(value):
+        return value
+    lo, hi = _INT_RANGES[param_type]
+    if not lo <= value <= hi:
+        return value  # out of range: sent as it is, for the vehicle to refuse
+    return struct.unpack("<f", struct.pack(fmt, int(value)))[0]
 
 
 def f32(value: float) -> float:
@@ -704,6 +735,9 @@ class ParamClient:
         self.values: dict[str, float] = {}
         self.types: dict[str, int] = {}
         self.count: int | None = None
+        # PX4-style integer encoding (see ``from_wire``); the ground station sets it from the
+        # vehicle's HEARTBEAT (autopilot type) or AUTOPILOT_VERSION capabilities.
+        self.bytewise = False
         self._fetch: _Fetch | None = None
         self._reads: dict[str | int, _Single] = {}
         self._writes: dict[str, _Single] = {}
@@ -766,7 +800,8 @@ class ParamClient:
             raise LocalProtocolError(f"{name}: bad MAV_PARAM_TYPE {ptype}")
         tgt = self.target
         msg = mavlink.MAVLink_param_set_message(
-            tgt.system, tgt.component, encode_param_id(name), value, ptype
+            tgt.system, tgt.component, encode_param_id(name),
+            to_wire(value, ptype, self.bytewise), ptype
         )
         self._writes[name] = _Single(msg, now + self.timeout.value, requested=value)
         return [msg]
@@ -783,7 +818,8 @@ class ParamClient:
                 op.texts.add(msg)
             return []
         name = decode_param_id(msg.param_id)
-        value, ptype, count, index = float(msg.param_value), msg.param_type, msg.param_count, None
+        ptype, count, index = msg.param_type, msg.param_count, None
+        value = from_wire(float(msg.param_value), ptype, self.bytewise)
         self.values[name] = value
         self.types[name] = ptype
         self.count = count

@@ -13,9 +13,9 @@ What MAVSDK 4.1's servers do, as found here:
 - param_server: answers PARAM_REQUEST_LIST with every parameter and PARAM_REQUEST_READ by
   name. Float parameters come through exactly. Integer parameters are sent byte-wise (the
   int32's bits in ``param_value``, MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE, as PX4 does),
-  whereas this ground station's parameter client follows ArduPilot's C cast: it shows the
-  integer 1 as 1.4e-45. Asserted as found (the raw floats decode byte-wise to the provided
-  integers); see the report.
+  where ArduPilot casts them (read C-cast, the integer 1 would be 1.4e-45). The ground station
+  decodes byte-wise for PX4 and generic autopilots (MAVSDK's heartbeat says GENERIC), so the
+  integers come out as provided, and a set of an integer is sent and verified byte-wise.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import struct
 import subprocess
 import sys
 import threading
@@ -134,11 +133,6 @@ def as_reported(item: MissionItem) -> dict[str, Any]:
     return out
 
 
-def bytewise_int(value: float) -> int:
-    """An int32 sent byte-wise in PARAM_VALUE's float (PX4's and MAVSDK's encoding)."""
-    return int(struct.unpack("<i", struct.pack("<f", value))[0])
-
-
 def test_mission_upload_download_set_current_and_clear_against_mavsdk(mavsdk_vehicle) -> None:
     proc, port, _ = mavsdk_vehicle
     items = plan(30)
@@ -181,8 +175,7 @@ def test_parameters_from_mavsdk_param_server(mavsdk_vehicle) -> None:
     for name, value in floats.items():
         assert every[name] == pytest.approx(value, rel=1e-7), name
     assert speed == floats["WPNAV_SPEED"]
-    # Integers arrive byte-wise, not C-cast: as found, MAVSDK's encoding and not ours.
+    # Integers arrive byte-wise and are decoded so: the values MAVSDK was given.
     for name, value in ints.items():
-        assert bytewise_int(every[name]) == value, (name, every[name])
-    assert bytewise_int(radius) == ints["WPNAV_RADIUS"]
-    assert radius != ints["WPNAV_RADIUS"]
+        assert every[name] == value, (name, every[name])
+    assert radius == ints["WPNAV_RADIUS"]

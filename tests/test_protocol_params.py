@@ -546,3 +546,18 @@ def test_client_ignores_values_from_other_systems() -> None:
     link.send_from_a([mavlink.MAVLink_param_value_message(b"ARMING_CHECK", 3.0, INT32, 5, 2)])
     client.receive(link.receive_at_b()[0], 0.1)
     assert client.take_results() == [] and client.values == {}
+
+
+@pytest.mark.parametrize("ptype", [mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8,
+                                   mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT16,
+                                   mavlink.MAV_PARAM_TYPE_INT32])
+def test_bytewise_integers_round_trip_and_c_cast_is_left_alone(ptype: int) -> None:
+    from protocols.params import _INT_RANGES, from_wire, to_wire
+    lo, hi = _INT_RANGES[ptype]
+    for v in (lo, -1 if lo < 0 else 0, 1, 77, hi):
+        wire = to_wire(float(v), ptype, True)
+        assert from_wire(wire, ptype, True) == v
+        assert to_wire(float(v), ptype, False) == v == from_wire(float(v), ptype, False)
+    # As PX4 sends it, the integer 1 read as a float is a denormal, not 1.
+    assert 0 < to_wire(1.0, mavlink.MAV_PARAM_TYPE_INT32, True) < 1e-44
+    assert to_wire(2.5, mavlink.MAV_PARAM_TYPE_REAL32, True) == 2.5
