@@ -122,7 +122,8 @@ class Autopilot:
         self.neutral_heave_n = neutral_heave_thrust_n(vehicle_params, water_density_kg_m3)
         self.settings = guidance.NavSettings()
         self.air_ctrl = AerialController(gains, vehicle_params)
-        self.water_ctrl = AquaticController(gains, vehicle_params, self.neutral_heave_n)
+        self.water_ctrl = AquaticController(gains, vehicle_params, self.neutral_heave_n,
+                                            water_density_kg_m3)
         self.air = guidance.AirNav(self.settings, gains.hover_thrust_n)
         self.water = guidance.WaterNav(self.settings)
         self.mission = MissionExecutor()
@@ -557,6 +558,10 @@ class Autopilot:
             change = mon.update(reading, s, now)
             if change is not None:
                 self._battery_changed(mon, s, change)
+        # The aquatic thrusters' power limit, from what the NiMH can give now (failsafe.py).
+        pct = self._p["AQUA_BAT_PWR_PCT"]
+        self.water_ctrl.power_limit_w = math.inf if pct <= 0.0 else \
+            pct / 100.0 * self.batteries[1].max_power_w(self.p.aquatic_avionics_current_a)
 
     # ================================================================== failsafes
     def _apply(self, kind: str, decision: Decision, text: str, severity: int) -> None:

@@ -16,6 +16,11 @@ roll/pitch angles and a collective directly; ALT_HOLD angles and a climb rate.
 Water (``AquaticController``): depth (PID + the net-buoyancy feed-forward, + down), heading
 (PID on an unwrapped heading), surge speed (PI) -> (Z, X, N) -> thruster commands
 (``mix_water``'s law, yaw before surge). AQUA_MANUAL passes forces straight to the mixer.
+The mixer's output then goes through the battery power limit (``power_limit_w``, set by the
+autopilot from the battery-2 monitor): when the thrusters' predicted electrical power
+(``ThrusterPowerModel``) exceeds it, all three commands are scaled down together, so the
+force's direction is kept and the NiMH never browns out (ArduSub's MOT_BAT_CURR_MAX limits its
+thrusters' outputs the same way, from their predicted current).
 
 ``Pid`` is ``control.pid.pid_update``'s law exactly (two-degree-of-freedom PID, prefilter,
 derivative on the filtered measurement, conditional integration, clamps) with its state kept in
@@ -382,10 +387,46 @@ class WaterSetpoint:
         self.surge_n = 0.0
 
 
-class AquaticController:
-    """Depth, heading and surge loops and the aquatic mixer (module docstring)."""
+class ThrusterPowerModel:
+    """The electrical power the three aquatic thrusters draw for given commands (W).
 
-    def __init__(self, gains: AutopilotGains, p: VehicleParams, neutral_heave_n: float) -> None:
+    The autopilot's model of its own thrusters, as a thrust stand would give it: thrust is
+    linear in the command (heave_thrust_max_n, rear_thrust_max_n at +-1) and the shaft power of
+    a thruster in the fluid is momentum theory's |T|^1.5 / sqrt(2 rho A), divided by the
+    thrusters' efficiency: P = sum c_i |u_i|^1.5. Fully wet thrusters are assumed (at the
+    surface a thruster half out of the water draws less: the limit is then conservative).
+    """
+
+    __slots__ = ("c_heave", "c_rear")
+
+    def __init__(self, p: VehicleParams, density_kg_m3: float) -> None:
+        area = math.pi * p.thruster_prop_diameter_m ** 2 / 4.0
+        k = 1.0 / (math.sqrt(2.0 * density_kg_m3 * area) * p.thruster_efficiency)
+        self.c_heave = k * p.heave_thrust_max_n ** 1.5
+        self.c_rear = k * p.rear_thrust_max_n ** 1.5
+
+    def power_w(self, heave: float, left: float, right: float) -> float:
+        """Predicted electrical power (W) of the commands (each -1..1)."""
+        return (self.c_heave * abs(heave) ** 1.5
+                + self.c_rear * (abs(left) ** 1.5 + abs(right) ** 1.5))
+
+    def scale_to(self, out: tuple[float, float, float], limit_w: float
+                 ) -> tuple[tuple[float, float, float], float]:
+        """The commands scaled by one factor s <= 1 so their power is at most ``limit_w``
+        (P(s u) = s^1.5 P(u)), and s."""
+        power = self.power_w(*out)
+        if power <= limit_w:
+            return out, 1.0
+        s = (limit_w / power) ** (2.0 / 3.0) if limit_w > 0.0 else 0.0
+        return (out[0] * s, out[1] * s, out[2] * s), s
+
+
+class AquaticController:
+    """Depth, heading and surge loops, the aquatic mixer and the battery power limit (module
+    docstring)."""
+
+    def __init__(self, gains: AutopilotGains, p: VehicleParams, neutral_heave_n: float,
+                 density_kg_m3: float = 1000.0) -> None:
         self.depth = Pid(gains.depth)
         self.heading = Pid(gains.heading)
         self.surge = Pid(gains.surge)
@@ -397,6 +438,9 @@ class AquaticController:
         self._psi_unw = 0.0
         self._modes = (-1, -1, -1)
         self.output = (0.0, 0.0, 0.0)
+        self.power_model = ThrusterPowerModel(p, density_kg_m3)
+        self.power_limit_w = math.inf  # the thrusters' electrical power limit (W)
+        self.power_scale = 1.0  # the last step's scale factor (1: not limited)
 
     def engage(self, est) -> None:
         self._psi_last = self._psi_unw = est.euler_rad[2]
@@ -434,5 +478,9 @@ class AquaticController:
             yaw = sp.yaw_nm
         surge = self.surge.update(sp.speed, u, dt) if sp.s_mode == S_SPEED else sp.surge_n
         out = mix_water_fast(heave, surge, yaw, self.heave_max, self.rear_max, self.arm)
+        if self.power_limit_w < math.inf:
+            out, self.power_scale = self.power_model.scale_to(out, self.power_limit_w)
+        else:
+            self.power_scale = 1.0
         self.output = out
         return out

@@ -38,6 +38,13 @@ the current's control noise), and the step dominates the sums. Once fitted, a re
 change implies a resistance below 0 or above 3 R + 0.05 ohm is left out (a voltage step the
 current does not explain, e.g. a pack swapped or a glitch, is not resistance).
 
+Power limit. The monitor also says how much power the pack can give (``max_power_w``): a
+source of EMF E behind R delivers at most E'^2 / 4R (E' = E - I_c R with I_c the constant
+current of the avionics beside the load), at terminal voltage E'/2; asked for more it browns
+out. The autopilot keeps the aquatic thrusters under AQUA_BAT_PWR_PCT of it
+(``control.AquaticController.power_limit_w``), so a healthy pack never browns out in normal
+manoeuvres and a brownout stays what it means: a pack that is empty or failing.
+
 Depth. Deeper than AQUA_DEPTH_MAX (> 0) -> AQUA_SURFACE; clears 0.25 m shallower.
 """
 
@@ -146,6 +153,15 @@ class BatteryMonitor:
         self._s_ii = keep * self._s_ii + di * di
         if self._s_ii > RES_MIN_EXCITATION_A2 and self._s_vi > 0.0:
             self.resistance_ohm = self._s_vi / self._s_ii
+
+    def max_power_w(self, constant_current_a: float = 0.0) -> float:
+        """The most power (W) the pack can deliver to a load beside ``constant_current_a``:
+        E'^2 / 4R with E' = resting voltage - I_c R (inf until R has been fitted)."""
+        r = self.resistance_ohm
+        if not r > 0.0 or not math.isfinite(self.resting_v):
+            return math.inf
+        e = self.resting_v - constant_current_a * r
+        return e * e / (4.0 * r) if e > 0.0 else 0.0
 
     def update(self, reading, s: BatterySettings, now: float) -> tuple[int, int] | None:
         """Take one reading (``vehicle.battery.BatteryReading``); (old, new) level when it

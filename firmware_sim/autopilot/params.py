@@ -161,6 +161,11 @@ def autopilot_param_specs() -> list[ParamSpec]:
         ParamSpec("AQUA_DEPTH_MAX", 3.0, REAL, 0.0, 100.0,
                   "Maximum depth: deeper, the vehicle surfaces (failsafe); deeper targets are "
                   "refused; 0 disables", "m"),
+        ParamSpec("AQUA_BAT_PWR_PCT", 70.0, REAL, 0.0, 100.0,
+                  "Aquatic thrusters' power limit: their commands are scaled down so their "
+                  "electrical power stays under this share of the power battery 2 can give "
+                  "(E^2/4R from its resting voltage and resistance estimate), as ArduSub's "
+                  "MOT_BAT_CURR_MAX; 0 disables", "%"),
     ]
 
 
