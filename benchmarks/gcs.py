@@ -26,8 +26,11 @@
      ratio is then an upper bound), with ``peer_projected_s`` from ``wp status`` (items held
      at the cap, extrapolated).
    - Targets (issue 6): download <= 0.3x MAVProxy's time at 20 % loss, upload <= 0.7x, and
-     every trial succeeds. Trials per case: ``TRIALS`` (``GCS_BENCH_FULL=1`` runs 20 of each,
-     for ours and MAVProxy alike: about half an hour).
+     every trial succeeds. Trials (``TRIALS``), to keep the module near 5 minutes on 2 cores:
+     ours 3 uploads + 3 downloads at 0 % and 6 + 6 at 20 %; MAVProxy 3 + 3 at 0 % and 3 + 1 at
+     20 % (its download at 20 % takes about 3 minutes even at 10x: it waits 2 s before
+     re-requesting a lost item; capped at 60 s). ``GCS_BENCH_FULL=1`` runs 20 of each for both
+     (about an hour).
 
 2. Link-loss detection: a SITL at real time streaming on ``2g4`` through a relay in this process
    (forwarding both ways on loopback); the relay stops forwarding at a random instant, and the
@@ -41,7 +44,8 @@
    counting), each vehicle's timeline shifted by i/50 s; a separate process replays them to a
    ``GroundStation`` listening on three ``udpin`` links in a process of its own. That process's
    CPU time (``time.process_time``) over 10 s after 2 s of warm-up, as % of a core (target
-   < 50 %), and the number of vehicles it discovered (target 50).
+   < 50 %), and the number of vehicles it discovered (target 50). If the replay fell behind
+   (a loaded machine), the CPU figure is scaled up to the rate offered, never down.
 """
 
 from __future__ import annotations
@@ -70,12 +74,15 @@ ITEMS = 200
 LOSS = 0.2
 SPEEDUP = 10.0
 FULL = os.environ.get("GCS_BENCH_FULL") == "1"
-# (ground station, loss) -> trials of upload + download
-TRIALS: dict[tuple[str, float], int] = {
-    ("ours", 0.0): 20 if FULL else 3, ("ours", LOSS): 20 if FULL else 6,
-    ("mavproxy", 0.0): 20 if FULL else 3, ("mavproxy", LOSS): 20 if FULL else 1,
+# (ground station, loss, operation) -> trials
+TRIALS: dict[tuple[str, float, str], int] = {
+    (who, loss, op): 20 if FULL else n
+    for (who, loss), (n_up, n_down) in {("ours", 0.0): (3, 3), ("ours", LOSS): (6, 6),
+                                        ("mavproxy", 0.0): (3, 3),
+                                        ("mavproxy", LOSS): (3, 1)}.items()
+    for op, n in (("upload", n_up), ("download", n_down))
 }
-MAVPROXY_CAP_S = {"upload": 60.0, "download": 300.0 if FULL else 90.0}
+MAVPROXY_CAP_S = {"upload": 30.0, "download": 300.0 if FULL else 60.0}
 OURS_CAP_S = 120.0
 UPLOAD_TARGET_RATIO = 0.7
 DOWNLOAD_TARGET_RATIO = 0.3
@@ -201,32 +208,35 @@ async def _ours_missions(port: int, state_dir: Path, fault: Any, alts: _Altitude
             _set_loss(fault, loss)
             up, down = cases.setdefault(("upload", loss), _Case()), \
                 cases.setdefault(("download", loss), _Case())
-            for _ in range(TRIALS[("ours", loss)]):
-                items = _mission(alts.next())
-                up.trials += 1
-                t0 = time.monotonic()
-                try:
-                    await asyncio.wait_for(vehicle.upload_mission(items, verify=False),
-                                           OURS_CAP_S)
-                    dt = time.monotonic() - t0
-                    if _holds(state_dir, items):
-                        up.times.append(dt)
-                    else:
-                        up.errors.append("the vehicle does not hold the mission sent")
-                except (TimeoutError, GcsError) as exc:
-                    up.errors.append(str(exc) or f"no result within {OURS_CAP_S:g} s")
-                held = _held(state_dir)
-                down.trials += 1
-                t0 = time.monotonic()
-                try:
-                    got = await asyncio.wait_for(vehicle.download_mission(), OURS_CAP_S)
-                    dt = time.monotonic() - t0
-                    if _same(got, held):
-                        down.times.append(dt)
-                    else:
-                        down.errors.append("the items differ from the vehicle's")
-                except (TimeoutError, GcsError) as exc:
-                    down.errors.append(str(exc) or f"no result within {OURS_CAP_S:g} s")
+            for trial in range(max(TRIALS[("ours", loss, "upload")],
+                                   TRIALS[("ours", loss, "download")])):
+                if trial < TRIALS[("ours", loss, "upload")]:
+                    up.trials += 1
+                    items = _mission(alts.next())
+                    t0 = time.monotonic()
+                    try:
+                        await asyncio.wait_for(vehicle.upload_mission(items, verify=False),
+                                               OURS_CAP_S)
+                        dt = time.monotonic() - t0
+                        if _holds(state_dir, items):
+                            up.times.append(dt)
+                        else:
+                            up.errors.append("the vehicle does not hold the mission sent")
+                    except (TimeoutError, GcsError) as exc:
+                        up.errors.append(str(exc) or f"no result within {OURS_CAP_S:g} s")
+                if trial < TRIALS[("ours", loss, "download")]:
+                    held = _held(state_dir)
+                    down.trials += 1
+                    t0 = time.monotonic()
+                    try:
+                        got = await asyncio.wait_for(vehicle.download_mission(), OURS_CAP_S)
+                        dt = time.monotonic() - t0
+                        if _same(got, held):
+                            down.times.append(dt)
+                        else:
+                            down.errors.append("the items differ from the vehicle's")
+                    except (TimeoutError, GcsError) as exc:
+                        down.errors.append(str(exc) or f"no result within {OURS_CAP_S:g} s")
                 await asyncio.sleep(0.2)
     _set_loss(fault, 0.0)
     return cases
@@ -302,10 +312,59 @@ def _mavproxy_items(lines: Sequence[str]) -> list[Any]:
     return out
 
 
-def _mavproxy_missions(port: int, state_dir: Path, work: Path, fault: Any,
-                       alts: _Altitudes) -> Cases:
+def _mavproxy_upload(mav: _MavProxy, items: Sequence[Any], path: Path, state_dir: Path,
+                     case: _Case) -> None:
     from missions import dumps_wpl
 
+    path.write_text(dumps_wpl(items))
+    case.trials += 1
+    n = len(mav.lines)
+    t0 = mav.say(f"wp load {path.name}")
+    done = mav.wait(lambda s: f"Sent all {ITEMS} waypoints" in s, n, MAVPROXY_CAP_S["upload"])
+    if done is not None and _holds(state_dir, items):
+        case.times.append(done[0] - t0)
+    elif done is not None:
+        case.errors.append("printed 'Sent all' but the vehicle does not hold it")
+    else:
+        case.errors.append(f"no 'Sent all' within {MAVPROXY_CAP_S['upload']:g} s")
+        if not case.times:
+            case.censored_at = MAVPROXY_CAP_S["upload"]
+
+
+def _mavproxy_download(mav: _MavProxy, state_dir: Path, case: _Case) -> None:
+    held = _held(state_dir)
+    case.trials += 1
+    n = len(mav.lines)
+    t0 = mav.say("wp list")
+    count = [0]
+
+    def item_line(s: str) -> bool:
+        if _ITEM_LINE.match(s):
+            count[0] += 1
+        return count[0] >= ITEMS
+
+    done = mav.wait(item_line, n, MAVPROXY_CAP_S["download"])
+    if done is not None:
+        got = [s for _, s in mav.lines[n:done[1] + 1] if _ITEM_LINE.match(s)]
+        if _same(_mavproxy_items(got[-ITEMS:]), held):
+            case.times.append(done[0] - t0)
+        else:
+            case.errors.append("the items differ from the vehicle's")
+        return
+    case.errors.append(f"not all {ITEMS} items within {MAVPROXY_CAP_S['download']:g} s")
+    if not case.times:
+        case.censored_at = MAVPROXY_CAP_S["download"]
+    n = len(mav.lines)
+    mav.say("wp status")  # "Have N of 200 waypoints": extrapolate from the share held
+    have = mav.wait(lambda s: re.search(r"Have \d+ of \d+", s) is not None, n, 5.0)
+    if have is not None:
+        m = re.search(r"Have (\d+) of (\d+)", mav.lines[have[1]][1])
+        if m and int(m.group(1)) > 0:
+            case.projected_s = MAVPROXY_CAP_S["download"] * int(m.group(2)) / int(m.group(1))
+
+
+def _mavproxy_missions(port: int, state_dir: Path, work: Path, fault: Any,
+                       alts: _Altitudes) -> Cases:
     cases: Cases = {}
     mav = _MavProxy(port, work)
     try:
@@ -316,56 +375,16 @@ def _mavproxy_missions(port: int, state_dir: Path, work: Path, fault: Any,
             _set_loss(fault, loss)
             up, down = cases.setdefault(("upload", loss), _Case()), \
                 cases.setdefault(("download", loss), _Case())
-            for trial in range(TRIALS[("mavproxy", loss)]):
-                items = _mission(alts.next())
-                path = work / f"m{trial}.waypoints"
-                path.write_text(dumps_wpl(items))
-                up.trials += 1
-                n = len(mav.lines)
-                t0 = mav.say(f"wp load {path.name}")
-                done = mav.wait(lambda s: f"Sent all {ITEMS} waypoints" in s, n,
-                                MAVPROXY_CAP_S["upload"])
-                if done is not None and _holds(state_dir, items):
-                    up.times.append(done[0] - t0)
-                elif done is not None:
-                    up.errors.append("printed 'Sent all' but the vehicle does not hold it")
-                else:
-                    up.errors.append(f"no 'Sent all' within {MAVPROXY_CAP_S['upload']:g} s")
-                    if not up.times:
-                        up.censored_at = MAVPROXY_CAP_S["upload"]
-                time.sleep(0.5)
-                held = _held(state_dir)
-                down.trials += 1
-                n = len(mav.lines)
-                t0 = mav.say("wp list")
-                count = [0]
-
-                def item_line(s: str, count: list[int] = count) -> bool:
-                    if _ITEM_LINE.match(s):
-                        count[0] += 1
-                    return count[0] >= ITEMS
-
-                done = mav.wait(item_line, n, MAVPROXY_CAP_S["download"])
-                if done is not None:
-                    got = [s for _, s in mav.lines[n:done[1] + 1] if _ITEM_LINE.match(s)]
-                    if _same(_mavproxy_items(got[-ITEMS:]), held):
-                        down.times.append(done[0] - t0)
-                    else:
-                        down.errors.append("the items differ from the vehicle's")
-                else:
-                    down.errors.append(f"not all {ITEMS} items within "
-                                       f"{MAVPROXY_CAP_S['download']:g} s")
-                    if not down.times:
-                        down.censored_at = MAVPROXY_CAP_S["download"]
-                    n = len(mav.lines)
-                    mav.say("wp status")
-                    have = mav.wait(lambda s: s.startswith("Have "), n, 5.0)
-                    if have is not None:
-                        m = re.match(r"Have (\d+) of (\d+)", mav.lines[have[1]][1])
-                        if m and int(m.group(1)) > 0:
-                            down.projected_s = MAVPROXY_CAP_S["download"] * int(m.group(2)) \
-                                / int(m.group(1))
-                time.sleep(0.5)
+            n_up, n_down = TRIALS[("mavproxy", loss, "upload")], \
+                TRIALS[("mavproxy", loss, "download")]
+            for trial in range(max(n_up, n_down)):
+                if trial < n_up:
+                    _mavproxy_upload(mav, _mission(alts.next()), work / f"m{trial}.waypoints",
+                                     state_dir, up)
+                    time.sleep(0.5)
+                if trial < n_down:
+                    _mavproxy_download(mav, state_dir, down)
+                    time.sleep(0.5)
     finally:
         mav.close()
         _set_loss(fault, 0.0)
@@ -548,7 +567,7 @@ def _replay_process(recording: Recording, ports: dict[str, int], vehicles: int,
     schedule.sort(key=lambda e: e[0])
     socks = {link: socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for link in ports}
     dest = {link: ("127.0.0.1", port) for link, port in ports.items()}
-    conn.send(len(schedule))
+    conn.send(len(schedule) / duration_s)
     t0 = time.monotonic()
     k = 0
     while k < len(schedule):
@@ -581,10 +600,11 @@ def _fleet(recording: Recording) -> dict[str, float]:
         replayer.start()
         if not rp_conn.poll(120.0):
             raise RuntimeError("the replay process did not start")
-        rp_conn.recv()
+        offered = rp_conn.recv()
         if not gs_conn.poll(duration + 60.0):
             raise RuntimeError("the ground station process did not report")
         result: dict[str, float] = gs_conn.recv()
+        result["offered_messages_per_s"] = offered
         return result
     finally:
         for proc in (replayer, gs):
@@ -674,9 +694,16 @@ def run() -> dict[str, dict]:
         "cuts": [round(c, 3) for c in cuts], "detected": len(cuts), "of": CUTS,
         "note": "from the last datagram forwarded to on_link_change(up=False); MAVProxy's "
                 "documented 5 s is not measured here"}
+    # On a loaded machine the replay can fall behind; the CPU is then scaled up to the offered
+    # rate (never down), so the figure stands for every message the 50 vehicles send.
+    scale = max(1.0, fleet["offered_messages_per_s"] / max(fleet["messages_per_s"], 1.0))
     results["gcs_telemetry_50_vehicles_cpu"] = {
-        "value": round(fleet["cpu_pct"], 1), "unit": "% of a core", "target": CPU_TARGET_PCT,
-        "peer": None, "messages_per_s": round(fleet["messages_per_s"]),
+        "value": round(fleet["cpu_pct"] * scale, 1), "unit": "% of a core",
+        "target": CPU_TARGET_PCT, "peer": None, "measured_cpu_pct": round(fleet["cpu_pct"], 1),
+        "messages_per_s": round(fleet["messages_per_s"]),
+        "offered_messages_per_s": round(fleet["offered_messages_per_s"]),
+        "cpu_us_per_message": round(1e4 * fleet["cpu_pct"] / max(fleet["messages_per_s"], 1.0),
+                                    1),
         "vehicles_discovered": fleet["vehicles"]}
     results["gcs_telemetry_50_vehicles_discovered"] = {
         "value": fleet["vehicles"], "unit": "vehicles", "target": VEHICLES, "peer": None}
