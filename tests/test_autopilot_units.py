@@ -413,6 +413,7 @@ class _Host:
     def home_alt_amsl(self):
         return 56.0
 
+    @property
     def home_ned(self):
         return 0.0, 0.0
 
