@@ -192,6 +192,11 @@ def _run_config(args: argparse.Namespace):
                                 "tcp/127.0.0.1:7450")
     if args.no_zenoh and (args.zenoh_listen or args.zenoh_connect):
         problems.append("--no-zenoh: cannot be combined with --zenoh-listen or --zenoh-connect")
+    from firmware_sim.sensors.gps import UnknownGpsError, gps_type
+    try:
+        gps_type(args.gps)
+    except UnknownGpsError as exc:
+        problems.append(f"--gps: {exc}")
     if args.duration is not None and not args.duration > 0:
         problems.append(f"--duration {args.duration}: must be > 0 s")
     try:
@@ -215,6 +220,7 @@ def _run_config(args: argparse.Namespace):
                       state_dir=Path(args.state_dir) if args.state_dir else None,
                       wipe=args.wipe, seed=args.seed, signing_key=key, gcs_host=args.gcs_host,
                       outs=outs, binds=binds, vehicle_params=overrides,
+                      gps=args.gps.strip().lower(),
                       zenoh=not args.no_zenoh,
                       zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
                       zenoh_connect=tuple(args.zenoh_connect))
@@ -253,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--world", default=None, metavar="PLAN",
                      help="fly in the world a mission plan describes (its water region, "
                      "depth, fluid, bridge) and from its home, unless --home/--water say")
+    run.add_argument("--gps", default="m8", metavar="TYPE",
+                     help="the GPS receiver: m8 (u-blox M8 standalone, 2 m CEP; default) or "
+                     "rtk (RTK fixed, 2 cm, fix_type 6): docs/sitl.md")
     run.add_argument("--state-dir", default=None, metavar="DIR",
                      help="keep parameters and the mission here across restarts")
     run.add_argument("--wipe", action="store_true",

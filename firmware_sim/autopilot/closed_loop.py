@@ -25,7 +25,7 @@ from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimator, EstimatorParams
 from firmware_sim.geo import DEFAULT_HOME, Home
-from firmware_sim.sensors.suite import SensorSuite
+from firmware_sim.sensors.suite import SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
@@ -56,7 +56,8 @@ class ClosedLoop:
     def start(cls, position_ned: tuple[float, float, float] | None = None,
               heading_rad: float = 0.0, world: World | None = None,
               vehicle: VehicleParams = DEFAULT_PARAMS, home: Home = DEFAULT_HOME,
-              seed: int = 1, params: dict[str, float] | None = None) -> ClosedLoop:
+              seed: int = 1, params: dict[str, float] | None = None,
+              sensors: SensorParams | None = None) -> ClosedLoop:
         world = World() if world is None else world
         if position_ned is None:
             x0 = standing_state(vehicle, world, heading_rad=heading_rad)
@@ -64,8 +65,8 @@ class ClosedLoop:
         else:
             x0 = make_state(position_ned=position_ned, euler_rad=(0.0, 0.0, heading_rad))
         sim = VehicleSim(vehicle, world, x0)
-        sensors = SensorSuite(np.random.default_rng(seed), home=home)
-        est = Estimator(EstimatorParams.for_vehicle(vehicle, sensors.params), home,
+        suite = SensorSuite(np.random.default_rng(seed), sensors, home=home)
+        est = Estimator(EstimatorParams.for_vehicle(vehicle, suite.params), home,
                         initial_position_ned_m=position_ned)
         table = ParamTable(autopilot_param_specs())
         for name, value in (params or {}).items():
@@ -74,7 +75,7 @@ class ClosedLoop:
                 raise ValueError(result.reason)
         ap = Autopilot(vehicle, design_gains(vehicle, world), home, table,
                        world.fluid.density_kg_m3)
-        return cls(sim, sensors, est, ap, table)
+        return cls(sim, suite, est, ap, table)
 
     @property
     def now(self) -> float:

@@ -17,6 +17,21 @@ mass) is under the water surface where there is water: a few millimetres of wate
 1.575 GHz signal. After it comes out, the fix returns only after ``reacquire_s`` (3 s: the
 u-blox M8 re-acquires in about 1 s and hot-starts in 1-3 s; the antenna must also shed its
 water film). Wetness is looked at when a sample is due (5 Hz), so the delay resolves to 0.2 s.
+
+Receivers (``GPS_TYPES``, ``amphib-sitl --gps NAME``; ArduPilot's SITL picks its simulated
+receiver with SIM_GPS1_TYPE and its noise with SIM_GPS1_NOISE):
+
+- ``m8`` (default): the u-blox M8 standalone receiver above, 2.0 m CEP, fix_type 3 (3D).
+- ``rtk``: an RTK receiver (u-blox ZED-F9P class) with corrections from a base station nearby,
+  reporting fix_type 6 (GPS_FIX_TYPE_RTK_FIXED): the ZED-F9P datasheet's RTK accuracy is
+  0.01 m + 1 ppm CEP horizontal and about twice that vertically; here 0.012 m per horizontal
+  axis (Gauss-Markov, τ = 60 s) + 0.006 m jitter (1.6 cm CEP, 2 cm at the 1 ppm of a few
+  kilometres' baseline), vertical 0.02 m + 0.01 m, velocity 0.05 m/s (datasheet), 14-20
+  satellites (GPS, GLONASS, Galileo, BeiDou), HDOP 0.6, VDOP 1.0. After the antenna comes out
+  of the liquid the fix returns after the same 3 s and at once as RTK fixed: a real F9P
+  re-solves its carrier ambiguities in a few seconds (RTK float, fix_type 5, meanwhile),
+  which is not modelled. An operator uses RTK, or a local positioning system, where metres of
+  GPS error are more than the space there is (inside and beside a pipe).
 """
 
 from __future__ import annotations
@@ -32,6 +47,7 @@ from firmware_sim.sensors.truth import Vec3, point_ned, point_velocity_ned, rota
 
 FIX_NONE = 0
 FIX_3D = 3
+FIX_RTK_FIXED = 6  # MAVLink GPS_FIX_TYPE_RTK_FIXED
 
 
 @dataclass(frozen=True)
@@ -53,6 +69,7 @@ class GpsParams:
     vdop: float = 1.4
     reacquire_s: float = 3.0
     first_fix_s: float = 0.0  # from the first sample; 0: locked at start, as SITLs are
+    fix_type: int = FIX_3D  # reported with a fix (GPS_RAW_INT.fix_type)
 
     @property
     def horizontal_axis_sigma_m(self) -> float:
@@ -89,6 +106,28 @@ class GpsSample:
     @property
     def has_fix(self) -> bool:
         return self.fix_type >= FIX_3D
+
+
+RTK_GPS = GpsParams(
+    horizontal_sigma_m=0.012, vertical_sigma_m=0.02, correlation_time_s=60.0,
+    horizontal_jitter_m=0.006, vertical_jitter_m=0.01, velocity_sigma_m_s=0.05,
+    vertical_velocity_sigma_m_s=0.05, satellites_min=14, satellites_max=20, hdop=0.6,
+    vdop=1.0, fix_type=FIX_RTK_FIXED)
+
+GPS_TYPES: dict[str, GpsParams] = {"m8": GpsParams(), "rtk": RTK_GPS}
+
+
+class UnknownGpsError(ValueError):
+    """A receiver name that is not in ``GPS_TYPES``."""
+
+
+def gps_type(name: str) -> GpsParams:
+    """The receiver model called ``name`` (``GPS_TYPES``)."""
+    try:
+        return GPS_TYPES[name.strip().lower()]
+    except KeyError:
+        raise UnknownGpsError(f"unknown GPS {name!r}: expected one of "
+                              f"{', '.join(GPS_TYPES)}") from None
 
 
 class Gps:
@@ -145,6 +184,6 @@ class Gps:
         v = point_velocity_ned(x, p.antenna_body_m, r)
         vel = (v[0] + p.velocity_sigma_m_s * n[6], v[1] + p.velocity_sigma_m_s * n[7],
                v[2] + p.vertical_velocity_sigma_m_s * n[8])
-        return GpsSample(t, FIX_3D, self._satellites, lat, lon, alt, vel,
+        return GpsSample(t, p.fix_type, self._satellites, lat, lon, alt, vel,
                          math.sqrt(2.0) * p.horizontal_axis_sigma_m, p.vertical_total_sigma_m,
                          p.velocity_sigma_m_s, p.hdop, p.vdop)

@@ -17,6 +17,8 @@ from typing import Any
 from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.geo import DEFAULT_HOME, Home
+from firmware_sim.sensors.gps import gps_type
+from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.sitl import commands, telemetry
 from firmware_sim.sitl.endpoint import MavEndpoint
 from firmware_sim.sitl.link_seam import LinkSeam
@@ -63,6 +65,7 @@ class SitlConfig:
     outs: dict[str, Address] = field(default_factory=dict)  # overrides of the ground ports
     binds: dict[str, Address] = field(default_factory=dict)  # local addresses (default any)
     vehicle_params: dict[str, str] = field(default_factory=dict)
+    gps: str = "m8"  # the receiver (sensors.gps.GPS_TYPES): "m8" standalone, "rtk"
     rate_hz: float = 400.0
     # The simulation plane (DESIGN.md §5): on unless zenoh is False; listens on
     # zenoh_listen (None: tcp/127.0.0.1:(7450 + instance)) and joins zenoh_connect.
@@ -118,7 +121,8 @@ class Sitl:
                    "BATT2_CAPACITY": self.params.nimh_capacity_mah}
         self.loop = ClosedLoop.start(heading_rad=math.radians(config.home.heading_deg),
                                      world=self.world, vehicle=self.params, home=self.home,
-                                     seed=config.seed, params=initial)
+                                     seed=config.seed, params=initial,
+                                     sensors=SensorParams(gps=gps_type(config.gps)))
         self.loop.heartbeat_links = set()  # real GCS heartbeats arrive over MAVLink
         self.sim, self.autopilot = self.loop.sim, self.loop.ap
         self.param_table = self.loop.params
