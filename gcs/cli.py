@@ -135,6 +135,7 @@ def _load_plan(path: Path) -> Any:
 def _fly(args: argparse.Namespace) -> int:
     from gcs.sequencer import Sequencer
     plan = _load_plan(args.plan)
+    _links(args)  # usage mistakes first, before anything is opened
     out: Path | None = args.out
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

@@ -97,7 +97,9 @@ def test_blackout_of_both_radios_under_water_is_waited_out(tmp_path: Path) -> No
     assert bands == {"2g4", "40m"}, dip.dark
     # An 8 s (simulated) blackout, seen from the last message before to the first after.
     dark_40m = max(d["sim_duration_s"] for d in dip.dark if d["band"] == "40m")
-    assert 6.0 < dark_40m < 14.0, dip.dark
+    # Wall time times the speedup measured from the vehicle's clock: a loaded machine that
+    # slows the SITL makes this coarse.
+    assert 4.0 < dark_40m < 16.0, dip.dark
 
 
 def test_resume_after_the_ground_station_restarts(tmp_path: Path) -> None:

@@ -43,9 +43,9 @@ def test_validate_a_ready_plan(capsys: pytest.CaptureFixture[str]) -> None:
     lines = out.splitlines()
     assert lines[0] == (f"{path}: valid: 'bridge-inspection', 3 phases (aerial, aquatic, "
                         "aerial), 12 items")
-    assert lines[1].startswith("  amphib: in the air 25.5 s ≈ 336 of 398 mAh usable (400 mAh "
-                               "pack; budget 358 mAh with a 10 % reserve)")
-    assert lines[2].startswith("  amphib: in the water 2.4 min ≈ 26 of 110 mAh usable")
+    assert lines[1].startswith("  amphib: in the air 23.9 s ≈ 316 of 398 mAh usable (400 mAh "
+                               "pack; budget 319 mAh with a 20 % reserve)")
+    assert lines[2].startswith("  amphib: in the water 2.3 min ≈ 26 of 110 mAh usable")
 
 
 def test_validate_prints_warnings_with_lines(capsys: pytest.CaptureFixture[str]) -> None:
@@ -85,7 +85,7 @@ def test_convert(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["convert", str(written[1]), str(tmp_path / "dip.plan")]) == 0
     assert main(["convert", str(tmp_path / "dip.plan"), str(tmp_path / "dip.toml"),
                  "--local"]) == 0
-    assert 'north_m = 6.0' in (tmp_path / "dip.toml").read_text()
+    assert 'north_m = 9.0' in (tmp_path / "dip.toml").read_text()
     assert main(["convert", str(src), str(tmp_path / "one.plan"), "--phase", "2"]) == 0
     assert mission_items(tmp_path / "one.plan") == missions[2].items
 

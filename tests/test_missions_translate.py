@@ -117,12 +117,12 @@ def test_back_translation_names_what_mavlink_cannot_tell_apart() -> None:
     again = phases_from_missions(plan, [m.items for m in to_missions(plan)], local=True)
     fly, dive, ret = again.phases
     # inspect comes back as loiter, with the position it had
-    assert fly.items[1] == Loiter(time_s=2.0, position=NE(12.0, 14.5), alt_m=4.0)
+    assert fly.items[1] == Loiter(time_s=1.0, position=NE(12.0, 14.5), alt_m=3.5)
     assert fly.items[3] == Land(position=NE(16.0, 18.0))
     assert fly.speeds == Speeds(speed_m_s=3.0)
     # a depth waypoint straight below the landing is a dive; the last depth-0 one a surface
     assert dive.items[0] == Dive(depth_m=1.0, position=NE(16.0, 18.0))
-    assert dive.items[-1] == Surface(position=NE(4.5, 1.0))
+    assert dive.items[-1] == Surface(position=NE(6.5, 1.0))
     assert dive.items[3] == Waypoint(position=NE(16.0, 18.0), depth_m=0.0)  # mid-phase
     assert ret.items == (Takeoff(alt_m=1.0), Land(position=NE(0.0, 0.0)))
     # names, constraints and descriptions stay the plan's

@@ -99,8 +99,8 @@ def test_model_report_json_from_the_installed_command():
                 "reason"} <= row.keys()
 
 
-@pytest.mark.parametrize("module", ["gcs"])
-def test_unbuilt_tools_exit_2(module):
+@pytest.mark.parametrize("module", ["gcs", "link_models"])
+def test_tools_without_a_command_print_usage_and_exit_2(module):
     out = subprocess.run([sys.executable, "-m", module], capture_output=True, text=True,
                          timeout=60)
-    assert out.returncode == 2 and "not built yet" in out.stderr
+    assert out.returncode == 2 and out.stderr.startswith("usage: amphib-")
