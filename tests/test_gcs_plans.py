@@ -1,0 +1,86 @@
+"""Each ready plan flown end to end by the ground station against a real SITL subprocess in the
+plan's own world (``amphib-sitl --world PLAN``), sped up.
+
+The SITL's FS_GCS_TIMEOUT counts simulated seconds, so the ground station's heartbeat interval
+is scaled by the speedup (1/speedup wall seconds: one heartbeat per simulated second); the
+sequencer measures the speedup itself from the vehicle's clock.
+
+The SITL's radios use one ground antenna per band at home (the plan's boat antennas are not
+modelled by the SITL), so the black-box search, 124 m out to sea, is out of radio range from
+the fly-out on: its ground station also holds the wired link (a bench tether in effect) so it
+can follow the flight, and the test checks that both radios are dark at depth in sea water.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import pytest
+
+import missions
+from firmware_sim.testing import SitlProcess
+from gcs import GroundStation, fly
+
+PLANS = Path(__file__).resolve().parents[1] / "missions" / "plans"
+
+
+def _fly(tmp_path: Path, name: str, speedup: float, links: tuple[str, ...],
+         extra: tuple[str, ...] = ()):
+    path = PLANS / f"{name}.toml"
+    plan = missions.load(path)
+    with SitlProcess(tmp_path, speedup=speedup,
+                     extra_args=("--world", str(path), *extra)) as sitl:
+        urls = {n: f"udpin:127.0.0.1:{sitl.ground_port(n)}" for n in links}
+
+        async def run():
+            async with GroundStation(urls, heartbeat_interval_s=1.0 / speedup) as gs:
+                return await fly(gs, plan, on_event=events.append)
+
+        events: list = []
+        summary = asyncio.run(run())
+        log = list(sitl.log_lines)
+    assert not [ln for ln in log if "internal error" in ln or "Traceback" in ln], log
+    return summary, log, events
+
+
+def _down_while_diving(events) -> list[set[str]]:
+    """For each time a radio was lost as the vehicle went under water, the bands down then."""
+    up = {"2g4": True, "40m": True}
+    out = []
+    for e in events:
+        band = e.data.get("band") if e.kind == "link" else None
+        if band in up:
+            up[band] = bool(e.data.get("up"))
+            if not up[band] and "under water" in e.text:
+                out.append({b for b, u in up.items() if not u})
+    return out
+
+
+@pytest.mark.timeout(120)
+def test_bridge_inspection_over_the_radios(tmp_path: Path) -> None:
+    summary, _, events = _fly(tmp_path, "bridge_inspection", 8.0, ("2g4", "40m"))
+    print("\n".join(summary.lines()))
+    assert summary.ok, summary.lines()
+    assert all(p.ok for p in summary.phases), summary.lines()
+    dives = _down_while_diving(events)
+    assert dives and all(d == {"2g4"} for d in dives), dives  # 40 MHz carries fresh water
+    aquatic = [p for p in summary.phases if p.medium == "aquatic"]
+    assert all("2g4" in {d["band"] for d in p.dark} for p in aquatic), summary.lines()
+
+
+@pytest.mark.timeout(150)
+def test_blackbox_search_at_sea(tmp_path: Path) -> None:
+    # The plan declares a 2000 mAh aerial pack (its header says why).
+    summary, log, events = _fly(tmp_path, "blackbox_search", 12.0, ("2g4", "40m", "wired"),
+                                ("--param", "lipo_capacity_mah=2000"))
+    print("\n".join(summary.lines()))
+    assert summary.ok, summary.lines()
+    assert [p.ok for p in summary.phases] == [True] * 4, summary.lines()
+    # 40 MHz gets through fresh water, not sea water (4.8 S/m): at depth both radios are dark.
+    # (2.4 GHz goes first, a few centimetres under; 40 MHz follows within the first metre.)
+    assert {"2g4", "40m"} in _down_while_diving(events), summary.lines()
+    # no brownout failsafe on the half-full pack any more (AQUA_BAT_PWR_PCT)
+    assert not [ln for ln in log if "Battery 2" in ln], log
+    slow = [ln for ln in log if "SITL slow" in ln]
+    assert len(slow) <= 6, slow  # the SITL kept (nearly) up with the speedup
