@@ -196,9 +196,17 @@ def _set_loss(fault: Any, loss: float) -> None:
 
 # -- ours --------------------------------------------------------------------------------------
 
+def _abandon(gs: Any, vehicle: Any) -> None:
+    """After our cap cancelled the await, end the client's operation too (cancelling the await
+    leaves the mission client busy), telling the vehicle as the spec says."""
+    for msg in vehicle.mission.cancel(gs.now()):
+        gs.send(msg, sysid=vehicle.sysid)
+
+
 async def _ours_missions(port: int, state_dir: Path, fault: Any, alts: _Altitudes) -> Cases:
     from gcs.errors import GcsError
     from gcs.station import GroundStation
+    from protocols.base import LocalProtocolError
 
     cases: Cases = {}
     async with GroundStation({"2g4": f"udpin:127.0.0.1:{port}"}) as gs:
@@ -222,8 +230,9 @@ async def _ours_missions(port: int, state_dir: Path, fault: Any, alts: _Altitude
                             up.times.append(dt)
                         else:
                             up.errors.append("the vehicle does not hold the mission sent")
-                    except (TimeoutError, GcsError) as exc:
+                    except (TimeoutError, GcsError, LocalProtocolError) as exc:
                         up.errors.append(str(exc) or f"no result within {OURS_CAP_S:g} s")
+                        _abandon(gs, vehicle)
                 if trial < TRIALS[("ours", loss, "download")]:
                     held = _held(state_dir)
                     down.trials += 1
@@ -235,8 +244,9 @@ async def _ours_missions(port: int, state_dir: Path, fault: Any, alts: _Altitude
                             down.times.append(dt)
                         else:
                             down.errors.append("the items differ from the vehicle's")
-                    except (TimeoutError, GcsError) as exc:
+                    except (TimeoutError, GcsError, LocalProtocolError) as exc:
                         down.errors.append(str(exc) or f"no result within {OURS_CAP_S:g} s")
+                        _abandon(gs, vehicle)
                 await asyncio.sleep(0.2)
     _set_loss(fault, 0.0)
     return cases
