@@ -16,10 +16,15 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
 from firmware_sim.world.fluids import FLUIDS, UnknownFluidError, fluid
 from firmware_sim.world.world import World
+
+if TYPE_CHECKING:
+    from link_models.budget import GroundAntenna
+    from missions.model import Plan
 
 EXIT_USAGE = 2
 
@@ -116,8 +121,24 @@ def _parse_links(items: Sequence[str], option: str) -> dict:
     return out
 
 
+def plan_antennas(plan: Plan) -> dict[str, tuple[GroundAntenna, ...]]:
+    """Each band's ground antennas from a plan (``Plan.effective_antennas()``: none declared
+    means one per band at home, 1.5 m up), in plan order, as ``missions.predict`` places
+    them: band name -> tuple of ``GroundAntenna`` (NED m from the plan's home). A band the
+    plan gives no antenna is left out (the SITL keeps its default one at home)."""
+    from link_models.budget import GroundAntenna
+    from missions.model import resolve
+
+    out: dict[str, tuple[GroundAntenna, ...]] = {}
+    for a in plan.effective_antennas():
+        n, e = (0.0, 0.0) if a.position is None else resolve(plan.home, a.position)
+        out[a.band.value] = (*out.get(a.band.value, ()), GroundAntenna(n, e, a.height_m))
+    return out
+
+
 def _plan_world(path: str, water: str | None):
-    """(world, home, None) from a plan file's [world] and [home], or (None, None, why)."""
+    """(world, home, antennas, None) from a plan file's [world], [home] and [[antennas]], or
+    (None, None, {}, why)."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -125,17 +146,17 @@ def _plan_world(path: str, water: str | None):
     from missions.geometry import build_world
 
     if not Path(path).is_file():
-        return None, None, "no such file"
+        return None, None, {}, "no such file"
     try:
         plan = missions.load(path)
     except missions.PlanError as exc:
-        return None, None, str(exc).splitlines()[0]
+        return None, None, {}, str(exc).splitlines()[0]
     except ValueError as exc:
-        return None, None, str(exc)
+        return None, None, {}, str(exc)
     world = build_world(plan)
     if water is not None and water in FLUIDS:  # an unknown one is reported with --water
         world = replace(world, fluid=fluid(water))
-    return world, plan.home, None
+    return world, plan.home, plan_antennas(plan), None
 
 
 def _run_config(args: argparse.Namespace):
@@ -172,8 +193,9 @@ def _run_config(args: argparse.Namespace):
         except ValueError:
             problems.append("--signing-key: must be 64 hexadecimal digits (32 bytes)")
     world = None
+    antennas: dict[str, tuple[GroundAntenna, ...]] = {}
     if args.world is not None:
-        world, plan_home, problem = _plan_world(args.world, args.water)
+        world, plan_home, antennas, problem = _plan_world(args.world, args.water)
         if problem:
             problems.append(f"--world {args.world}: {problem}")
         elif args.home is None and plan_home is not None:
@@ -216,7 +238,7 @@ def _run_config(args: argparse.Namespace):
     if problems:
         raise UsageError(problems)
     return SitlConfig(sysid=sysid, instance=args.instance, speedup=speedup, home=home,
-                      water=water, world=world,
+                      water=water, world=world, antennas=antennas,
                       state_dir=Path(args.state_dir) if args.state_dir else None,
                       wipe=args.wipe, seed=args.seed, signing_key=key, gcs_host=args.gcs_host,
                       outs=outs, binds=binds, vehicle_params=overrides,
@@ -258,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
                      "--world plan's)")
     run.add_argument("--world", default=None, metavar="PLAN",
                      help="fly in the world a mission plan describes (its water region, "
-                     "depth, fluid, bridge) and from its home, unless --home/--water say")
+                     "depth, fluid, bridge) and from its home, unless --home/--water say, "
+                     "with its ground antennas ([[antennas]]) on the radio links")
     run.add_argument("--gps", default="m8", metavar="TYPE",
                      help="the GPS receiver: m8 (u-blox M8 standalone, 2 m CEP; default) or "
                      "rtk (RTK fixed, 2 cm, fix_type 6): docs/sitl.md")

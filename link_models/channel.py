@@ -19,6 +19,11 @@ Randomness comes from the ``numpy.random.Generator`` given, drawn in blocks, so 
 and the same calls give the same losses. Geometry comes from ``update_geometry`` (the SITL
 calls it each step) or a ``geometry_fn(now)``; the budget is recomputed lazily when it
 changed, at most every ``refresh_interval_s``.
+
+Several ground antennas (``ground`` a sequence: a plan's ``[[antennas]]`` of the band) act as
+a selection-diversity ground station: at each budget refresh the channel uses the antenna
+whose worse direction has the larger margin for the reference frame (the first on a tie),
+for both directions, as ``missions.predict`` takes the best of a band's antennas.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -118,13 +123,15 @@ class BandChannel:
     ``band``: ``"2g4"``, ``"40m"`` or a ``Band``. ``rng``: a seeded generator (or an int
     seed). ``water``: the fluid the vehicle is in (preset name, ``Fluid`` or ``rf.Medium``);
     ``surface``: what lies under the air path for the two-ray term (default the same water).
-    ``ground``: the ground antenna. Geometry: ``geometry`` to start with, then either
-    ``update_geometry(...)`` or a ``geometry_fn(now) -> LinkGeometry`` polled on each packet.
+    ``ground``: the ground antenna, or several (the best at each refresh serves: see the
+    module docstring; ``ground`` is then the one in use, ``grounds`` all of them). Geometry:
+    ``geometry`` to start with, then either ``update_geometry(...)`` or a
+    ``geometry_fn(now) -> LinkGeometry`` polled on each packet.
     """
 
     def __init__(self, band: Band | str, rng: np.random.Generator | int | None = None, *,
                  water: str | Fluid | rf.Medium = "fresh",
-                 ground: GroundAntenna | None = None,
+                 ground: GroundAntenna | Sequence[GroundAntenna] | None = None,
                  geometry: LinkGeometry | None = None,
                  geometry_fn: Callable[[float], LinkGeometry] | None = None,
                  surface: str | Fluid | rf.Medium | None = None,
@@ -146,7 +153,19 @@ class BandChannel:
         self.rng = rng
         self.medium = get_medium(water)
         self.surface = None if surface is None else get_medium(surface)
-        self.ground = ground or GroundAntenna()
+        if ground is None:
+            grounds: tuple[GroundAntenna, ...] = (GroundAntenna(),)
+        elif isinstance(ground, GroundAntenna):
+            grounds = (ground,)
+        else:
+            grounds = tuple(ground)
+            if not grounds:
+                raise ValueError("a channel needs at least one ground antenna")
+            if not all(isinstance(g, GroundAntenna) for g in grounds):
+                raise TypeError("ground must be a GroundAntenna or a sequence of them")
+        self.grounds = grounds
+        self.ground_index = 0  # which of ``grounds`` serves now
+        self.ground = grounds[0]
         self.geometry_fn = geometry_fn
         self.refresh_interval_s = refresh_interval_s
         self.now = 0.0
@@ -194,9 +213,19 @@ class BandChannel:
                 and self.now - self._budget_time < self.refresh_interval_s
                 and g.in_water == self._budget_geometry.in_water):
             return
-        p = path_loss(self.band, g, self.medium, self.ground, self.surface)
+        best: tuple[float, int, dict[str, Budget]] | None = None
+        for i, ground in enumerate(self.grounds):
+            p = path_loss(self.band, g, self.medium, ground, self.surface)
+            budgets = {d: link_budget(self.band, g, self.medium, d, ground, path=p)
+                       for d in DIRECTIONS}
+            worst = min(b.margin_db for b in budgets.values())
+            if best is None or worst > best[0]:
+                best = (worst, i, budgets)
+        assert best is not None
+        _, self.ground_index, budgets = best
+        self.ground = self.grounds[self.ground_index]
         for d in self._dirs.values():
-            d.budget = link_budget(self.band, g, self.medium, d.name, self.ground, path=p)
+            d.budget = budgets[d.name]
         self._budget_geometry = g
         self._budget_time = self.now
         self._fx_version = -1  # the per-bit error rates depend on the budget
@@ -485,7 +514,8 @@ class BandChannel:
         out: dict[str, Any] = {"band": self.band.name, "time_s": t,
                                "geometry": {"antenna_ned_m": list(self._geometry.antenna_ned_m),
                                             "in_water": self._geometry.in_water,
-                                            "depth_m": self._geometry.depth_m}}
+                                            "depth_m": self._geometry.depth_m},
+                               "ground": self.ground_state()}
         for name in DIRECTIONS:
             b = self.budget(name)
             fx = self._effects(name, t)
@@ -504,6 +534,18 @@ class BandChannel:
                 "faults": [f.to_dict() for f in self.faults.active(t) if f.applies_to(name)],
             }
         return out
+
+    def ground_state(self) -> dict[str, Any]:
+        """The ground antenna in use (JSON-ready): its index among ``grounds`` and how many
+        there are, its position and height, and its horizontal distance to the vehicle's
+        antenna in the budget now in force."""
+        self._refresh()
+        g = self.ground
+        budget = self._dirs["down"].budget
+        assert budget is not None
+        return {"index": self.ground_index, "of": len(self.grounds), "north_m": g.north_m,
+                "east_m": g.east_m, "height_m": g.height_m,
+                "horizontal_m": round(budget.path.horizontal_m, 3)}
 
     def radio_status(self, side: str, now: float | None = None) -> RadioStatus:
         """RADIO_STATUS fields as the ``side`` ("vehicle" or "ground") SiK radio reports them:
@@ -526,16 +568,29 @@ class BandChannel:
             txbuf=max(0, min(100, round(100.0 * self.queue_free_fraction(tx, t)))))
 
 
-def make_channels(rng: np.random.Generator | int | None = None, **kwargs: Any
-                  ) -> dict[str, BandChannel]:
+def make_channels(rng: np.random.Generator | int | None = None, *,
+                  grounds: Mapping[str, GroundAntenna | Sequence[GroundAntenna]] | None = None,
+                  **kwargs: Any) -> dict[str, BandChannel]:
     """One channel per band, each with its own generator spawned from ``rng`` (so adding
-    traffic on one band does not change the other's draws)."""
+    traffic on one band does not change the other's draws). ``grounds``: each band's ground
+    antenna(s) (a band missing keeps ``ground``, by default the one at home); the other
+    keywords go to every ``BandChannel``."""
     if rng is None or isinstance(rng, (int, np.integer)):
         rng = np.random.default_rng(rng)
     from link_models.bands import BANDS
+    grounds = dict(grounds or {})
+    unknown = sorted(set(grounds) - set(BANDS))
+    if unknown:
+        raise ValueError(f"no such band {', '.join(map(repr, unknown))} "
+                         f"(bands: {', '.join(BANDS)})")
     children = rng.spawn(len(BANDS))
-    return {name: BandChannel(name, child, **kwargs) for name, child in zip(BANDS, children,
-                                                                          strict=True)}
+    out = {}
+    for name, child in zip(BANDS, children, strict=True):
+        band_kwargs = dict(kwargs)
+        if name in grounds:
+            band_kwargs["ground"] = grounds[name]
+        out[name] = BandChannel(name, child, **band_kwargs)
+    return out
 
 
 __all__ = ["DEFAULT_GEOMETRY", "BandChannel", "DirectionStats", "Fault", "FaultError",

@@ -31,6 +31,7 @@ from firmware_sim.vehicle.params import VehicleParams, build_params
 from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat, rotate
 from firmware_sim.world.fluids import fluid
 from firmware_sim.world.world import World
+from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
 from protocols.base import mavlink
 from protocols.command import CommandOutcome, CommandRequest, CommandServer, statustext_message
@@ -57,6 +58,10 @@ class SitlConfig:
     home: Home = DEFAULT_HOME
     water: str = "fresh"
     world: World | None = None  # None: the default river world with ``water``
+    # Each band's ground antenna(s), NED m from home and height above the water (a mission
+    # plan's [[antennas]] with --world): several act as a diversity receiver, the best at
+    # each moment serving (link_models.channel). A band missing: one antenna at home, 2 m up.
+    antennas: dict[str, tuple[GroundAntenna, ...]] = field(default_factory=dict)
     state_dir: Path | None = None
     wipe: bool = False
     seed: int = 0
@@ -142,7 +147,8 @@ class Sitl:
         if seams is None:
             # Each radio endpoint goes through its band's model; each radio reports
             # RADIO_STATUS to its own side once a second, as a SiK radio does.
-            seams = make_channels(config.seed, water=config.water, radio_status_interval_s=1.0)
+            seams = make_channels(config.seed, water=config.water, grounds=config.antennas,
+                                  radio_status_interval_s=1.0)
         self.channels = {link: seam for link, seam in seams.items()
                          if isinstance(seam, BandChannel)}
         self.endpoints: dict[str, MavEndpoint] = {}
