@@ -126,6 +126,18 @@ class Autopilot:
                                             water_density_kg_m3)
         self.air = guidance.AirNav(self.settings, gains.hover_thrust_n)
         self.water = guidance.WaterNav(self.settings)
+        # A vehicle heavier than its liquid (the oil pipe) sinks with its thrusters off: it is
+        # held at the surface by the heave thruster instead (docs/autopilot.md, "Liquids it
+        # does not float in"). Known from the parameters and the fluid, or seen: sinking while
+        # floating with every motor off.
+        self.surface_hold_m = guidance.surface_hold_depth_m(vehicle_params.hull_semi_z_m,
+                                                            vehicle_params.buoyancy_centre_height_m)
+        self.sinks_by_design = self.neutral_heave_n < 0.0
+        self.sinking_seen = False
+        self._sink_since: float | None = None
+        self._fs_takeoff = ""  # "" | "surface" (surfacing first) | "climb" (then RTL)
+        if self.sinks_by_design:
+            self.water.surface_depth_m = self.surface_hold_m
         self.mission = MissionExecutor()
         self.medium_est = MediumEstimator(Medium.GROUND)
         self.gcs = GcsMonitor()
@@ -177,6 +189,12 @@ class Autopilot:
     @property
     def medium(self) -> Medium:
         return self.medium_est.medium
+
+    @property
+    def holds_surface(self) -> bool:
+        """It does not float in this liquid (by design or seen sinking): "the surface" is
+        held by the heave thruster."""
+        return self.water.surface_depth_m is not None
 
     @property
     def family(self) -> str:
@@ -302,8 +320,8 @@ class Autopilot:
             self._air_on = self._water_on = False
             return
         if self.family == AIR:
-            self._water_on = False
             self._outer_air(est, now, dt)
+            self._surface_hold_air(est, now, dt)
         else:
             self._air_on = False
             self._outer_water(est, now, dt)
@@ -323,6 +341,9 @@ class Autopilot:
             air.update(est, dt, now, self.air_ctrl.thrust_n)
             if air.just_landed:
                 self._on_landed(air.landed_on_water)
+            if self._fs_takeoff == "climb" and air.takeoff_done:
+                self._fs_takeoff = ""
+                self._change_mode(Mode.RTL, "failsafe: battery2_critical", forced=True)
             on = air.phase != guidance.A_IDLE
         if on and not self._air_on:
             self.air_ctrl.engage(est)
@@ -334,6 +355,39 @@ class Autopilot:
             if mode not in (Mode.STABILIZE, Mode.ALT_HOLD):
                 sp.y_mode = Y_ANGLE
             self.air_ctrl.outer(sp, est, dt)
+
+    def _surface_hold_air(self, est, now: float, dt: float) -> None:
+        """Landed on a liquid in an aerial mode (after a splashdown, or switched back to
+        fly): a floating vehicle rests on its buoyancy, motors off; one that sinks here is
+        held at the surface by the aquatic controller until the rotors take over."""
+        water = self.water
+        landed_wet = (self._armed and self.family == AIR and not self._air_on and
+                      self.air.landed and self.air.landed_on_water and est.in_water)
+        if landed_wet and not self.holds_surface:
+            self._watch_sinking(est, now)
+        if not (landed_wet and self.holds_surface):
+            self._water_on = False
+            return
+        if water.phase != guidance.W_FLOAT:
+            water.float_()
+        water.update(est, dt)
+        if not self._water_on:
+            self.water_ctrl.engage(est)
+        self._water_on = True
+
+    def _watch_sinking(self, est, now: float) -> None:
+        """Floating with every motor off, yet going down past SUBMERGED (the parameters or
+        the fluid density are wrong): from now on hold the surface with the heave thruster."""
+        if est.depth_m > guidance.SINK_DETECT_DEPTH_M and \
+                est.velocity_ned_m_s[2] > guidance.SINK_DETECT_SPEED_M_S:
+            if self._sink_since is None:
+                self._sink_since = now
+            elif now - self._sink_since >= guidance.SINK_DETECT_S:
+                self.sinking_seen = True
+                self.water.surface_depth_m = self.surface_hold_m
+                self._emit(StatusText(WARNING, "Sinking: holding the surface on the heave"))
+        else:
+            self._sink_since = None
 
     def _pilot_air(self, est, now: float, dt: float) -> bool:
         """STABILIZE / ALT_HOLD from the sticks; True while the motors run."""
@@ -418,7 +472,11 @@ class Autopilot:
         self._contact_since = None
         self._air_on = False
         self.air_ctrl.disengage()
-        self._emit(StatusText(INFO, "Splashdown: floating" if on_water else "Landed"))
+        text = "Landed"
+        if on_water:
+            text = "Splashdown: holding the surface" if self.holds_surface else \
+                "Splashdown: floating"
+        self._emit(StatusText(INFO, text))
 
     # ------------------------------------------------------------------ water
     def _outer_water(self, est, now: float, dt: float) -> None:
@@ -433,7 +491,13 @@ class Autopilot:
         elif mode == Mode.AQUA_SURFACE and water.phase == guidance.W_SURFACE and \
                 self.medium == Medium.SURFACE and est.depth_m < guidance.SURFACE_HOLD_DEPTH_M:
             water.float_()
-            self._emit(StatusText(INFO, "Surfaced: floating"))
+            self._emit(StatusText(INFO, "Surfaced: holding the surface" if self.holds_surface
+                                  else "Surfaced: floating"))
+            if self._fs_takeoff == "surface":
+                self._failsafe_takeoff()
+                return
+        if water.phase == guidance.W_FLOAT and not self.holds_surface:
+            self._watch_sinking(est, now)
         water.update(est, dt)
         if not self._water_on:
             self.water_ctrl.engage(est)
@@ -460,7 +524,10 @@ class Autopilot:
         if limit > 0.0:
             self._pilot_depth = min(self._pilot_depth, limit)
         self._pilot_depth = max(self._pilot_depth, 0.0)
-        if self._pilot_depth < guidance.SURFACE_HOLD_DEPTH_M:
+        hold = self.water.surface_depth_m
+        if self._pilot_depth < guidance.SURFACE_HOLD_DEPTH_M and hold is not None:
+            sp.d_mode, sp.depth = D_DEPTH, hold  # it sinks here: hold the surface
+        elif self._pilot_depth < guidance.SURFACE_HOLD_DEPTH_M:
             sp.d_mode, sp.heave_n = D_FORCE, 0.0
         else:
             sp.d_mode, sp.depth = D_DEPTH, self._pilot_depth
@@ -619,11 +686,43 @@ class Autopilot:
         act = s.crt_act if new == failsafe.CRITICAL else s.low_act
         in_water_use = self.family == WATER and self.medium in (Medium.SURFACE,
                                                                 Medium.SUBMERGED)
-        d = failsafe.battery_decision(mon.index, new, act, self.flying, in_water_use,
-                                      self._mode)
+        sinking = mon.index == 2 and self.holds_surface and (in_water_use or self._water_on)
+        if sinking:
+            lipo_ok = self.batteries[0].level < failsafe.LOW
+            d = failsafe.sinking_nimh_decision(new, act, lipo_ok, self.family == WATER,
+                                               self._mode)
+        else:
+            d = failsafe.battery_decision(mon.index, new, act, self.flying, in_water_use,
+                                          self._mode)
         left = f", {mon.remaining_mah:.0f} mAh" if math.isfinite(mon.remaining_mah) else ""
         text = f"Battery {mon.index} {LEVEL_NAMES[new]}: {mon.used_v:.2f} V{left}: {d.action}"
-        self._apply(kind, d, text, CRITICAL if new == failsafe.CRITICAL else WARNING)
+        severity = CRITICAL if new == failsafe.CRITICAL else WARNING
+        if not sinking or d.action == "warn":
+            self._apply(kind, d, text, severity)
+            return
+        if d.action == failsafe.TAKEOFF_RTL:
+            self._emit(StatusText(severity, text))
+            self._emit(FailsafeTriggered(kind, d.action))
+            self._emit(StatusText(severity, "Sinks in this liquid: taking off on the LiPo"))
+            est = self.est
+            under = self.medium == Medium.SUBMERGED or (
+                est is not None and est.depth_m > guidance.SURFACE_HOLD_DEPTH_M)
+            if under:
+                self._change_mode(Mode.AQUA_SURFACE, f"failsafe: {kind}", forced=True)
+                self._fs_takeoff = "surface"
+            else:
+                self._failsafe_takeoff()
+            return
+        self._apply(kind, d, text, severity)
+        self._emit(StatusText(severity, "Sinks in this liquid: LiPo low, holding on"))
+
+    def _failsafe_takeoff(self) -> None:
+        """The sinking-NiMH failsafe's way out: GUIDED, take off (PILOT_TKOFF_ALT), then RTL
+        (``_outer_air``)."""
+        self._change_mode(Mode.GUIDED, "failsafe: battery2_critical", forced=True)
+        alt = self._p["PILOT_TKOFF_ALT"] / 100.0
+        self._start_takeoff(alt if alt > 0.0 else 1.0)
+        self._fs_takeoff = "climb"
 
     # ================================================================== modes
     def _change_mode(self, new: Mode, reason: str, forced: bool = False) -> str | None:
@@ -631,6 +730,8 @@ class Autopilot:
         allowed within the medium's rules). None on success, else the refusal."""
         new = Mode(new)
         old = self._mode
+        if not reason.startswith("failsafe"):
+            self._fs_takeoff = ""  # the pilot or the mission took over
         if not forced:
             why = check_mode_change(old, int(new), self.medium,
                                     position_ok=self._position_ok(),
@@ -829,6 +930,8 @@ class Autopilot:
             return CommandOutcome.accepted()
         if self.flying and not force:
             return CommandOutcome.denied("Disarm refused: flying (force to override)")
+        if self._water_on and self.holds_surface and not force:
+            return CommandOutcome.denied("Disarm refused: it sinks here (force it)")
         self._disarm_now("gcs")
         return CommandOutcome.accepted()
 

@@ -13,7 +13,9 @@ Air (``AerialController``), NED world, FRD body, SI units:
 of ``inner`` (attitude, rates, climb rate and the mixer; every 400 Hz step). STABILIZE gives
 roll/pitch angles and a collective directly; ALT_HOLD angles and a climb rate.
 
-Water (``AquaticController``): depth (PID + the net-buoyancy feed-forward, + down), heading
+Water (``AquaticController``): depth (PID + the net-buoyancy feed-forward, + down; faded in
+over the top 8 cm for a vehicle that floats, in full at every depth for one heavier than its
+liquid, which is held near the surface by the heave thruster), heading
 (PID on an unwrapped heading), surge speed (PI) -> (Z, X, N) -> thruster commands
 (``mix_water``'s law, yaw before surge). AQUA_MANUAL passes forces straight to the mixer.
 The mixer's output then goes through the battery power limit (``power_limit_w``, set by the
@@ -441,6 +443,12 @@ class AquaticController:
         self.power_model = ThrusterPowerModel(p, density_kg_m3)
         self.power_limit_w = math.inf  # the thrusters' electrical power limit (W)
         self.power_scale = 1.0  # the last step's scale factor (1: not limited)
+        # Heavier than the liquid: the fully submerged feed-forward at every depth. Near the
+        # surface, where such a vehicle is held, the buoyancy of the hull's immersed part
+        # falls steeply as it rises: a feed-forward cancelling it exactly would also cancel
+        # that restoring stiffness (and the depth estimate's error would drive it); the
+        # integrator trims the few tenths of a newton left.
+        self.sinks = self.neutral_n < 0.0
 
     def engage(self, est) -> None:
         self._psi_last = self._psi_unw = est.euler_rad[2]
@@ -466,8 +474,11 @@ class AquaticController:
                 self.surge.reset(u, u)
             self._modes = modes
         if sp.d_mode == D_DEPTH:
-            frac = depth / SUBMERGED_FF_DEPTH_M
-            ff = self.neutral_n * (1.0 if frac > 1.0 else (frac if frac > 0.0 else 0.0))
+            if self.sinks:
+                ff = self.neutral_n
+            else:
+                frac = depth / SUBMERGED_FF_DEPTH_M
+                ff = self.neutral_n * (1.0 if frac > 1.0 else (frac if frac > 0.0 else 0.0))
             heave = self.depth.update(sp.depth, depth, dt, ff)
         else:
             heave = sp.heave_n

@@ -46,6 +46,13 @@ out. The autopilot keeps the aquatic thrusters under AQUA_BAT_PWR_PCT of it
 manoeuvres and a brownout stays what it means: a pack that is empty or failing.
 
 Depth. Deeper than AQUA_DEPTH_MAX (> 0) -> AQUA_SURFACE; clears 0.25 m shallower.
+
+A liquid the vehicle does not float in (heavier than the oil of the pipe): at the surface the
+heave thruster holds it up on the NiMH, so an empty NiMH means sinking, not floating
+(``sinking_nimh_decision``). Low: surface as usual (an aerial mode holding the surface only
+warns). Critical: if the LiPo is not low, take off (surfacing first if under) and RTL, out of
+the liquid; with the LiPo low too it can only surface and hold as long as the NiMH lasts, and
+says so. A failed heave thruster is not detected: the vehicle would sink.
 """
 
 from __future__ import annotations
@@ -258,3 +265,21 @@ def battery_decision(index: int, level: int, act: int, flying: bool, in_water_us
     if index == 2 and in_water_use:
         return Decision("surface", None if mode == Mode.AQUA_SURFACE else Mode.AQUA_SURFACE)
     return Decision("warn")
+
+
+TAKEOFF_RTL = "take off, RTL"
+
+
+def sinking_nimh_decision(level: int, act: int, lipo_ok: bool, water_family: bool,
+                          mode: Mode) -> Decision:
+    """Battery 2 reached ``level`` while the heave thruster holds a vehicle that does not
+    float in this liquid (module docstring). ``lipo_ok``: battery 1 is not low;
+    ``water_family``: an aquatic mode (else an aerial mode holding the surface after a
+    splashdown). The takeoff's mode changes are the autopilot's (Decision.mode None)."""
+    if act == ACTION_NONE:
+        return Decision("warn")
+    if level >= CRITICAL and lipo_ok:
+        return Decision(TAKEOFF_RTL)
+    if not water_family:
+        return Decision("hold the surface")
+    return Decision("surface", None if mode == Mode.AQUA_SURFACE else Mode.AQUA_SURFACE)

@@ -16,9 +16,12 @@ home and lands there.
 
 Water. Depth targets are approached by a reference ramp (AQUA_SPEED_DN down, AQUA_SPEED_UP up)
 that the depth PID follows; "at the surface" (depth 0) means the heave thruster off and the
-vehicle floating on its buoyancy. Horizontally the vehicle turns to the bearing of its target and
-swims at AQUA_SPEED scaled by cos²(heading error) and by distance within 2 m; within 0.5 m it
-stops and holds its heading (it has no sway thruster). Under water the horizontal position is
+vehicle floating on its buoyancy, unless the vehicle does not float in this liquid
+(``WaterNav.surface_depth_m`` set, see ``surface_hold_depth_m``): then the depth PID holds it
+at that depth, its hull's top just out of the liquid, on the heave thruster. Horizontally
+the vehicle turns to the bearing of its target and swims at AQUA_SPEED scaled by
+cos²(heading error) and by distance within 2 m; within 0.5 m it stops and holds its heading
+(it has no sway thruster). Under water the horizontal position is
 dead-reckoned (DESIGN.md §4), so "arrived" is in the estimate's frame.
 """
 
@@ -50,7 +53,15 @@ LAND_DETECT_S = 1.0
 LAND_DETECT_SPEED_M_S = 0.15
 LAND_DETECT_THRUST = 0.85  # of hover
 SURFACE_HOLD_DEPTH_M = 0.1  # a depth target shallower than this means "float"
+HOLD_FREEBOARD_M = 0.005  # a sinking vehicle held at the surface: its hull's top this far out
+# Floating with the motors off yet sinking (deeper than this, going down faster, for this
+# long): the vehicle does not float here after all. A floater's splashdown plunge is shallower
+# and shorter.
+SINK_DETECT_DEPTH_M = 0.12
+SINK_DETECT_SPEED_M_S = 0.04
+SINK_DETECT_S = 0.3
 STOP_RADIUS_M = 0.5
+LOOKAHEAD_M = 1.0  # swimming a leg: steer for the point this far ahead on the leg's line
 SLOW_RADIUS_M = 2.0
 
 
@@ -386,17 +397,33 @@ W_SURFACE = "surface"
 W_PILOT = "pilot"  # AQUA_DEPTH_HOLD / AQUA_MANUAL: set by the autopilot from the sticks
 
 
+def surface_hold_depth_m(hull_semi_z_m: float, buoyancy_centre_height_m: float) -> float:
+    """The centre-of-mass depth (m) at which a vehicle that does not float in its liquid is
+    held "at the surface": the hull's top ``HOLD_FREEBOARD_M`` out of the liquid, the least
+    heave thrust that keeps it there with the GPS antenna and the rotors dry (the upright
+    hull's top is ``hull_semi_z_m`` above its centre, which is ``buoyancy_centre_height_m``
+    above the centre of mass). The default hull: 3.8 cm, within the medium estimator's
+    SURFACE band (under 5 cm)."""
+    return max(hull_semi_z_m + buoyancy_centre_height_m - HOLD_FREEBOARD_M, 0.0)
+
+
 class WaterNav:
-    """The aquatic phases (module docstring). ``update`` fills ``sp`` for the controller."""
+    """The aquatic phases (module docstring). ``update`` fills ``sp`` for the controller.
+
+    ``surface_depth_m``: None for a vehicle that floats in its liquid ("at the surface" =
+    heave thruster off); else the depth the depth PID holds instead of floating (W_FLOAT and
+    every depth-0 target)."""
 
     def __init__(self, settings: NavSettings) -> None:
         self.s = settings
         self.sp = WaterSetpoint()
+        self.surface_depth_m: float | None = None
         self.phase = W_FLOAT
         self.target = (0.0, 0.0, 0.0)  # north, east, depth (m, + down)
         self.radius = 1.0
         self.speed = 0.25
         self.depth_cmd = 0.0  # the ramped depth reference
+        self.leg_start = (0.0, 0.0)  # where the current leg's line starts (north, east)
         self.heading = 0.0
         self._stopped = True
 
@@ -411,6 +438,11 @@ class WaterNav:
 
     def goto(self, est, n: float, e: float, depth: float, speed: float | None = None,
              radius: float = 1.0) -> None:
+        pn, pe, _ = est.position_ned_m
+        # The leg's line starts at the previous target, as ArduPilot's legs do (so a drift
+        # before the leg is steered out of, not carried along it), else here.
+        self.leg_start = (self.target[0], self.target[1]) if self.phase in (
+            W_GOTO, W_HOLD) else (pn, pe)
         self._start(est)
         self.target = (n, e, max(depth, 0.0))
         self.radius = radius
@@ -457,16 +489,24 @@ class WaterNav:
         phase = self.phase
         if phase == W_PILOT:
             return
+        hold = self.surface_depth_m
         if phase == W_FLOAT:
-            sp.d_mode, sp.hd_mode, sp.s_mode = D_FORCE, HD_MOMENT, S_FORCE
-            sp.heave_n = sp.yaw_nm = sp.surge_n = 0.0
+            sp.hd_mode, sp.s_mode = HD_MOMENT, S_FORCE
+            sp.yaw_nm = sp.surge_n = 0.0
+            if hold is None:
+                sp.d_mode, sp.heave_n = D_FORCE, 0.0
+            else:  # it sinks here: the heave thruster holds it at the surface
+                sp.d_mode, sp.depth = D_DEPTH, hold
+                self.depth_cmd = hold
             return
         # depth: ramp the reference towards the target
         goal = self.target[2]
+        if hold is not None and goal < hold:
+            goal = hold  # "the surface" for a vehicle that does not float here
         d = self.depth_cmd
         d = min(goal, d + s.aqua_dn * dt) if goal > d else max(goal, d - s.aqua_up * dt)
         self.depth_cmd = d
-        if goal <= 0.0 and d < SURFACE_HOLD_DEPTH_M:
+        if hold is None and goal <= 0.0 and d < SURFACE_HOLD_DEPTH_M:
             sp.d_mode, sp.heave_n = D_FORCE, 0.0  # float up on the buoyancy
         else:
             sp.d_mode, sp.depth = D_DEPTH, d
@@ -489,7 +529,19 @@ class WaterNav:
             sp.s_mode, sp.speed = S_SPEED, 0.0
             sp.heading = self.heading
             return
-        bearing = math.atan2(e - pe, n - pn)
+        an, ae = n, e
+        if phase == W_GOTO and dist > LOOKAHEAD_M:
+            # line of sight: steer for a point LOOKAHEAD_M ahead of the projection on the leg
+            # (no sway thruster: this is how a cross-track error is taken out, which in a
+            # 1.5 m pipe matters)
+            sn, se = self.leg_start
+            ln, le = n - sn, e - se
+            length = math.hypot(ln, le)
+            if length > LOOKAHEAD_M:
+                t = ((pn - sn) * ln + (pe - se) * le) / length + LOOKAHEAD_M
+                t = min(max(t, 0.0), length) / length
+                an, ae = sn + t * ln, se + t * le
+        bearing = math.atan2(ae - pe, an - pn)
         err = wrap_pi(bearing - est.euler_rad[2])
         c = math.cos(err)
         k = c * c if c > 0.0 else 0.0
