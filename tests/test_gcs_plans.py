@@ -84,3 +84,21 @@ def test_blackbox_search_at_sea(tmp_path: Path) -> None:
     assert not [ln for ln in log if "Battery 2" in ln], log
     slow = [ln for ln in log if "SITL slow" in ln]
     assert len(slow) <= 6, slow  # the SITL kept (nearly) up with the speedup
+
+
+@pytest.mark.timeout(120)
+def test_pipeline_inspection_in_oil(tmp_path: Path) -> None:
+    # The pipe is 1.5 m wide: the standalone GPS's 2 m CEP would land beside it (the plan's
+    # note), so the SITL fits the RTK receiver. The vehicle does not float in the oil: the
+    # heave thruster holds it at the surface after each splashdown and surfacing.
+    summary, log, _ = _fly(tmp_path, "pipeline_inspection", 10.0, ("2g4", "40m"),
+                           ("--gps", "rtk"))
+    print("\n".join(summary.lines()))
+    assert summary.ok, summary.lines()
+    assert [p.ok for p in summary.phases] == [True] * 5, summary.lines()
+    assert [p.medium for p in summary.phases] == ["aerial", "aquatic", "aerial", "aquatic",
+                                                  "aerial"]
+    said = " ".join(log)
+    assert "Splashdown: holding the surface" in said, log
+    assert "Surfaced: holding the surface" in said, log
+    assert "Sinking" not in said and "Battery 2" not in said, log
