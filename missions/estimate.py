@@ -36,8 +36,9 @@ Energy (``BatteryModel``, from firmware_sim/vehicle/battery.py's own calibration
 
 from __future__ import annotations
 
+import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from functools import cache
 from typing import NamedTuple
@@ -66,6 +67,7 @@ from missions.model import (
 __all__ = [
     "AERIAL_DEFAULTS",
     "AQUATIC_DEFAULTS",
+    "AquaticModel",
     "BatteryModel",
     "Leg",
     "PackUse",
@@ -75,6 +77,7 @@ __all__ = [
     "Segment",
     "SpeedLimits",
     "State",
+    "aquatic_model",
     "battery_model",
     "estimate",
     "limits_for",
@@ -150,6 +153,149 @@ def battery_model() -> BatteryModel:
         aquatic_usable_fraction=(cruise.mean_current_a * aq_s / 3.6) / p.nimh_capacity_mah,
         aquatic_endurance_s=aq_s,
     )
+
+
+# -- the aquatic system in the plan's fluid ----------------------------------------------------
+
+# Calibrated on closed-loop flights (firmware_sim.autopilot.closed_loop, RTK GPS, fresh and sea
+# water; docs/missions.md "The time and battery estimate"): what the firmware's guidance,
+# controllers and power limit make of the set speeds. Everything else below comes from the
+# firmware's own constants and the vehicle model.
+TURN_RATE_RAD_S = 0.8  # turning onto a leg on the rear thrusters: about 2 s per 90°
+# (set speed, speed through the water it actually holds) for AQUA_SPEED and AQUA_SPEED_UP:
+# the surge loop settles short of its setpoint above about 0.15 m/s, and the depth loop lags
+# its rising reference more the faster the reference moves
+SURGE_HELD_M_S = ((0.0, 0.0), (0.15, 0.148), (0.25, 0.202), (0.35, 0.235))
+RISE_HELD_M_S = ((0.0, 0.0), (0.15, 0.139), (0.25, 0.181), (0.35, 0.203))
+SWIM_END_S = -0.8  # the slowing within SLOW_RADIUS_M ends sooner than the pure law says
+HEAVE_USABLE_FRACTION = 0.85  # of the heave thruster's rating, under AQUA_BAT_PWR_PCT
+DIVE_LAG_S = 0.65  # the depth loop's lag behind its diving reference, to AQUA_DEPTH_TOL
+SURFACE_LAG_S = 1.5  # the last AQUA_DEPTH_TOL of a surfacing, on the buoyancy
+
+
+def _held(table: tuple[tuple[float, float], ...], speed: float) -> float:
+    """The speed held for a set ``speed`` (linear in ``table``, proportional beyond it)."""
+    for (s0, v0), (s1, v1) in itertools.pairwise(table):
+        if speed <= s1:
+            return v0 + (v1 - v0) * (speed - s0) / (s1 - s0)
+    s_last, v_last = table[-1]
+    return v_last * speed / s_last
+
+
+def _drag_speed(force_n: float, linear: float, quadratic: float) -> float:
+    """The speed at which linear·v + quadratic·v² equals ``force_n`` (0 if not positive)."""
+    if force_n <= 0.0:
+        return 0.0
+    return (-linear + math.sqrt(linear * linear + 4.0 * quadratic * force_n)) / (2.0 * quadratic)
+
+
+@dataclass(frozen=True)
+class AquaticModel:
+    """The aquatic system in one fluid, from firmware_sim's vehicle and battery models.
+
+    ``net_buoyancy_n``: ρ g V_hull - m g, fully submerged (N, + up), what the heave thruster
+    holds down at depth (negative: the vehicle sinks, the thruster holds it up);
+    ``surface_immersion`` and ``surface_wetness`` (heave, rear left, rear right): afloat at
+    rest; ``dive_max_m_s``: the fastest descent the usable heave thrust gives against the
+    buoyancy and the heave damping; ``float_m_s``: the rise on the buoyancy alone (the heave
+    thruster off); ``usable_fraction`` of the NiMH's rating at the cruise in this fluid,
+    ``cruise`` the calibration itself (aquatic_cruise_endurance_min in this fluid).
+    """
+
+    fluid: str
+    density_kg_m3: float
+    gravity_m_s2: float
+    net_buoyancy_n: float
+    floats: bool
+    surface_immersion: float
+    surface_wetness: tuple[float, float, float]
+    dive_max_m_s: float
+    float_m_s: float
+    usable_fraction: float
+    endurance_s: float
+    cruise_current_a: float
+    avionics_current_a: float
+    amps_per_motor_watt: float  # at the cruise: (mean current - avionics) / motor power
+
+    def current_a(self, heave_n: float, surge_n: float, yaw_nm: float = 0.0, *,
+                  surface: bool = False) -> float:
+        """Mean NiMH current (A) while the thrusters deliver ``heave_n`` (either sign) and
+        ``surge_n`` (shared by the two rear thrusters), submerged or afloat: their electrical
+        power (battery.aquatic_motor_power_w) at the calibrated cruise's amperes per watt,
+        plus the avionics."""
+        from firmware_sim.vehicle import battery as b
+        from firmware_sim.vehicle.params import DEFAULT_PARAMS
+
+        del yaw_nm  # turning costs little beside holding depth; not modelled
+        wet = self.surface_wetness if surface else (1.0, 1.0, 1.0)
+        thrusts = (abs(heave_n), abs(surge_n) / 2.0, abs(surge_n) / 2.0)
+        motor = b.aquatic_motor_power_w(thrusts, wet, self.density_kg_m3, DEFAULT_PARAMS)
+        return self.avionics_current_a + motor * self.amps_per_motor_watt
+
+    def surge_drag_n(self, speed_m_s: float, *, surface: bool = False) -> float:
+        """The hull's surge drag (N) at ``speed_m_s``, at depth or afloat."""
+        from firmware_sim.vehicle.params import DEFAULT_PARAMS
+
+        p, f = DEFAULT_PARAMS, self.surface_immersion if surface else 1.0
+        return f * (p.damping_linear_x * speed_m_s + p.damping_quadratic_x * speed_m_s ** 2)
+
+    def heave_drag_n(self, speed_m_s: float) -> float:
+        """The hull's heave drag (N) at ``speed_m_s``, submerged."""
+        from firmware_sim.vehicle.params import DEFAULT_PARAMS
+
+        p, v = DEFAULT_PARAMS, abs(speed_m_s)
+        return p.damping_linear_z * v + p.damping_quadratic_z * v * v
+
+
+@cache
+def aquatic_model(fluid: str = "fresh") -> AquaticModel:
+    """The aquatic system in ``fluid`` ("fresh", "brackish", "sea", "oil"), computed once."""
+    import numpy as np
+
+    from firmware_sim.vehicle import battery as b
+    from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
+    from firmware_sim.vehicle.params import DEFAULT_PARAMS
+    from firmware_sim.world.world import open_water
+
+    p = DEFAULT_PARAMS
+    world = open_water(fluid)
+    rho, g = world.fluid.density_kg_m3, world.gravity_m_s2
+    net = rho * g * p.hull_volume_m3 - p.mass_kg * g
+    floats = net > 0.0
+    if floats:
+        from firmware_sim.vehicle.hydrostatics import floating_equilibrium
+
+        z = floating_equilibrium(p, rho).centre_of_mass_depth_m
+    else:  # held with the hull's top at the surface: about its half-height under
+        z = p.hull_semi_z_m
+    pos, level = np.array([0.0, 0.0, z]), np.eye(3)
+    immersion, _ = hull_immersion(pos, level, True, p)
+    wet = thruster_wetness(pos, level, True, p)
+    usable_heave = HEAVE_USABLE_FRACTION * p.heave_thrust_max_n
+    dive = _drag_speed(usable_heave - net, p.damping_linear_z, p.damping_quadratic_z)
+    rise = _drag_speed(net, p.damping_linear_z, p.damping_quadratic_z)
+    cruise = b.aquatic_cruise_endurance_min(p, world)
+    endurance = cruise.endurance_min * 60.0
+    return AquaticModel(
+        fluid=fluid, density_kg_m3=rho, gravity_m_s2=g, net_buoyancy_n=net, floats=floats,
+        surface_immersion=float(immersion),
+        surface_wetness=(float(wet[0]), float(wet[1]), float(wet[2])),
+        dive_max_m_s=dive, float_m_s=rise,
+        usable_fraction=(cruise.mean_current_a * endurance / 3.6) / p.nimh_capacity_mah,
+        endurance_s=endurance, cruise_current_a=cruise.mean_current_a,
+        avionics_current_a=p.aquatic_avionics_current_a,
+        amps_per_motor_watt=(cruise.mean_current_a - p.aquatic_avionics_current_a)
+        / cruise.motor_power_w,
+    )
+
+
+@cache
+def _nav_constants() -> tuple[float, float]:
+    """AQUA_WP_RADIUS and AQUA_DEPTH_TOL defaults (m), from the firmware's parameter table."""
+    from firmware_sim.autopilot.params import autopilot_param_specs
+
+    specs = {s.name: s for s in autopilot_param_specs()}
+    return float(specs["AQUA_WP_RADIUS"].default), float(specs["AQUA_DEPTH_TOL"].default)
 
 
 # -- results ----------------------------------------------------------------------------------
@@ -283,6 +429,8 @@ class _Vehicle:
     time_s: float = 0.0
     air_s: float = 0.0
     aqua_s: float = 0.0
+    aqua_mah: float = 0.0
+    heading_rad: float = 0.0  # changes only when it swims (the aerial phases hold their yaw)
 
 
 class _Walker:
@@ -290,21 +438,25 @@ class _Walker:
         self.plan = plan
         self.view = view
         self.model = battery_model()
+        self.aqua = aquatic_model(plan.world.fluid)
         state = State.FLOATING if plan.start is StartMedium.FLOATING else State.GROUND
         n, e = (0.0, 0.0) if plan.start_position is None else resolve(plan.home,
                                                                        plan.start_position)
+        heading = math.radians(plan.home.heading_deg)
         self.vehicles: dict[str, _Vehicle] = {
-            v.name: _Vehicle(v, state, Point(n, e, 0.0)) for v in plan.vehicles}
+            v.name: _Vehicle(v, state, Point(n, e, 0.0), heading_rad=heading)
+            for v in plan.vehicles}
 
     def _pack(self, v: _Vehicle, aerial: bool) -> PackUse:
         m = self.model
         if aerial:
             cap, cur, frac, t = (v.spec.aerial_battery_mah, m.aerial_current_a,
                                  m.aerial_usable_fraction, v.air_s)
-        else:
-            cap, cur, frac, t = (v.spec.aquatic_battery_mah, m.aquatic_current_a,
-                                 m.aquatic_usable_fraction, v.aqua_s)
-        return PackUse(cap, cap * frac, cur, t * cur / 3.6, t)
+            return PackUse(cap, cap * frac, cur, t * cur / 3.6, t)
+        a = self.aqua
+        cap, t = v.spec.aquatic_battery_mah, v.aqua_s
+        cur = v.aqua_mah * 3.6 / t if t > 0 else a.cruise_current_a
+        return PackUse(cap, cap * a.usable_fraction, cur, v.aqua_mah, t)
 
     def phase(self, index: int, phase: Phase) -> PhaseEstimate | None:
         spec = self.plan.vehicle_for(phase)
@@ -325,12 +477,92 @@ class _Walker:
         legs = []
         for j, item in enumerate(phase.items):
             legs.append(self.item(index, j, phase.medium, item, v, speeds))
+        if phase.medium is Medium.AQUATIC and legs:
+            legs[-1] = self._float_up(legs[-1], v)
         return PhaseEstimate(
             index=index, name=phase.name, medium=phase.medium, vehicle=spec.name,
             start_time_s=t0, duration_s=v.time_s - t0, legs=tuple(legs), before=before,
             after=v.state, start=start, end=v.pos,
             aerial=self._pack(v, True), aquatic=self._pack(v, False),
         )
+
+    def _float_up(self, leg: Leg, v: _Vehicle) -> Leg:
+        """After a phase's last item surfaces the vehicle, it floats up on its buoyancy from
+        AQUA_DEPTH_TOL under the surface-hold depth until the medium estimator calls it at
+        the surface (SUBMERGED_EXIT_M), before the ground station sees the phase done."""
+        from firmware_sim.autopilot.guidance import SURFACE_HOLD_DEPTH_M
+        from firmware_sim.autopilot.medium import SUBMERGED_EXIT_M
+
+        a = self.aqua
+        if not (leg.before is State.SUBMERGED and leg.after is State.FLOATING and a.floats
+                and a.float_m_s > 0.0):
+            return leg
+        _, tol = _nav_constants()
+        tail = (SURFACE_HOLD_DEPTH_M + tol - SUBMERGED_EXIT_M) / a.float_m_s
+        seg = Segment(v.pos, v.pos, tail, False)
+        mah = self._aqua_current(seg) * tail / 3.6
+        v.time_s += tail
+        v.aqua_s += tail
+        v.aqua_mah += mah
+        return replace(leg, duration_s=leg.duration_s + tail, segments=(*leg.segments, seg),
+                       aquatic_mah=leg.aquatic_mah + mah)
+
+    def _aqua_time(self, a: Point, to: Point, speeds: dict[str, float], v: _Vehicle) -> float:
+        """An aquatic move as the firmware flies it (guidance.WaterNav, module docstring):
+        the turn onto the leg, the swim with its slowing within SLOW_RADIUS_M to the arrival
+        radius, the depth reference's ramp and the depth loop's lag; the longer of the two."""
+        from firmware_sim.autopilot.control import wrap_pi
+        from firmware_sim.autopilot.guidance import (
+            SLOW_RADIUS_M,
+            STOP_RADIUS_M,
+            SURFACE_HOLD_DEPTH_M,
+        )
+
+        radius, tol = _nav_constants()
+        dn, de = to.north_m - a.north_m, to.east_m - a.east_m
+        h = math.hypot(dn, de)
+        t_h = 0.0
+        if h > STOP_RADIUS_M:
+            bearing = math.atan2(de, dn)
+            if h > radius:
+                turn = abs(wrap_pi(bearing - v.heading_rad)) / TURN_RATE_RAD_S
+                speed = max(_held(SURGE_HELD_M_S, speeds["speed"]), 1e-3)
+                slow = min(h, SLOW_RADIUS_M)
+                path = max(h - SLOW_RADIUS_M, 0.0) + SLOW_RADIUS_M * math.log(slow / radius)
+                t_h = turn + max(path / speed + SWIM_END_S, 0.0)
+            v.heading_rad = bearing
+        dz = to.up_m - a.up_m  # + rising
+        t_v = 0.0
+        if dz < -tol:  # diving
+            rate = max(min(speeds["down"], self.aqua.dive_max_m_s), 1e-3)
+            t_v = -dz / rate + DIVE_LAG_S
+        elif dz > 0.0:
+            rate = max(_held(RISE_HELD_M_S, speeds["up"]), 1e-3)
+            if to.up_m >= 0.0:  # surfacing: arrived within AQUA_DEPTH_TOL of the float depth
+                t_v = max(-a.up_m - (SURFACE_HOLD_DEPTH_M + tol), 0.0) / rate + SURFACE_LAG_S
+            elif dz > tol:
+                t_v = dz / rate
+        return max(t_h, t_v)
+
+    def _aqua_current(self, seg: Segment) -> float:
+        """Mean NiMH current (A) over an aquatic segment: at depth the heave thruster holds
+        the net buoyancy in the plan's fluid (plus the heave drag of a dive, less that of a
+        rise), afloat it is off (unless the vehicle sinks here); the rear thrusters share the
+        surge drag at the segment's mean speed."""
+        a, b, t = seg.start, seg.end, seg.duration_s
+        if t <= 0.0:
+            return 0.0
+        m = self.aqua
+        surface = a.up_m >= 0.0 and b.up_m >= 0.0
+        h = math.hypot(b.north_m - a.north_m, b.east_m - a.east_m)
+        surge = m.surge_drag_n(h / t, surface=surface)
+        if surface:
+            heave = 0.0 if m.floats else -m.net_buoyancy_n
+        else:
+            vz = (b.up_m - a.up_m) / t  # + rising
+            drag = m.heave_drag_n(vz)
+            heave = m.net_buoyancy_n + (drag if vz < 0 else -drag)
+        return m.current_a(heave, surge, surface=surface)
 
     def _xy(self, position: Position | None, v: _Vehicle) -> tuple[float, float]:
         if position is None:
@@ -342,15 +574,17 @@ class _Walker:
         before, start, t0 = v.state, v.pos, v.time_s
         segs: list[Segment] = []
         aerial = medium is Medium.AERIAL
-        accel = AERIAL_ACCEL_M_S2 if aerial else math.inf
+        accel = AERIAL_ACCEL_M_S2
 
         def move(to: Point, airborne: bool) -> None:
             a = v.pos
             h = math.hypot(to.north_m - a.north_m, to.east_m - a.east_m)
             dz = to.up_m - a.up_m
-            # under water "up" is rising and "down" diving: the same speed names
-            vz = speeds["up"] if dz > 0 else speeds["down"]
-            t = max(_trap(h, speeds["speed"], accel), _trap(abs(dz), vz, accel))
+            if aerial:
+                vz = speeds["up"] if dz > 0 else speeds["down"]
+                t = max(_trap(h, speeds["speed"], accel), _trap(abs(dz), vz, accel))
+            else:  # under water "up" is rising and "down" diving: the same speed names
+                t = self._aqua_time(a, to, speeds, v)
             segs.append(Segment(a, to, t, airborne))
             v.pos = to
 
@@ -407,15 +641,18 @@ class _Walker:
         duration = sum(s.duration_s for s in segs)
         air = sum(s.duration_s for s in segs if s.airborne)
         aqua = duration if not aerial else 0.0
+        aqua_mah = 0.0 if aerial else sum(self._aqua_current(s) * s.duration_s / 3.6
+                                          for s in segs)
         v.time_s += duration
         v.air_s += air
         v.aqua_s += aqua
+        v.aqua_mah += aqua_mah
         m = self.model
         return Leg(
             phase=pi, item=ij, kind=item_type_name(item),  # type: ignore[arg-type]
             vehicle=v.spec.name, start_time_s=t0, duration_s=duration, segments=tuple(segs),
             aerial_mah=air * m.aerial_current_a / 3.6,
-            aquatic_mah=aqua * m.aquatic_current_a / 3.6,
+            aquatic_mah=aqua_mah,
             before=before, after=v.state, start=start, end=v.pos,
         )
 
