@@ -385,6 +385,9 @@ class Autopilot:
             elif now - self._sink_since >= guidance.SINK_DETECT_S:
                 self.sinking_seen = True
                 self.water.surface_depth_m = self.surface_hold_m
+                if self.water_ctrl.neutral_n > 0.0:  # a wrong density: no feed-forward
+                    self.water_ctrl.neutral_n = 0.0  # (the integrator holds it)
+                self.water_ctrl.sinks = True
                 self._emit(StatusText(WARNING, "Sinking: holding the surface on the heave"))
         else:
             self._sink_since = None
