@@ -3,6 +3,7 @@ time and battery estimate behind them."""
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import replace
 
@@ -35,7 +36,9 @@ from missions import (
     check,
     estimate,
 )
-from missions.estimate import State, _trap
+from missions.estimate import State, _trap, aquatic_model
+
+est_mod = importlib.import_module("missions.estimate")  # missions.estimate is the function
 
 
 def _plan(*phases: Phase, **kw: object) -> Plan:
@@ -322,7 +325,31 @@ def test_aquatic_budget() -> None:
     found = one_error(_plan(HOP, swim, BACK))
     assert found.startswith("phases[1]: battery budget exceeded by the end of this phase: the "
                             "aquatic pack (120 mAh) would need to give ")
-    assert "min in the water at 0.657 A), more than its budget of 110 mAh" in found
+    # the mean current: holding 1 m down (the net buoyancy) and swimming at the 0.20 m/s the
+    # surge loop holds for AQUA_SPEED 0.25, a little under the 0.657 A cruise calibration
+    assert "min in the water at 0.593 A), more than its budget of 110 mAh" in found
+
+
+def test_aquatic_load_follows_the_fluid() -> None:
+    fresh, sea, oil = aquatic_model("fresh"), aquatic_model("sea"), aquatic_model("oil")
+    assert fresh.net_buoyancy_n == pytest.approx(0.42, abs=0.005)  # the calibration's
+    assert sea.net_buoyancy_n == pytest.approx(0.56, abs=0.005)  # what the heave holds at sea
+    assert oil.net_buoyancy_n < 0.0 and not oil.floats
+    assert fresh.current_a(fresh.net_buoyancy_n, 0.0) < sea.current_a(sea.net_buoyancy_n, 0.0)
+    assert sea.dive_max_m_s < fresh.dive_max_m_s < oil.dive_max_m_s
+    assert sea.float_m_s > fresh.float_m_s and oil.float_m_s == 0.0
+    # the cruise calibration's load gives back the calibrated mean current
+    cruise = fresh.current_a(fresh.net_buoyancy_n, fresh.surge_drag_n(0.25))
+    assert cruise == pytest.approx(fresh.cruise_current_a)
+    assert sea.endurance_s / 60 == pytest.approx(7.0, abs=0.1)  # the NiMH at sea: 7 min
+    hold = aquatic("dip", Dive(depth_m=1.0), Loiter(time_s=60.0), Surface())
+    use = {f: estimate(_plan(HOP, hold, BACK, world=replace(World(), fluid=f))).phases[1]
+           for f in ("fresh", "brackish", "sea")}
+    mah = [use[f].legs[1].aquatic_mah for f in ("fresh", "brackish", "sea")]
+    assert mah[0] < mah[1] < mah[2]
+    # holding 0.56 N down instead of 0.42 N: |T|^1.5 / sqrt(rho) more thruster power
+    assert mah[2] / mah[0] == pytest.approx(1.42, abs=0.03)
+    assert use["sea"].duration_s > use["fresh"].duration_s  # the slower dive
 
 
 def test_battery_model_matches_the_vehicle_model() -> None:
@@ -344,12 +371,35 @@ def test_timing_model() -> None:
     # land: 6 m at 3 m/s (2 s + 1.5 s), then 1.5 m down at LAND_SPEED 0.5 m/s
     assert legs[1].duration_s == pytest.approx(3.5 + 3.0)
     assert (legs[0].before, legs[1].after) == (State.GROUND, State.FLOATING)
+    # aquatic (changed with the firmware-following model, docs/missions.md): the dive at the
+    # slower of AQUA_SPEED_DN and what the usable heave thrust reaches against the buoyancy,
+    # plus the depth loop's lag; the surfacing at the rise the depth loop holds, to
+    # AQUA_DEPTH_TOL under the float depth, plus the last bit on the buoyancy; then the float
+    # up to the surface band after the phase's last item
+    fresh = aquatic_model("fresh")
+    assert fresh.dive_max_m_s == pytest.approx(0.176, abs=0.001)  # slower than AQUA_SPEED_DN
+    dive = 0.5 / fresh.dive_max_m_s + est_mod.DIVE_LAG_S
+    rise = (0.5 - 0.3) / est_mod._held(est_mod.RISE_HELD_M_S, 0.25) + est_mod.SURFACE_LAG_S
+    tail = (0.1 + 0.2 - 0.05) / fresh.float_m_s
     dip = estimate(_plan(HOP, DIP, BACK)).phases[1]
-    assert dip.duration_s == pytest.approx(0.5 / 0.2 + 0.5 / 0.25)  # dive, rise
+    assert [leg.duration_s for leg in dip.legs] == pytest.approx([dive, rise + tail])
+    assert tail == pytest.approx(1.83, abs=0.01)  # measured 1.8 s in closed loop
     slow = estimate(_plan(HOP, replace(DIP, speeds=Speeds(down_m_s=0.1)), BACK)).phases[1]
-    assert slow.duration_s == pytest.approx(0.5 / 0.1 + 0.5 / 0.25)
+    assert slow.duration_s == pytest.approx(0.5 / 0.1 + est_mod.DIVE_LAG_S + rise + tail)
     delayed = aquatic("dip", Delay(time_s=4.0), Dive(depth_m=0.5), Surface())
-    assert estimate(_plan(HOP, delayed, BACK)).phases[1].duration_s == pytest.approx(8.5)
+    assert estimate(_plan(HOP, delayed, BACK)).phases[1].duration_s == pytest.approx(
+        4.0 + dive + rise + tail)
+    # a swim: the turn onto the leg (heading north after the hop, the leg due east), the
+    # cruise at the held speed to SLOW_RADIUS_M, then the slowing to AQUA_WP_RADIUS
+    east = aquatic("swim", Waypoint(position=NE(6.0, 8.0), depth_m=0.0))
+    swim = estimate(_plan(HOP, east, BACK)).phases[1].legs[0]
+    held = est_mod._held(est_mod.SURGE_HELD_M_S, 0.25)
+    assert held == pytest.approx(0.202)
+    assert swim.duration_s == pytest.approx(
+        (math.pi / 2) / est_mod.TURN_RATE_RAD_S
+        + (8.0 - 2.0 + 2.0 * math.log(2.0)) / held + est_mod.SWIM_END_S)
+    within = aquatic("swim", Waypoint(position=NE(6.0, 0.8), depth_m=0.0))
+    assert estimate(_plan(HOP, within, BACK)).phases[1].duration_s == 0.0  # arrived already
     rtl = estimate(_plan(HOP, DIP, aerial("back", Takeoff(alt_m=1.5),
                                           ReturnToLaunch()))).phases[2].legs[1]
     ups = [s.end.up_m for s in rtl.segments]

@@ -45,7 +45,8 @@ def test_validate_a_ready_plan(capsys: pytest.CaptureFixture[str]) -> None:
                         "aerial), 12 items")
     assert lines[1].startswith("  amphib: in the air 23.9 s ≈ 316 of 398 mAh usable (400 mAh "
                                "pack; budget 319 mAh with a 20 % reserve)")
-    assert lines[2].startswith("  amphib: in the water 2.3 min ≈ 26 of 110 mAh usable")
+    # the aquatic estimate follows the firmware (turns, slowing, depth lag) and its loads
+    assert lines[2].startswith("  amphib: in the water 2.7 min ≈ 17 of 110 mAh usable")
 
 
 def test_validate_prints_warnings_with_lines(capsys: pytest.CaptureFixture[str]) -> None:
