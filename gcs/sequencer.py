@@ -140,6 +140,7 @@ class Sequencer:
         self._reports: list[PhaseReport] = []
         self._dark_since: dict[str, float] = {}
         self._rate_ref: tuple[float, int] | None = None  # (wall, boot_ms) to measure speedup
+        self._rate_last: float | None = None  # the wall time of the last sample seen
         self.speedup = 1.0
         self._missions: tuple[PhaseMission, ...] = ()
         self._estimates: dict[int, float] = {}
@@ -189,19 +190,24 @@ class Sequencer:
                                            "sim_duration_s": round(sim_s, 2)})
 
     def _measure_rate(self) -> None:
-        b = self.vehicle.state.boot_ms
-        if b is None:
+        """The speedup, from the vehicle's clock against ours, over fresh samples only: while
+        every link is dark ``boot_ms`` stands still, and a gap restarts the measurement."""
+        s = self.vehicle.state
+        b, at = s.boot_ms, s.boot_at_s
+        if b is None or at is None:
             return
-        now = time.monotonic()
-        if self._rate_ref is None:
-            self._rate_ref = (now, b)
+        ref = self._rate_ref
+        last = self._rate_last
+        self._rate_last = at
+        if ref is None or (last is not None and at - last > 1.0):
+            self._rate_ref = (at, b)
             return
-        dt = now - self._rate_ref[0]
+        dt = at - ref[0]
         if dt >= 2.0:
-            rate = (b - self._rate_ref[1]) / 1e3 / dt
+            rate = (b - ref[1]) / 1e3 / dt
             if 0.05 < rate < 1000:
                 self.speedup = rate
-            self._rate_ref = (now, b)
+            self._rate_ref = (at, b)
 
     def wall(self, sim_s: float) -> float:
         """Simulated seconds as wall seconds at the measured speedup."""

@@ -48,6 +48,7 @@ class VehicleState:
     texts: deque[tuple[float, int, str]] = field(default_factory=lambda: deque(maxlen=50))
     last_heartbeat_s: float | None = None
     boot_ms: int | None = None
+    boot_at_s: float | None = None  # when (station time) boot_ms was last heard
     reboots: int = 0  # times time_boot_ms went backwards: the vehicle restarted
 
     @property
@@ -81,16 +82,17 @@ class VehicleState:
         self.last_heartbeat_s = now
 
     def _position(self, msg: mavlink.MAVLink_message, now: float) -> None:
-        self._boot(msg.time_boot_ms)
+        self._boot(msg.time_boot_ms, now)
         self.lat_deg, self.lon_deg = msg.lat / 1e7, msg.lon / 1e7
         self.alt_amsl_m, self.relative_alt_m = msg.alt / 1e3, msg.relative_alt / 1e3
         if msg.hdg != 65535:
             self.heading_deg = msg.hdg / 100.0
 
-    def _boot(self, boot_ms: int) -> None:
+    def _boot(self, boot_ms: int, now: float) -> None:
         if self.boot_ms is not None and boot_ms + 1000 < self.boot_ms:
             self.reboots += 1
         self.boot_ms = boot_ms
+        self.boot_at_s = now
 
     def _named_int(self, msg: mavlink.MAVLink_message, now: float) -> None:
         name = msg.name.decode() if isinstance(msg.name, bytes) else msg.name
