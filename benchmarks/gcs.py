@@ -6,9 +6,10 @@
    same SITL and the same link, one after the other. The loss is a ``degrade`` fault
    (``loss_probability`` 0.2, both directions: every datagram each way is dropped with
    probability 0.2) injected through the SITL's zenoh fault queryable. The SITL runs at
-   ``SPEEDUP`` (10x): at real time a 200-item upload at 20 % loss takes about a minute for
-   either ground station (the vehicle re-requests a lost item after 1 s, as ArduPilot does)
-   and MAVProxy's download three minutes, which does not fit a benchmark run. The speed-up
+   ``SPEEDUP`` (10x): at real time a 200-item upload at 20 % loss takes about two minutes
+   (ours once: 124 s; the vehicle re-requests a lost item after 1 s, as ArduPilot does, and
+   the SITL's round trip is about 27 ms) and MAVProxy's download longer still, which does not
+   fit a benchmark run. The speed-up
    scales the vehicle's timers and its 50 Hz link service for both ground stations alike; the
    ground stations' own timers (ours: 0.25 s per item, 1.5 s per ACK; MAVProxy: 2 s before it
    re-requests) run in wall time. Each trial uploads a different mission (altitudes differ).
