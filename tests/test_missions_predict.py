@@ -366,19 +366,20 @@ def test_dark_period_where():
 # --- the prediction against the flight ---------------------------------------------------------
 
 # Measured on the smoke plan over sensor seeds 2-12 (docs/missions.md, "Prediction"): hop-out
-# flies 0.3-1.1 s faster than its 9.25 s estimate (6-17 mAh less); hop-home 0.2-2.5 s slower
-# than its 9.3 s (up to 29 mAh more: the GPS comes back after the dive, the dead-reckoned
-# estimate jumps and the vehicle detours); the aquatic dip always takes longer, 2.2-5.8 s over
-# its 12.5 s (the depth controller's lag, the turn onto each leg, the slowing within 2 m of a
-# waypoint and the float up after the last item are left out of the estimate), and its NiMH
-# use follows (-8 to +30 %). The 2g4 dark period starts -0.6 to +1.0 s from the predicted
-# 9.7 s and lasts 0.5-4.4 s longer than the predicted 11.7 s (the dip's longer time).
+# flies 0.3-1.1 s faster than its 9.25 s estimate (6-17 mAh less); hop-home 0.5-2.2 s slower
+# than its 9.3 s (up to 28 mAh more: the GPS comes back after the dive, the dead-reckoned
+# estimate jumps and the vehicle detours). The aquatic dip, estimated as the firmware flies it
+# (the turn onto the leg, the slowing within 2 m, the depth loop's lag, the float up after the
+# last item), takes 14.7-17.9 s against its 16.0 s (-1.2 to +2.0 s: the GPS error at the
+# landing moves where the swim starts), and draws 4-29 % less NiMH than its 2.9 mAh (the
+# estimate's currents are means over a whole discharge, a full pack draws less). The 2g4 dark
+# period starts -0.7 to +0.8 s from the predicted 9.9 s and lasts -0.9 to +2.6 s from 13.0 s.
 AERIAL_TIME_TOL_S = 3.5
 AERIAL_MAH_TOL = 45.0  # about 3.5 s of hover
-AQUATIC_LATE_S = (0.0, 7.0)  # the flight takes this much longer than the estimate
-AQUATIC_MAH_TOL = 0.4  # relative: the NiMH draw follows the longer time
+AQUATIC_TIME_TOL_S = 3.0  # either way: the estimate is no longer biased
+AQUATIC_MAH_TOL = 0.4  # relative
 DARK_START_TOL_S = 1.5  # the 2g4 dark period: start and length
-DARK_LENGTH_TOL_S = 5.0
+DARK_LENGTH_TOL_S = 3.5
 
 
 @pytest.fixture(scope="module", params=[2, 7, 10], ids=lambda s: f"seed{s}")
@@ -401,8 +402,7 @@ def test_predicted_time_and_energy_per_phase_match_the_flight(smoke_flight):
             assert f.aerial_mah == pytest.approx(p.aerial_mah, abs=AERIAL_MAH_TOL), p.name
             assert f.aquatic_mah < 1.0  # the aquatic avionics only
         else:
-            late = f.duration_s - p.duration_s
-            assert AQUATIC_LATE_S[0] <= late <= AQUATIC_LATE_S[1], p.name
+            assert f.duration_s == pytest.approx(p.duration_s, abs=AQUATIC_TIME_TOL_S), p.name
             assert f.aquatic_mah == pytest.approx(p.aquatic_mah, rel=AQUATIC_MAH_TOL), p.name
             assert f.aerial_mah < 1.0  # rotors stopped: the flight board only
 
