@@ -16,9 +16,14 @@ Timing (defaults are the firmware's parameter defaults, firmware_sim/autopilot/p
       flies them together). Landing descends at the descent speed to 2 m (LAND_ALT_LOW),
       then at 0.5 m/s (LAND_SPEED); NAV_LAND with a position first flies there at its
       height. RTL climbs to at least 7 m (RTL_ALT), flies home and lands.
-    - aquatic: 0.25 m/s through the water (AQUA_SPEED), diving at 0.2 m/s (AQUA_SPEED_DN),
-      rising at 0.25 m/s (AQUA_SPEED_UP); the same longer-of-the-two rule; acceleration is
-      left out (the thrusters reach cruise within a body length).
+    - aquatic, as the firmware flies it (guidance.WaterNav; docs/missions.md): a swim turns
+      onto its bearing first (TURN_RATE_RAD_S), cruises at the speed the surge loop holds for
+      AQUA_SPEED (SURGE_HELD_M_S), slows within SLOW_RADIUS_M and arrives at AQUA_WP_RADIUS;
+      a dive goes at the slower of AQUA_SPEED_DN and what the usable heave thrust reaches
+      against the fluid's buoyancy, plus the depth loop's lag; a rise at the held rate
+      (RISE_HELD_M_S), a surfacing to AQUA_DEPTH_TOL under the surface-hold depth then on the
+      buoyancy; after a phase's last item surfaces, the float up to the surface band. The
+      longer of the horizontal and vertical times, as before.
     - a phase's speeds and speed items change these; each phase starts from the defaults
       (ArduPilot resets its navigation speeds when a mission starts).
 
@@ -27,11 +32,15 @@ Energy (``BatteryModel``, from firmware_sim/vehicle/battery.py's own calibration
       vehicle hovers about 30 s on its 400 mAh pack, to the sag-compensated critical voltage);
       forward flight at these speeds costs about the same as hovering, so this holds for
       every airborne second. Standing or floating with the rotors stopped costs nothing.
-    - aquatic pack: every second of an aquatic phase (swimming, holding depth, waiting at the
-      surface) draws the cruise current (about 0.66 A: 10 min on the 120 mAh pack). Holding
-      still costs less in truth, so the estimate errs on the safe side.
-    - usable charge is what the pack gives at that current before its critical voltage
-      (about 90 % of the rating); a pack's rating other than the paper's scales it.
+    - aquatic pack (``aquatic_model(fluid)``): each segment draws the avionics plus its
+      thrusters' power (battery.aquatic_motor_power_w in the plan's fluid): at depth the heave
+      thruster holds the net buoyancy rho g V - m g (0.42 N fresh, 0.56 N sea), plus a dive's
+      heave drag or less a rise's; afloat it is off; the rear thrusters share the surge drag.
+      Power becomes current at the calibrated cruise's amperes per watt (means over a whole
+      discharge: a fresh pack draws a little less).
+    - usable charge is what the pack gives before its critical voltage at the hover current
+      (aerial) or the cruise in the plan's fluid (aquatic, battery.aquatic_cruise_endurance_min:
+      110 mAh fresh, 101 mAh at sea); a pack's rating other than the paper's scales it.
 """
 
 from __future__ import annotations
