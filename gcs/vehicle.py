@@ -37,6 +37,9 @@ FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (Ar
 # loss each way (0.36^6), so a 200-item transfer would fail a third of the time; with 15 a
 # transfer fails only when the link is really gone, which NO_LINK_S tells sooner.
 MISSION_RETRIES = 15
+# The nudge after silence in an upload (and the wait for a COUNT or an ACK): half a second,
+# or 4 round trips on a slow link, where the spec's 1.5 s idles a lossy radio.
+MISSION_ACK_S = 0.5
 NO_LINK_S = 10.0  # a transfer with no live link for this long is cancelled
 BYTEWISE_AUTOPILOTS = frozenset({M.MAV_AUTOPILOT_PX4, M.MAV_AUTOPILOT_GENERIC})
 
@@ -69,7 +72,8 @@ class Vehicle:
         self.commands = CommandClient(*own, target)
         self.params = ParamClient(*own, target)
         self.mission = MissionClient(target, Peer(*own), download_window=4,
-                                     timeouts=MissionTimeouts(retries=MISSION_RETRIES))
+                                     timeouts=MissionTimeouts(ack_s=MISSION_ACK_S,
+                                                              retries=MISSION_RETRIES))
         self._no_link_since: float | None = None
         self._no_link_reason: str | None = None
         self._command_waiters: dict[int, asyncio.Future[CommandResult]] = {}
@@ -246,7 +250,14 @@ class Vehicle:
             fut: asyncio.Future[TransferResult] = asyncio.get_running_loop().create_future()
             self._mission_waiter = fut
             self._send(start(self.station.now()))
-            result = await fut
+            try:
+                result = await fut
+            except asyncio.CancelledError:
+                # The caller gave up (a timeout around us): end the transfer, so the next
+                # operation can start, and tell the vehicle as the spec asks.
+                self._mission_waiter = None
+                self._send(self.mission.cancel(self.station.now()))
+                raise
         if not result.ok:
             why = result.reason or self._no_link_reason or "cancelled"
             raise GcsError(f"vehicle {self.sysid}: mission {what} failed: {why}")

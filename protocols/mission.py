@@ -928,6 +928,7 @@ class MissionClient:
         self._items: tuple[MissionItem, ...] = ()
         self._highest_legacy = False  # the highest item went out as a legacy MISSION_ITEM
         self._highest_sent = -1
+        self._last_out = False  # the last item has gone out (asked for, or sent ahead)
         self._repeats = 0  # requests since the vehicle last asked for a new item
         # download
         self._got: list[MissionItem | None] = []
@@ -988,6 +989,7 @@ class MissionClient:
         self._items = tuple(items)
         self._highest_legacy = False
         self._highest_sent = -1
+        self._last_out = not items  # an empty upload (a clear) is answered at once
         self._repeats = 0
         return [self._count_message()]
 
@@ -1087,8 +1089,7 @@ class MissionClient:
     def _waiting_for(self) -> str:
         if self._state is _St.UPLOAD:
             return (
-                "MISSION_ACK" if self._highest_sent == len(self._items) - 1
-                else "MISSION_REQUEST"
+                "MISSION_ACK" if self._last_out else "MISSION_REQUEST"
             )  # fmt: skip
         return {
             _St.DOWNLOAD_COUNT: "MISSION_COUNT",
@@ -1175,6 +1176,7 @@ class MissionClient:
         if seq >= self._highest_sent:
             self._highest_sent = seq
             self._highest_legacy = legacy
+        self._last_out = self._last_out or seq == len(self._items) - 1
         self._retries = 0
         self._deadline = now + self.ack_timeout_s
         return [self._items[seq].to_message(self.target, legacy=legacy)]
@@ -1183,9 +1185,13 @@ class MissionClient:
         if msg.type == ACCEPTED:
             # Accept only once the last item has gone out: an earlier ACCEPTED is a stale
             # duplicate from a previous transfer (this dialect has no opaque_id to tell).
-            if self._highest_sent < len(self._items) - 1:
+            if not self._last_out:
                 return []
             self._finish(True, ACCEPTED)
+        elif msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE:
+            # ArduPilot answers an item out of sequence so and keeps the transfer open (it then
+            # asks again for the one it expects): a nudge, not a refusal.
+            return []
         elif msg.type == CANCELLED:
             # ArduPilot (and our server) cancel an upload only when they give up waiting.
             why = "vehicle timed out waiting for an item and cancelled the upload"
@@ -1199,11 +1205,18 @@ class MissionClient:
         if self._highest_sent < 0:
             return [self._count_message()]  # the COUNT (or the first request) was lost
         # Our item, or the vehicle's next request or ACK, was lost. Resend the highest item
-        # asked for (not the last: a late duplicate request may have been answered since).
-        # The vehicle then asks again for what it lacks (an item ahead of what it expects
-        # makes it re-request), or, if it already has everything, repeats its ACK.
+        # asked for (not the last: a late duplicate request may have been answered since),
+        # and the one after it: if what was lost is the vehicle's request for that next
+        # item, it arrives now instead of after the vehicle's own re-request; if our item was
+        # lost, the one ahead makes the vehicle ask again at once (ours re-requests, ArduPilot
+        # answers INVALID_SEQUENCE and asks again). If it already has everything, it repeats
+        # its ACK.
         seq = self._highest_sent
-        return [self._items[seq].to_message(self.target, legacy=self._highest_legacy)]
+        out = [self._items[seq].to_message(self.target, legacy=self._highest_legacy)]
+        if seq + 1 < len(self._items):
+            out.append(self._items[seq + 1].to_message(self.target, legacy=self._highest_legacy))
+            self._last_out = self._last_out or seq + 1 == len(self._items) - 1
+        return out
 
     def _d_count(self, msg: Msg, now: float) -> list[Msg]:
         count = msg.count

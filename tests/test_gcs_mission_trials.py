@@ -277,7 +277,7 @@ def test_a_thousand_seeded_trials_exact_or_clear_error_and_never_partial() -> No
     print(f"{TRIALS} trials in {elapsed:.1f} s: {dict(tally)}")
     # Both outcomes really happen, and the channel really was unkind.
     assert tally["upload ok"] > 500
-    assert tally["upload timed out, old mission intact"] > 10
+    assert tally["upload timed out, old mission intact"] > 3  # rarer since the send-ahead nudge
     assert tally["upload refused"] > 5
     assert tally["download ok"] > 500 and tally["download timed out"] > 0
     assert tally["lost frames"] > 10_000 and tally["duplicated frames"] > 1000

@@ -178,3 +178,21 @@ def test_a_transfer_with_no_live_link_is_cancelled_with_the_reason(
     message, took = asyncio.run(run())
     assert message == ("vehicle 1: mission upload failed: no live link to vehicle 1 for 1 s")
     assert took < LINK_TIMEOUT_S + 1.0 + 0.5
+
+
+def test_a_cancelled_transfer_leaves_the_client_ready_for_the_next() -> None:
+    from protocols.mission import MissionItem
+
+    port = free_udp_port()
+
+    async def run() -> bool:
+        async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.bind(("127.0.0.1", 0))
+                s.sendto(encode(_heartbeat(), _vehicle()), ("127.0.0.1", port))
+                vehicle = await gs.wait_vehicle(1, 5.0)
+                with pytest.raises(asyncio.TimeoutError):
+                    await asyncio.wait_for(vehicle.upload_mission([MissionItem(0, 0, 16)]), 0.3)
+                return vehicle.mission.busy
+
+    assert asyncio.run(run()) is False
