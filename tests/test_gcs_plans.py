@@ -5,10 +5,10 @@ The SITL's FS_GCS_TIMEOUT counts simulated seconds, so the ground station's hear
 is scaled by the speedup (1/speedup wall seconds: one heartbeat per simulated second); the
 sequencer measures the speedup itself from the vehicle's clock.
 
-The SITL's radios use one ground antenna per band at home (the plan's boat antennas are not
-modelled by the SITL), so the black-box search, 124 m out to sea, is out of radio range from
-the fly-out on: its ground station also holds the wired link (a bench tether in effect) so it
-can follow the flight, and the test checks that both radios are dark at depth in sea water.
+``--world`` also puts the SITL's ground antennas where the plan's ``[[antennas]]`` are (the
+black-box search's support boat near the datum, 124 m out to sea), so every plan is flown over
+the two radios alone, as in the field: the ground station sees only what the link models let
+through, and waits out the dark periods at depth (both radios in sea water).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def test_bridge_inspection_over_the_radios(tmp_path: Path) -> None:
 @pytest.mark.timeout(150)
 def test_blackbox_search_at_sea(tmp_path: Path) -> None:
     # The plan declares a 2000 mAh aerial pack (its header says why).
-    summary, log, events = _fly(tmp_path, "blackbox_search", 12.0, ("2g4", "40m", "wired"),
+    summary, log, events = _fly(tmp_path, "blackbox_search", 12.0, ("2g4", "40m"),
                                 ("--param", "lipo_capacity_mah=2000"))
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
