@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish the ground station's state through this zenoh endpoint "
                    "(default: instance I's, tcp/127.0.0.1:7450+I)")
     f.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
+    f.add_argument("--heartbeat-hz", type=float, default=1.0, metavar="HZ",
+                   help="our HEARTBEAT rate (default 1); against a SITL sped up X times use X, "
+                   "since its FS_GCS_TIMEOUT counts simulated seconds")
     _connection_options(f)
     u = sub.add_parser("upload", help="upload a mission (.waypoints, .plan, or a .toml phase)")
     u.add_argument("file", type=Path)
@@ -115,7 +118,9 @@ def _links(args: argparse.Namespace) -> dict[str, str]:
 
 async def _with_vehicle(args: argparse.Namespace, job: Callable[..., Awaitable[int]],
                         tlog_dir: Path | None = None) -> int:
-    async with GroundStation(_links(args), tlog_dir=tlog_dir) as gs:
+    hz = getattr(args, "heartbeat_hz", 1.0)
+    async with GroundStation(_links(args), tlog_dir=tlog_dir,
+                             heartbeat_interval_s=1.0 / hz) as gs:
         vehicle = await gs.wait_vehicle(args.sysid, args.timeout)
         return await job(gs, vehicle)
 
@@ -312,6 +317,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help(sys.stderr)
             return EXIT_USAGE
+        hz = getattr(args, "heartbeat_hz", 1.0)
+        if not 0 < hz <= 100:
+            raise UsageError(f"amphib-gcs: --heartbeat-hz {hz:g}: must be above 0 and at most "
+                             "100")
         run = {"fly": _fly, "upload": _upload, "download": _download, "status": _status,
                "check": _check}[args.command]
         return run(args)

@@ -20,6 +20,10 @@ from gcs import GroundStation, Sequencer, SequencerEvent, fly
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
+# The API tests fly at 5x; FS_GCS_TIMEOUT counts simulated seconds, so the ground station's
+# heartbeat comes once per simulated second. (The CLI and the example run at 3x, 1 Hz.)
+FAST = 5.0
+HB_S = 1.0 / FAST
 
 
 def radio_links(sitl: SitlProcess, names: tuple[str, ...] = ("2g4", "40m")) -> dict[str, str]:
@@ -31,7 +35,7 @@ def test_smoke_plan_over_the_radios_fails_over_to_40m_when_2g4_dives(tmp_path: P
     seen: dict[str, object] = {}
 
     async def run() -> object:
-        async with GroundStation(radio_links(sitl)) as gs:
+        async with GroundStation(radio_links(sitl), heartbeat_interval_s=HB_S) as gs:
             vehicle = await gs.wait_vehicle()
             reads: list[asyncio.Task[float]] = []
 
@@ -47,7 +51,7 @@ def test_smoke_plan_over_the_radios_fails_over_to_40m_when_2g4_dives(tmp_path: P
             seen["read"] = await reads[0] if reads else None
             return summary
 
-    with SitlProcess(tmp_path, speedup=3) as sitl:
+    with SitlProcess(tmp_path, speedup=FAST) as sitl:
         summary = asyncio.run(run())
     assert summary.ok, summary.lines()
     assert [p.ok for p in summary.phases] == [True, True, True]
@@ -65,13 +69,13 @@ def test_blackout_of_both_radios_under_water_is_waited_out(tmp_path: Path) -> No
     from link_models.zenoh_session import FaultClient, fault_key
 
     plan = missions.load(SMOKE)
-    with SitlProcess(tmp_path, speedup=3) as sitl:
+    with SitlProcess(tmp_path, speedup=FAST) as sitl:
         session = sitl.open_zenoh()
         try:
             faults = FaultClient(session, sitl.sysid)
 
             async def run() -> object:
-                async with GroundStation(radio_links(sitl)) as gs:
+                async with GroundStation(radio_links(sitl), heartbeat_interval_s=HB_S) as gs:
                     vehicle = await gs.wait_vehicle()
                     loop = asyncio.get_running_loop()
                     cut: list[asyncio.Future[object]] = []
@@ -80,7 +84,7 @@ def test_blackout_of_both_radios_under_water_is_waited_out(tmp_path: Path) -> No
                         if event.kind == "item" and event.phase == 1 and not cut:
                             for band in ("2g4", "40m"):
                                 cut.append(loop.run_in_executor(None, lambda b=band: faults.inject(
-                                    b, {"kind": "blackout", "duration_s": 8.0})))
+                                    b, {"kind": "blackout", "duration_s": 12.0})))
 
                     summary = await Sequencer(gs, vehicle, plan, on_event=on_event).run()
                     for f in cut:
@@ -95,18 +99,19 @@ def test_blackout_of_both_radios_under_water_is_waited_out(tmp_path: Path) -> No
     dip = summary.phases[1]
     bands = {d["band"] for d in dip.dark}
     assert bands == {"2g4", "40m"}, dip.dark
-    # An 8 s (simulated) blackout, seen from the last message before to the first after.
+    # A 12 s (simulated) blackout, seen from the last message before to the first after.
     dark_40m = max(d["sim_duration_s"] for d in dip.dark if d["band"] == "40m")
     # Wall time times the speedup measured from the vehicle's clock: a loaded machine that
     # slows the SITL makes this coarse.
-    assert 4.0 < dark_40m < 16.0, dip.dark
+    assert 7.0 < dark_40m < 20.0, dip.dark
 
 
 def test_resume_after_the_ground_station_restarts(tmp_path: Path) -> None:
     plan = missions.load(SMOKE)
 
     async def first_run() -> None:
-        async with GroundStation(radio_links(sitl, ("2g4", "40m", "wired"))) as gs:
+        async with GroundStation(radio_links(sitl, ("2g4", "40m", "wired")),
+                                 heartbeat_interval_s=HB_S) as gs:
             vehicle = await gs.wait_vehicle()
             stop = asyncio.Event()
 
@@ -121,10 +126,11 @@ def test_resume_after_the_ground_station_restarts(tmp_path: Path) -> None:
                 await task
 
     async def second_run() -> object:
-        async with GroundStation(radio_links(sitl, ("2g4", "40m", "wired"))) as gs:
+        async with GroundStation(radio_links(sitl, ("2g4", "40m", "wired")),
+                                 heartbeat_interval_s=HB_S) as gs:
             return await fly(gs, plan, resume=True)
 
-    with SitlProcess(tmp_path, speedup=3) as sitl:
+    with SitlProcess(tmp_path, speedup=FAST) as sitl:
         asyncio.run(first_run())
         summary = asyncio.run(second_run())
     assert summary.ok, summary.lines()
@@ -133,19 +139,19 @@ def test_resume_after_the_ground_station_restarts(tmp_path: Path) -> None:
 
 def test_a_vehicle_restart_mid_mission_is_a_clear_failure(tmp_path: Path) -> None:
     plan = missions.load(SMOKE)
-    first = SitlProcess(tmp_path, speedup=3).start()
+    first = SitlProcess(tmp_path, speedup=FAST).start()
     links = radio_links(first, ("2g4", "40m", "wired"))
     same_ports = tuple(a for n, p in first.ports.items() for a in ("--out", f"{n}=127.0.0.1:{p}"))
     restarted: list[SitlProcess] = []
 
     async def run() -> object:
-        async with GroundStation(links) as gs:
+        async with GroundStation(links, heartbeat_interval_s=HB_S) as gs:
             vehicle = await gs.wait_vehicle()
 
             def on_event(event: SequencerEvent) -> None:
                 if event.kind == "item" and event.data.get("seq") == 2 and not restarted:
                     first.stop()
-                    restarted.append(SitlProcess(tmp_path, speedup=3,
+                    restarted.append(SitlProcess(tmp_path, speedup=FAST,
                                                  extra_args=same_ports).start())
 
             return await Sequencer(gs, vehicle, plan, on_event=on_event).run()
@@ -162,8 +168,9 @@ def test_a_vehicle_restart_mid_mission_is_a_clear_failure(tmp_path: Path) -> Non
 
 def test_cli_fly_writes_tlogs_plot_and_summary(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    with SitlProcess(tmp_path / "state", speedup=3) as sitl:
-        args = [sys.executable, "-m", "gcs", "fly", str(SMOKE), "--out", str(out), "--no-zenoh"]
+    with SitlProcess(tmp_path / "state", speedup=FAST) as sitl:
+        args = [sys.executable, "-m", "gcs", "fly", str(SMOKE), "--out", str(out), "--no-zenoh",
+                "--heartbeat-hz", str(FAST)]
         for name, url in radio_links(sitl).items():
             args += ["--connect", f"{name}={url}"]
         done = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT)
@@ -187,6 +194,7 @@ def _gcs(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
     (("fly", "no/such/plan.toml", "--no-zenoh"), 1, "no/such/plan.toml: no such file"),
     (("fly", str(SMOKE), "--connect", "2g4=udpout:127.0.0.1"), 2, "expected udpout:HOST:PORT"),
     (("fly", str(SMOKE), "--links", "3g"), 2, "unknown link '3g'"),
+    (("fly", str(SMOKE), "--heartbeat-hz", "0"), 2, "--heartbeat-hz 0: must be above 0"),
     (("upload", "x.kml"), 1, "x.kml: no such file"),
     (("download", "mission.txt"), 1, "mission.txt"),
     (("frobnicate",), 2, "invalid choice"),

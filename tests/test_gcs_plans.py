@@ -59,7 +59,7 @@ def _down_while_diving(events) -> list[set[str]]:
 
 @pytest.mark.timeout(120)
 def test_bridge_inspection_over_the_radios(tmp_path: Path) -> None:
-    summary, _, events = _fly(tmp_path, "bridge_inspection", 8.0, ("2g4", "40m"))
+    summary, _, events = _fly(tmp_path, "bridge_inspection", 12.0, ("2g4", "40m"))
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
     assert all(p.ok for p in summary.phases), summary.lines()
@@ -72,7 +72,7 @@ def test_bridge_inspection_over_the_radios(tmp_path: Path) -> None:
 @pytest.mark.timeout(150)
 def test_blackbox_search_at_sea(tmp_path: Path) -> None:
     # The plan declares a 2000 mAh aerial pack (its header says why).
-    summary, log, events = _fly(tmp_path, "blackbox_search", 12.0, ("2g4", "40m"),
+    summary, log, events = _fly(tmp_path, "blackbox_search", 16.0, ("2g4", "40m"),
                                 ("--param", "lipo_capacity_mah=2000"))
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
@@ -91,7 +91,7 @@ def test_pipeline_inspection_in_oil(tmp_path: Path) -> None:
     # The pipe is 1.5 m wide: the standalone GPS's 2 m CEP would land beside it (the plan's
     # note), so the SITL fits the RTK receiver. The vehicle does not float in the oil: the
     # heave thruster holds it at the surface after each splashdown and surfacing.
-    summary, log, _ = _fly(tmp_path, "pipeline_inspection", 10.0, ("2g4", "40m"),
+    summary, log, _ = _fly(tmp_path, "pipeline_inspection", 14.0, ("2g4", "40m"),
                            ("--gps", "rtk"))
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
