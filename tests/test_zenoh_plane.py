@@ -323,8 +323,14 @@ def test_the_liveliness_token_lives_and_dies_with_the_sitl(tmp_path) -> None:
 
         sub = session.liveliness().declare_subscriber(alive_key(42), on_change, history=True)
         assert seen.wait(5.0), events
-        alive = [str(r.ok.key_expr) for r in session.liveliness().get("amphib/*/alive",
-                                                                       timeout=5) if r.ok]
+        # A query may reach the router before the token's declaration has spread: ask again.
+        alive: list[str] = []
+        for _ in range(20):
+            alive = [str(r.ok.key_expr) for r in session.liveliness().get("amphib/*/alive",
+                                                                           timeout=5) if r.ok]
+            if alive:
+                break
+            time.sleep(0.1)
         assert alive == [alive_key(42)]
         proc.proc.kill()  # no clean shutdown: the token must still go
         assert gone.wait(10.0), events
