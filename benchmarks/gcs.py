@@ -28,10 +28,10 @@
      at the cap, extrapolated).
    - Targets (issue 6): download <= 0.3x MAVProxy's time at 20 % loss, upload <= 0.7x, and
      every trial succeeds. Trials (``TRIALS``), to keep the module near 5 minutes on 2 cores:
-     ours 3 uploads + 3 downloads at 0 % and 6 + 6 at 20 %; MAVProxy 3 + 3 at 0 % and 3 + 1 at
-     20 % (its download at 20 % takes about 3 minutes even at 10x: it waits 2 s before
-     re-requesting a lost item; capped at 60 s). ``GCS_BENCH_FULL=1`` runs 20 of each for both
-     (about an hour).
+     ours 3 uploads + 3 downloads at 0 % and 20 + 20 at 20 % (the target's count); MAVProxy
+     3 + 3 at 0 % and 3 + 1 at 20 % (its download at 20 % takes about 3 minutes even at
+     10x: it waits 2 s before re-requesting a lost item; capped at 60 s).
+     ``GCS_BENCH_FULL=1`` runs 20 of each for both (about an hour).
 
 2. Link-loss detection: a SITL at real time streaming on ``2g4`` through a relay in this process
    (forwarding both ways on loopback); the relay stops forwarding at a random instant, and the
@@ -78,7 +78,7 @@ FULL = os.environ.get("GCS_BENCH_FULL") == "1"
 # (ground station, loss, operation) -> trials
 TRIALS: dict[tuple[str, float, str], int] = {
     (who, loss, op): 20 if FULL else n
-    for (who, loss), (n_up, n_down) in {("ours", 0.0): (3, 3), ("ours", LOSS): (6, 6),
+    for (who, loss), (n_up, n_down) in {("ours", 0.0): (3, 3), ("ours", LOSS): (20, 20),
                                         ("mavproxy", 0.0): (3, 3),
                                         ("mavproxy", LOSS): (3, 1)}.items()
     for op, n in (("upload", n_up), ("download", n_down))

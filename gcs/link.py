@@ -74,6 +74,8 @@ class LinkMonitor:
         self.rtt_s: float | None = None
         self._seq: dict[tuple[int, int], int] = {}
         self._window: deque[tuple[float, int, int]] = deque()  # (time, received, lost)
+        self._window_got = 0  # the window's sums, kept as it moves
+        self._window_lost = 0
         self._syncs: deque[int] = deque()  # ts1 values we sent, ns
         self._next_sync = 0.0
 
@@ -107,8 +109,16 @@ class LinkMonitor:
         self.received += 1
         self.lost += gap
         self._window.append((now, 1, gap))
-        while self._window and self._window[0][0] < now - WINDOW_S:
-            self._window.popleft()
+        self._window_got += 1
+        self._window_lost += gap
+        self._trim(now)
+
+    def _trim(self, now: float) -> None:
+        window = self._window
+        while window and window[0][0] < now - WINDOW_S:
+            _, got, gap = window.popleft()
+            self._window_got -= got
+            self._window_lost -= gap
 
     def _timesync(self, msg: mavlink.MAVLink_message, now: float) -> list[mavlink.MAVLink_message]:
         if msg.tc1 == 0:  # the vehicle asks us: answer with our clock
@@ -146,8 +156,8 @@ class LinkMonitor:
         return None if not times else now - max(times)
 
     def loss_pct(self, now: float) -> float | None:
-        got = sum(r for t, r, _ in self._window if t >= now - WINDOW_S)
-        lost = sum(g for t, _, g in self._window if t >= now - WINDOW_S)
+        self._trim(now)
+        got, lost = self._window_got, self._window_lost
         if got + lost == 0:
             return None
         return 100.0 * lost / (got + lost)

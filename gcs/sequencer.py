@@ -229,7 +229,7 @@ class Sequencer:
             await asyncio.sleep(0.05)
 
     def _any_link_up(self) -> bool:
-        return any(s.up for s in self.station.link_states(self.vehicle.sysid).values())
+        return self.station.any_link_up(self.vehicle.sysid)
 
     # -- steps --
 

@@ -183,6 +183,10 @@ class GroundStation:
         now = self.now()
         return {n: lk.monitor.state(now, sysid) for n, lk in self.links.items()}
 
+    def any_link_up(self, sysid: int) -> bool:
+        now = self.now()
+        return any(lk.monitor.is_up(now, sysid) for lk in self.links.values())
+
     def best_link(self, sysid: int) -> str | None:
         return best_link({n: lk.monitor for n, lk in self.links.items()}, self.now(), sysid,
                          LINK_ORDER)

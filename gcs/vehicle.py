@@ -71,7 +71,7 @@ class Vehicle:
         own = (station.sysid, station.compid)
         self.commands = CommandClient(*own, target)
         self.params = ParamClient(*own, target)
-        self.mission = MissionClient(target, Peer(*own), download_window=4,
+        self.mission = MissionClient(target, Peer(*own), download_window=4, upload_window=2,
                                      timeouts=MissionTimeouts(ack_s=MISSION_ACK_S,
                                                               retries=MISSION_RETRIES))
         self._no_link_since: float | None = None
@@ -115,7 +115,7 @@ class Vehicle:
 
     def _watch_links(self, now: float) -> None:
         """Cancel a mission transfer that has had no live link for NO_LINK_S."""
-        if any(s.up for s in self.station.link_states(self.sysid).values()):
+        if self.station.any_link_up(self.sysid):
             self._no_link_since = None
             return
         if self._no_link_since is None:

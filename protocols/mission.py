@@ -901,7 +901,9 @@ class MissionClient:
 
     ``own``, if given, is this ground station's system/component: messages addressed to
     someone else are dropped (as MAVSDK does). ``download_window`` is how many item requests
-    may be in flight in a download (1 as the spec, QGC and MAVSDK; MAVProxy uses 5).
+    may be in flight in a download (1 as the spec, QGC and MAVSDK; MAVProxy uses 5);
+    ``upload_window`` how many items answer one request in an upload (1 as the spec: the item
+    asked for; n: also the n - 1 after it).
     """
 
     def __init__(
@@ -911,9 +913,11 @@ class MissionClient:
         *,
         timeouts: MissionTimeouts | None = None,
         download_window: int = 1,
+        upload_window: int = 1,
     ) -> None:
-        if download_window < 1:
-            raise LocalProtocolError("download_window must be at least 1")
+        if download_window < 1 or upload_window < 1:
+            raise LocalProtocolError("download_window and upload_window must be at least 1")
+        self.upload_window = upload_window
         self.target = target
         self.own = own
         self.timeouts = timeouts if timeouts is not None else MissionTimeouts()
@@ -1176,10 +1180,16 @@ class MissionClient:
         if seq >= self._highest_sent:
             self._highest_sent = seq
             self._highest_legacy = legacy
-        self._last_out = self._last_out or seq == len(self._items) - 1
         self._retries = 0
         self._deadline = now + self.ack_timeout_s
-        return [self._items[seq].to_message(self.target, legacy=legacy)]
+        # With an upload window of n, the n - 1 items after the one asked for go too: the
+        # vehicle has the next before it asks, so a lost request costs nothing, and a lossy
+        # link moves at one-way latency rather than a round trip per item. The vehicle
+        # ignores what it already has (ArduPilot answers INVALID_SEQUENCE, a nudge here).
+        last = min(seq + self.upload_window, len(self._items)) - 1
+        self._last_out = self._last_out or last == len(self._items) - 1
+        return [self._items[j].to_message(self.target, legacy=legacy)
+                for j in range(seq, last + 1)]
 
     def _u_ack(self, msg: Msg, now: float) -> list[Msg]:
         if msg.type == ACCEPTED:

@@ -151,6 +151,7 @@ def test_download_items_with_wrong_sequence_numbers_time_out_cleanly() -> None:
                                       "for MISSION_ITEM_INT "), message
             # It asked for the gaps again, and then told the vehicle it gave up.
             assert len(fake.of_kind("MISSION_REQUEST_INT")) > 5
+            await asyncio.sleep(0.2)  # the cancel is a datagram still on its way to the fake
             assert fake.of_kind("MISSION_ACK")[-1].type == M.MAV_MISSION_OPERATION_CANCELLED
     asyncio.run(main())
 
@@ -223,6 +224,7 @@ def test_a_vehicle_asking_for_item_zero_forever_does_not_keep_the_upload_alive()
             message = await expect_error(lambda: vehicle.upload_mission(mission(4)), 5.0)
             assert message.startswith("vehicle 1: mission upload failed: vehicle asked 25 times "
                                       "for items already sent (item 0, after item 0)"), message
+            await asyncio.sleep(0.2)  # the cancel is a datagram still on its way to the fake
             assert fake.of_kind("MISSION_ACK")[-1].type == M.MAV_MISSION_OPERATION_CANCELLED
     asyncio.run(main())
 
