@@ -266,14 +266,14 @@ class Sequencer:
 
     async def _upload(self, pm: PhaseMission) -> None:
         await self._wait(self._any_link_up, 120.0, "a live link to upload over")
-        for attempt in (1, 2, 3):
-            try:
+        for attempt in (1, 2):  # upload_mission restarts a transfer itself; this is for
+            try:                # a verification that found something else on the vehicle
                 await self.vehicle.upload_mission(pm.items)
                 self.emit("step", f"uploaded {len(pm.items)} items and verified them",
                           items=len(pm.items), link=self.station.best_link(self.vehicle.sysid))
                 return
             except GcsError as exc:
-                if attempt == 3:
+                if attempt == 2:
                     raise
                 self.emit("warning", f"upload try {attempt}: {exc}")
 

@@ -18,7 +18,13 @@ from gcs.errors import GcsError
 from gcs.state import VehicleState
 from protocols.base import Peer, mavlink
 from protocols.command import CommandClient, CommandResult
-from protocols.mission import MissionClient, MissionItem, MissionTimeouts, TransferResult
+from protocols.mission import (
+    MissionClient,
+    MissionItem,
+    MissionTimeoutError,
+    MissionTimeouts,
+    TransferResult,
+)
 from protocols.modes import Mode, parse_mode
 from protocols.params import (
     ParamClient,
@@ -41,6 +47,7 @@ MISSION_RETRIES = 15
 # or 4 round trips on a slow link, where the spec's 1.5 s idles a lossy radio.
 MISSION_ACK_S = 0.5
 NO_LINK_S = 10.0  # a transfer with no live link for this long is cancelled
+UPLOAD_ATTEMPTS = 3  # whole transfers, when the vehicle gave up waiting on a lossy link
 BYTEWISE_AUTOPILOTS = frozenset({M.MAV_AUTOPILOT_PX4, M.MAV_AUTOPILOT_GENERIC})
 
 
@@ -76,6 +83,7 @@ class Vehicle:
                                                               retries=MISSION_RETRIES))
         self._no_link_since: float | None = None
         self._no_link_reason: str | None = None
+        self.upload_attempts = UPLOAD_ATTEMPTS
         self._command_waiters: dict[int, asyncio.Future[CommandResult]] = {}
         self._param_waiters: list[tuple[Callable[[ParamResult], bool],
                                         asyncio.Future[ParamResult]]] = []
@@ -266,7 +274,20 @@ class Vehicle:
     async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True) -> None:
         """Upload; with ``verify``, download it again and check the vehicle holds exactly it."""
         items = list(items)
-        await self._mission_op(lambda now: self.mission.start_upload(items, now), "upload")
+        for attempt in range(1, self.upload_attempts + 1):
+            try:
+                await self._mission_op(lambda now: self.mission.start_upload(items, now),
+                                       "upload")
+                break
+            except GcsError:
+                # A vehicle that gave up waiting (it cancels after its own retries) or our
+                # timeout on a live link: start the transfer again. A refusal, or no link
+                # at all, is final.
+                result = self.mission.result
+                gave_up = result is not None and isinstance(result.reason, MissionTimeoutError)
+                if attempt == self.upload_attempts or not gave_up or \
+                        not self.station.any_link_up(self.sysid):
+                    raise
         if verify:
             held = await self.download_mission()
             if not same_mission(held, items):

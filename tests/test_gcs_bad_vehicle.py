@@ -89,9 +89,9 @@ class FakeVehicle(asyncio.DatagramProtocol):
 async def bad_vehicle(script: Script, ack_s: float | None = None
                       ) -> AsyncIterator[tuple[Vehicle, FakeVehicle]]:
     """A ground station and the scripted vehicle it discovered. The mission client gets the
-    spec's 5 retries (the ground station uses more, for lossy radios) so that the tests that
-    wait them out stay short; ``ack_s`` shortens its ack timeout (1.5 s) too. The logic is
-    the same."""
+    spec's 5 retries and one transfer per upload (the ground station uses more, for lossy
+    radios) so that the tests that wait them out stay short; ``ack_s`` shortens its ack
+    timeout (1.5 s) too. The logic is the same."""
     port = free_udp_port()
     async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
         loop = asyncio.get_running_loop()
@@ -102,6 +102,7 @@ async def bad_vehicle(script: Script, ack_s: float | None = None
             vehicle = await gs.wait_vehicle(1, timeout_s=5.0)
             vehicle.mission.timeouts = MissionTimeouts(retries=5) if ack_s is None else \
                 MissionTimeouts(ack_s=ack_s, retries=5)
+            vehicle.upload_attempts = 1  # one transfer: the nonsense, not our persistence
             yield vehicle, fake
         finally:
             beat.cancel()
@@ -333,3 +334,29 @@ def test_a_command_ack_for_another_ground_station_is_not_ours() -> None:
             assert message.startswith("MAV_CMD_DO_SET_HOME: no COMMAND_ACK after 4 attempts"), \
                 message
     asyncio.run(main())
+
+
+def test_an_upload_the_vehicle_gave_up_on_is_started_again() -> None:
+    # The vehicle cancels the first transfer (as it does when it times out waiting for an
+    # item on a lossy link); the ground station starts the upload over and it completes.
+    def script(v: FakeVehicle, msg: Msg) -> list[Msg]:
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            v.state["counts"] = v.state.get("counts", 0) + 1
+            v.state["n"] = msg.count
+            if v.state["counts"] == 1:
+                return [M.MAVLink_mission_ack_message(255, 190, M.MAV_MISSION_OPERATION_CANCELLED,
+                                                      0)]
+            return [M.MAVLink_mission_request_int_message(255, 190, 0, 0)]
+        if kind == "MISSION_ITEM_INT" and v.state.get("counts", 0) >= 2:
+            if msg.seq == v.state["n"] - 1:
+                return [M.MAVLink_mission_ack_message(255, 190, M.MAV_MISSION_ACCEPTED, 0)]
+            return [M.MAVLink_mission_request_int_message(255, 190, msg.seq + 1, 0)]
+        return []
+
+    async def main() -> int:
+        async with bad_vehicle(script) as (vehicle, fake):
+            vehicle.upload_attempts = 3
+            await asyncio.wait_for(vehicle.upload_mission(mission(4), verify=False), 10.0)
+            return len(fake.of_kind("MISSION_COUNT"))
+    assert asyncio.run(main()) == 2
