@@ -18,7 +18,7 @@ def main() -> None:
     width = max(len(k) for k in results)
     print(f"benchmarks on {platform.machine()} {platform.python_version()}")
     for name, r in results.items():
-        target = "" if r["target"] is None else f"  (target {r['target']:,.0f})"
+        target = "" if r["target"] is None else f"  (target {r['target']:,g})"
         ok = ""
         if r["target"] is not None:
             lower_better = r.get("better") == "lower" or r["unit"] in ("us", "µs", "ms", "MB",
