@@ -196,3 +196,33 @@ def test_a_cancelled_transfer_leaves_the_client_ready_for_the_next() -> None:
                 return vehicle.mission.busy
 
     assert asyncio.run(run()) is False
+
+
+def test_a_tcp_link_finds_the_vehicle_and_carries_commands_back() -> None:
+    # tcp:HOST:PORT as MAVProxy and QGC use for ArduPilot's SITL serial port over TCP.
+    async def run() -> tuple[int, list[str]]:
+        got: list[str] = []
+        enc = _vehicle()
+        dec = M.MAVLink(None)
+
+        async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+            for _ in range(30):
+                writer.write(encode(_heartbeat(), enc))
+                await writer.drain()
+                try:
+                    data = await asyncio.wait_for(reader.read(4096), 0.05)
+                except TimeoutError:
+                    continue
+                got.extend(m.get_type() for m in dec.parse_buffer(data) or [])
+
+        server = await asyncio.start_server(serve, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        async with server, GroundStation({"wired": f"tcp:127.0.0.1:{port}"}) as gs:
+            vehicle = await gs.wait_vehicle(1, 5.0)
+            gs.send(M.MAVLink_command_long_message(1, 1, 511, 0, 33, 0, 0, 0, 0, 0, 0),
+                    sysid=vehicle.sysid)
+            await asyncio.sleep(1.2)
+            return vehicle.sysid, got
+
+    sysid, got = asyncio.run(run())
+    assert sysid == 1 and "HEARTBEAT" in got and "COMMAND_LONG" in got
