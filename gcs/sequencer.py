@@ -289,7 +289,9 @@ class Sequencer:
 
         def progress() -> None:
             for seq in s.reached[start_reached:]:
-                if seq not in report.reached:
+                # Only the plan's items: a phase's DO_CHANGE_SPEED is never "reached".
+                if seq not in report.reached and 0 < seq < len(pm.plan_item) and \
+                        pm.plan_item[seq] is not None:
                     report.reached.append(seq)
             if s.mission_seq is not None and s.mission_seq != shown["seq"] and \
                     s.mission_total == len(pm.items) and 0 < s.mission_seq <= last:
@@ -346,7 +348,8 @@ class Sequencer:
     async def _fly_phase(self, pm: PhaseMission, resume_seq: int | None = None) -> None:
         s = self.vehicle.state
         self._phase = pm
-        report = PhaseReport(pm.index, pm.name, pm.medium.value, items=len(pm.items) - 1,
+        report = PhaseReport(pm.index, pm.name, pm.medium.value,
+                             items=sum(j is not None for j in pm.plan_item),
                              estimated_s=self._estimates.get(pm.index))
         self._reports.append(report)
         t0 = time.monotonic()
