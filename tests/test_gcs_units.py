@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import socket
 import time
 
@@ -204,24 +205,42 @@ def test_a_tcp_link_finds_the_vehicle_and_carries_commands_back() -> None:
         got: list[str] = []
         enc = _vehicle()
         dec = M.MAVLink(None)
+        stop = asyncio.Event()
+        served: list[asyncio.Task[None]] = []
+
+        async def talk(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+            try:
+                while not stop.is_set():
+                    writer.write(encode(_heartbeat(), enc))
+                    await writer.drain()
+                    try:
+                        data = await asyncio.wait_for(reader.read(4096), 0.05)
+                    except TimeoutError:
+                        continue
+                    got.extend(m.get_type() for m in dec.parse_buffer(data) or [])
+            except ConnectionError:
+                pass
+            finally:
+                writer.close()
+                with contextlib.suppress(ConnectionError):
+                    await writer.wait_closed()
 
         async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-            for _ in range(30):
-                writer.write(encode(_heartbeat(), enc))
-                await writer.drain()
-                try:
-                    data = await asyncio.wait_for(reader.read(4096), 0.05)
-                except TimeoutError:
-                    continue
-                got.extend(m.get_type() for m in dec.parse_buffer(data) or [])
+            task = asyncio.current_task()
+            assert task is not None
+            served.append(task)
+            await talk(reader, writer)
 
         server = await asyncio.start_server(serve, "127.0.0.1", 0)
         port = server.sockets[0].getsockname()[1]
-        async with server, GroundStation({"wired": f"tcp:127.0.0.1:{port}"}) as gs:
-            vehicle = await gs.wait_vehicle(1, 5.0)
-            gs.send(M.MAVLink_command_long_message(1, 1, 511, 0, 33, 0, 0, 0, 0, 0, 0),
-                    sysid=vehicle.sysid)
-            await asyncio.sleep(1.2)
+        async with server:
+            async with GroundStation({"wired": f"tcp:127.0.0.1:{port}"}) as gs:
+                vehicle = await gs.wait_vehicle(1, 5.0)
+                gs.send(M.MAVLink_command_long_message(1, 1, 511, 0, 33, 0, 0, 0, 0, 0, 0),
+                        sysid=vehicle.sysid)
+                await asyncio.sleep(1.3)  # our next 1 Hz heartbeat, on the connected socket
+                stop.set()
+                await asyncio.gather(*served)
             return vehicle.sysid, got
 
     sysid, got = asyncio.run(run())
