@@ -139,9 +139,6 @@ class Sequencer:
         self._phase: PhaseMission | None = None
         self._reports: list[PhaseReport] = []
         self._dark_since: dict[str, float] = {}
-        self._rate_ref: tuple[float, int] | None = None  # (wall, boot_ms) to measure speedup
-        self._rate_last: float | None = None  # the wall time of the last sample seen
-        self.speedup = 1.0
         self._missions: tuple[PhaseMission, ...] = ()
         self._estimates: dict[int, float] = {}
         station.on_link_change(self._link_changed)
@@ -189,25 +186,10 @@ class Sequencer:
                                            "duration_s": round(dark_s, 2),
                                            "sim_duration_s": round(sim_s, 2)})
 
-    def _measure_rate(self) -> None:
-        """The speedup, from the vehicle's clock against ours, over fresh samples only: while
-        every link is dark ``boot_ms`` stands still, and a gap restarts the measurement."""
-        s = self.vehicle.state
-        b, at = s.boot_ms, s.boot_at_s
-        if b is None or at is None:
-            return
-        ref = self._rate_ref
-        last = self._rate_last
-        self._rate_last = at
-        if ref is None or (last is not None and at - last > 1.0):
-            self._rate_ref = (at, b)
-            return
-        dt = at - ref[0]
-        if dt >= 2.0:
-            rate = (b - ref[1]) / 1e3 / dt
-            if 0.05 < rate < 1000:
-                self.speedup = rate
-            self._rate_ref = (at, b)
+    @property
+    def speedup(self) -> float:
+        """Simulated seconds per wall second, as the vehicle's clock shows (``VehicleState``)."""
+        return self.vehicle.state.speedup
 
     def wall(self, sim_s: float) -> float:
         """Simulated seconds as wall seconds at the measured speedup."""
@@ -219,7 +201,6 @@ class Sequencer:
                     each: Callable[[], None] | None = None) -> None:
         deadline = time.monotonic() + self.wall(sim_timeout_s)
         while not predicate():
-            self._measure_rate()
             if each is not None:
                 each()
             if time.monotonic() > deadline:

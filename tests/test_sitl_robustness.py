@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from firmware_sim.testing import SitlProcess
+from link_models.bands import band
 from protocols.base import mavlink
 
 FRAMES_PER_PORT = 100_000
@@ -105,6 +106,19 @@ def test_fuzzed_ports_then_a_normal_mission(tmp_path):
                 if i % 1000 == 0:
                     time.sleep(0.002)  # let the vehicle's sockets drain now and then
         assert sitl.proc is not None and sitl.proc.poll() is None, sitl.log_lines[-5:]
+        # Fuzz still waits in the vehicle's socket buffers and the radios' queues (a random
+        # DO_SET_MODE LAND among it) after the last send: let it drain, i.e. until the vehicle
+        # has said nothing about it for a while, then at least a radio buffer's airtime more.
+        drain_s = max(band(b).airtime_s(band(b).queue_bytes) + band(b).latency_s
+                      for b in ("2g4", "40m"))
+        deadline = time.monotonic() + 30.0
+        seen = len(sitl.log_lines)
+        quiet_since = time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - quiet_since < 1.5:
+            time.sleep(0.1)
+            if len(sitl.log_lines) != seen:
+                seen, quiet_since = len(sitl.log_lines), time.monotonic()
+        time.sleep(drain_s / 3.0)
         script = Path(__file__).parents[1] / "examples" / "pymavlink_mission.py"
         out = subprocess.run([sys.executable, str(script),
                               f"udpin:127.0.0.1:{sitl.ground_port('wired')}"],
