@@ -21,6 +21,7 @@ before it asks the core what fell due. Time is ``time.monotonic`` from the start
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import math
 import select
 import socket
@@ -122,7 +123,10 @@ def _open(name: str, ep: Endpoint) -> _Side:
             sock.bind(address)
             peer = None
         else:
-            sock.bind(("0.0.0.0", 0))
+            # The ephemeral source on loopback when the peer is there; all interfaces only
+            # for a peer the user put elsewhere.
+            loopback = ipaddress.ip_address(address[0]).is_loopback
+            sock.bind(("127.0.0.1" if loopback else "0.0.0.0", 0))
             peer = address[:2]
         sock.setblocking(False)
     except OSError as exc:
