@@ -24,12 +24,12 @@ from firmware_sim.vehicle import kernels
 
 FLAT_OUT = r"""
 import json, socket, time
-from firmware_sim.sitl.vehicle import Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import SitlConfig, build_sitl
 from firmware_sim.sitl.udp import Address
 sinks = {l: socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for l in ("2g4", "40m", "wired")}
 for s in sinks.values():
     s.bind(("127.0.0.1", 0))
-sitl = Sitl(SitlConfig(outs={l: Address("127.0.0.1", s.getsockname()[1])
+sitl = build_sitl(SitlConfig(outs={l: Address("127.0.0.1", s.getsockname()[1])
                              for l, s in sinks.items()}))
 for _ in range(800):
     sitl.step()

@@ -16,13 +16,14 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
 from firmware_sim.world.fluids import FLUIDS, UnknownFluidError, fluid
 from firmware_sim.world.world import World
 
 if TYPE_CHECKING:
+    from firmware_sim.sitl.vehicle import SitlConfig
     from link_models.budget import GroundAntenna
     from missions.model import Plan
 
@@ -262,8 +263,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError([str(exc)]) from None
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+class _RaisingParser(argparse.ArgumentParser):
+    """A parser whose mistakes raise ``UsageError`` rather than exit (for a library call)."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError([message])
+
+
+def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.ArgumentParser
+                 ) -> argparse.ArgumentParser:
+    parser = parser_class(
         prog="amphib-sitl", description="Simulated aero-amphibious vehicle (SITL).")
     parser.set_defaults(handler=_cmd_run)
     run = parser.add_argument_group("running the vehicle (no COMMAND)")
@@ -333,6 +342,16 @@ def build_parser() -> argparse.ArgumentParser:
     add("demo", _cmd_demo, "the model and control reports and short physics scenarios",
         water=True)
     return parser
+
+
+def config_from_argv(argv: Sequence[str]) -> SitlConfig:
+    """The ``SitlConfig`` that ``amphib-sitl ARGV`` would run (the options as a user types
+    them: ``["--world", "plan.toml", "--param", "lipo_capacity_mah=2000"]``); ``UsageError``
+    with every problem otherwise. Nothing is opened."""
+    args = build_parser(_RaisingParser).parse_args(_join_negative_home(list(argv)))
+    if args.command is not None:
+        raise UsageError([f"{args.command!r} is a command, not a SITL option"])
+    return _run_config(args)
 
 
 def _join_negative_home(argv: Sequence[str]) -> list[str]:

@@ -6,20 +6,19 @@ over whichever link is up); arm if needed; follow it to the end; for a phase tha
 landing, wait until the vehicle is down (on the water, floating, or on the ground).
 
 Dark periods are expected under water: when a band goes silent the sequencer reports it and
-keeps waiting; only the phase's deadline (its estimated time times ``margin`` plus ``slack_s``,
-in simulated seconds) ends the wait. Every step has a timeout and retries; a failure takes the
-abort path (surface if in water, then RTL) and the run ends with the reason.
+keeps waiting; only the phase's deadline (its estimated time times ``margin`` plus ``slack_s``)
+ends the wait. Every step has a timeout and retries; a failure takes the abort path (surface if
+in water, then RTL) and the run ends with the reason.
 
-Events are ``SequencerEvent`` values: each is logged as one line, handed to ``on_event`` and
-published on ``amphib/gcs/<sysid>/state`` by whoever listens (the CLI does). Times in events
-are wall seconds since the start; ``sim_s`` is the vehicle's own clock (time_boot_ms), which
-runs ``speedup`` times faster against a sped-up SITL.
+Every time here is the station's clock (``GroundStation.now``): simulated seconds against a
+SITL at any speedup or in lockstep, wall seconds against a real vehicle. Events are
+``SequencerEvent`` values: each is logged as one line, handed to ``on_event`` and published on
+``amphib/gcs/<sysid>/state`` by whoever listens (the CLI does). ``time_s`` is station seconds
+since the start; ``sim_s`` is the vehicle's own clock (time_boot_ms).
 """
 
 from __future__ import annotations
 
-import asyncio
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -39,9 +38,10 @@ AIR, SURFACE, SUBMERGED, GROUND = 0, 1, 2, 3
 @dataclass(frozen=True)
 class SequencerEvent:
     """One thing that happened. ``kind``: start, phase, step, item, link, done, abort, error,
-    warning. ``phase`` is the phase index (None outside phases)."""
+    warning. ``phase`` is the phase index (None outside phases). ``time_s``: station seconds
+    since the run started; ``sim_s``: the vehicle's clock."""
 
-    wall_s: float
+    time_s: float
     sim_s: float | None
     kind: str
     text: str
@@ -51,7 +51,7 @@ class SequencerEvent:
 
     def line(self) -> str:
         where = "" if self.phase is None else f" [{self.phase}:{self.phase_name}]"
-        return f"{self.wall_s:7.1f} s {self.kind:<7}{where} {self.text}"
+        return f"{self.time_s:7.1f} s {self.kind:<7}{where} {self.text}"
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -59,7 +59,7 @@ class SequencerEvent:
 
 @dataclass(frozen=True)
 class Timeouts:
-    """Simulated seconds unless named otherwise."""
+    """Station seconds: simulated seconds against a SITL (module docstring)."""
 
     margin: float = 2.0  # a phase may take this many times its estimate ...
     slack_s: float = 60.0  # ... plus this
@@ -68,7 +68,7 @@ class Timeouts:
     arm_s: float = 30.0  # for pre-arm checks to pass
     mode_attempts: int = 4  # tries of a guarded mode switch
     mode_retry_s: float = 2.0  # wait between them
-    links_s: float = 15.0  # wall: for a first link at the start
+    links_s: float = 15.0  # for a first link at the start
 
 
 @dataclass
@@ -77,8 +77,8 @@ class PhaseReport:
     name: str
     medium: str
     ok: bool = False
-    wall_s: float = 0.0
-    sim_s: float | None = None
+    time_s: float = 0.0  # station seconds
+    sim_s: float | None = None  # by the vehicle's clock
     estimated_s: float | None = None
     items: int = 0
     reached: list[int] = field(default_factory=list)
@@ -92,7 +92,7 @@ class FlightSummary:
     sysid: int
     ok: bool
     reason: str | None
-    wall_s: float
+    time_s: float  # station seconds: simulated against a SITL
     phases: list[PhaseReport]
     batteries: dict[str, Any]
     links: dict[str, Any]
@@ -104,14 +104,14 @@ class FlightSummary:
     def lines(self) -> list[str]:
         out = [f"plan {self.plan!r} on vehicle {self.sysid}: "
                f"{'completed' if self.ok else 'FAILED: ' + str(self.reason)} "
-               f"in {self.wall_s:.1f} s"]
+               f"in {self.time_s:.1f} s"]
         for p in self.phases:
             sim = "" if p.sim_s is None else f", {p.sim_s:.1f} s simulated"
             est = "" if p.estimated_s is None else f" (estimated {p.estimated_s:.1f} s)"
-            dark = "; dark: " + ", ".join(f"{d['band']} {d['sim_duration_s']:.1f} s"
+            dark = "; dark: " + ", ".join(f"{d['band']} {d['duration_s']:.1f} s"
                                           for d in p.dark) if p.dark else ""
             status = "ok" if p.ok else f"failed: {p.error}"
-            out.append(f"  phase {p.index} {p.name} ({p.medium}): {status}, {p.wall_s:.1f} s"
+            out.append(f"  phase {p.index} {p.name} ({p.medium}): {status}, {p.time_s:.1f} s"
                        f"{sim}{est}, {len(set(p.reached))}/{p.items} items{dark}")
         for bid, b in self.batteries.items():
             out.append(f"  battery {bid}: {b.get('consumed_mah')} mAh used, "
@@ -135,7 +135,7 @@ class Sequencer:
         self._on_event = on_event
         self._log = log
         self.events: list[SequencerEvent] = []
-        self._t0 = time.monotonic()
+        self._t0 = station.now()
         self._phase: PhaseMission | None = None
         self._reports: list[PhaseReport] = []
         self._dark_since: dict[str, float] = {}
@@ -151,7 +151,7 @@ class Sequencer:
 
     def emit(self, kind: str, text: str, **data: Any) -> SequencerEvent:
         pm = self._phase
-        event = SequencerEvent(round(time.monotonic() - self._t0, 3), self._sim_s(), kind, text,
+        event = SequencerEvent(round(self.station.now() - self._t0, 3), self._sim_s(), kind, text,
                                None if pm is None else pm.index,
                                None if pm is None else pm.name, data)
         self.events.append(event)
@@ -164,7 +164,7 @@ class Sequencer:
     def _link_changed(self, sysid: int, link: str, up: bool) -> None:
         if sysid != self.vehicle.sysid:
             return
-        now = time.monotonic()
+        now = self.station.now()
         if not up:
             # Dark since the last message heard, not since the loss was declared.
             monitor = self.station.links[link].monitor
@@ -178,36 +178,25 @@ class Sequencer:
         if since is None:
             return
         dark_s = now - since
-        sim_s = dark_s * self.speedup
-        self.emit("link", f"{link} back after {dark_s:.1f} s dark ({sim_s:.1f} s simulated)",
-                  band=link, up=True, dark_s=round(dark_s, 2), sim_dark_s=round(sim_s, 2))
+        self.emit("link", f"{link} back after {dark_s:.1f} s dark", band=link, up=True,
+                  dark_s=round(dark_s, 2))
         if self._reports and self._phase is not None:
             self._reports[-1].dark.append({"band": link, "start_s": round(since - self._t0, 2),
-                                           "duration_s": round(dark_s, 2),
-                                           "sim_duration_s": round(sim_s, 2)})
-
-    @property
-    def speedup(self) -> float:
-        """Simulated seconds per wall second, as the vehicle's clock shows (``VehicleState``)."""
-        return self.vehicle.state.speedup
-
-    def wall(self, sim_s: float) -> float:
-        """Simulated seconds as wall seconds at the measured speedup."""
-        return sim_s / max(self.speedup, 1e-3)
+                                           "duration_s": round(dark_s, 2)})
 
     # -- waiting --
 
-    async def _wait(self, predicate: Callable[[], bool], sim_timeout_s: float, what: str,
+    async def _wait(self, predicate: Callable[[], bool], timeout_s: float, what: str,
                     each: Callable[[], None] | None = None) -> None:
-        deadline = time.monotonic() + self.wall(sim_timeout_s)
+        deadline = self.station.now() + timeout_s
         while not predicate():
             if each is not None:
                 each()
-            if time.monotonic() > deadline:
+            if self.station.now() > deadline:
                 s = self.vehicle.state
-                raise GcsError(f"timed out after {sim_timeout_s:.0f} s (simulated) waiting for "
+                raise GcsError(f"timed out after {timeout_s:.0f} s waiting for "
                                f"{what} (mode {s.mode_name}, medium {s.medium_name})")
-            await asyncio.sleep(0.05)
+            await self.station.sleep(0.05)
 
     def _any_link_up(self) -> bool:
         return self.station.any_link_up(self.vehicle.sysid)
@@ -221,19 +210,19 @@ class Sequencer:
             if self.vehicle.state.mode == mode:
                 return
             try:
-                await self.vehicle.set_mode(mode, confirm_s=self.wall(10.0) + 2.0)
+                await self.vehicle.set_mode(mode, confirm_s=12.0)
                 self.emit("step", f"mode {mode.name}", mode=mode.name)
                 return
             except GcsError as exc:
                 last = exc
                 self.emit("warning", f"mode {mode.name}, try {attempt}: {exc}")
-                await asyncio.sleep(self.wall(self.timeouts.mode_retry_s))
+                await self.station.sleep(self.timeouts.mode_retry_s)
         raise GcsError(f"could not switch to {mode.name}: {last}")
 
     async def _arm(self) -> None:
         """Arm, waiting out pre-arm checks that are not yet passed (the estimator settling,
         as ArduPilot's "PreArm: ..." answers TEMPORARILY_REJECTED) for ``arm_s``."""
-        deadline = time.monotonic() + self.wall(self.timeouts.arm_s)
+        deadline = self.station.now() + self.timeouts.arm_s
         while True:
             result = await self.vehicle.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0),
                                                 check=False)
@@ -241,9 +230,9 @@ class Sequencer:
                 self.emit("step", "armed")
                 return
             if result.result != M.MAV_RESULT_TEMPORARILY_REJECTED or \
-                    time.monotonic() > deadline:
+                    self.station.now() > deadline:
                 raise GcsError(result.error or "arming failed")
-            await asyncio.sleep(self.wall(1.0))
+            await self.station.sleep(1.0)
 
     async def _upload(self, pm: PhaseMission) -> None:
         await self._wait(self._any_link_up, 120.0, "a live link to upload over")
@@ -301,8 +290,8 @@ class Sequencer:
             if s.mode is not None and s.mode != target and not done:
                 # Give the rest of the telemetry a moment: a restarted vehicle's first
                 # HEARTBEAT (STABILIZE) comes before the boot time that says it restarted.
-                left = shown.setdefault("left_at", time.monotonic())
-                if time.monotonic() - left > 0.5:
+                left = shown.setdefault("left_at", self.station.now())
+                if self.station.now() - left > 0.5:
                     said = s.texts[-1][2] if s.texts else "no reason given"
                     raise GcsError(f"the vehicle left {target.name} for {s.mode_name} during "
                                    f"phase {pm.name!r} (last message: {said})")
@@ -333,7 +322,7 @@ class Sequencer:
                              items=sum(j is not None for j in pm.plan_item),
                              estimated_s=self._estimates.get(pm.index))
         self._reports.append(report)
-        t0 = time.monotonic()
+        t0 = self.station.now()
         if self._sim_s() is None:
             await self._wait(lambda: self._sim_s() is not None, 10.0, "telemetry")
         sim0 = self._sim_s()
@@ -359,11 +348,11 @@ class Sequencer:
             report.error = str(exc)
             raise
         finally:
-            report.wall_s = round(time.monotonic() - t0, 2)
+            report.time_s = round(self.station.now() - t0, 2)
             sim1 = self._sim_s()
             if sim0 is not None and sim1 is not None:
                 report.sim_s = round(sim1 - sim0, 2)
-        self.emit("phase", f"phase {pm.name!r} done in {report.wall_s:.1f} s", ok=True)
+        self.emit("phase", f"phase {pm.name!r} done in {report.time_s:.1f} s", ok=True)
 
     async def _abort(self, why: str) -> None:
         """Bring the vehicle somewhere safe: surface if in water, then RTL."""
@@ -429,12 +418,11 @@ class Sequencer:
         raise GcsError("cannot resume: the vehicle's mission matches no phase of this plan")
 
     async def run(self, *, resume: bool = False) -> FlightSummary:
-        self._t0 = time.monotonic()
+        self._t0 = self.station.now()
         reason: str | None = None
         try:
             self.preflight()
-            await self._wait(self._any_link_up, self.timeouts.links_s * self.speedup,
-                             "a live link")
+            await self._wait(self._any_link_up, self.timeouts.links_s, "a live link")
             self.emit("start", f"flying plan {self.plan.metadata.name!r}: "
                       f"{len(self._missions)} phases", links=self._link_summary())
             if not resume:
@@ -454,7 +442,7 @@ class Sequencer:
         s = self.vehicle.state
         return FlightSummary(
             plan=self.plan.metadata.name, sysid=self.vehicle.sysid, ok=reason is None,
-            reason=reason, wall_s=round(time.monotonic() - self._t0, 2),
+            reason=reason, time_s=round(self.station.now() - self._t0, 2),
             phases=list(self._reports),
             batteries={str(i): {"consumed_mah": b.consumed_mah,
                                 "remaining_pct": b.remaining_pct, "voltage_v": b.voltage_v}

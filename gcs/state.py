@@ -14,8 +14,6 @@ from protocols.command import statustext_of
 from protocols.modes import is_aquatic, medium_name, mode_name
 
 M = mavlink
-RATE_WINDOW_S = 2.0
-RATE_GAP_S = 1.0
 
 
 @dataclass
@@ -51,8 +49,6 @@ class VehicleState:
     last_heartbeat_s: float | None = None
     boot_ms: int | None = None
     boot_at_s: float | None = None  # when (station time) boot_ms was last heard
-    speedup: float = 1.0  # simulated seconds per wall second, measured (1 until it is)
-    _rate_ref: tuple[float, int] | None = field(default=None, repr=False)
     reboots: int = 0  # times time_boot_ms went backwards: the vehicle restarted
 
     @property
@@ -95,20 +91,8 @@ class VehicleState:
     def _boot(self, boot_ms: int, now: float) -> None:
         if self.boot_ms is not None and boot_ms + 1000 < self.boot_ms:
             self.reboots += 1
-            self._rate_ref = None
-        gap = self.boot_at_s is None or now - self.boot_at_s > RATE_GAP_S
         self.boot_ms = boot_ms
         self.boot_at_s = now
-        # The vehicle's clock against ours: its speedup (a SITL's --speedup), measured over
-        # RATE_WINDOW_S of fresh samples; a dark gap restarts the measurement.
-        ref = self._rate_ref
-        if ref is None or gap:
-            self._rate_ref = (now, boot_ms)
-        elif now - ref[0] >= RATE_WINDOW_S:
-            rate = (boot_ms - ref[1]) / 1e3 / (now - ref[0])
-            if 0.05 < rate < 1000:
-                self.speedup = rate
-            self._rate_ref = (now, boot_ms)
 
     def _named_int(self, msg: mavlink.MAVLink_message, now: float) -> None:
         name = msg.name.decode() if isinstance(msg.name, bytes) else msg.name

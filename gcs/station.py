@@ -12,25 +12,32 @@ life for its own link. Each vehicle, discovered by its system id, gets a ``Vehic
 whose protocol clients (``protocols``) send on the best live link at the moment of sending, so
 a command goes out on 40 MHz the moment 2.4 GHz dies.
 
-Time is the event loop's monotonic clock (``clock`` can replace it); tlog stamps are wall time.
+Every timer runs on the station's clock (``gcs.clock.StationClock``): wall time against a
+real vehicle, simulated time against a sped-up SITL (the clock learns the vehicle's rate from
+its ``time_boot_ms``), so the heartbeat, the link-loss timeout and the protocol retries count
+the same seconds as the vehicle. Tlog stamps are UNIX microseconds from ``stamp_us`` (the wall
+clock, unless lockstep gives simulated time on a fixed epoch).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import time
+import functools
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from gcs.clock import StationClock
 from gcs.errors import GcsError
 from gcs.link import LinkMonitor, LinkState, best_link
+from gcs.tlog import wall_stamp_us
 from gcs.transport import Transport, make_transport
 from gcs.vehicle import Vehicle
 from protocols.base import encode, mavlink
+from protocols.command import statustext_message
 
 M = mavlink
 GCS_SYSID = 255
@@ -76,7 +83,10 @@ class GroundStation:
                  compid: int = GCS_COMPID, tlog_dir: Path | str | None = None,
                  link_timeout_s: float | None = None, signing_key: bytes | None = None,
                  heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
-                 clock: Callable[[], float] | None = None) -> None:
+                 clock: StationClock | None = None,
+                 stamp_us: Callable[[], int] = wall_stamp_us,
+                 transports: Mapping[str, Callable[[Callable[[bytes], None]], Transport]]
+                 | None = None) -> None:
         if not links:
             raise GcsError("a ground station needs at least one link")
         if not 1 <= sysid <= 255:
@@ -84,10 +94,13 @@ class GroundStation:
         self.sysid, self.compid = sysid, compid
         self.tlog_dir = None if tlog_dir is None else Path(tlog_dir)
         self.signing_key = signing_key
-        self._clock = clock
+        self.clock = clock if clock is not None else StationClock()
+        self._stamp_us = stamp_us
+        # Transports by link name, made from the connection string unless given (lockstep's
+        # in-memory links): each factory takes the on_data callback.
+        self._transports = dict(transports or {})
         self._link_timeout_s = link_timeout_s
-        # 1 Hz as every GCS; faster against a sped-up SITL, whose FS_GCS_TIMEOUT counts
-        # simulated seconds.
+        # 1 Hz as every GCS, of station time: simulated seconds against a sped-up SITL.
         self.heartbeat_interval_s = heartbeat_interval_s
         self._urls = dict(links)
         self.links: dict[str, _Link] = {}
@@ -109,7 +122,12 @@ class GroundStation:
     # -- lifetime --
 
     def now(self) -> float:
-        return self._clock() if self._clock is not None else asyncio.get_running_loop().time()
+        """Station seconds (``clock``): simulated seconds against a sped-up SITL."""
+        return self.clock.now()
+
+    async def sleep(self, seconds: float) -> None:
+        """Sleep ``seconds`` of station time."""
+        await self.clock.sleep(seconds)
 
     async def start(self) -> GroundStation:
         for name, url in self._urls.items():
@@ -124,8 +142,10 @@ class GroundStation:
             monitor = LinkMonitor(name, self.sysid,
                                   **({} if self._link_timeout_s is None
                                      else {"timeout_s": self._link_timeout_s}))
-            link = _Link(name, url, make_transport(url, lambda d, n=name: self._on_data(n, d)),
-                         parser, encoder, monitor)
+            on_data = functools.partial(self._on_data, name)
+            factory = self._transports.get(name)
+            transport = factory(on_data) if factory is not None else make_transport(url, on_data)
+            link = _Link(name, url, transport, parser, encoder, monitor)
             if self.tlog_dir is not None:
                 from gcs.tlog import TlogWriter
                 self.tlog_dir.mkdir(parents=True, exist_ok=True)
@@ -177,7 +197,8 @@ class GroundStation:
                 raise GcsError(f"no heartbeat from {who} within {timeout_s:g} s on {where}")
             self._new_vehicle.clear()
             with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._new_vehicle.wait(), min(left, 0.5))
+                await asyncio.wait_for(self._new_vehicle.wait(),
+                                       self.clock.to_wall_s(min(left, 0.5)))
 
     def link_states(self, sysid: int | None = None) -> dict[str, LinkState]:
         now = self.now()
@@ -212,12 +233,21 @@ class GroundStation:
             self._send_on(lk, msg)
         return link
 
+    def note(self, text: str) -> None:
+        """Write a STATUSTEXT from the ground station into every link's tlog, without sending
+        it (what a reader of the tlog should know, e.g. lockstep's time base)."""
+        enc = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
+        frame = encode(statustext_message(text, M.MAV_SEVERITY_INFO), enc)
+        for lk in self.links.values():
+            if lk.tlog is not None:
+                lk.tlog.write(frame, self._stamp_us())
+
     def _send_on(self, lk: _Link, msg: mavlink.MAVLink_message) -> None:
         frame = encode(msg, lk.encoder)
         if lk.transport.send(frame):
             lk.sent += 1
             if lk.tlog is not None:
-                lk.tlog.write(frame, time.time_ns() // 1000)
+                lk.tlog.write(frame, self._stamp_us())
 
     # -- receiving --
 
@@ -232,7 +262,11 @@ class GroundStation:
             if msg.get_type() == "BAD_DATA":
                 continue
             if lk.tlog is not None:
-                lk.tlog.write(bytes(msg.get_msgbuf()), time.time_ns() // 1000)
+                lk.tlog.write(bytes(msg.get_msgbuf()), self._stamp_us())
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
+                self.clock.observe(msg.get_srcSystem(), boot_ms / 1e3)
+                now = self.now()
             for reply in lk.monitor.observe(msg, now):
                 self._send_on(lk, reply)
             self._update_link_flag(msg.get_srcSystem(), name, True)
@@ -260,7 +294,7 @@ class GroundStation:
                 return
             vehicle = self.vehicles[sysid] = Vehicle(self, sysid)
             self._new_vehicle.set()
-        vehicle._receive(msg, now)
+        vehicle.receive(msg, now)
         for callback in self._message_callbacks:
             callback(name, msg)
 
@@ -293,8 +327,11 @@ class GroundStation:
                         self._update_link_flag(sysid, lk.name, False)
             self._expire_seen(now)
             for vehicle in list(self.vehicles.values()):
-                vehicle._tick(now)
-            await asyncio.sleep(TICK_S)
+                vehicle.tick(now)
+            for lk in self.links.values():
+                if lk.tlog is not None:
+                    lk.tlog.flush_if_due()
+            await self.clock.sleep(TICK_S)
 
     def _expire_seen(self, now: float) -> None:
         if len(self._seen) < 2048:

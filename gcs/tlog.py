@@ -48,7 +48,7 @@ from types import TracebackType
 
 from protocols.base import mavlink
 
-__all__ = ["TlogFormatError", "TlogWriter", "read_tlog", "split_frames"]
+__all__ = ["TlogFormatError", "TlogWriter", "read_tlog", "split_frames", "wall_stamp_us"]
 
 log = logging.getLogger("gcs.tlog")
 
@@ -57,6 +57,11 @@ _MAGIC_V1 = 0xFE
 _MAGIC_V2 = 0xFD
 _SIGNATURE_LEN = 13
 _RESYNC_WINDOW_S = 3 * 24 * 3600.0  # as pymavlink: a timestamp this far off is not one
+
+
+def wall_stamp_us() -> int:
+    """Now, in UNIX microseconds: the stamp MAVProxy gives each record."""
+    return time.time_ns() // 1000
 
 
 class TlogFormatError(ValueError):

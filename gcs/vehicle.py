@@ -12,7 +12,7 @@ from __future__ import annotations
 import asyncio
 import math
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from gcs.errors import GcsError
 from gcs.state import VehicleState
@@ -33,9 +33,6 @@ from protocols.params import (
     ParamResult,
     ParamWriteResult,
 )
-
-if TYPE_CHECKING:
-    from gcs.station import GroundStation
 
 M = mavlink
 FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (ArduPilot)
@@ -67,10 +64,38 @@ def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
     return True
 
 
-class Vehicle:
-    """A vehicle the ground station has heard (see the module docstring)."""
+class VehicleLink(Protocol):
+    """What a ``Vehicle`` needs of the ground station that heard it (``GroundStation`` is
+    one): our own ids, the station's clock, and sending on the vehicle's best live link."""
 
-    def __init__(self, station: GroundStation, sysid: int) -> None:
+    sysid: int
+    compid: int
+
+    def now(self) -> float:
+        """Station seconds (simulated seconds against a sped-up SITL)."""
+        ...
+
+    async def sleep(self, seconds: float) -> None:
+        """Sleep ``seconds`` of station time."""
+        ...
+
+    def send(self, msg: mavlink.MAVLink_message, *, sysid: int | None = None,
+             link: str | None = None) -> str | None:
+        """Send on ``sysid``'s best live link; returns the link used."""
+        ...
+
+    def any_link_up(self, sysid: int) -> bool:
+        ...
+
+    def round_trip_s(self, sysid: int) -> float | None:
+        ...
+
+
+class Vehicle:
+    """A vehicle the ground station has heard (see the module docstring). The station hands
+    it every (deduplicated) message with ``receive`` and calls ``tick`` on its timer."""
+
+    def __init__(self, station: VehicleLink, sysid: int) -> None:
         self.station = station
         self.sysid = sysid
         self.state = VehicleState(sysid)
@@ -97,7 +122,7 @@ class Vehicle:
         for msg in msgs:
             self.station.send(msg, sysid=self.sysid)
 
-    def _receive(self, msg: mavlink.MAVLink_message, now: float) -> None:
+    def receive(self, msg: mavlink.MAVLink_message, now: float) -> None:
         self.state.update(msg, now)
         if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
             # PX4 and MAVSDK's servers send integer parameters byte-wise, ArduPilot C-cast.
@@ -109,7 +134,7 @@ class Vehicle:
             listener(msg)
         self._collect()
 
-    def _tick(self, now: float) -> None:
+    def tick(self, now: float) -> None:
         rtt = self.station.round_trip_s(self.sysid)
         if rtt is not None:
             self.commands.set_round_trip(rtt)
@@ -210,7 +235,7 @@ class Vehicle:
                 raise GcsError(f"vehicle {self.sysid}: timed out after {timeout_s:g} s waiting "
                                f"for {what} (mode {self.state.mode_name}, medium "
                                f"{self.state.medium_name})")
-            await asyncio.sleep(0.02)
+            await self.station.sleep(0.02)
 
     # -- parameters --
 

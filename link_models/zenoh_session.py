@@ -15,6 +15,7 @@ zenoh router: no separate binary is needed.
 
 from __future__ import annotations
 
+import abc
 import json
 import time
 from collections.abc import Sequence
@@ -151,12 +152,49 @@ def _decode_reply(reply: zenoh.Reply) -> tuple[bool, dict[str, Any]]:
     return ok is not None and body.get("ok", True) is not False, body
 
 
-class FaultClient:
+class FaultRequester(abc.ABC):
+    """The fault requests a SITL takes, as calls: each builds the request body and hands it to
+    ``request(band, body)``, which returns the SITL's reply (a dict: ``active`` and ``pending``
+    faults with their ids, ``time_s``, ...) or raises ``FaultRefusedError`` (the reason;
+    nothing applied). ``FaultClient`` sends them over zenoh; ``LocalFaultClient``
+    (``firmware_sim.sitl.fault_requests``) applies them in-process, in lockstep."""
+
+    @abc.abstractmethod
+    def request(self, band: str, body: Any = None) -> dict[str, Any]:
+        """One request to one band; the reply, or ``FaultRefusedError``."""
+
+    def inject(self, band: str, *faults: Any) -> dict[str, Any]:
+        """Add faults (``Fault`` values or their dicts), all or none."""
+        return self.request(band, {"op": "inject", "faults": [_fault_dict(f) for f in faults]})
+
+    def schedule(self, band: str, entries: list[tuple[float, Any]]) -> dict[str, Any]:
+        """A sequence: each ``(after_s, fault)`` starts ``after_s`` simulated seconds from now."""
+        return self.request(band, {"op": "schedule", "schedule": [
+            {"after_s": after, "fault": _fault_dict(f)} for after, f in entries]})
+
+    def list(self, band: str) -> dict[str, Any]:
+        """The faults now, and the live link state (``link``)."""
+        return self.request(band, {"op": "list"})
+
+    def clear(self, band: str, kind: str | None = None, direction: str | None = None,
+              ids: list[int] | None = None) -> dict[str, Any]:
+        """Remove faults: all, or of a kind / direction, or these ids."""
+        body: dict[str, Any] = {"op": "clear"}
+        if kind is not None:
+            body["kind"] = kind
+        if direction is not None:
+            body["direction"] = direction
+        if ids is not None:
+            body["ids"] = list(ids)
+        return self.request(band, body)
+
+
+class FaultClient(FaultRequester):
     """Talks to SITL ``sysid``'s fault queryables (``amphib/<sysid>/link/<band>/fault``).
 
-    Every method returns the SITL's JSON reply (a dict: ``active`` and ``pending`` faults with
-    their ids, ``time_s``, ...) or raises ``FaultRefusedError`` (the reason; nothing applied) or
-    ``NoSitlError``. ``timeout_s`` is wall-clock time to wait for the answer.
+    Every method returns the SITL's JSON reply or raises ``FaultRefusedError`` (the reason;
+    nothing applied) or ``NoSitlError``. ``timeout_s`` is wall-clock time to wait for the
+    answer.
     """
 
     def __init__(self, session: zenoh.Session, sysid: int, timeout_s: float = 5.0) -> None:
@@ -189,31 +227,6 @@ class FaultClient:
         if reply.get("ok") is False:
             raise FaultRefusedError(str(reply.get("error", "refused")), reply)
         return reply
-
-    def inject(self, band: str, *faults: Any) -> dict[str, Any]:
-        """Add faults (``Fault`` values or their dicts), all or none."""
-        return self.request(band, {"op": "inject", "faults": [_fault_dict(f) for f in faults]})
-
-    def schedule(self, band: str, entries: list[tuple[float, Any]]) -> dict[str, Any]:
-        """A sequence: each ``(after_s, fault)`` starts ``after_s`` simulated seconds from now."""
-        return self.request(band, {"op": "schedule", "schedule": [
-            {"after_s": after, "fault": _fault_dict(f)} for after, f in entries]})
-
-    def list(self, band: str) -> dict[str, Any]:
-        """The faults now, and the live link state (``link``)."""
-        return self.request(band, {"op": "list"})
-
-    def clear(self, band: str, kind: str | None = None, direction: str | None = None,
-              ids: list[int] | None = None) -> dict[str, Any]:
-        """Remove faults: all, or of a kind / direction, or these ids."""
-        body: dict[str, Any] = {"op": "clear"}
-        if kind is not None:
-            body["kind"] = kind
-        if direction is not None:
-            body["direction"] = direction
-        if ids is not None:
-            body["ids"] = list(ids)
-        return self.request(band, body)
 
 
 def _fault_dict(fault: Any) -> dict[str, Any]:

@@ -245,20 +245,3 @@ def test_a_tcp_link_finds_the_vehicle_and_carries_commands_back() -> None:
 
     sysid, got = asyncio.run(run())
     assert sysid == 1 and "HEARTBEAT" in got and "COMMAND_LONG" in got
-
-
-def test_the_speedup_is_measured_from_fresh_samples_and_a_dark_gap_restarts_it() -> None:
-    state = VehicleState(1)
-    enc = _vehicle()
-
-    def gpi(boot_ms: int, now: float) -> None:
-        msg = M.MAVLink_global_position_int_message(boot_ms, 0, 0, 0, 0, 0, 0, 0, 0)
-        state.update(_decode([encode(msg, enc)])[0], now)
-
-    for k in range(31):  # 3 s of a SITL at 5x, 10 samples a second
-        gpi(10_000 + k * 500, 100.0 + k * 0.1)
-    assert state.speedup == pytest.approx(5.0)
-    # Dark for 20 s (under water): no samples; then a 2x stretch. The gap is not averaged in.
-    for k in range(31):
-        gpi(30_000 + k * 200, 123.0 + k * 0.1)
-    assert state.speedup == pytest.approx(2.0)

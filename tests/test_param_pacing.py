@@ -7,7 +7,7 @@ from __future__ import annotations
 import socket
 
 from firmware_sim.sitl.udp import Address
-from firmware_sim.sitl.vehicle import PARAM_QUEUE_SHARE, Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import PARAM_QUEUE_SHARE, SitlConfig, build_sitl
 from protocols.base import mavlink as m
 
 
@@ -18,13 +18,13 @@ def test_a_param_list_over_40m_arrives_whole_with_no_queue_drop() -> None:
         s.bind(("127.0.0.1", 0))
         s.setblocking(False)
         sinks[link] = s
-    sitl = Sitl(SitlConfig(outs={k: Address("127.0.0.1", s.getsockname()[1])
+    sitl = build_sitl(SitlConfig(outs={k: Address("127.0.0.1", s.getsockname()[1])
                                  for k, s in sinks.items()}))
     try:
         for _ in range(400):
             sitl.step()
         ground = m.MAVLink(None, srcSystem=255, srcComponent=190)
-        vehicle = sitl.endpoints["40m"].udp.local_address
+        vehicle = sitl.endpoints["40m"].port.local_address
         sinks["40m"].sendto(bytes(m.MAVLink_param_request_list_message(1, 1).pack(ground)),
                             (vehicle.host, vehicle.port))
         channel = sitl.channels["40m"]

@@ -9,7 +9,7 @@ import socket
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.scenarios import _item
 from firmware_sim.sitl.udp import Address
-from firmware_sim.sitl.vehicle import Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import SitlConfig, build_sitl
 from firmware_sim.vehicle.medium import Medium
 from protocols.base import mavlink as m
 
@@ -31,7 +31,7 @@ def test_2g4_dies_under_water_and_40m_carries_on(tmp_path):
         s.bind(("127.0.0.1", 0))
         s.setblocking(False)
         sinks[link] = s
-    sitl = Sitl(SitlConfig(outs={k: Address("127.0.0.1", s.getsockname()[1])
+    sitl = build_sitl(SitlConfig(outs={k: Address("127.0.0.1", s.getsockname()[1])
                                  for k, s in sinks.items()}))
     ap, home = sitl.autopilot, sitl.home
     try:

@@ -24,7 +24,7 @@ from pymavlink import mavutil
 import missions
 from firmware_sim.cli import _run_config, build_parser, plan_antennas
 from firmware_sim.sitl.udp import Address
-from firmware_sim.sitl.vehicle import Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import Sitl, SitlConfig, build_sitl
 from firmware_sim.testing import SitlProcess
 from firmware_sim.vehicle.state import POS, QUAT, RATE, VEL
 from link_models import cli as link_cli
@@ -76,7 +76,7 @@ def sinks() -> Iterator[dict[str, socket.socket]]:
 
 
 def _sitl(config: SitlConfig, sinks: dict[str, socket.socket]) -> Sitl:
-    return Sitl(replace(config, outs={k: Address("127.0.0.1", s.getsockname()[1])
+    return build_sitl(replace(config, outs={k: Address("127.0.0.1", s.getsockname()[1])
                                       for k, s in sinks.items()}))
 
 

@@ -645,7 +645,7 @@ class Autopilot:
     def _check_failsafes(self, est, now: float) -> None:
         p = self._p
         # GCS link
-        lost = self.gcs.ever_heard and self.gcs.silence_s(now) >= p["FS_GCS_TIMEOUT"]
+        lost = self.gcs.lost(now, p["FS_GCS_TIMEOUT"])
         if lost and not self._fs_gcs:
             self._fs_gcs = True
             if self._armed:
@@ -1162,6 +1162,8 @@ class Autopilot:
         self._emit(CurrentChanged(self.mission.current))
         return CommandOutcome.accepted()
 
-    def gcs_heartbeat(self, link: str, now: float) -> None:
-        """A GCS HEARTBEAT arrived on ``link`` ("2g4", "40m", "wired", ...)."""
-        self.gcs.heartbeat(link, now)
+    def gcs_heartbeat(self, link: str, now: float, system: int = 255, component: int = 190
+                      ) -> None:
+        """A GCS HEARTBEAT from ``system``/``component`` arrived on ``link`` ("2g4", "40m",
+        "wired", ...)."""
+        self.gcs.heartbeat(link, now, system, component)

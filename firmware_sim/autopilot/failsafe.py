@@ -4,10 +4,17 @@ re-trigger while the condition lasts; cleared when the condition clears, the mod
 restored, as in ArduPilot).
 
 GCS link. The MAVLink layer reports every GCS HEARTBEAT with the link it came in on ("2g4",
-"40m", "wired"). The failsafe fires when no link has heard the GCS for FS_GCS_TIMEOUT (never
-before the first heartbeat, and only while armed). Losing only the 2.4 GHz link (dead within
-centimetres of water) while the 40 MHz or the wired link still hears the GCS is normal under
-water and is no failsafe. The action depends on where the vehicle is:
+"40m", "wired") and its sender. The failsafe fires when no link has heard a GCS for
+FS_GCS_TIMEOUT (never before the first heartbeat, and only while armed). In a SITL sped up
+(``GcsMonitor(scale_by_period=True)``) each ground station's timeout is FS_GCS_TIMEOUT of its
+own heartbeat periods if that is longer: a client that beats at 1 Hz of wall time (MAVProxy,
+MAVSDK, QGroundControl) is 10 simulated seconds between beats at 10x, and is lost only after
+FS_GCS_TIMEOUT of them, 5 s of its wall time as at real time; a ground station that beats once
+per simulated second (ours) keeps FS_GCS_TIMEOUT simulated seconds at any speedup. The period
+is the shortest of the last ``PERIOD_SAMPLES`` intervals between its beats on that link (a
+lost heartbeat only lengthens one), and ``assumed_period_s`` until two have come. Losing only
+the 2.4 GHz link (dead within centimetres of water) while the 40 MHz or the wired link still
+hears the GCS is normal under water and is no failsafe. The action depends on where the vehicle is:
 
 - flying (aerial mode, not landed): FS_GCS_ENABLE 0 warn, 1 (and 3, 4) RTL, 2 continue the
   mission in AUTO else RTL, 5 LAND;
@@ -80,28 +87,57 @@ OK, LOW, CRITICAL = 0, 1, 2
 LEVEL_NAMES = ("ok", "low", "critical")
 
 
+PERIOD_SAMPLES = 4
+GcsSource = tuple[str, int, int]  # (link, system, component) of a ground station's heartbeats
+
+
 class GcsMonitor:
-    """When each link last heard a GCS heartbeat."""
+    """When each ground station last beat on each link, and how often it beats there."""
 
-    __slots__ = ("last",)
+    __slots__ = ("_intervals", "assumed_period_s", "last", "last_by_source", "scale_by_period")
 
-    def __init__(self) -> None:
-        self.last: dict[str, float] = {}
+    def __init__(self, scale_by_period: bool = False, assumed_period_s: float = 1.0) -> None:
+        self.scale_by_period = scale_by_period
+        self.assumed_period_s = assumed_period_s
+        self.last: dict[str, float] = {}  # link -> the latest GCS heartbeat on it
+        self.last_by_source: dict[GcsSource, float] = {}
+        self._intervals: dict[GcsSource, list[float]] = {}
 
-    def heartbeat(self, link: str, now: float) -> None:
+    def heartbeat(self, link: str, now: float, system: int = 255, component: int = 190
+                  ) -> None:
+        source = (link, system, component)
+        before = self.last_by_source.get(source)
+        if before is not None and now > before:
+            recent = self._intervals.setdefault(source, [])
+            recent.append(now - before)
+            del recent[:-PERIOD_SAMPLES]
+        self.last_by_source[source] = now
         self.last[link] = now
 
     @property
     def ever_heard(self) -> bool:
         return bool(self.last)
 
+    def period_s(self, source: GcsSource) -> float:
+        """``source``'s heartbeat period: its shortest recent interval."""
+        recent = self._intervals.get(source)
+        return min(recent) if recent else self.assumed_period_s
+
+    def timeout_s(self, source: GcsSource, fs_gcs_timeout_s: float) -> float:
+        """How long ``source`` may be silent before it counts as lost (module docstring)."""
+        if not self.scale_by_period:
+            return fs_gcs_timeout_s
+        return fs_gcs_timeout_s * max(1.0, self.period_s(source))
+
+    def lost(self, now: float, fs_gcs_timeout_s: float) -> bool:
+        """True once a GCS was heard and every one has been silent past its timeout."""
+        return bool(self.last_by_source) and all(
+            now - t >= self.timeout_s(src, fs_gcs_timeout_s)
+            for src, t in self.last_by_source.items())
+
     def silence_s(self, now: float) -> float:
         """Time since the most recent GCS heartbeat on any link (inf before the first)."""
         return now - max(self.last.values()) if self.last else math.inf
-
-    def alive(self, link: str, now: float, timeout_s: float) -> bool:
-        t = self.last.get(link)
-        return t is not None and now - t < timeout_s
 
 
 @dataclass

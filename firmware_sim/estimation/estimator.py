@@ -369,6 +369,11 @@ class Estimator:
 
     # --- output --------------------------------------------------------------------------
 
+    def current(self) -> Estimate:
+        """The estimate as it stands, without a step (before the first update: the initial
+        state)."""
+        return self._estimate()
+
     def _estimate(self) -> Estimate:
         n, e, d = self.axes
         q = self.attitude.q

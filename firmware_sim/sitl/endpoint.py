@@ -1,11 +1,12 @@
-"""One MAVLink endpoint of the vehicle: a UDP socket, its link seam, its own MAVLink encoder
-(sequence numbers and signing per link) and decoder, and its own stream rates."""
+"""One MAVLink endpoint of the vehicle: a datagram port (a UDP socket or an in-memory link),
+its link seam, its own MAVLink encoder (sequence numbers and signing per link) and decoder, and
+its own stream rates."""
 
 from __future__ import annotations
 
 from firmware_sim.sitl.link_seam import LinkSeam, PassThrough
 from firmware_sim.sitl.streams import StreamSchedule
-from firmware_sim.sitl.udp import UdpEndpoint
+from firmware_sim.sitl.udp import DatagramPort
 from protocols.base import encode, mavlink
 
 LINK_IDS = {"wired": 0, "2g4": 1, "40m": 2}
@@ -14,11 +15,11 @@ LINK_IDS = {"wired": 0, "2g4": 1, "40m": 2}
 class MavEndpoint:
     """Decode what arrives, encode what leaves, through the seam."""
 
-    def __init__(self, name: str, udp: UdpEndpoint, system: int, component: int = 1,
+    def __init__(self, name: str, port: DatagramPort, system: int, component: int = 1,
                  seam: LinkSeam | None = None, signing_key: bytes | None = None,
                  now: float = 0.0, sign_epoch_us: int = 0) -> None:
         self.name = name
-        self.udp = udp
+        self.port = port
         self.seam: LinkSeam = seam or PassThrough()
         self.streams = StreamSchedule(name, now)
         self._enc = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
@@ -38,7 +39,7 @@ class MavEndpoint:
     def poll(self, now: float, limit: int = 256) -> list[mavlink.MAVLink_message]:
         """Decoded messages that arrived (bad frames are counted and dropped)."""
         out: list[mavlink.MAVLink_message] = []
-        for datagram, _addr in self.udp.receive(limit):
+        for datagram, _addr in self.port.receive(limit):
             for delivered in self.seam.uplink(datagram, now):
                 out.extend(self._decode(delivered))
         return out
@@ -61,17 +62,17 @@ class MavEndpoint:
         for msg in msgs:
             frame = encode(msg, self._enc)
             for out in self.seam.downlink(frame, now):
-                self.udp.send(out)
+                self.port.send(out)
 
     def tick(self, now: float) -> list[mavlink.MAVLink_message]:
         """Deliver what the seam held back; returns uplink messages now due."""
         down, up = self.seam.tick(now)
         for frame in down:
-            self.udp.send(frame)
+            self.port.send(frame)
         out: list[mavlink.MAVLink_message] = []
         for frame in up:
             out.extend(self._decode(frame))
         return out
 
     def close(self) -> None:
-        self.udp.close()
+        self.port.close()

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from firmware_sim.sitl.pacing import Pacer
 from firmware_sim.sitl.udp import PortInUseError
-from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
 from protocols.base import mavlink
 
 if TYPE_CHECKING:
@@ -29,8 +29,8 @@ def describe(sitl: Sitl) -> str:
     """One line naming the endpoints, for the log (tests read the local ports from it)."""
     parts = []
     for name, ep in sitl.endpoints.items():
-        peer = ep.udp.default_peer
-        parts.append(f"{name} {ep.udp.local_address} -> {peer[0]}:{peer[1]}")
+        peer = ep.port.default_peer
+        parts.append(f"{name} {ep.port.local_address} -> {peer[0]}:{peer[1]}")
     speed = "max" if math.isinf(sitl.config.speedup) else f"{sitl.config.speedup:g}x"
     return f"sysid {sitl.config.sysid}, speedup {speed}: " + ", ".join(parts)
 
@@ -66,7 +66,7 @@ def open_plane(sitl: Sitl, log: Callable[[str], None]) -> ZenohPlane | None:
 def run(config: SitlConfig, duration_s: float | None = None,
         log: Callable[[str], None] = _log) -> int:
     """Run until SIGINT/SIGTERM or ``duration_s`` of simulated time; returns the exit code."""
-    sitl = Sitl(config, wall_epoch_us=time.time_ns() // 1000, log=log)
+    sitl = build_sitl(config, wall_epoch_us=time.time_ns() // 1000, log=log)
     stop = False
 
     def request_stop(_signum: int, _frame: object) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import socket
 from dataclasses import dataclass
+from typing import Protocol
 
 
 class PortInUseError(OSError):
@@ -36,6 +37,23 @@ def parse_address(text: str, what: str) -> Address:
     if not 0 <= port <= 65535:
         raise ValueError(f"{what}: port {port} is out of range 0-65535")
     return Address(host or "127.0.0.1", port)
+
+
+class DatagramPort(Protocol):
+    """What a vehicle endpoint needs of its transport: a UDP socket (``UdpEndpoint``) or an
+    in-memory link (lockstep). Datagrams in, datagrams out, never blocking."""
+
+    name: str
+    default_peer: tuple[str, int]
+
+    @property
+    def local_address(self) -> Address: ...
+
+    def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]: ...
+
+    def send(self, data: bytes) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class UdpEndpoint:

@@ -1,15 +1,18 @@
 """The simulated vehicle as a MAVLink system: physics, sensors, estimator and autopilot stepped
 at 400 Hz, and three MAVLink endpoints (2g4, 40m, wired) serviced at 100 Hz of simulated time.
 
-Nothing here reads a clock: ``step`` advances simulated time; ``run`` (in ``run.py``) paces it
-against the wall clock. Requests are answered on the endpoint they came in on, addressed to
-their sender; events (STATUSTEXT, MISSION_ITEM_REACHED, ...) go out on every endpoint.
+Nothing here reads a clock or opens anything: ``Sitl`` takes its datagram ports (UDP sockets,
+or the in-memory links of lockstep) and its state directory ready-made, ``step`` advances
+simulated time and ``snapshot`` never steps. ``build_sitl`` opens the UDP sockets and the state
+directory at the edge; ``run`` (in ``run.py``) paces the steps against the wall clock.
+Requests are answered on the endpoint they came in on, addressed to their sender; events
+(STATUSTEXT, MISSION_ITEM_REACHED, ...) go out on every endpoint.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +26,7 @@ from firmware_sim.sitl import commands, telemetry
 from firmware_sim.sitl.endpoint import MavEndpoint
 from firmware_sim.sitl.link_seam import LinkSeam
 from firmware_sim.sitl.persistence import StateDir
-from firmware_sim.sitl.udp import Address, UdpEndpoint
+from firmware_sim.sitl.udp import Address, DatagramPort, UdpEndpoint
 from firmware_sim.vehicle.battery import MAV_BATTERY_TYPE_LIPO, MAV_BATTERY_TYPE_NIMH
 from firmware_sim.vehicle.dynamics import D_HULL_DEPTH
 from firmware_sim.vehicle.medium import Medium
@@ -104,10 +107,16 @@ def _mission_from_dicts(rows: list[dict]) -> list[MissionItem]:
 
 
 class Sitl:
-    """One vehicle (see the module docstring)."""
+    """One vehicle (see the module docstring). ``ports``: a datagram port per link in
+    ``LINKS``; ``state_dir``: where parameters and the mission are kept (None: nowhere);
+    ``wall_epoch_us``: the UNIX time (µs) simulated time 0 stands for (SYSTEM_TIME)."""
 
-    def __init__(self, config: SitlConfig, seams: dict[str, LinkSeam] | None = None,
+    def __init__(self, config: SitlConfig, ports: Mapping[str, DatagramPort], *,
+                 seams: dict[str, LinkSeam] | None = None, state_dir: StateDir | None = None,
                  wall_epoch_us: int = 0, log: Callable[[str], None] | None = None) -> None:
+        missing = [link for link in LINKS if link not in ports]
+        if missing:
+            raise ValueError(f"no datagram port for {', '.join(missing)}")
         self.config = config
         self.time_s = 0.0
         self._epoch_us = wall_epoch_us
@@ -116,8 +125,7 @@ class Sitl:
             World(fluid=fluid(config.water))
         self.params: VehicleParams = build_params(config.vehicle_params)
         self.home = config.home
-        self.state_dir = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir \
-            else None
+        self.state_dir = state_dir
 
         initial = {"SYSID_THISMAV": float(config.sysid),
                    # The battery monitors start out knowing the packs actually fitted (as a
@@ -130,6 +138,11 @@ class Sitl:
                                      sensors=SensorParams(gps=gps_type(config.gps)))
         self.loop.heartbeat_links = set()  # real GCS heartbeats arrive over MAVLink
         self.sim, self.autopilot = self.loop.sim, self.loop.ap
+        # Sped up, a ground station that beats in wall time is lost only after FS_GCS_TIMEOUT
+        # of its own heartbeat periods (failsafe.py); assumed 1 Hz of wall time until measured.
+        self.autopilot.gcs.scale_by_period = config.speedup > 1.0
+        self.autopilot.gcs.assumed_period_s = config.speedup if math.isfinite(
+            config.speedup) and config.speedup > 1.0 else 1.0
         self.param_table = self.loop.params
         self.log: Callable[[str], None] = log or (lambda _line: None)
         saved_mission: list[MissionItem] = []
@@ -151,17 +164,11 @@ class Sitl:
                                   radio_status_interval_s=1.0)
         self.channels = {link: seam for link, seam in seams.items()
                          if isinstance(seam, BandChannel)}
-        self.endpoints: dict[str, MavEndpoint] = {}
-        try:
-            for link in LINKS:
-                udp = UdpEndpoint(link, config.ground_address(link),
-                                  config.binds.get(link, Address("127.0.0.1", 0)))
-                self.endpoints[link] = MavEndpoint(
-                    link, udp, config.sysid, 1, None if link == "wired" else seams.get(link),
-                    config.signing_key, 0.0, wall_epoch_us)
-        except OSError:
-            self.close()
-            raise
+        self.endpoints: dict[str, MavEndpoint] = {
+            link: MavEndpoint(link, ports[link], config.sysid, 1,
+                              None if link == "wired" else seams.get(link),
+                              config.signing_key, 0.0, wall_epoch_us)
+            for link in LINKS}
         self.command_servers = {
             link: CommandServer(config.sysid, 1, self._command_handler(ep))
             for link, ep in self.endpoints.items()}
@@ -253,7 +260,8 @@ class Sitl:
             return
         if kind == "HEARTBEAT":
             if msg.type == M.MAV_TYPE_GCS:
-                self.autopilot.gcs_heartbeat(ep.name, now)
+                self.autopilot.gcs_heartbeat(ep.name, now, msg.get_srcSystem(),
+                                             msg.get_srcComponent())
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._outbox[ep.name].extend(self.command_servers[ep.name].receive(msg, now))
         elif kind.startswith("MISSION_"):
@@ -378,9 +386,11 @@ class Sitl:
         return telemetry.build(msg_id, self.snapshot())
 
     def snapshot(self) -> telemetry.Snapshot:
-        if self.loop.estimate is None:
-            self.loop.step()  # a request before the first step: estimate once
-        est, ap, sim = self.loop.estimate, self.autopilot, self.sim
+        """The telemetry's view now (never steps: before the first step, the estimator's
+        initial state)."""
+        est = self.loop.estimate if self.loop.estimate is not None else \
+            self.loop.estimator.current()
+        ap, sim = self.autopilot, self.sim
         gps, depth = self.loop.last_gps, self.loop.last_depth
         vn, ve, _ = gps.vel_ned_m_s if gps is not None and gps.vel_ned_m_s else (0.0, 0.0, 0.0)
         gps_fix = gps is not None and gps.fix_type >= 2 and gps.lat_deg is not None
@@ -425,3 +435,22 @@ class Sitl:
     def close(self) -> None:
         for ep in self.endpoints.values():
             ep.close()
+
+
+def build_sitl(config: SitlConfig, *, seams: dict[str, LinkSeam] | None = None,
+               wall_epoch_us: int = 0, log: Callable[[str], None] | None = None) -> Sitl:
+    """A ``Sitl`` with its I/O opened: the state directory (``config.state_dir``) and one UDP
+    socket per link, bound to ``config.binds`` (default an ephemeral port on 127.0.0.1) and
+    sending to ``config.ground_address`` (PortInUseError, StateDirError: nothing left open)."""
+    state_dir = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir else None
+    ports: dict[str, UdpEndpoint] = {}
+    try:
+        for link in LINKS:
+            ports[link] = UdpEndpoint(link, config.ground_address(link),
+                                      config.binds.get(link, Address("127.0.0.1", 0)))
+        return Sitl(config, ports, seams=seams, state_dir=state_dir,
+                    wall_epoch_us=wall_epoch_us, log=log)
+    except BaseException:
+        for port in ports.values():
+            port.close()
+        raise

@@ -1,0 +1,286 @@
+"""Lockstep: the vehicle, both radio channels and a ground station in one process, on one
+virtual clock, with no sockets and no sleeps, as fast as the CPU allows.
+
+    summary = lockstep.fly_plan(missions.load_ready("bridge_inspection"), seed=3, out=out)
+
+    async def main(ls: lockstep.Lockstep) -> None:
+        vehicle = await ls.station.wait_vehicle()
+        with ls.faults.blackout("2g4", seconds=5):
+            await ls.station.sleep(3.0)
+            assert not ls.station.link_states()["2g4"].up
+    lockstep.run(main, SitlConfig(seed=3))
+
+How it runs. The event loop is a ``VirtualTimeLoop``: its time is the simulated time. The SITL
+(``firmware_sim.sitl.vehicle.Sitl``, the same core ``amphib-sitl`` runs) is a task that, at
+each 10 ms service period of simulated time, steps its physics and autopilot to that instant
+and services its three endpoints there; its radio endpoints go through the two band channels
+(loss, latency, bit rate, faults) as they do over UDP. Each endpoint's port is an in-memory
+pipe to the ground station's link of the same name: what the vehicle sends is handed to the
+ground station at the simulated time it was sent; what the ground station sends waits in the
+pipe for the vehicle's next service, as a datagram waits in a socket. The ground station runs
+on the loop's clock (rate 1: simulated seconds), so its heartbeat, link-loss timeout and
+retries count simulated seconds.
+
+Guarantees. Nothing reads the wall clock and every random draw comes from the seed, so a run
+is event-for-event the same each time with the same configuration, seed and program: the tlogs
+are byte-identical. Their stamps are simulated time on a fixed epoch, ``LOCKSTEP_EPOCH_US``
+(2020-01-01 00:00:00 UTC is simulated time 0); each tlog opens with a STATUSTEXT from the ground
+station that says so, and the vehicle's SYSTEM_TIME counts from the same epoch. A different
+seed gives a different flight (sensor noise, fading, losses).
+
+Limits. No zenoh plane (faults go through ``Lockstep.faults``, the same API as the pytest
+plugin's ``link_faults``), no real clients (MAVProxy, MAVSDK and QGroundControl need sockets
+and beat in wall time: fly those against ``amphib-sitl``), and a wall-clock timeout around
+``run`` does not exist: ``max_sim_s`` of simulated time bounds it instead.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections import deque
+from collections.abc import Awaitable, Callable, Iterable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, TypeVar
+
+import missions
+from firmware_sim.sitl.fault_requests import LocalFaultClient
+from firmware_sim.sitl.persistence import StateDir
+from firmware_sim.sitl.udp import Address
+from firmware_sim.sitl.vehicle import COMMS_DIVIDER, LINKS, Sitl, SitlConfig
+from gcs.clock import StationClock
+from gcs.errors import GcsError
+from gcs.sequencer import EventCallback, FlightSummary, Timeouts, fly
+from gcs.station import HEARTBEAT_INTERVAL_S, GroundStation
+from gcs.virtual_time import run_virtual
+from link_models.link_faults import LinkFaults
+
+T = TypeVar("T")
+LOCKSTEP_EPOCH_US = 1_577_836_800_000_000  # 2020-01-01T00:00:00Z: simulated time 0
+LOCKSTEP_EPOCH = "2020-01-01T00:00:00Z"
+MAX_SIM_S = 3600.0
+_GROUND = ("lockstep-ground", 0)
+
+
+class LockstepError(GcsError):
+    """A lockstep run that cannot be set up as asked (the message says what and why)."""
+
+
+class LockstepTimeoutError(GcsError):
+    """The program was still running after ``max_sim_s`` of simulated time."""
+
+
+class _Pipe:
+    """One link's datagrams between the vehicle's endpoint and the ground station's."""
+
+    __slots__ = ("loop", "name", "on_data", "up")
+
+    def __init__(self, name: str, loop: asyncio.AbstractEventLoop) -> None:
+        self.name = name
+        self.loop = loop
+        self.up: deque[bytes] = deque()  # ground -> vehicle, until the vehicle's next service
+        self.on_data: Callable[[bytes], None] | None = None  # the ground side, while open
+
+
+class _VehiclePort:
+    """The vehicle's side of a pipe (a ``firmware_sim.sitl.udp.DatagramPort``)."""
+
+    def __init__(self, pipe: _Pipe) -> None:
+        self.pipe = pipe
+        self.name = pipe.name
+        self.default_peer = _GROUND
+        self.local_address = Address("lockstep-vehicle", 0)
+
+    def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
+        up = self.pipe.up
+        out = []
+        while up and len(out) < limit:
+            out.append((up.popleft(), _GROUND))
+        return out
+
+    def send(self, data: bytes) -> None:
+        on_data = self.pipe.on_data
+        if on_data is not None:  # a link the ground station does not hold is not listened to
+            self.pipe.loop.call_soon(on_data, data)
+
+    def close(self) -> None:
+        self.pipe.up.clear()
+
+
+class _GroundTransport:
+    """The ground station's side of a pipe (a ``gcs.transport`` transport)."""
+
+    def __init__(self, pipe: _Pipe, on_data: Callable[[bytes], None]) -> None:
+        self.pipe = pipe
+        self.on_data = on_data
+        self.unsent = 0
+        self.local: tuple[str, int] | None = None
+
+    async def open(self) -> None:
+        self.pipe.on_data = self.on_data
+        self.local = _GROUND
+
+    def send(self, data: bytes) -> bool:
+        if self.pipe.on_data is None:
+            self.unsent += 1
+            return False
+        self.pipe.up.append(data)
+        return True
+
+    async def close(self) -> None:
+        self.pipe.on_data = None
+
+
+@dataclass
+class Lockstep:
+    """One lockstep world: ``sitl`` (the vehicle, its truth in ``sitl.truth()``), ``station``
+    (a started ground station holding the links asked for) and ``faults`` (link faults on
+    the vehicle's radio channels: ``with ls.faults.blackout("2g4", seconds=5): ...``)."""
+
+    sitl: Sitl
+    station: GroundStation
+    faults: LinkFaults
+
+    @property
+    def time_s(self) -> float:
+        """Simulated seconds since the start."""
+        return self.sitl.time_s
+
+
+def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = None, *,
+        links: Iterable[str] = LINKS, tlog_dir: Path | str | None = None,
+        heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S, max_sim_s: float = MAX_SIM_S,
+        log: Callable[[str], None] | None = None, station_options: Mapping[str, Any]
+        | None = None) -> T:
+    """Run ``await main(lockstep)`` in a fresh lockstep world and return what it returns.
+
+    ``config``: the vehicle (as ``amphib-sitl`` takes it, default ``SitlConfig()``; its
+    ports, speedup and zenoh options do not apply). ``links``: which of 2g4, 40m and wired
+    the ground station holds (each vehicle endpoint is there either way). ``tlog_dir``: the
+    ground station's tlogs. ``max_sim_s``: ``LockstepTimeoutError`` when ``main`` has not
+    returned by then. ``log``: the vehicle's log lines (STATUSTEXT and the like).
+    ``station_options``: more ``GroundStation`` keyword arguments (``link_timeout_s``, ...)."""
+    names = list(links)
+    unknown = [n for n in names if n not in LINKS]
+    if unknown or not names:
+        raise LockstepError(f"links {', '.join(unknown) or '(none)'}: choose from "
+                            f"{', '.join(LINKS)}")
+    if not (math.isfinite(max_sim_s) and max_sim_s > 0):
+        raise LockstepError(f"max_sim_s {max_sim_s!r}: must be a number > 0")
+    config = replace(config or SitlConfig(), speedup=math.inf, zenoh=False)
+
+    async def world() -> T:
+        loop = asyncio.get_running_loop()
+        pipes = {name: _Pipe(name, loop) for name in LINKS}
+        state = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir else None
+        sitl = Sitl(config, {n: _VehiclePort(p) for n, p in pipes.items()}, state_dir=state,
+                    wall_epoch_us=LOCKSTEP_EPOCH_US, log=log)
+        station = GroundStation(
+            {n: f"lockstep:{n}" for n in names}, tlog_dir=tlog_dir,
+            heartbeat_interval_s=heartbeat_interval_s,
+            clock=StationClock(loop.time, follow_vehicle=False),
+            stamp_us=lambda: LOCKSTEP_EPOCH_US + round(loop.time() * 1e6),
+            transports={n: (lambda on_data, p=pipes[n]: _GroundTransport(p, on_data))
+                        for n in names},
+            **dict(station_options or {}))
+        faults = LinkFaults(LocalFaultClient(sitl.channels, lambda: sitl.time_s,
+                                             config.sysid))
+        try:
+            async with station:
+                station.note(f"lockstep: tlog stamps are simulated time from {LOCKSTEP_EPOCH} "
+                             f"(simulated 0 s); seed {config.seed}")
+                return await _race(main(Lockstep(sitl, station, faults)),
+                                   _drive(sitl, max_sim_s))
+        finally:
+            sitl.close()
+
+    return run_virtual(world)
+
+
+
+async def _drive(sitl: Sitl, max_sim_s: float) -> None:
+    """Step the vehicle to each service instant of simulated time as the clock reaches it."""
+    loop = asyncio.get_running_loop()
+    period = COMMS_DIVIDER / sitl.config.rate_hz
+    while sitl.time_s < max_sim_s:
+        await asyncio.sleep(sitl.time_s + period - loop.time())
+        for _ in range(COMMS_DIVIDER):
+            sitl.step()
+    raise LockstepTimeoutError(f"lockstep: still running after {max_sim_s:g} s of simulated time")
+
+
+async def _race(main: Awaitable[T], driver: Awaitable[None]) -> T:
+    """``main``'s result; the driver's error (a timeout, a SITL failure) if it ends first."""
+    main_task = asyncio.ensure_future(main)
+    drive_task = asyncio.ensure_future(driver)
+    try:
+        await asyncio.wait((main_task, drive_task), return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in (main_task, drive_task):
+            if not task.done():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+    if main_task.done() and not main_task.cancelled():
+        return main_task.result()
+    drive_task.result()  # raises why the vehicle stopped
+    raise LockstepError("lockstep: the vehicle stopped")  # pragma: no cover - result() raised
+
+
+# -- flying a plan --------------------------------------------------------------------------
+
+def config_for_plan(plan: missions.Plan, *, seed: int = 0, sysid: int | None = None,
+                    params: Mapping[str, str] | None = None, gps: str = "m8") -> SitlConfig:
+    """The vehicle ``plan`` describes, in the plan's world: its home, world, ground antennas
+    and declared packs (``params`` override any vehicle parameter). ``LockstepError`` when
+    lockstep cannot fly the plan as written."""
+    from firmware_sim.cli import plan_antennas
+    from firmware_sim.sensors.gps import GPS_TYPES
+    from firmware_sim.vehicle.params import ParameterError, build_params
+    from missions.geometry import build_world
+
+    name = plan.metadata.name
+    if len(plan.vehicles) > 1:
+        raise LockstepError(f"plan {name!r}: lockstep flies one vehicle, the plan has "
+                            f"{len(plan.vehicles)}")
+    if plan.start_position is not None and missions.model.resolve(
+            plan.home, plan.start_position) != (0.0, 0.0):
+        raise LockstepError(f"plan {name!r}: lockstep starts the vehicle at home; the plan's "
+                            "start position is elsewhere (move home there)")
+    if gps not in GPS_TYPES:
+        raise LockstepError(f"--gps {gps!r}: choose from {', '.join(GPS_TYPES)}")
+    vehicle = plan.vehicles[0] if plan.vehicles else None
+    fitted: dict[str, str] = {}
+    if vehicle is not None:  # the packs the plan's budget assumes are the ones fitted
+        fitted = {"lipo_capacity_mah": f"{vehicle.aerial_battery_mah:g}",
+                  "nimh_capacity_mah": f"{vehicle.aquatic_battery_mah:g}"}
+    fitted.update(params or {})
+    try:
+        build_params(fitted)
+    except ParameterError as exc:
+        raise LockstepError("; ".join(exc.problems)) from None
+    world = build_world(plan)
+    return SitlConfig(sysid=sysid if sysid is not None else (vehicle.sysid if vehicle else 1),
+                      home=plan.home, water=world.fluid.name, world=world,
+                      antennas=plan_antennas(plan), seed=seed, vehicle_params=fitted, gps=gps)
+
+
+def fly_plan(plan: missions.Plan, *, seed: int = 0, out: Path | str | None = None,
+             links: Iterable[str] = LINKS, sysid: int | None = None,
+             params: Mapping[str, str] | None = None, gps: str = "m8",
+             on_event: EventCallback | None = None, log: Callable[[str], None] | None = None,
+             heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
+             timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S) -> FlightSummary:
+    """Fly ``plan`` in lockstep (``config_for_plan``): the sequencer's summary. Tlogs into
+    ``out`` when given."""
+    config = config_for_plan(plan, seed=seed, sysid=sysid, params=params, gps=gps)
+
+    async def main(ls: Lockstep) -> FlightSummary:
+        return await fly(ls.station, plan, sysid=config.sysid, on_event=on_event,
+                         timeouts=timeouts, log=log)
+
+    return run(main, config, links=links, tlog_dir=out, heartbeat_interval_s=heartbeat_interval_s,
+               max_sim_s=max_sim_s)
+
