@@ -1,6 +1,7 @@
 """``amphib-gcs``: the ground station's command line (DESIGN.md §6).
 
     amphib-gcs fly PLAN [--instance I] [--out DIR] [--resume] [--json]
+    amphib-gcs fly PLAN --lockstep [--seed N] [--out DIR] [--param NAME=VALUE] [--gps TYPE]
     amphib-gcs upload FILE [--phase N]        .toml (one phase), .waypoints or .plan
     amphib-gcs download FILE                  .waypoints or .plan, by extension
     amphib-gcs status [--json]
@@ -9,8 +10,11 @@
 
 Vehicle commands connect to instance I's ground ports (``--instance``, default 0; ``--links``
 picks which) or to explicit ``--connect LINK=URL`` connection strings (``udpin:HOST:PORT``,
-``udpout:HOST:PORT``, ``tcp:HOST:PORT``). A user's mistake or a failed operation is one line
-on stderr and a non-zero exit: 1 when the operation failed, 2 for bad usage.
+``udpout:HOST:PORT``, ``tcp:HOST:PORT``). ``fly --lockstep`` needs no SITL: it flies the
+plan against the vehicle the plan describes, in its world, in this process on simulated time
+(``gcs.lockstep``), as fast as the CPU allows and the same on every run with the same seed.
+A user's mistake or a failed operation is one line on stderr and a non-zero exit: 1 when the
+operation failed, 2 for bad usage.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import asyncio
 import contextlib
 import json
 import sys
+import time
 from collections.abc import Awaitable, Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -42,7 +47,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _connection_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--instance", type=int, default=0, metavar="I",
+    p.add_argument("--instance", type=int, default=None, metavar="I",
                    help="SITL instance whose ground ports to use (default 0)")
     p.add_argument("--links", default="2g4,40m,wired",
                    help="which of instance I's links to open (default 2g4,40m,wired)")
@@ -70,8 +75,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: instance I's, tcp/127.0.0.1:7450+I)")
     f.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
     f.add_argument("--heartbeat-hz", type=float, default=1.0, metavar="HZ",
-                   help="our HEARTBEAT rate (default 1); against a SITL sped up X times use X, "
-                   "since its FS_GCS_TIMEOUT counts simulated seconds")
+                   help="our HEARTBEAT rate per second of the vehicle's time (default 1): "
+                   "simulated seconds against a sped-up SITL, as its FS_GCS_TIMEOUT")
+    lock = f.add_argument_group("lockstep (no SITL needed)")
+    lock.add_argument("--lockstep", action="store_true",
+                      help="fly against a simulated vehicle in this process, on simulated time, "
+                      "flat out: the plan's vehicle and packs, its world and its antennas; "
+                      "the same flight (and tlogs) on every run with the same --seed")
+    lock.add_argument("--seed", type=int, default=None, metavar="N",
+                      help="the simulation's seed: sensor noise, fading, losses (default 0)")
+    lock.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                      help="override a vehicle parameter (as amphib-sitl --param); repeatable")
+    lock.add_argument("--gps", default=None, metavar="TYPE",
+                      help="the vehicle's GPS receiver: m8 (default) or rtk (as amphib-sitl)")
     _connection_options(f)
     u = sub.add_parser("upload", help="upload a mission (.waypoints, .plan, or a .toml phase)")
     u.add_argument("file", type=Path)
@@ -108,12 +124,17 @@ def _links(args: argparse.Namespace) -> dict[str, str]:
             out[name] = url
         return out
     names = [n.strip() for n in args.links.split(",") if n.strip()]
-    if args.instance < 0:
-        raise UsageError(f"amphib-gcs: --instance {args.instance}: must be 0 or more")
+    instance = _instance(args)
+    if instance < 0:
+        raise UsageError(f"amphib-gcs: --instance {instance}: must be 0 or more")
     try:
-        return instance_links(args.instance, names)
+        return instance_links(instance, names)
     except GcsError as exc:
         raise UsageError(f"amphib-gcs: --links: {exc}") from None
+
+
+def _instance(args: argparse.Namespace) -> int:
+    return 0 if args.instance is None else args.instance
 
 
 async def _with_vehicle(args: argparse.Namespace, job: Callable[..., Awaitable[int]],
@@ -138,6 +159,13 @@ def _load_plan(path: Path) -> Any:
 
 
 def _fly(args: argparse.Namespace) -> int:
+    if args.lockstep:
+        return _fly_lockstep(args)
+    for option, given in (("--seed", args.seed is not None), ("--param", bool(args.param)),
+                          ("--gps", args.gps is not None)):
+        if given:
+            raise UsageError(f"amphib-gcs: {option} applies to --lockstep (a SITL you started "
+                             "has its own amphib-sitl options)")
     from gcs.sequencer import Sequencer
     plan = _load_plan(args.plan)
     _links(args)  # usage mistakes first, before anything is opened
@@ -155,20 +183,79 @@ def _fly(args: argparse.Namespace) -> int:
                         on_event=None if publisher is None else
                         (lambda ev: publisher.publish(vehicle, gs, ev)))
         summary = await seq.run(resume=args.resume)
-        data = summary.as_dict()
-        if out is not None:
-            (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
-        if args.json:
-            print(json.dumps(data, indent=2))
-        else:
-            print("\n".join(summary.lines()))
-        return 0 if summary.ok else EXIT_FAILED
+        return _report(args, summary, out)
 
     try:
         code = asyncio.run(_with_vehicle(args, job, tlog_dir=out))
     finally:
         if publisher is not None:
             publisher.close()
+    if out is not None:
+        _plot_quietly(out)
+    return code
+
+
+def _report(args: argparse.Namespace, summary: Any, out: Path | None) -> int:
+    data = summary.as_dict()
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        print("\n".join(summary.lines()))
+    return 0 if summary.ok else EXIT_FAILED
+
+
+# Options of ``fly`` that lockstep cannot honour: it has no sockets, no SITL to find and no
+# zenoh plane, and its vehicle starts fresh.
+_NOT_IN_LOCKSTEP = (("--instance", "instance"), ("--connect", "connect"),
+                    ("--zenoh-connect", "zenoh_connect"), ("--resume", "resume"))
+
+
+def _fly_lockstep(args: argparse.Namespace) -> int:
+    from gcs import lockstep
+
+    for option, dest in _NOT_IN_LOCKSTEP:
+        value = getattr(args, dest)
+        if value is not None and value is not False and value != []:
+            raise UsageError(f"amphib-gcs: --lockstep cannot be combined with {option}: "
+                             "lockstep flies its own simulated vehicle in this process, with "
+                             "no sockets, no zenoh and a fresh start")
+    names = [n.strip() for n in args.links.split(",") if n.strip()]
+    unknown = [n for n in names if n not in instance_links(0)]
+    if unknown or not names:
+        raise UsageError(f"amphib-gcs: --links {args.links!r}: choose from 2g4, 40m, wired")
+    params: dict[str, str] = {}
+    for item in args.param:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise UsageError(f"amphib-gcs: --param {item!r}: expected NAME=VALUE, for example "
+                             "lipo_capacity_mah=3000")
+        params[name.strip()] = value.strip()
+    try:
+        plan = _load_plan(args.plan)
+        seed = 0 if args.seed is None else args.seed
+        config = lockstep.config_for_plan(plan, seed=seed, sysid=args.sysid, params=params,
+                                          gps=(args.gps or "m8").strip().lower())
+    except GcsError as exc:  # a plan lockstep cannot fly is a usage mistake: nothing started
+        raise UsageError(f"amphib-gcs: --lockstep: {exc}") from None
+    out: Path | None = args.out
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+
+    def progress(line: str) -> None:
+        if not args.json:
+            print(line, flush=True)
+
+    wall0 = time.perf_counter()
+    summary = lockstep.fly_config(plan, config, out=out, links=names, log=progress,
+                                  heartbeat_interval_s=1.0 / args.heartbeat_hz)
+    wall = time.perf_counter() - wall0
+    code = _report(args, summary, out)
+    if not args.json:
+        print(f"lockstep, seed {seed}: {summary.time_s:.1f} s simulated in {wall:.1f} s of wall "
+              f"time ({summary.time_s / max(wall, 1e-9):.0f}x); tlog stamps are simulated time "
+              f"from {lockstep.LOCKSTEP_EPOCH}")
     if out is not None:
         _plot_quietly(out)
     return code
@@ -206,11 +293,11 @@ class _StatePublisher:
             # A client: everything it publishes goes through the SITL (a router) or the
             # router given, to whoever subscribes there.
             session = open_session(connect=args.zenoh_connect or
-                                   [instance_endpoint(args.instance)], mode="client")
+                                   [instance_endpoint(_instance(args))], mode="client")
             wait_for_peer(session, 2.0)  # so the first events are not published to nobody
         except Exception:  # the simulation plane is optional for a ground station
             print("amphib-gcs: no zenoh router or SITL at "
-                  f"{', '.join(args.zenoh_connect or [f'instance {args.instance}'])}: the "
+                  f"{', '.join(args.zenoh_connect or [f'instance {_instance(args)}'])}: the "
                   "ground station's state is not published", file=sys.stderr)
             return None
         return cls(session)
@@ -276,7 +363,7 @@ def _download(args: argparse.Namespace) -> int:
 
 def _status(args: argparse.Namespace) -> int:
     async def job(gs: GroundStation, vehicle: Any) -> int:
-        await asyncio.sleep(max(0.0, args.listen))
+        await gs.sleep(max(0.0, args.listen))
         links = gs.link_states(vehicle.sysid)
         if args.json:
             print(json.dumps({"vehicle": vehicle.state.summary(),

@@ -273,14 +273,27 @@ def fly_plan(plan: missions.Plan, *, seed: int = 0, out: Path | str | None = Non
              on_event: EventCallback | None = None, log: Callable[[str], None] | None = None,
              heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
              timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S) -> FlightSummary:
-    """Fly ``plan`` in lockstep (``config_for_plan``): the sequencer's summary. Tlogs into
-    ``out`` when given."""
+    """Fly ``plan`` in lockstep with the vehicle it describes (``config_for_plan``): the
+    sequencer's summary. Tlogs into ``out`` when given."""
     config = config_for_plan(plan, seed=seed, sysid=sysid, params=params, gps=gps)
+    return fly_config(plan, config, out=out, links=links, on_event=on_event, log=log,
+                      heartbeat_interval_s=heartbeat_interval_s, timeouts=timeouts,
+                      max_sim_s=max_sim_s)
+
+
+def fly_config(plan: missions.Plan, config: SitlConfig, *, out: Path | str | None = None,
+               links: Iterable[str] = LINKS, on_event: EventCallback | None = None,
+               log: Callable[[str], None] | None = None,
+               heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
+               timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S
+               ) -> FlightSummary:
+    """Fly ``plan`` in lockstep against the vehicle ``config`` describes."""
 
     async def main(ls: Lockstep) -> FlightSummary:
-        return await fly(ls.station, plan, sysid=config.sysid, on_event=on_event,
-                         timeouts=timeouts, log=log)
+        summary = await fly(ls.station, plan, sysid=config.sysid, on_event=on_event,
+                            timeouts=timeouts, log=log)
+        summary.clock = {"kind": "lockstep", "epoch": LOCKSTEP_EPOCH, "seed": config.seed}
+        return summary
 
-    return run(main, config, links=links, tlog_dir=out, heartbeat_interval_s=heartbeat_interval_s,
-               max_sim_s=max_sim_s)
-
+    return run(main, config, links=links, tlog_dir=out,
+               heartbeat_interval_s=heartbeat_interval_s, max_sim_s=max_sim_s)

@@ -97,6 +97,9 @@ class FlightSummary:
     batteries: dict[str, Any]
     links: dict[str, Any]
     events: int
+    # The station clock the times count: its rate against the event loop at the end ("kind":
+    # "station"), or lockstep's simulated time ("kind": "lockstep", its epoch and seed).
+    clock: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -449,7 +452,8 @@ class Sequencer:
                        for i, b in sorted(s.batteries.items())},
             links={n: st.as_dict() for n, st in
                    self.station.link_states(self.vehicle.sysid).items()},
-            events=len(self.events))
+            events=len(self.events),
+            clock={"kind": "station", "rate": round(self.station.clock.rate, 3)})
 
 
 async def fly(station: GroundStation, plan: Plan, *, sysid: int | None = None,

@@ -171,6 +171,9 @@ class BandChannel:
         self.now = 0.0
         self.faults = FaultSet()
         self._geometry = geometry or DEFAULT_GEOMETRY
+        # A pose given by update_pose, turned into a LinkGeometry only when a packet or a
+        # query needs it: the SITL gives one every 10 ms, most of which no packet follows.
+        self._pose: tuple[Any, Any, bool | None] | None = None
         self._budget_geometry: LinkGeometry | None = None
         self._budget_time = -math.inf
         shared = _Air()
@@ -187,6 +190,14 @@ class BandChannel:
     # -- geometry and budget -----------------------------------------------------------------
     @property
     def geometry(self) -> LinkGeometry:
+        return self._current_geometry()
+
+    def _current_geometry(self) -> LinkGeometry:
+        pose = self._pose
+        if pose is not None:
+            self._pose = None
+            self._geometry = LinkGeometry(antenna_position_ned(
+                pose[0], pose[1], self.band.antenna_offset_body_m), pose[2])
         return self._geometry
 
     def update_geometry(self, geometry: LinkGeometry, now: float | None = None) -> None:
@@ -195,18 +206,20 @@ class BandChannel:
         if not isinstance(geometry, LinkGeometry):
             raise TypeError("geometry must be a LinkGeometry")
         self._geometry = geometry
+        self._pose = None
         if now is not None:
             self._advance(now)
 
     def update_pose(self, position_ned_m: Any, attitude_wxyz: Any, submerged: bool | None = None,
                     now: float | None = None) -> None:
         """``update_geometry`` from the vehicle's CoM position and attitude quaternion, with
-        the band's antenna offset."""
-        self.update_geometry(LinkGeometry(antenna_position_ned(
-            position_ned_m, attitude_wxyz, self.band.antenna_offset_body_m), submerged), now)
+        the band's antenna offset (computed when next needed)."""
+        self._pose = (tuple(position_ned_m), tuple(attitude_wxyz), submerged)
+        if now is not None:
+            self._advance(now)
 
     def _refresh(self, force: bool = False) -> None:
-        g = self._geometry
+        g = self._current_geometry()
         if not force and g == self._budget_geometry:
             return
         if (not force and self._budget_geometry is not None
@@ -241,7 +254,7 @@ class BandChannel:
             extra_loss_db = self._effects(direction).extra_loss_db
         if frame_bytes is None and extra_loss_db == 0.0:
             return d.budget
-        return link_budget(self.band, self._geometry, self.medium, d.name, self.ground,
+        return link_budget(self.band, self._current_geometry(), self.medium, d.name, self.ground,
                            frame_bytes=frame_bytes, extra_loss_db=extra_loss_db,
                            path=d.budget.path)
 
@@ -371,7 +384,7 @@ class BandChannel:
             raise ValueError(f"time went backwards: {now!r} after {self.now!r}")
         if self.geometry_fn is not None:
             self._geometry = self.geometry_fn(now)
-        if self._geometry is not self._budget_geometry:
+        if self._pose is not None or self._geometry is not self._budget_geometry:
             self._refresh()
         b = self.band
         st = d.stats
@@ -511,10 +524,10 @@ class BandChannel:
         """The link-state publication (``amphib/<sysid>/link/<band>/state``), JSON-ready."""
         t = self.now if now is None else now
         self._refresh()
+        g = self._current_geometry()
         out: dict[str, Any] = {"band": self.band.name, "time_s": t,
-                               "geometry": {"antenna_ned_m": list(self._geometry.antenna_ned_m),
-                                            "in_water": self._geometry.in_water,
-                                            "depth_m": self._geometry.depth_m},
+                               "geometry": {"antenna_ned_m": list(g.antenna_ned_m),
+                                            "in_water": g.in_water, "depth_m": g.depth_m},
                                "ground": self.ground_state()}
         for name in DIRECTIONS:
             b = self.budget(name)

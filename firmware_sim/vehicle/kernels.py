@@ -131,11 +131,19 @@ def _array(ndim: int) -> Callable[[Any], np.ndarray]:
     return convert
 
 
+# The parameter tuples last found fit to pass as they are: a simulation passes the same two
+# on every step, and checking them again each time cost more than a tenth of the step.
+_checked: dict[str, Any] = {"P": None, "W": None}
+
+
 def _vehicle_params(value: Any) -> Any:
+    if value is _checked["P"]:
+        return value
     from firmware_sim.vehicle.params import VehicleParams
 
     if type(value) is not VehicleParams:
         raise TypeError(f"expected VehicleParams, got {type(value).__name__}")
+    _checked["P"] = value
     return value
 
 
@@ -143,6 +151,8 @@ _WORLD_ARRAYS = (("water_polygon", 2), ("piers", 2), ("deck", 1))
 
 
 def _world_params(value: Any) -> Any:
+    if value is _checked["W"]:
+        return value
     from firmware_sim.world.world import WorldParams
 
     if type(value) is not WorldParams:
@@ -152,6 +162,7 @@ def _world_params(value: Any) -> Any:
         if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == ndim
                 and a.flags.c_contiguous):
             return value._replace(**{n: _array(d)(getattr(value, n)) for n, d in _WORLD_ARRAYS})
+    _checked["W"] = value  # fit as it is (its arrays are read-only to the kernels)
     return value
 
 
