@@ -39,9 +39,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-from collections import deque
 from collections.abc import Awaitable, Callable, Iterable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -54,6 +53,7 @@ from gcs.clock import StationClock
 from gcs.errors import GcsError
 from gcs.sequencer import EventCallback, FlightSummary, Timeouts, fly
 from gcs.station import HEARTBEAT_INTERVAL_S, GroundStation
+from gcs.transport import MemoryPipe
 from gcs.virtual_time import run_virtual
 from link_models.link_faults import LinkFaults
 
@@ -72,81 +72,94 @@ class LockstepTimeoutError(GcsError):
     """The program was still running after ``max_sim_s`` of simulated time."""
 
 
-class _Pipe:
-    """One link's datagrams between the vehicle's endpoint and the ground station's."""
-
-    __slots__ = ("loop", "name", "on_data", "up")
-
-    def __init__(self, name: str, loop: asyncio.AbstractEventLoop) -> None:
-        self.name = name
-        self.loop = loop
-        self.up: deque[bytes] = deque()  # ground -> vehicle, until the vehicle's next service
-        self.on_data: Callable[[bytes], None] | None = None  # the ground side, while open
-
-
 class _VehiclePort:
-    """The vehicle's side of a pipe (a ``firmware_sim.sitl.udp.DatagramPort``)."""
+    """The vehicle's end of a link's ``MemoryPipe`` (a ``firmware_sim.sitl.udp.DatagramPort``)."""
 
-    def __init__(self, pipe: _Pipe) -> None:
+    def __init__(self, name: str, pipe: MemoryPipe) -> None:
         self.pipe = pipe
-        self.name = pipe.name
+        self.name = name
         self.default_peer = _GROUND
         self.local_address = Address("lockstep-vehicle", 0)
 
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
-        up = self.pipe.up
-        out = []
-        while up and len(out) < limit:
-            out.append((up.popleft(), _GROUND))
-        return out
+        return [(data, _GROUND) for data in self.pipe.take(limit)]
 
     def send(self, data: bytes) -> None:
-        on_data = self.pipe.on_data
-        if on_data is not None:  # a link the ground station does not hold is not listened to
-            self.pipe.loop.call_soon(on_data, data)
+        self.pipe.to_ground(data)
 
     def close(self) -> None:
-        self.pipe.up.clear()
+        self.pipe.from_ground.clear()
 
 
-class _GroundTransport:
-    """The ground station's side of a pipe (a ``gcs.transport`` transport)."""
-
-    def __init__(self, pipe: _Pipe, on_data: Callable[[bytes], None]) -> None:
-        self.pipe = pipe
-        self.on_data = on_data
-        self.unsent = 0
-        self.local: tuple[str, int] | None = None
-
-    async def open(self) -> None:
-        self.pipe.on_data = self.on_data
-        self.local = _GROUND
-
-    def send(self, data: bytes) -> bool:
-        if self.pipe.on_data is None:
-            self.unsent += 1
-            return False
-        self.pipe.up.append(data)
-        return True
-
-    async def close(self) -> None:
-        self.pipe.on_data = None
-
-
-@dataclass
 class Lockstep:
-    """One lockstep world: ``sitl`` (the vehicle, its truth in ``sitl.truth()``), ``station``
+    """One lockstep world: ``sitl`` (the vehicle; its truth in ``sitl.truth()``), ``station``
     (a started ground station holding the links asked for) and ``faults`` (link faults on
-    the vehicle's radio channels: ``with ls.faults.blackout("2g4", seconds=5): ...``)."""
+    the vehicle's radio channels: ``with ls.faults.blackout("2g4", seconds=5): ...``).
+    ``time_s`` is the simulated time; ``new_station`` and ``restart_vehicle`` play a ground
+    station or a vehicle that restarts."""
 
-    sitl: Sitl
-    station: GroundStation
-    faults: LinkFaults
+    def __init__(self, config: SitlConfig, pipes: Mapping[str, MemoryPipe],
+                 station_options: Mapping[str, Any], log: Callable[[str], None] | None) -> None:
+        self.config = config
+        self._pipes = pipes
+        self._station_options = dict(station_options)
+        self._log = log
+        self.restarts = 0
+        self.sitl = self._new_sitl()
+        self.faults = LinkFaults(LocalFaultClient(self.sitl.channels, lambda: self.sitl.time_s,
+                                                  config.sysid))
+        self.station = self.new_station()
 
     @property
     def time_s(self) -> float:
-        """Simulated seconds since the start."""
-        return self.sitl.time_s
+        """Simulated seconds since the start (the event loop's clock)."""
+        return asyncio.get_running_loop().time()
+
+    def new_station(self, links: Iterable[str] | None = None, **options: Any) -> GroundStation:
+        """Another ground station on this world's links (not started: ``async with`` it), as
+        a ground station restarted; close the one before it first. ``links`` default to the
+        first station's; ``options`` to its keyword arguments."""
+        loop = asyncio.get_running_loop()
+        kwargs = {**self._station_options, **options}
+        names = list(links) if links is not None else kwargs.pop("links")
+        kwargs.pop("links", None)
+        return GroundStation(
+            {n: f"lockstep:{n}" for n in names},
+            clock=StationClock(loop.time, follow_vehicle=False),
+            stamp_us=lambda: LOCKSTEP_EPOCH_US + round(loop.time() * 1e6),
+            transports={n: self._pipes[n].transport for n in names}, **kwargs)
+
+    def restart_vehicle(self) -> Sitl:
+        """The vehicle restarts: a new one, booting at 0 s, with what its state directory kept
+        (none unless the configuration names one); what was in flight on the links is lost."""
+        self.sitl.close()
+        self.restarts += 1
+        self.sitl = self._new_sitl()
+        self.faults.client = LocalFaultClient(self.sitl.channels, lambda: self.sitl.time_s,
+                                              self.config.sysid)
+        return self.sitl
+
+    def _new_sitl(self) -> Sitl:
+        config = self.config
+        state = StateDir(config.state_dir, wipe=config.wipe and not self.restarts) \
+            if config.state_dir else None
+        return Sitl(config, {n: _VehiclePort(n, p) for n, p in self._pipes.items()},
+                    state_dir=state, wall_epoch_us=LOCKSTEP_EPOCH_US, log=self._log)
+
+    async def _drive(self, max_sim_s: float) -> None:
+        """Step the vehicle to each service instant of simulated time as the clock reaches it:
+        at each 10 ms, its physics up to that instant, then its endpoints there."""
+        loop = asyncio.get_running_loop()
+        period = COMMS_DIVIDER / self.config.rate_hz
+        ticks = 0
+        while (ticks + 1) * period <= max_sim_s:
+            ticks += 1
+            await asyncio.sleep(ticks * period - loop.time())
+            sitl = self.sitl
+            for _ in range(COMMS_DIVIDER):
+                sitl.step()
+        raise LockstepTimeoutError(f"lockstep: still running after {max_sim_s:g} s of "
+                                   "simulated time")
 
 
 def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = None, *,
@@ -170,45 +183,21 @@ def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = No
     if not (math.isfinite(max_sim_s) and max_sim_s > 0):
         raise LockstepError(f"max_sim_s {max_sim_s!r}: must be a number > 0")
     config = replace(config or SitlConfig(), speedup=math.inf, zenoh=False)
+    options = {"links": names, "tlog_dir": tlog_dir,
+               "heartbeat_interval_s": heartbeat_interval_s, **dict(station_options or {})}
 
     async def world() -> T:
         loop = asyncio.get_running_loop()
-        pipes = {name: _Pipe(name, loop) for name in LINKS}
-        state = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir else None
-        sitl = Sitl(config, {n: _VehiclePort(p) for n, p in pipes.items()}, state_dir=state,
-                    wall_epoch_us=LOCKSTEP_EPOCH_US, log=log)
-        station = GroundStation(
-            {n: f"lockstep:{n}" for n in names}, tlog_dir=tlog_dir,
-            heartbeat_interval_s=heartbeat_interval_s,
-            clock=StationClock(loop.time, follow_vehicle=False),
-            stamp_us=lambda: LOCKSTEP_EPOCH_US + round(loop.time() * 1e6),
-            transports={n: (lambda on_data, p=pipes[n]: _GroundTransport(p, on_data))
-                        for n in names},
-            **dict(station_options or {}))
-        faults = LinkFaults(LocalFaultClient(sitl.channels, lambda: sitl.time_s,
-                                             config.sysid))
+        ls = Lockstep(config, {name: MemoryPipe(loop) for name in LINKS}, options, log)
         try:
-            async with station:
-                station.note(f"lockstep: tlog stamps are simulated time from {LOCKSTEP_EPOCH} "
-                             f"(simulated 0 s); seed {config.seed}")
-                return await _race(main(Lockstep(sitl, station, faults)),
-                                   _drive(sitl, max_sim_s))
+            async with ls.station:
+                ls.station.note(f"lockstep: tlog stamps are simulated time from "
+                                f"{LOCKSTEP_EPOCH} (simulated 0 s); seed {config.seed}")
+                return await _race(main(ls), ls._drive(max_sim_s))
         finally:
-            sitl.close()
+            ls.sitl.close()
 
     return run_virtual(world)
-
-
-
-async def _drive(sitl: Sitl, max_sim_s: float) -> None:
-    """Step the vehicle to each service instant of simulated time as the clock reaches it."""
-    loop = asyncio.get_running_loop()
-    period = COMMS_DIVIDER / sitl.config.rate_hz
-    while sitl.time_s < max_sim_s:
-        await asyncio.sleep(sitl.time_s + period - loop.time())
-        for _ in range(COMMS_DIVIDER):
-            sitl.step()
-    raise LockstepTimeoutError(f"lockstep: still running after {max_sim_s:g} s of simulated time")
 
 
 async def _race(main: Awaitable[T], driver: Awaitable[None]) -> T:

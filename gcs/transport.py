@@ -4,6 +4,8 @@
   client in ArduPilot and PX4 SITL, and in ours: it sends to the ground port).
 - ``udpout:HOST:PORT``: send there from an ephemeral port and take the replies.
 - ``tcp:HOST:PORT``: connect as a client; reconnect if the connection drops.
+- ``MemoryTransport``: one end of a ``MemoryPipe``, a datagram pipe to something in the same
+  process and event loop (lockstep's vehicle, a scripted vehicle in a test); no sockets.
 
 Each transport hands every received chunk to ``on_data(data)`` and sends with ``send(data)``,
 never blocking. Nothing here knows MAVLink.
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -169,7 +172,79 @@ class TcpTransport:
             self._writer = None
 
 
-Transport = UdpTransport | TcpTransport
+class MemoryPipe:
+    """Datagrams between a ground station's link and a far side in the same event loop.
+
+    The far side sends with ``to_ground(data)``: the ground's transport gets it on the next
+    turn of the loop, as from a socket. What the ground sends waits in ``from_ground`` until
+    the far side takes it (``take``), as in a socket's buffer, unless the far side set
+    ``on_ground_data``, which is then called on the next turn of the loop instead."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
+        self.loop = loop
+        self.from_ground: deque[bytes] = deque()
+        self.on_ground_data: OnData | None = None
+        self._ground: OnData | None = None  # the open transport's callback
+
+    @property
+    def ground_open(self) -> bool:
+        return self._ground is not None
+
+    def _loop(self) -> asyncio.AbstractEventLoop:
+        if self.loop is None:
+            self.loop = asyncio.get_running_loop()
+        return self.loop
+
+    def to_ground(self, data: bytes) -> None:
+        """The far side sends: nobody gets it if the ground has no transport open."""
+        if self._ground is not None:
+            self._loop().call_soon(self._ground, data)
+
+    def take(self, limit: int = 256) -> list[bytes]:
+        """What the ground sent, oldest first (at most ``limit``)."""
+        queue = self.from_ground
+        out = []
+        while queue and len(out) < limit:
+            out.append(queue.popleft())
+        return out
+
+    def transport(self, on_data: OnData) -> MemoryTransport:
+        """The ground's end (``GroundStation(transports={name: pipe.transport})``)."""
+        return MemoryTransport(self, on_data)
+
+    def _from_ground(self, data: bytes) -> None:
+        if self.on_ground_data is not None:
+            self._loop().call_soon(self.on_ground_data, data)
+        else:
+            self.from_ground.append(data)
+
+
+class MemoryTransport:
+    """The ground station's end of a ``MemoryPipe``."""
+
+    def __init__(self, pipe: MemoryPipe, on_data: OnData) -> None:
+        self.pipe = pipe
+        self.on_data = on_data
+        self.unsent = 0
+        self.local: tuple[str, int] | None = None
+
+    async def open(self) -> None:
+        self.pipe._ground = self.on_data
+        self.local = ("memory", 0)
+
+    def send(self, data: bytes) -> bool:
+        if self.pipe._ground is not self.on_data:
+            self.unsent += 1
+            return False
+        self.pipe._from_ground(data)
+        return True
+
+    async def close(self) -> None:
+        if self.pipe._ground is self.on_data:
+            self.pipe._ground = None
+
+
+Transport = UdpTransport | TcpTransport | MemoryTransport
 
 
 def make_transport(text: str, on_data: OnData) -> Transport:
