@@ -99,6 +99,11 @@ class SitlProcess:
         """The port the vehicle sends ``link`` to (listen there)."""
         return self.ports[link]
 
+    def links(self, *names: str) -> dict[str, str]:
+        """Connection strings for a ground station (``GroundStation(sitl.links("2g4",
+        "40m"))``): ``udpin:`` on the ground ports of ``names`` (default all three)."""
+        return {n: f"udpin:127.0.0.1:{self.ports[n]}" for n in (names or LINKS)}
+
     def start(self) -> SitlProcess:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,

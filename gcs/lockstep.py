@@ -191,8 +191,9 @@ def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = No
         ls = Lockstep(config, {name: MemoryPipe(loop) for name in LINKS}, options, log)
         try:
             async with ls.station:
-                ls.station.note(f"lockstep: tlog stamps are simulated time from "
-                                f"{LOCKSTEP_EPOCH} (simulated 0 s); seed {config.seed}")
+                for line in ("lockstep: tlog stamps are simulated time",
+                             f"simulated 0 s is {LOCKSTEP_EPOCH}", f"lockstep seed {config.seed}"):
+                    ls.station.note(line)
                 return await _race(main(ls), ls._drive(max_sim_s))
         finally:
             ls.sitl.close()

@@ -234,8 +234,11 @@ class GroundStation:
         return link
 
     def note(self, text: str) -> None:
-        """Write a STATUSTEXT from the ground station into every link's tlog, without sending
-        it (what a reader of the tlog should know, e.g. lockstep's time base)."""
+        """Write a STATUSTEXT (``text``, at most 50 characters) from the ground station into
+        every link's tlog, without sending it: what a reader of the tlog should know, e.g.
+        lockstep's time base."""
+        if len(text) > 50:
+            raise ValueError(f"a note is one STATUSTEXT, at most 50 characters: {text!r}")
         enc = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
         frame = encode(statustext_message(text, M.MAV_SEVERITY_INFO), enc)
         for lk in self.links.values():

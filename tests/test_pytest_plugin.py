@@ -3,7 +3,20 @@ test file using the ``sitl`` and ``link_faults`` fixtures, run by pytester in a 
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import pytest
+
+TIME_DOC = Path(__file__).resolve().parents[1] / "docs" / "time.md"
+
+
+def documented_example(name: str) -> str:
+    """The python block after ``<!-- example: NAME -->`` in docs/time.md, as written."""
+    text = TIME_DOC.read_text()
+    found = re.search(rf"<!-- example: {name} -->\n```python\n(.*?)```", text, re.S)
+    assert found, f"no example {name!r} in {TIME_DOC}"
+    return found.group(1)
 
 USER_TESTS = '''
 import socket
@@ -87,3 +100,13 @@ def test_typo(sitl):
     result.stdout.fnmatch_lines(["*unknown amphib_sitl option(s) speed*"])
     markers = pytester.runpytest_subprocess("--markers")
     markers.stdout.fnmatch_lines(["@pytest.mark.amphib_sitl(*"])
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize(("name", "tests"), [("sitl", 1), ("lockstep", 2)])
+def test_the_documented_examples_work_as_written(pytester: pytest.Pytester, name: str,
+                                                 tests: int) -> None:
+    pytester.makepyfile(**{f"test_doc_{name}": documented_example(name)})
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--strict-markers",
+                                           "-W", "error", "-q")
+    result.assert_outcomes(passed=tests)
