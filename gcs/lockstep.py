@@ -165,15 +165,15 @@ class Lockstep:
 def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = None, *,
         links: Iterable[str] = LINKS, tlog_dir: Path | str | None = None,
         heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S, max_sim_s: float = MAX_SIM_S,
-        log: Callable[[str], None] | None = None, station_options: Mapping[str, Any]
-        | None = None) -> T:
+        vehicle_log: Callable[[str], None] | None = None,
+        station_options: Mapping[str, Any] | None = None) -> T:
     """Run ``await main(lockstep)`` in a fresh lockstep world and return what it returns.
 
     ``config``: the vehicle (as ``amphib-sitl`` takes it, default ``SitlConfig()``; its
     ports, speedup and zenoh options do not apply). ``links``: which of 2g4, 40m and wired
     the ground station holds (each vehicle endpoint is there either way). ``tlog_dir``: the
     ground station's tlogs. ``max_sim_s``: ``LockstepTimeoutError`` when ``main`` has not
-    returned by then. ``log``: the vehicle's log lines (STATUSTEXT and the like).
+    returned by then. ``vehicle_log``: the vehicle's log lines (its STATUSTEXTs and the like).
     ``station_options``: more ``GroundStation`` keyword arguments (``link_timeout_s``, ...)."""
     names = list(links)
     unknown = [n for n in names if n not in LINKS]
@@ -188,7 +188,7 @@ def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = No
 
     async def world() -> T:
         loop = asyncio.get_running_loop()
-        ls = Lockstep(config, {name: MemoryPipe(loop) for name in LINKS}, options, log)
+        ls = Lockstep(config, {name: MemoryPipe(loop) for name in LINKS}, options, vehicle_log)
         try:
             async with ls.station:
                 for line in ("lockstep: tlog stamps are simulated time",
@@ -261,19 +261,22 @@ def fly_plan(plan: missions.Plan, *, seed: int = 0, out: Path | str | None = Non
              links: Iterable[str] = LINKS, sysid: int | None = None,
              params: Mapping[str, str] | None = None, gps: str = "m8",
              on_event: EventCallback | None = None, log: Callable[[str], None] | None = None,
+             vehicle_log: Callable[[str], None] | None = None,
              heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
              timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S) -> FlightSummary:
     """Fly ``plan`` in lockstep with the vehicle it describes (``config_for_plan``): the
-    sequencer's summary. Tlogs into ``out`` when given."""
+    sequencer's summary. Tlogs into ``out`` when given; ``log`` gets the sequencer's progress
+    lines, ``vehicle_log`` the vehicle's."""
     config = config_for_plan(plan, seed=seed, sysid=sysid, params=params, gps=gps)
     return fly_config(plan, config, out=out, links=links, on_event=on_event, log=log,
-                      heartbeat_interval_s=heartbeat_interval_s, timeouts=timeouts,
-                      max_sim_s=max_sim_s)
+                      vehicle_log=vehicle_log, heartbeat_interval_s=heartbeat_interval_s,
+                      timeouts=timeouts, max_sim_s=max_sim_s)
 
 
 def fly_config(plan: missions.Plan, config: SitlConfig, *, out: Path | str | None = None,
                links: Iterable[str] = LINKS, on_event: EventCallback | None = None,
                log: Callable[[str], None] | None = None,
+               vehicle_log: Callable[[str], None] | None = None,
                heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
                timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S
                ) -> FlightSummary:
@@ -285,5 +288,5 @@ def fly_config(plan: missions.Plan, config: SitlConfig, *, out: Path | str | Non
         summary.clock = {"kind": "lockstep", "epoch": LOCKSTEP_EPOCH, "seed": config.seed}
         return summary
 
-    return run(main, config, links=links, tlog_dir=out,
+    return run(main, config, links=links, tlog_dir=out, vehicle_log=vehicle_log,
                heartbeat_interval_s=heartbeat_interval_s, max_sim_s=max_sim_s)

@@ -1,45 +1,31 @@
-"""Each ready plan flown end to end by the ground station against a real SITL subprocess in the
-plan's own world (``amphib-sitl --world PLAN``), sped up.
+"""Each ready plan flown end to end by the ground station in lockstep, against the vehicle the
+plan describes in the plan's own world (``amphib-gcs fly PLAN --lockstep``): its home, water,
+bridge or pipe, its declared packs, and its ground antennas on the radio links.
 
-The SITL's FS_GCS_TIMEOUT counts simulated seconds, so the ground station's heartbeat interval
-is scaled by the speedup (1/speedup wall seconds: one heartbeat per simulated second); the
-sequencer measures the speedup itself from the vehicle's clock.
-
-``--world`` also puts the SITL's ground antennas where the plan's ``[[antennas]]`` are (the
-black-box search's support boat near the datum, 124 m out to sea), so every plan is flown over
-the two radios alone, as in the field: the ground station sees only what the link models let
-through, and waits out the dark periods at depth (both radios in sea water).
+``[[antennas]]`` put the black-box search's support boat near the datum, 124 m out to sea, so
+every plan is flown over the two radios alone, as in the field: the ground station sees only
+what the link models let through, and waits out the dark periods at depth (both radios in sea
+water). Lockstep flies them flat out on one simulated clock, the same flight every run.
 """
 
 from __future__ import annotations
 
-import asyncio
 from pathlib import Path
 
 import pytest
 
 import missions
-from firmware_sim.testing import SitlProcess
-from gcs import GroundStation, fly
+from gcs import lockstep
 
 PLANS = Path(__file__).resolve().parents[1] / "missions" / "plans"
 
 
-def _fly(tmp_path: Path, name: str, speedup: float, links: tuple[str, ...],
-         extra: tuple[str, ...] = ()):
-    path = PLANS / f"{name}.toml"
-    plan = missions.load(path)
-    with SitlProcess(tmp_path, speedup=speedup,
-                     extra_args=("--world", str(path), *extra)) as sitl:
-        urls = {n: f"udpin:127.0.0.1:{sitl.ground_port(n)}" for n in links}
-
-        async def run():
-            async with GroundStation(urls, heartbeat_interval_s=1.0 / speedup) as gs:
-                return await fly(gs, plan, on_event=events.append)
-
-        events: list = []
-        summary = asyncio.run(run())
-        log = list(sitl.log_lines)
+def _fly(name: str, gps: str = "m8"):
+    log: list[str] = []
+    events: list = []
+    summary = lockstep.fly_plan(missions.load(PLANS / f"{name}.toml"), gps=gps,
+                                links=("2g4", "40m"), on_event=events.append,
+                                vehicle_log=log.append)
     assert not [ln for ln in log if "internal error" in ln or "Traceback" in ln], log
     return summary, log, events
 
@@ -58,8 +44,8 @@ def _down_while_diving(events) -> list[set[str]]:
 
 
 @pytest.mark.timeout(120)
-def test_bridge_inspection_over_the_radios(tmp_path: Path) -> None:
-    summary, _, events = _fly(tmp_path, "bridge_inspection", 12.0, ("2g4", "40m"))
+def test_bridge_inspection_over_the_radios() -> None:
+    summary, _, events = _fly("bridge_inspection")
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
     assert all(p.ok for p in summary.phases), summary.lines()
@@ -70,10 +56,9 @@ def test_bridge_inspection_over_the_radios(tmp_path: Path) -> None:
 
 
 @pytest.mark.timeout(150)
-def test_blackbox_search_at_sea(tmp_path: Path) -> None:
-    # The plan declares a 2000 mAh aerial pack (its header says why).
-    summary, log, events = _fly(tmp_path, "blackbox_search", 16.0, ("2g4", "40m"),
-                                ("--param", "lipo_capacity_mah=2000"))
+def test_blackbox_search_at_sea() -> None:
+    # The plan declares a 2000 mAh aerial pack (its header says why): lockstep fits it.
+    summary, log, events = _fly("blackbox_search")
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
     assert [p.ok for p in summary.phases] == [True] * 4, summary.lines()
@@ -82,17 +67,14 @@ def test_blackbox_search_at_sea(tmp_path: Path) -> None:
     assert {"2g4", "40m"} in _down_while_diving(events), summary.lines()
     # no brownout failsafe on the half-full pack any more (AQUA_BAT_PWR_PCT)
     assert not [ln for ln in log if "Battery 2" in ln], log
-    slow = [ln for ln in log if "SITL slow" in ln]
-    assert len(slow) <= 6, slow  # the SITL kept (nearly) up with the speedup
 
 
 @pytest.mark.timeout(120)
-def test_pipeline_inspection_in_oil(tmp_path: Path) -> None:
+def test_pipeline_inspection_in_oil() -> None:
     # The pipe is 1.5 m wide: the standalone GPS's 2 m CEP would land beside it (the plan's
     # note), so the SITL fits the RTK receiver. The vehicle does not float in the oil: the
     # heave thruster holds it at the surface after each splashdown and surfacing.
-    summary, log, _ = _fly(tmp_path, "pipeline_inspection", 14.0, ("2g4", "40m"),
-                           ("--gps", "rtk"))
+    summary, log, _ = _fly("pipeline_inspection", gps="rtk")
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
     assert [p.ok for p in summary.phases] == [True] * 5, summary.lines()
