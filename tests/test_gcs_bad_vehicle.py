@@ -1,15 +1,17 @@
 """A vehicle that answers nonsense gets a clean protocol error from the ground station, never a
 hang (issue 6, "Bad input").
 
-The vehicle is a script in this test: a real UDP socket on 127.0.0.1 sending real MAVLink 2
-frames (the project's pymavlink dialect) to a real ``GroundStation``. It heartbeats as an
-ArduPilot autopilot, so the station discovers it, and answers the mission and command
-protocols wrongly on purpose: item sequence numbers that do not match the request, a
+The vehicle is a script in this test, at the far end of an in-memory datagram pipe
+(``gcs.transport.MemoryPipe``), sending real MAVLink 2 frames (the project's pymavlink
+dialect) to a real ``GroundStation``, all on a virtual-time event loop, so that the protocols'
+timeouts are waited out at no cost and the same every run. It heartbeats as an ArduPilot
+autopilot, so the station discovers it, and answers the mission and command protocols wrongly
+on purpose: item sequence numbers that do not match the request, a
 MISSION_COUNT that changes mid-download, items and ACKs for another mission type, requests for
 items already sent (forever) or for items that do not exist, COMMAND_ACKs for another command.
 Each ``Vehicle`` call must raise ``GcsError`` with a one-line message saying what went wrong,
-within the protocol's own timeouts; ``asyncio.wait_for`` with a generous bound proves that it
-does not hang.
+within the protocol's own timeouts (in the station's seconds); ``asyncio.wait_for`` with a
+generous bound proves that it does not hang.
 """
 
 from __future__ import annotations
@@ -17,15 +19,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import time
 from collections.abc import AsyncIterator, Callable
 
 import pytest
 
-from firmware_sim.testing import free_udp_port
 from gcs.errors import GcsError
 from gcs.station import GroundStation
+from gcs.transport import MemoryPipe
 from gcs.vehicle import Vehicle
+from gcs.virtual_time import run_virtual
 from protocols.base import Peer, mavlink
 from protocols.mission import MissionItem, MissionTimeouts
 
@@ -44,25 +46,22 @@ def mission(n: int) -> list[MissionItem]:
                         y=85455938, z=10.0) for i in range(n)]
 
 
-class FakeVehicle(asyncio.DatagramProtocol):
-    """System 1, component 1, on its own UDP socket, sending to the ground station's port.
-    ``script(vehicle, msg)`` answers each message from the ground (HEARTBEAT, TIMESYNC and the
-    like included; return [] to ignore)."""
+class FakeVehicle:
+    """System 1, component 1, at the far end of ``pipe``. ``script(vehicle, msg)`` answers
+    each message from the ground (HEARTBEAT, TIMESYNC and the like included; return [] to
+    ignore)."""
 
-    def __init__(self, ground_port: int, script: Script) -> None:
-        self.ground = ("127.0.0.1", ground_port)
+    def __init__(self, pipe: MemoryPipe, script: Script) -> None:
+        self.pipe = pipe
         self.script = script
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.received: list[Msg] = []
-        self.transport: asyncio.BaseTransport | None = None
         self.state: dict[str, int] = {}
+        pipe.on_ground_data = self.datagram_received
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport
-
-    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+    def datagram_received(self, data: bytes) -> None:
         for msg in self.parser.parse_buffer(data) or []:
             if msg.get_type() == "BAD_DATA":
                 continue
@@ -70,9 +69,8 @@ class FakeVehicle(asyncio.DatagramProtocol):
             self.send(self.script(self, msg))
 
     def send(self, msgs: list[Msg]) -> None:
-        if self.transport is not None:
-            for msg in msgs:
-                self.transport.sendto(msg.pack(self.mav), self.ground)  # type: ignore[attr-defined]
+        for msg in msgs:
+            self.pipe.to_ground(msg.pack(self.mav))
 
     def of_kind(self, kind: str) -> list[Msg]:
         return [m for m in self.received if m.get_type() == kind]
@@ -92,11 +90,10 @@ async def bad_vehicle(script: Script, ack_s: float | None = None
     spec's 5 retries and one transfer per upload (the ground station uses more, for lossy
     radios) so that the tests that wait them out stay short; ``ack_s`` shortens its ack
     timeout (1.5 s) too. The logic is the same."""
-    port = free_udp_port()
-    async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
-        loop = asyncio.get_running_loop()
-        transport, fake = await loop.create_datagram_endpoint(
-            lambda: FakeVehicle(port, script), local_addr=("127.0.0.1", 0))
+    pipe = MemoryPipe()
+    async with GroundStation({"wired": "memory:fake"}, transports={"wired": pipe.transport}
+                             ) as gs:
+        fake = FakeVehicle(pipe, script)
         beat = asyncio.create_task(fake.heartbeat())
         try:
             vehicle = await gs.wait_vehicle(1, timeout_s=5.0)
@@ -108,16 +105,17 @@ async def bad_vehicle(script: Script, ack_s: float | None = None
             beat.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await beat
-            transport.close()
 
 
 async def expect_error(call: Callable[[], object], within_s: float) -> str:
     """Await ``call()``: it must raise GcsError, with a one-line message, within ``within_s``
-    (the protocol's own bound); NO_HANG_S more than that would be a hang."""
-    t0 = time.monotonic()
+    (the protocol's own bound, in virtual seconds); NO_HANG_S more than that would be a
+    hang."""
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
     with pytest.raises(GcsError) as info:
         await asyncio.wait_for(call(), NO_HANG_S)  # type: ignore[arg-type]
-    elapsed = time.monotonic() - t0
+    elapsed = loop.time() - t0
     message = str(info.value)
     assert message and "\n" not in message
     assert elapsed < within_s, f"took {elapsed:.1f} s: {message}"
@@ -154,7 +152,7 @@ def test_download_items_with_wrong_sequence_numbers_time_out_cleanly() -> None:
             assert len(fake.of_kind("MISSION_REQUEST_INT")) > 5
             await asyncio.sleep(0.2)  # the cancel is a datagram still on its way to the fake
             assert fake.of_kind("MISSION_ACK")[-1].type == M.MAV_MISSION_OPERATION_CANCELLED
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_a_mission_count_that_changes_mid_download_is_an_error_not_a_mixed_mission() -> None:
@@ -174,7 +172,7 @@ def test_a_mission_count_that_changes_mid_download_is_an_error_not_a_mixed_missi
             message = await expect_error(vehicle.download_mission, 2.0)
             assert message == ("vehicle 1: mission download failed: vehicle changed its mission "
                                "count mid-download (5, then 8); download again"), message
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_download_items_for_another_mission_type_are_not_taken() -> None:
@@ -190,7 +188,7 @@ def test_download_items_for_another_mission_type_are_not_taken() -> None:
             message = await expect_error(vehicle.download_mission, 6.0)
             assert message.startswith("vehicle 1: mission download failed: timed out waiting "
                                       "for MISSION_ITEM_INT 0 after 5 retries"), message
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_a_count_for_another_mission_type_is_not_taken() -> None:
@@ -206,7 +204,7 @@ def test_a_count_for_another_mission_type_is_not_taken() -> None:
                                "MISSION_COUNT after 5 retries"), message
             assert len(fake.of_kind("MISSION_REQUEST_LIST")) == 6  # the first and 5 resends
             assert not fake.of_kind("MISSION_REQUEST_INT")
-    asyncio.run(main())
+    run_virtual(main)
 
 
 # -- uploads --------------------------------------------------------------------------------
@@ -227,7 +225,7 @@ def test_a_vehicle_asking_for_item_zero_forever_does_not_keep_the_upload_alive()
                                       "for items already sent (item 0, after item 0)"), message
             await asyncio.sleep(0.2)  # the cancel is a datagram still on its way to the fake
             assert fake.of_kind("MISSION_ACK")[-1].type == M.MAV_MISSION_OPERATION_CANCELLED
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_requests_for_items_that_do_not_exist_time_out_cleanly() -> None:
@@ -243,7 +241,7 @@ def test_requests_for_items_that_do_not_exist_time_out_cleanly() -> None:
                                "MISSION_REQUEST after 5 retries"), message
             assert not fake.of_kind("MISSION_ITEM_INT")  # nothing was invented for seq 10
             assert len(fake.of_kind("MISSION_COUNT")) == 6
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_an_upload_acked_for_another_mission_type_is_not_done() -> None:
@@ -265,7 +263,7 @@ def test_an_upload_acked_for_another_mission_type_is_not_done() -> None:
             message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 5.0)
             assert message == ("vehicle 1: mission upload failed: timed out waiting for "
                                "MISSION_ACK after 5 retries"), message
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_an_upload_refused_mid_transfer_says_why_at_once() -> None:
@@ -281,7 +279,7 @@ def test_an_upload_refused_mid_transfer_says_why_at_once() -> None:
             message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 2.0)
             assert message == ("vehicle 1: mission upload failed: vehicle refused the upload: "
                                "MAV_MISSION_NO_SPACE"), message
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_a_set_current_answered_with_another_item_times_out_cleanly() -> None:
@@ -295,7 +293,7 @@ def test_a_set_current_answered_with_another_item_times_out_cleanly() -> None:
             message = await expect_error(lambda: vehicle.set_current(2), 5.0)
             assert message == ("vehicle 1: mission set current failed: timed out waiting for "
                                "MISSION_CURRENT after 5 retries"), message
-    asyncio.run(main())
+    run_virtual(main)
 
 
 # -- commands -------------------------------------------------------------------------------
@@ -317,7 +315,7 @@ def test_command_acks_for_another_command_do_not_answer_ours() -> None:
             sent = fake.of_kind("COMMAND_LONG")
             assert [m.confirmation for m in sent] == [0, 1, 2, 3]
             assert vehicle.commands.ignored_acks == 4
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_a_command_ack_for_another_ground_station_is_not_ours() -> None:
@@ -333,7 +331,7 @@ def test_a_command_ack_for_another_ground_station_is_not_ours() -> None:
                 lambda: vehicle.command(M.MAV_CMD_DO_SET_HOME, (1,)), 10.0)
             assert message.startswith("MAV_CMD_DO_SET_HOME: no COMMAND_ACK after 4 attempts"), \
                 message
-    asyncio.run(main())
+    run_virtual(main)
 
 
 def test_an_upload_the_vehicle_gave_up_on_is_started_again() -> None:
@@ -359,4 +357,4 @@ def test_an_upload_the_vehicle_gave_up_on_is_started_again() -> None:
             vehicle.upload_attempts = 3
             await asyncio.wait_for(vehicle.upload_mission(mission(4), verify=False), 10.0)
             return len(fake.of_kind("MISSION_COUNT"))
-    assert asyncio.run(main()) == 2
+    assert run_virtual(main) == 2

@@ -31,7 +31,7 @@ def _connect(sitl: SitlProcess, names: tuple[str, ...] = ("wired",)) -> list[str
 
 
 def test_upload_download_and_status(tmp_path: Path) -> None:
-    with SitlProcess(tmp_path / "state", speedup=2) as sitl:
+    with SitlProcess(tmp_path / "state", speedup=4, zenoh=False) as sitl:
         up = _gcs("upload", str(SMOKE), "--phase", "1", *_connect(sitl, ("2g4",)))
         assert up.returncode == 0, up.stderr
         assert "uploaded 4 items to vehicle 1 and verified them" in up.stdout
@@ -70,7 +70,7 @@ def test_check_predicts_the_links_without_a_vehicle() -> None:
 def test_fly_publishes_the_ground_station_state_on_zenoh(tmp_path: Path) -> None:
     from link_models.zenoh_session import gcs_state_key
 
-    with SitlProcess(tmp_path / "state", speedup=5) as sitl:
+    with SitlProcess(tmp_path / "state", speedup=10) as sitl:
         session = sitl.open_zenoh()
         states: list[dict] = []
         lock = threading.Lock()
@@ -82,7 +82,6 @@ def test_fly_publishes_the_ground_station_state_on_zenoh(tmp_path: Path) -> None
         sub = session.declare_subscriber(gcs_state_key(1), got)
         try:
             done = _gcs("fly", str(SMOKE), "--zenoh-connect", sitl.zenoh_endpoint,
-                        "--heartbeat-hz", "5",
                         *_connect(sitl, ("2g4", "40m")), timeout=120)
         finally:
             sub.undeclare()
@@ -100,12 +99,13 @@ def test_two_vehicles_fly_at_once(tmp_path: Path) -> None:
     async def both(a: SitlProcess, b: SitlProcess) -> list[object]:
         async def one(sitl: SitlProcess) -> object:
             links = {n: f"udpin:127.0.0.1:{sitl.ground_port(n)}" for n in ("2g4", "40m")}
-            async with GroundStation(links, heartbeat_interval_s=1 / 4) as gs:
+            async with GroundStation(links) as gs:
                 return await fly(gs, plan, sysid=sitl.sysid)
         return list(await asyncio.gather(one(a), one(b)))
 
-    with SitlProcess(tmp_path / "a", speedup=4, sysid=1) as a, \
-            SitlProcess(tmp_path / "b", speedup=4, sysid=2, seed=5) as b:
+    # Each ground station's clock follows its own vehicle at 10x.
+    with SitlProcess(tmp_path / "a", speedup=10, sysid=1, zenoh=False) as a, \
+            SitlProcess(tmp_path / "b", speedup=10, sysid=2, seed=5, zenoh=False) as b:
         summaries = asyncio.run(both(a, b))
     assert [s.sysid for s in summaries] == [1, 2]  # type: ignore[attr-defined]
     assert all(s.ok for s in summaries), [s.lines() for s in summaries]  # type: ignore[attr-defined]

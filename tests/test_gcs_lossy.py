@@ -1,12 +1,12 @@
-"""The real ground station against a real SITL subprocess through a real lossy UDP relay.
+"""The real ground station against the simulated vehicle over a lossy radio, in lockstep.
 
-Between the SITL's wired port and the ``GroundStation`` sits ``link_models``' relay
-(``RelayCore`` + ``UdpRelay``, in a thread of this process) on the 2g4 band's channel, with
-``link_models.faults`` on it in both directions: a ``degrade`` of 0, 10 or 30 % independent
-loss per datagram, a ``duplicate`` of 10 % of the datagrams and a ``reorder`` holding 10 % back
-by 60 ms; the air rate is raised to 20 Mb/s so that the radio's own bit rate and buffer do not
+The ground station holds only the 2g4 link; on the vehicle's 2g4 channel sit
+``link_models.faults`` in both directions: a ``degrade`` of 0, 10 or 30 % independent loss per
+datagram, a ``duplicate`` of 10 % of the datagrams and a ``reorder`` holding 10 % back by
+60 ms; the air rate is raised to 20 Mb/s so that the radio's own bit rate and buffer do not
 add losses of their own (the vehicle sits at home, next to the ground antenna, where the
-band's modelled loss is negligible).
+band's modelled loss is negligible). In lockstep the whole exchange runs on simulated time,
+so the protocols' timeouts are waited out at no cost and every run is the same.
 
 Asserted: a verified upload of 30-40 items and a separate download give back exactly the
 uploaded mission at each loss; over the 30 % link commands are retried (``attempts`` > 1) and
@@ -22,21 +22,15 @@ spec's 5; the same as tests/test_protocol_mission.py does): with 5, an exchange 
 
 from __future__ import annotations
 
-import asyncio
 import math
-import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import pytest
 
-from firmware_sim.testing import SitlProcess, free_udp_port
+from firmware_sim.sitl.vehicle import SitlConfig
+from gcs import lockstep
 from gcs.errors import GcsError
-from gcs.station import GroundStation
 from gcs.vehicle import Vehicle, same_mission
 from link_models.faults import Fault
-from link_models.relay import RelayCore
-from link_models.relay_udp import UdpRelay
 from protocols.base import mavlink
 from protocols.command import CommandTimeoutError
 from protocols.mission import MissionItem, MissionTimeouts
@@ -44,40 +38,21 @@ from protocols.mission import MissionItem, MissionTimeouts
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 PATIENT = MissionTimeouts(retries=12)
-SPEEDUP = 3.0
 
 
-@pytest.fixture(scope="module")
-def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlProcess]:
-    with SitlProcess(tmp_path_factory.mktemp("lossy") / "state", speedup=SPEEDUP,
-                     zenoh=False) as proc:
-        yield proc
-
-
-@contextmanager
-def lossy_relay(sitl: SitlProcess, loss: float, seed: int) -> Iterator[tuple[int, RelayCore]]:
-    """The relay, in a thread, from the SITL's wired port to a fresh ground port (returned)."""
-    ground_port = free_udp_port()
-    core = RelayCore("2g4", seed)
+def lossy(ls: lockstep.Lockstep, loss: float) -> None:
+    """The faults on the 2g4 channel, both ways (see the module docstring)."""
     faults = [Fault("bandwidth", bit_rate_bps=20e6), Fault("duplicate", probability=0.1),
               Fault("reorder", probability=0.1, delay_s=0.06)]
     if loss > 0:
         faults.append(Fault("degrade", loss_probability=loss))
-    core.channel.add_faults(faults, now=0.0)
-    relay = UdpRelay(core, f"udpin:127.0.0.1:{sitl.ground_port('wired')}",
-                     f"udpout:127.0.0.1:{ground_port}")
-    thread = threading.Thread(target=relay.run, name="lossy relay", daemon=True)
-    thread.start()
-    try:
-        yield ground_port, core
-    finally:
-        relay.stop()
-        thread.join(5.0)
-        relay.close()
+    ls.faults.inject("2g4", *faults)
 
 
-async def connect(gs: GroundStation) -> Vehicle:
-    return await gs.wait_vehicle(1, timeout_s=20.0)
+async def connect(ls: lockstep.Lockstep, loss: float) -> Vehicle:
+    vehicle = await ls.station.wait_vehicle(1, timeout_s=20.0)
+    lossy(ls, loss)
+    return vehicle
 
 
 def plan(n: int, salt: int) -> list[MissionItem]:
@@ -102,44 +77,37 @@ def plan(n: int, salt: int) -> list[MissionItem]:
 
 
 @pytest.mark.parametrize(("loss", "n"), [(0.0, 40), (0.1, 40), (0.3, 30)])
-def test_verified_upload_and_download_are_exact_at_each_loss(sitl: SitlProcess, loss: float,
-                                                             n: int) -> None:
+def test_verified_upload_and_download_are_exact_at_each_loss(loss: float, n: int) -> None:
     items = plan(n, salt=int(loss * 10))
 
-    async def main() -> list[MissionItem]:
-        with lossy_relay(sitl, loss, seed=7 + int(loss * 100)) as (port, core):
-            async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
-                vehicle = await connect(gs)
-                if loss > 0:
-                    vehicle.mission.timeouts = PATIENT
-                await asyncio.wait_for(vehicle.upload_mission(items, verify=True), 90.0)
-                got = await asyncio.wait_for(vehicle.download_mission(), 30.0)
-            stats = core.channel.stats("up"), core.channel.stats("down")
+    async def main(ls: lockstep.Lockstep) -> list[MissionItem]:
+        vehicle = await connect(ls, loss)
+        if loss > 0:
+            vehicle.mission.timeouts = PATIENT
+        await vehicle.upload_mission(items, verify=True)
+        got = await vehicle.download_mission()
+        channel = ls.sitl.channels["2g4"]
         # The faults really acted on this traffic, and only they did.
-        for s in stats:
+        for s in channel.stats("up"), channel.stats("down"):
             assert s.duplicated > 0 and s.reordered > 0 and s.dropped_queue == 0, s
             if loss > 0:
                 assert abs(s.lost_fault / s.offered - loss) < 0.1, s
         return got
 
-    got = asyncio.run(main())
+    got = lockstep.run(main, SitlConfig(seed=7 + int(loss * 100)), links=("2g4",),
+                       max_sim_s=600.0)
     assert got == items  # MissionItem equality: every field, NaN == NaN
     assert same_mission(got, items)
 
 
-def test_commands_over_the_30_percent_link_are_retried_and_accepted(sitl: SitlProcess) -> None:
-    async def main() -> list:
-        with lossy_relay(sitl, 0.3, seed=31) as (port, _):
-            async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
-                vehicle = await connect(gs)
-                results = []
-                for _ in range(16):
-                    results.append(await asyncio.wait_for(vehicle.command(
-                        M.MAV_CMD_REQUEST_MESSAGE, (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,),
-                        check=False), 15.0))
-                return results
+def test_commands_over_the_30_percent_link_are_retried_and_accepted() -> None:
+    async def main(ls: lockstep.Lockstep) -> list:
+        vehicle = await connect(ls, 0.3)
+        return [await vehicle.command(M.MAV_CMD_REQUEST_MESSAGE,
+                                      (M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,), check=False)
+                for _ in range(16)]
 
-    results = asyncio.run(main())
+    results = lockstep.run(main, SitlConfig(seed=31), links=("2g4",), max_sim_s=600.0)
     ok = [r for r in results if r.ok]
     assert any(r.attempts > 1 for r in ok), [(r.result_name, r.attempts) for r in results]
     assert len(ok) >= len(results) // 2
@@ -151,21 +119,23 @@ def test_commands_over_the_30_percent_link_are_retried_and_accepted(sitl: SitlPr
                 "MAV_CMD_REQUEST_MESSAGE: no COMMAND_ACK after 4 attempts"), r.error
 
 
-def test_parameter_fetch_over_the_30_percent_link_gets_every_parameter(sitl: SitlProcess
-                                                                       ) -> None:
-    async def fetch(port: int) -> dict[str, float]:
-        async with GroundStation({"wired": f"udpin:127.0.0.1:{port}"}) as gs:
-            vehicle = await connect(gs)
-            try:
-                return await asyncio.wait_for(vehicle.fetch_params(), 60.0)
-            except GcsError as exc:
-                pytest.fail(f"fetch on port {port} failed: {exc}")
+def test_parameter_fetch_over_the_30_percent_link_gets_every_parameter() -> None:
+    async def fetch(ls: lockstep.Lockstep, loss: float | None) -> dict[str, float]:
+        if loss is None:  # the reference: the wired link, no channel
+            vehicle = await ls.station.wait_vehicle(1)
+        else:
+            vehicle = await connect(ls, loss)
+        try:
+            values = await vehicle.fetch_params()
+        except GcsError as exc:
+            pytest.fail(f"fetch failed: {exc}")
+        if loss is not None:
+            assert ls.sitl.channels["2g4"].stats("down").lost > 0
+        return values
 
-    # The reference: the SITL's wired port itself, no relay (bound while nothing else is).
-    wired = asyncio.run(fetch(sitl.ground_port("wired")))
+    wired = lockstep.run(lambda ls: fetch(ls, None), SitlConfig(seed=5), links=("wired",))
     assert len(wired) > 20
-    with lossy_relay(sitl, 0.3, seed=5) as (port, core):
-        lossy = asyncio.run(fetch(port))
-        assert core.channel.stats("down").lost > 0
-    assert len(lossy) == len(wired)
-    assert lossy == wired
+    lossy_values = lockstep.run(lambda ls: fetch(ls, 0.3), SitlConfig(seed=5), links=("2g4",),
+                                max_sim_s=600.0)
+    assert len(lossy_values) == len(wired)
+    assert lossy_values == wired
