@@ -22,10 +22,10 @@ _last_beat = 0.0
 
 
 def beat(conn) -> None:
-    """Our GCS heartbeat five times a second (wall clock): the vehicle may run faster than real
-    time, and without a heartbeat for FS_GCS_TIMEOUT of its time its GCS failsafe fires."""
+    """Our GCS heartbeat once a second (wall clock), as every ground station: a SITL sped up
+    counts our silence in our own heartbeat periods (docs/time.md), so no faster is needed."""
     global _last_beat
-    if time.monotonic() - _last_beat >= 0.2:
+    if time.monotonic() - _last_beat >= 1.0:
         conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
                                 mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         _last_beat = time.monotonic()

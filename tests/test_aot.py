@@ -16,7 +16,6 @@ import json
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -291,8 +290,9 @@ def test_sitl_process_runs_without_numba_llvmlite_or_scipy(built, tmp_path):
         link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{sitl.ground_port('wired')}")
         try:
             assert link.wait_heartbeat(timeout=30) is not None
-            time.sleep(3.0)  # 12 s of simulated flight software
-            assert link.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
+            # 12 s of simulated flight software, by the vehicle's own clock
+            assert link.recv_match(type="SYSTEM_TIME", blocking=True, timeout=30,
+                                   condition="SYSTEM_TIME.time_boot_ms>12000") is not None
         finally:
             link.close()
         maps = Path(f"/proc/{sitl.proc.pid}/maps").read_text()

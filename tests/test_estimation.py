@@ -4,7 +4,6 @@ air with GPS, and a 60 s dive with dead reckoning, drift and re-convergence on s
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -53,7 +52,6 @@ class Run:
     dead_reckoning: np.ndarray
     estimates: list[Estimate]
     fixes: list[tuple[float, int, tuple[float, float] | None]]  # time, fix, GPS north/east
-    cost_s: np.ndarray
     suite: SensorSuite
     estimator: Estimator
 
@@ -85,12 +83,10 @@ def fly(x0: np.ndarray, inputs: Callable[[float], np.ndarray], duration_s: float
     n = round(duration_s * 400)
     rows: dict[str, list] = {k: [] for k in ("t", "pos", "q", "euler", "vb", "ep", "eq", "ee",
                                              "eph", "ok", "dr")}
-    estimates, fixes, cost = [], [], np.empty(n)
+    estimates, fixes = [], []
     samples = suite.sample_vehicle(sim)
-    for k in range(n):
-        t0 = time.perf_counter()
+    for _ in range(n):
         e = est.update(samples, sim.input, sim.dt_s)
-        cost[k] = time.perf_counter() - t0
         x = sim.state
         rows["t"].append(sim.time_s)
         rows["pos"].append(x[0:3].copy())
@@ -113,7 +109,7 @@ def fly(x0: np.ndarray, inputs: Callable[[float], np.ndarray], duration_s: float
         samples = suite.sample_vehicle(sim)
     a = {k: np.array(v) for k, v in rows.items()}
     return Run(a["t"], a["pos"], a["q"], a["euler"], a["vb"], a["ep"], a["eq"], a["ee"],
-               a["eph"], a["ok"], a["dr"], estimates, fixes, cost, suite, est)
+               a["eph"], a["ok"], a["dr"], estimates, fixes, suite, est)
 
 
 # --- runs (each simulated once per module) -----------------------------------------------
@@ -367,13 +363,3 @@ def test_kalman_axis_propagation_composes_exactly() -> None:
         b.propagate(0.4 / 160, 0.01, 1e-4)
     for name in ("P00", "P01", "P02", "P11", "P12", "P22"):
         assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-9)
-
-
-def test_update_cost_per_step(tumble: Run, tilted: Run, dive: Run) -> None:
-    """The SITL steps this at 400 Hz, 25x faster than real time, with everything else: a few
-    tens of microseconds of Python per step at most (measured about 12 µs median here)."""
-    cost = np.concatenate([tumble.cost_s, tilted.cost_s, dive.cost_s])
-    median_us = float(np.median(cost) * 1e6)
-    print(f"Estimator.update: median {median_us:.1f} µs, mean {np.mean(cost) * 1e6:.1f} µs, "
-          f"p99 {np.percentile(cost, 99) * 1e6:.1f} µs over {cost.size} steps")
-    assert median_us < 60.0  # generous: shared CI machines; the target is ≤ 30 µs

@@ -1,22 +1,18 @@
-"""``gcs.plot``: a real SITL flight (GUIDED takeoff, LAND) recorded into tlogs on the wired and
-2g4 links, its series extracted (altitude rise, modes, media, link health) and drawn to a PNG;
-``amphib-gcs plot``'s user errors are one line each."""
+"""``gcs.plot``: a flight (GUIDED takeoff, LAND) flown in lockstep and recorded by the ground
+station into tlogs on the wired and 2g4 links, its series extracted (altitude rise, modes,
+media, link health) and drawn to a PNG; ``amphib-gcs plot``'s user errors are one line each."""
 
 from __future__ import annotations
 
-import selectors
-import socket
 import struct
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
-from firmware_sim.testing import SitlProcess
+from firmware_sim.sitl.vehicle import SitlConfig
+from gcs import lockstep
 from gcs.plot import (
     LINK_LOSS_S,
     FlightSeries,
@@ -27,118 +23,42 @@ from gcs.plot import (
     plot_main,
     plot_series,
 )
-from gcs.tlog import TlogWriter, split_frames
+from gcs.tlog import TlogWriter
 from protocols.base import mavlink as m
 
 LINKS = ("wired", "2g4")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-class Recorder:
-    """A minimal ground station: listens on the SITL's ground ports, writes every frame it
-    receives or sends into one tlog per link, beats at 5 Hz, commands over the wired link."""
-
-    def __init__(self, sitl: SitlProcess, out: Path) -> None:
-        self.sel = selectors.DefaultSelector()
-        self.socks: dict[str, socket.socket] = {}
-        self.logs: dict[str, TlogWriter] = {}
-        self.vehicle: dict[str, tuple[str, int]] = {}
-        for link in LINKS:
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", sitl.ground_port(link)))
-            s.setblocking(False)
-            self.sel.register(s, selectors.EVENT_READ, link)
-            self.socks[link] = s
-            self.logs[link] = TlogWriter(out / f"{link}.tlog")
-            self.vehicle[link] = sitl.vehicle_address(link)
-        self.mav = m.MAVLink(None, srcSystem=255, srcComponent=190)
-        self.parser = m.MAVLink(None)
-        self.next_beat = 0.0
-        self.texts: list[str] = []
-
-    def send(self, link: str, msg: Any) -> None:
-        frame = bytes(msg.pack(self.mav))
-        self.socks[link].sendto(frame, self.vehicle[link])
-        self.logs[link].write(frame, time.time_ns() // 1000)
-
-    def pump(self, until: Callable[[str, Any], bool] | None, timeout_s: float) -> Any:
-        """Receive (and log) until a message satisfies ``until`` and return it; with no
-        ``until``, for ``timeout_s`` seconds."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if time.monotonic() >= self.next_beat:
-                for link in LINKS:
-                    self.send(link, m.MAVLink_heartbeat_message(
-                        m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
-                self.next_beat = time.monotonic() + 0.2
-            for key, _ in self.sel.select(0.05):
-                link = key.data
-                data = self.socks[link].recv(65535)
-                now_us = time.time_ns() // 1000
-                for frame in split_frames(data, self.parser):
-                    self.logs[link].write(frame, now_us)
-                    msg = self.parser.decode(bytearray(frame))
-                    if msg.get_type() == "STATUSTEXT" and link == "wired":
-                        self.texts.append(msg.text)
-                    if until is not None and until(link, msg):
-                        return msg
-        if until is not None:
-            raise TimeoutError(f"timed out after {timeout_s} s; last texts {self.texts[-3:]}")
-        return None
-
-    def idle(self, seconds: float) -> None:
-        """Keep receiving, logging and beating for ``seconds``."""
-        self.pump(None, seconds)
-
-    def command(self, cmd: int, *params: float) -> None:
-        """Send until ACCEPTED; TEMPORARILY_REJECTED (the estimator settling) is retried."""
-        p = [*params, *[0.0] * (7 - len(params))]
-        for _ in range(20):
-            self.send("wired", m.MAVLink_command_long_message(1, 1, cmd, 0, *p))
-            ack = self.pump(lambda _, g: g.get_type() == "COMMAND_ACK" and g.command == cmd,
-                            10.0)
-            if ack.result != m.MAV_RESULT_TEMPORARILY_REJECTED:
-                break
-            self.idle(0.5)
-        assert ack.result == m.MAV_RESULT_ACCEPTED, (cmd, ack.result, self.texts[-3:])
-
-    def close(self) -> None:
-        for s in self.socks.values():
-            s.close()
-        for log in self.logs.values():
-            log.close()
-        self.sel.close()
-
-
-def _is(kind: str, cond: Callable[[Any], bool] = lambda _: True) -> Callable[[str, Any], bool]:
-    return lambda link, msg: (link == "wired" and msg.get_type() == kind
-                              and msg.get_srcSystem() == 1 and cond(msg))
-
-
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory) -> dict[str, Path]:
-    """A short real flight: standing, GUIDED, armed, takeoff to 4 m, LAND, landed."""
+    """A short flight in lockstep, recorded by the ground station on the wired and 2g4 links:
+    standing, GUIDED, armed, takeoff to 4 m, LAND, landed."""
     out = tmp_path_factory.mktemp("flight")
-    with SitlProcess(out / "state", speedup=3.0,
-                     extra_args=("--param", "lipo_capacity_mah=3000")) as sitl:
-        rec = Recorder(sitl, out)
-        try:
-            rec.pump(_is("HEARTBEAT", lambda g: g.custom_mode == 0), 30.0)  # STABILIZE
-            rec.pump(_is("GPS_RAW_INT", lambda g: g.fix_type >= 3), 30.0)
-            rec.command(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
-            rec.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            rec.command(m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 4)
-            rec.pump(_is("GLOBAL_POSITION_INT", lambda g: g.relative_alt > 3500), 30.0)
-            rec.command(m.MAV_CMD_NAV_LAND)
-            rec.pump(_is("EXTENDED_SYS_STATE",
-                         lambda g: g.landed_state == m.MAV_LANDED_STATE_ON_GROUND), 30.0)
-            rec.idle(1.5)
-        finally:
-            rec.close()
+
+    async def main(ls: lockstep.Lockstep) -> None:
+        v = await ls.station.wait_vehicle()
+        await v.wait_for(lambda s: (s.gps_fix or 0) >= 3, 30.0, "a 3D fix")
+        await v.set_mode("GUIDED")
+        for _ in range(20):  # TEMPORARILY_REJECTED while the estimator settles
+            result = await v.command(m.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0), check=False)
+            if result.result != m.MAV_RESULT_TEMPORARILY_REJECTED:
+                break
+            await ls.station.sleep(0.5)
+        assert result.ok, result.error
+        await v.takeoff(4.0)
+        await v.wait_for(lambda s: (s.relative_alt_m or 0.0) > 3.5, 30.0, "4 m up")
+        await v.land()
+        await v.wait_for(lambda s: s.landed_state == m.MAV_LANDED_STATE_ON_GROUND, 30.0,
+                         "the landing")
+        await ls.station.sleep(1.5)
+
+    lockstep.run(main, SitlConfig(vehicle_params={"lipo_capacity_mah": "3000"}), links=LINKS,
+                 tlog_dir=out)
     return {link: out / f"{link}.tlog" for link in LINKS}
 
 
-def test_series_of_a_real_flight(flight):
+def test_series_of_a_flight(flight):
     s = extract_series(flight)
     assert s.sysid == 1
     assert set(s.links) == set(LINKS)
@@ -164,7 +84,7 @@ def test_series_of_a_real_flight(flight):
     assert wired.dark_periods == [] and radio.dark_periods == []
 
 
-def test_plot_of_a_real_flight(flight, tmp_path):
+def test_plot_of_a_flight(flight, tmp_path):
     out = tmp_path / "flight.png"
     plot_flight(flight, out)
     _check_png(out)

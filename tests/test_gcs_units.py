@@ -5,15 +5,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import socket
-import time
 
 import pytest
 
 from firmware_sim.testing import free_udp_port
 from gcs.link import LINK_TIMEOUT_S, LinkMonitor, best_link
 from gcs.state import VehicleState
-from gcs.station import GroundStation
-from gcs.transport import ConnectionStringError, Endpoint, parse_connection
+from gcs.station import TICK_S, GroundStation
+from gcs.transport import ConnectionStringError, Endpoint, MemoryPipe, parse_connection
+from gcs.virtual_time import run_virtual
 from protocols.base import encode, mavlink
 
 M = mavlink
@@ -120,40 +120,46 @@ def test_vehicle_state_ignores_other_ground_stations_and_sees_a_restart() -> Non
     assert state.medium_name == "SUBMERGED" and state.depth_m == 1.5
 
 
-def test_a_message_on_two_links_is_handled_once_and_loss_is_declared_in_time() -> None:
-    ports = {"2g4": free_udp_port(), "40m": free_udp_port()}
+def _memory_station(names: tuple[str, ...], **options: object
+                    ) -> tuple[GroundStation, dict[str, MemoryPipe]]:
+    pipes = {n: MemoryPipe() for n in names}
+    return GroundStation({n: f"memory:{n}" for n in names},
+                         transports={n: p.transport for n, p in pipes.items()},
+                         **options), pipes  # type: ignore[arg-type]
 
+
+def test_a_message_on_two_links_is_handled_once_and_loss_is_declared_in_time() -> None:
     async def run() -> tuple[int, int, list[tuple[str, bool, float]]]:
-        links = {n: f"udpin:127.0.0.1:{p}" for n, p in ports.items()}
+        loop = asyncio.get_running_loop()
+        station, pipes = _memory_station(("2g4", "40m"))
         changes: list[tuple[str, bool, float]] = []
         texts: list[str] = []
-        async with GroundStation(links) as gs:
-            gs.on_link_change(lambda sysid, link, up: changes.append(
-                (link, up, time.monotonic())))
+        async with station as gs:
+            gs.on_link_change(lambda sysid, link, up: changes.append((link, up, loop.time())))
             gs.on_message(lambda link, msg: texts.append(msg.get_type()))
-            encs = {n: _vehicle() for n in ports}  # one encoder per radio, as the SITL has
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                s.bind(("127.0.0.1", 0))
-                text = M.MAVLink_statustext_message(6, b"Splashdown: floating")
-                for n, p in ports.items():
-                    s.sendto(encode(_heartbeat(), encs[n]), ("127.0.0.1", p))
-                    s.sendto(encode(text, encs[n]), ("127.0.0.1", p))
-                # The same text again on one link a moment later: a real repeat, kept.
-                await asyncio.sleep(0.1)
-                s.sendto(encode(text, encs["2g4"]), ("127.0.0.1", ports["2g4"]))
-                # 40m keeps talking; 2g4 falls silent now.
-                t_silent = time.monotonic()
-                for _ in range(40):
-                    await asyncio.sleep(0.05)
-                    s.sendto(encode(_heartbeat(), encs["40m"]), ("127.0.0.1", ports["40m"]))
-                return texts.count("STATUSTEXT"), gs.duplicates, [
-                    (lk, up, t - t_silent) for lk, up, t in changes]
+            encs = {n: _vehicle() for n in pipes}  # one encoder per radio, as the SITL has
+            text = M.MAVLink_statustext_message(6, b"Splashdown: floating")
+            for n, pipe in pipes.items():
+                pipe.to_ground(encode(_heartbeat(), encs[n]))
+                pipe.to_ground(encode(text, encs[n]))
+            # The same text again on one link a moment later: a real repeat, kept.
+            await asyncio.sleep(0.1)
+            pipes["2g4"].to_ground(encode(text, encs["2g4"]))
+            await asyncio.sleep(0)  # delivered
+            # 40m keeps talking; 2g4 falls silent now.
+            t_silent = loop.time()
+            for _ in range(40):
+                await asyncio.sleep(0.05)
+                pipes["40m"].to_ground(encode(_heartbeat(), encs["40m"]))
+            return texts.count("STATUSTEXT"), gs.duplicates, [
+                (lk, up, t - t_silent) for lk, up, t in changes]
 
-    n_texts, duplicates, changes = asyncio.run(run())
+    n_texts, duplicates, changes = run_virtual(run)
     assert n_texts == 2 and duplicates >= 2
     downs = [(lk, t) for lk, up, t in changes if not up]
     assert [lk for lk, _ in downs] == ["2g4"]
-    assert LINK_TIMEOUT_S - 0.1 < downs[0][1] < LINK_TIMEOUT_S + 0.3
+    # Declared at the first tick (20 ms) past the timeout, on the station's clock.
+    assert LINK_TIMEOUT_S < downs[0][1] <= LINK_TIMEOUT_S + TICK_S + 1e-9
 
 
 def test_a_transfer_with_no_live_link_is_cancelled_with_the_reason(
@@ -163,22 +169,22 @@ def test_a_transfer_with_no_live_link_is_cancelled_with_the_reason(
     from protocols.mission import MissionItem
 
     monkeypatch.setattr(gcs.vehicle, "NO_LINK_S", 1.0)
-    port = free_udp_port()
 
     async def run() -> tuple[str, float]:
-        async with GroundStation({"2g4": f"udpin:127.0.0.1:{port}"}) as gs:
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                s.bind(("127.0.0.1", 0))
-                s.sendto(encode(_heartbeat(), _vehicle()), ("127.0.0.1", port))
-                vehicle = await gs.wait_vehicle(1, 5.0)
-                t0 = time.monotonic()  # the vehicle never answers again: it dived
-                with pytest.raises(GcsError) as err:
-                    await vehicle.upload_mission([MissionItem(0, 0, 16)])
-                return str(err.value), time.monotonic() - t0
+        loop = asyncio.get_running_loop()
+        station, pipes = _memory_station(("2g4",))
+        async with station as gs:
+            pipes["2g4"].to_ground(encode(_heartbeat(), _vehicle()))
+            vehicle = await gs.wait_vehicle(1, 5.0)
+            t0 = loop.time()  # the vehicle never answers again: it dived
+            with pytest.raises(GcsError) as err:
+                await vehicle.upload_mission([MissionItem(0, 0, 16)])
+            return str(err.value), loop.time() - t0
 
-    message, took = asyncio.run(run())
+    message, took = run_virtual(run)
     assert message == ("vehicle 1: mission upload failed: no live link to vehicle 1 for 1 s")
-    assert took < LINK_TIMEOUT_S + 1.0 + 0.5
+    # The link is lost after LINK_TIMEOUT_S of silence, the transfer NO_LINK_S after that.
+    assert LINK_TIMEOUT_S + 1.0 <= took <= LINK_TIMEOUT_S + 1.0 + 2 * TICK_S + 1e-9
 
 
 def test_a_cancelled_transfer_leaves_the_client_ready_for_the_next() -> None:
@@ -234,11 +240,12 @@ def test_a_tcp_link_finds_the_vehicle_and_carries_commands_back() -> None:
         server = await asyncio.start_server(serve, "127.0.0.1", 0)
         port = server.sockets[0].getsockname()[1]
         async with server:
-            async with GroundStation({"wired": f"tcp:127.0.0.1:{port}"}) as gs:
+            async with GroundStation({"wired": f"tcp:127.0.0.1:{port}"},
+                                     heartbeat_interval_s=0.2) as gs:
                 vehicle = await gs.wait_vehicle(1, 5.0)
                 gs.send(M.MAVLink_command_long_message(1, 1, 511, 0, 33, 0, 0, 0, 0, 0, 0),
                         sysid=vehicle.sysid)
-                await asyncio.sleep(1.3)  # our next 1 Hz heartbeat, on the connected socket
+                await asyncio.sleep(0.3)  # our next heartbeat, on the connected socket
                 stop.set()
                 await asyncio.gather(*served)
             return vehicle.sysid, got

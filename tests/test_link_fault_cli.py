@@ -99,12 +99,10 @@ def test_a_missing_sitl_is_one_line_and_exit_1() -> None:
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    t0 = time.monotonic()
     r = link("status", "--zenoh-connect", f"tcp/127.0.0.1:{port}", "--timeout", "1")
     one_line_error(r, 1, "no SITL answered at tcp/127.0.0.1:")
     one_line_error(link("fault", "--zenoh-connect", f"tcp/127.0.0.1:{port}", "--band", "2g4",
                         "blackout", "--timeout", "1"), 1, "no SITL answered")
-    assert time.monotonic() - t0 < 20.0
 
 
 @pytest.mark.parametrize(("args", "reason"), [

@@ -1,6 +1,9 @@
 """The SITL's MAVLink surface over real UDP: what it streams on each endpoint, and the
 requests that change it (REQUEST_DATA_STREAM, SET_MESSAGE_INTERVAL, REQUEST_MESSAGE, TIMESYNC,
-unknown commands, missions kept across a restart)."""
+unknown commands, missions kept across a restart).
+
+The SITL runs at 5x; rates are counted over seconds of the vehicle's own clock (the
+``time_boot_ms`` of what it sends), so they read as a client at real time would see them."""
 
 from __future__ import annotations
 
@@ -20,9 +23,12 @@ STREAMED = {"HEARTBEAT", "SYS_STATUS", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL
             "SCALED_PRESSURE2", "MISSION_CURRENT", "NAMED_VALUE_INT", "SYSTEM_TIME"}
 
 
+SPEEDUP = 5.0
+
+
 @pytest.fixture(scope="module")
 def sitl(tmp_path_factory):
-    with SitlProcess(tmp_path_factory.mktemp("state"), speedup=1.0) as proc:
+    with SitlProcess(tmp_path_factory.mktemp("state"), speedup=SPEEDUP) as proc:
         yield proc
 
 
@@ -34,12 +40,23 @@ def _connect(sitl: SitlProcess, link: str) -> mavutil.mavfile:
 
 
 def _collect(conn, seconds: float) -> list:
-    out, deadline = [], time.monotonic() + seconds
+    """What arrives over ``seconds`` of the vehicle's clock (from the first message with a
+    time_boot_ms on); a wall-clock bound only against a vehicle that stopped."""
+    out: list = []
+    start = end = None
+    deadline = time.monotonic() + 10.0 + 2.0 * seconds
     while time.monotonic() < deadline:
         msg = conn.recv_match(blocking=True, timeout=0.2)
-        if msg is not None and msg.get_type() != "BAD_DATA":
-            out.append(msg)
-    return out
+        if msg is None or msg.get_type() == "BAD_DATA":
+            continue
+        boot = getattr(msg, "time_boot_ms", None) if msg.get_srcSystem() == 1 else None
+        if boot is not None:
+            start = boot if start is None else start
+            end = boot
+            if end - start >= seconds * 1000.0:
+                return out
+        out.append(msg)
+    raise TimeoutError(f"the vehicle's clock did not advance {seconds} s")
 
 
 def test_every_message_of_the_contract_streams_on_the_wired_link(sitl):
@@ -136,12 +153,12 @@ def test_the_mission_survives_a_restart(tmp_path):
     items = [MissionItem(seq=i, frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                          command=M.MAV_CMD_NAV_WAYPOINT if i != 1 else M.MAV_CMD_NAV_TAKEOFF,
                          x=517463000 - 100 * i, y=-12585000, z=5.0) for i in range(5)]
-    with SitlProcess(tmp_path / "state", speedup=1.0) as sitl:
+    with SitlProcess(tmp_path / "state", speedup=SPEEDUP) as sitl:
         conn = _connect(sitl, "wired")
         client = MissionClient(Peer(1, 1), Peer(255, 190))
         _mission_transfer(conn, client, client.start_upload(items, time.monotonic()))
         conn.close()
-    with SitlProcess(tmp_path / "state", speedup=1.0) as sitl:
+    with SitlProcess(tmp_path / "state", speedup=SPEEDUP) as sitl:
         conn = _connect(sitl, "wired")
         client = MissionClient(Peer(1, 1), Peer(255, 190))
         _mission_transfer(conn, client, client.start_download(time.monotonic()))

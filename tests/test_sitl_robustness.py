@@ -19,6 +19,7 @@ from link_models.bands import band
 from protocols.base import mavlink
 
 FRAMES_PER_PORT = 100_000
+SPEEDUP = 10.0  # the example's client beats at 1 Hz of wall time: fine at any speedup
 
 
 def _valid_frames(rng: random.Random) -> list[bytes]:
@@ -95,7 +96,7 @@ def test_fuzzed_ports_then_a_normal_mission(tmp_path):
     rng = random.Random(7)
     pool = _valid_frames(rng)
     args = ("--param", "lipo_capacity_mah=3000")  # a mission longer than the paper's pack
-    with SitlProcess(tmp_path / "state", speedup=3.0, extra_args=args) as sitl:
+    with SitlProcess(tmp_path / "state", speedup=SPEEDUP, extra_args=args) as sitl:
         targets = [sitl.vehicle_address(link) for link in ("2g4", "40m", "wired")]
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for i in range(FRAMES_PER_PORT):
@@ -118,7 +119,7 @@ def test_fuzzed_ports_then_a_normal_mission(tmp_path):
             time.sleep(0.1)
             if len(sitl.log_lines) != seen:
                 seen, quiet_since = len(sitl.log_lines), time.monotonic()
-        time.sleep(drain_s / 3.0)
+        time.sleep(drain_s / SPEEDUP)
         script = Path(__file__).parents[1] / "examples" / "pymavlink_mission.py"
         out = subprocess.run([sys.executable, str(script),
                               f"udpin:127.0.0.1:{sitl.ground_port('wired')}"],

@@ -2,9 +2,10 @@
 mission, start it, follow its progress to the end, land. Run by tests/test_sitl_interop.py as
 its own process (MAVSDK owns threads and an event loop):
 
-    python tests/interop/mavsdk_flight.py udpin://127.0.0.1:PORT
+    python tests/interop/mavsdk_flight.py udpin://127.0.0.1:PORT [hover]
 
-Prints one line per step; exits 0 when every step succeeded.
+Prints one line per step; exits 0 when every step succeeded. With ``hover`` it stops after the
+takeoff, prints "hovering" and waits to be killed (a ground station that dies).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ async def first(gen, cond, timeout: float):
     return await asyncio.wait_for(scan(), timeout)
 
 
-async def fly(url: str) -> None:
+async def fly(url: str, hover: bool = False) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as mavsdk:
         await mavsdk.add_any_connection(url)
@@ -51,6 +52,9 @@ async def fly(url: str) -> None:
         await action.takeoff()
         await first(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 4.5, 60)
         print("took off", flush=True)
+        if hover:
+            print("hovering", flush=True)
+            await asyncio.sleep(3600.0)
         lat = home.latitude_deg - 4.0 / M_PER_DEG
         await action.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 5.0,
                                    0.0)
@@ -82,7 +86,7 @@ async def fly(url: str) -> None:
 
 def main() -> int:
     try:
-        asyncio.run(fly(sys.argv[1]))
+        asyncio.run(fly(sys.argv[1], hover=sys.argv[2:3] == ["hover"]))
     except Exception as exc:  # report the step that failed, as a script does
         print(f"failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
