@@ -27,7 +27,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m gcs.demo", description=__doc__)
     p.add_argument("--plan", default="bridge_inspection", help="a ready plan's name or a file")
-    p.add_argument("--speedup", type=float, default=3.0)
+    p.add_argument("--speedup", type=float, default=10.0,
+                   help="the SITL's speedup (default 10); the ground station follows its clock")
     p.add_argument("--out", type=Path, default=Path("demo-out"))
     args = p.parse_args(argv)
     plan = missions.load(args.plan) if Path(args.plan).exists() else \

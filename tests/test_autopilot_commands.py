@@ -64,7 +64,7 @@ class Bench:
             changes["position_ned_m"] = changes.pop("pos")
         if "vel" in changes:
             changes["velocity_ned_m_s"] = changes.pop("vel")
-        self.est = replace(e, **changes)
+        self.est = e._replace(**changes)
         return self
 
     def run(self, seconds: float) -> Bench:

@@ -51,7 +51,7 @@ def test_the_same_seed_is_the_same_flight_to_the_byte_and_another_seed_is_not(
     first = lockstep.fly_plan(plan, seed=4, out=tmp_path / "a")
     assert first.ok, first.lines()
     fly_elsewhere(4, tmp_path / "b", hash_seed="12345")
-    fly_elsewhere(5, tmp_path / "c", hash_seed="0")
+    assert lockstep.fly_plan(plan, seed=5, out=tmp_path / "c").ok
     a, b, c = (digests(tmp_path / n) for n in "abc")
     assert set(a) == {"2g4.tlog", "40m.tlog", "wired.tlog"}
     assert a == b  # another process, another hash seed: the same bytes

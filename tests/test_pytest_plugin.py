@@ -103,10 +103,9 @@ def test_typo(sitl):
 
 
 @pytest.mark.timeout(180)
-@pytest.mark.parametrize(("name", "tests"), [("sitl", 1), ("lockstep", 2)])
-def test_the_documented_examples_work_as_written(pytester: pytest.Pytester, name: str,
-                                                 tests: int) -> None:
-    pytester.makepyfile(**{f"test_doc_{name}": documented_example(name)})
+def test_the_documented_examples_work_as_written(pytester: pytest.Pytester) -> None:
+    pytester.makepyfile(test_doc_sitl=documented_example("sitl"),
+                        test_doc_lockstep=documented_example("lockstep"))
     result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--strict-markers",
                                            "-W", "error", "-q")
-    result.assert_outcomes(passed=tests)
+    result.assert_outcomes(passed=3)

@@ -54,10 +54,10 @@ def _mavsdk(url: str, *extra: str) -> subprocess.Popen[str]:
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("speedup", [5.0, 10.0])
-def test_mavsdk_flies_takeoff_goto_mission_land_over_2g4(tmp_path, speedup):
-    # Over the modelled 2.4 GHz radio, heartbeats at 1 Hz of wall time: 5-10 simulated seconds
-    # apart, more than FS_GCS_TIMEOUT, and no failsafe.
+def test_mavsdk_flies_takeoff_goto_mission_land_over_2g4_at_10x(tmp_path):
+    # Over the modelled 2.4 GHz radio, heartbeats at 1 Hz of wall time: 10 simulated seconds
+    # apart, twice FS_GCS_TIMEOUT, and no failsafe. (At 5x: the test after this one.)
+    speedup = 10.0
     with SitlProcess(tmp_path / "state", speedup=speedup, extra_args=BIG_PACK) as sitl:
         proc = _mavsdk(f"udpin://127.0.0.1:{sitl.ground_port('2g4')}")
         stdout, stderr = proc.communicate(timeout=280)
@@ -216,8 +216,8 @@ def _wpl(home_lat: float, home_lon: float) -> str:
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("speedup", [5.0, 10.0])
-def test_mavproxy_names_the_mode_loads_a_wpl_mission_and_flies_it(tmp_path, speedup):
+def test_mavproxy_names_the_mode_loads_a_wpl_mission_and_flies_it_at_5x(tmp_path):
+    speedup = 5.0  # (at 10x: the failsafe test after this one)
     with SitlProcess(tmp_path / "state", speedup=speedup, extra_args=BIG_PACK) as sitl, \
             mavproxy(sitl, tmp_path) as (proc, out, watch):
         assert watch.wait_heartbeat(timeout=60) is not None

@@ -123,11 +123,17 @@ class GcsMonitor:
         recent = self._intervals.get(source)
         return min(recent) if recent else self.assumed_period_s
 
+    def time_scale(self, source: GcsSource) -> float:
+        """Simulated seconds per second of ``source``'s own time: its heartbeat period when
+        sped up (at least 1), else 1. The vehicle's timers that wait on a ground station
+        (this failsafe, a mission upload's re-request and give-up) stretch by it."""
+        if not self.scale_by_period:
+            return 1.0
+        return max(1.0, self.period_s(source))
+
     def timeout_s(self, source: GcsSource, fs_gcs_timeout_s: float) -> float:
         """How long ``source`` may be silent before it counts as lost (module docstring)."""
-        if not self.scale_by_period:
-            return fs_gcs_timeout_s
-        return fs_gcs_timeout_s * max(1.0, self.period_s(source))
+        return fs_gcs_timeout_s * self.time_scale(source)
 
     def lost(self, now: float, fs_gcs_timeout_s: float) -> bool:
         """True once a GCS was heard and every one has been silent past its timeout."""

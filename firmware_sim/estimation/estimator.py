@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -99,10 +100,12 @@ class EstimatorParams:
         return cls(**base)
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
+class Estimate(NamedTuple):
     """The estimator's output at ``time_s``. NED metres and m/s, radians, body rates (rad/s).
-    ``eph_m``/``epv_m``: 1σ horizontal (radial) and vertical position uncertainty."""
+    ``eph_m``/``epv_m``: 1σ horizontal (radial) and vertical position uncertainty.
+
+    A named tuple, not a frozen dataclass: one is made every step, and a frozen dataclass
+    with sixteen fields costs several microseconds to build."""
 
     time_s: float
     position_ned_m: Vec3

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -61,8 +62,7 @@ class ImuParams:
         return self.accel_noise_density_m_s2_rt_hz * math.sqrt(self.rate_hz / 2.0)
 
 
-@dataclass(frozen=True, slots=True)
-class ImuSample:
+class ImuSample(NamedTuple):
     """One IMU reading: specific force (m/s²) and angular rate (rad/s), body FRD axes."""
 
     time_s: float

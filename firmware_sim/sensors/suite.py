@@ -13,6 +13,7 @@ phase: a sensor at rate f is read at t0 + k/f (to the caller's step), never drif
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,9 +40,9 @@ class SensorParams:
     compass: CompassParams = field(default_factory=CompassParams)
 
 
-@dataclass(frozen=True, slots=True)
-class Samples:
-    """What the sensors produced at one step; a field is None when that sensor was not due."""
+class Samples(NamedTuple):
+    """What the sensors produced at one step; a field is None when that sensor was not due.
+    (A named tuple: one is made every step.)"""
 
     time_s: float
     imu: ImuSample | None = None

@@ -38,7 +38,14 @@ from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
 from protocols.base import mavlink
 from protocols.command import CommandOutcome, CommandRequest, CommandServer, statustext_message
-from protocols.mission import MissionCleared, MissionItem, MissionReplaced, MissionServer
+from protocols.mission import (
+    ARDUPILOT_GIVE_UP_S,
+    ARDUPILOT_REREQUEST_S,
+    MissionCleared,
+    MissionItem,
+    MissionReplaced,
+    MissionServer,
+)
 from protocols.params import ParamServer
 
 M = mavlink
@@ -266,6 +273,11 @@ class Sitl:
             self._outbox[ep.name].extend(self.command_servers[ep.name].receive(msg, now))
         elif kind.startswith("MISSION_"):
             self._mission_link = ep.name
+            # An upload's re-request and give-up wait on the uploader: in its own time.
+            scale = self.autopilot.gcs.time_scale((ep.name, msg.get_srcSystem(),
+                                                   msg.get_srcComponent()))
+            self.mission.rerequest_s = ARDUPILOT_REREQUEST_S * scale
+            self.mission.give_up_s = ARDUPILOT_GIVE_UP_S * scale
             self._outbox[ep.name].extend(self.mission.receive(msg, now))
         elif kind.startswith("PARAM_"):
             self._outbox[ep.name].extend(self.param_servers[ep.name].receive(msg, now))
