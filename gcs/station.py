@@ -43,7 +43,10 @@ M = mavlink
 GCS_SYSID = 255
 GCS_COMPID = M.MAV_COMP_ID_MISSIONPLANNER  # 190, as MAVProxy and QGroundControl use
 HEARTBEAT_INTERVAL_S = 1.0
-TICK_S = 0.02
+# The timers' resolution: heartbeats, TIMESYNC, link expiry and the protocol clients' retries
+# are looked at every tick (0.05 s: loss is still declared within 1.45 s; the clients' shortest
+# timeout is 0.25 s).
+TICK_S = 0.05
 DEDUP_WINDOW_S = 0.5
 LINK_ORDER = ("wired", "2g4", "40m")
 

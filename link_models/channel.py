@@ -117,6 +117,11 @@ class _Direction:
         self.log_good_bit = 0.0  # log(1 − BER) with the current faults' extra loss
 
 
+def _floats(values: Any) -> list[float]:
+    """Plain floats from an array or a sequence (numpy's scalars are slow to compute with)."""
+    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
+
+
 class BandChannel:
     """One band's channel between the vehicle's radio and the ground's (a ``LinkSeam``).
 
@@ -214,7 +219,7 @@ class BandChannel:
                     now: float | None = None) -> None:
         """``update_geometry`` from the vehicle's CoM position and attitude quaternion, with
         the band's antenna offset (computed when next needed)."""
-        self._pose = (tuple(position_ned_m), tuple(attitude_wxyz), submerged)
+        self._pose = (_floats(position_ned_m), _floats(attitude_wxyz), submerged)
         if now is not None:
             self._advance(now)
 

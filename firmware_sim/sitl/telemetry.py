@@ -9,7 +9,7 @@ and SYS_STATUS reports the one powering the active system; water pressure is SCA
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from protocols.base import mavlink
 
@@ -31,8 +31,7 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
 
 
-@dataclass(frozen=True)
-class BatteryView:
+class BatteryView(NamedTuple):
     """One battery as telemetry shows it."""
 
     voltage_v: float
@@ -44,9 +43,10 @@ class BatteryView:
     function: int  # MAV_BATTERY_FUNCTION
 
 
-@dataclass(frozen=True)
-class Snapshot:
-    """Everything telemetry needs at one instant. SI units unless named otherwise; NED."""
+class Snapshot(NamedTuple):
+    """Everything telemetry needs at one instant. SI units unless named otherwise; NED.
+    (A named tuple: one is made at most every 10 ms, and a frozen dataclass of this many
+    fields cost a tenth of the endpoints' service.)"""
 
     time_boot_ms: int
     time_unix_usec: int

@@ -85,9 +85,10 @@ Hover ("model report")
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -193,7 +194,14 @@ NIMH_3S = Chemistry(
 def open_circuit_voltage(chemistry: Chemistry, soc: float) -> float:
     """Pack OCV (V) at state of charge ``soc`` (clamped to 0..1)."""
     s = min(1.0, max(0.0, float(soc)))
-    return chemistry.cells * float(np.interp(s, chemistry.soc_table, chemistry.cell_ocv_table))
+    soc_table, ocv_table = _tables(chemistry)
+    return chemistry.cells * float(np.interp(s, soc_table, ocv_table))
+
+
+@functools.cache
+def _tables(chemistry: Chemistry) -> tuple[np.ndarray, np.ndarray]:
+    """The chemistry's tables as arrays, once (np.interp converts tuples on every call)."""
+    return np.asarray(chemistry.soc_table), np.asarray(chemistry.cell_ocv_table)
 
 
 def max_power_w(ocv_v: float, resistance_ohm: float) -> float:
@@ -300,7 +308,7 @@ def discharge(state: BatteryState, power_w: float, dt_s: float,
     ocv = state.ocv_v
     op = operating_point(ocv, state.resistance_ohm, power_w, current_a)
     used = state.charge_used_mah + op.current_a * dt_s * MAH_PER_AMP_SECOND
-    new_state = replace(state, charge_used_mah=used)
+    new_state = BatteryState(state.chemistry, state.capacity_mah, state.resistance_ohm, used)
     chem = state.chemistry
     reading = BatteryReading(
         voltage_v=op.voltage_v,
