@@ -35,9 +35,8 @@ FULL = (battery.discharge(battery.aerial_battery(P), 0.0, 0.0, 0.15)[1],
 def estimate(t: float, pos=(0.0, 0.0, -0.05), vel=(0.0, 0.0, 0.0), gps_ok=True,
              in_water=False, eph=2.4) -> Estimate:
     q = tuple(float(v) for v in euler_to_quat(0.0, 0.0, 0.0))
-    lat, lon, alt = HOME.ned_to_geodetic(*pos)
     return Estimate(t, pos, vel, q, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), -pos[2], pos[2], eph,
-                    0.05, gps_ok, not gps_ok, in_water, lat, lon, alt)
+                    0.05, gps_ok, not gps_ok, in_water, HOME)
 
 
 class Bench:

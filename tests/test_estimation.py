@@ -332,7 +332,7 @@ def test_estimate_fields_are_consistent(dive: Run) -> None:
     assert isinstance(e, Estimate)
     assert e.altitude_m == -e.position_ned_m[2] and e.depth_m == e.position_ned_m[2]
     lat, lon, alt = DEFAULT_HOME.ned_to_geodetic(*e.position_ned_m)
-    assert (e.lat_deg, e.lon_deg, e.alt_amsl_m) == pytest.approx((lat, lon, alt))
+    assert e.geodetic() == pytest.approx((lat, lon, alt))
     assert quat_to_euler(np.array(e.quaternion)) == pytest.approx(e.euler_rad, abs=1e-12)
     assert math.isclose(sum(c * c for c in e.quaternion), 1.0, rel_tol=1e-12)
     assert e.time_s == pytest.approx(dive.t[-1])

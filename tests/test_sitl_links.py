@@ -59,7 +59,7 @@ def test_2g4_dies_under_water_and_40m_carries_on(tmp_path):
         floating = run(5.0)
         assert floating["2g4"] > 20 and floating["40m"] > 10  # both links up afloat
 
-        lat, lon = sitl.estimate.lat_deg, sitl.estimate.lon_deg
+        lat, lon, _ = sitl.estimate.geodetic()
         assert ap.set_mode(Mode.AQUA_GUIDED, sitl.time_s).reason is None
         assert ap.reposition(lat, lon, -1.5, sitl.time_s).reason is None
         run(15.0, beat=("wired",))

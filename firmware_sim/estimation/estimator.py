@@ -104,6 +104,9 @@ class Estimate(NamedTuple):
     """The estimator's output at ``time_s``. NED metres and m/s, radians, body rates (rad/s).
     ``eph_m``/``epv_m``: 1σ horizontal (radial) and vertical position uncertainty.
 
+    ``geodetic()``: the position as latitude, longitude (degrees) and altitude AMSL (m), from
+    ``home``; worked out when asked (telemetry), not at every step.
+
     A named tuple, not a frozen dataclass: one is made every step, and a frozen dataclass
     with sixteen fields costs several microseconds to build."""
 
@@ -120,9 +123,11 @@ class Estimate(NamedTuple):
     gps_ok: bool
     dead_reckoning: bool
     in_water: bool
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
+    home: Home = DEFAULT_HOME
+
+    def geodetic(self) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_amsl_m) of ``position_ned_m``."""
+        return self.home.ned_to_geodetic(*self.position_ned_m)
 
 
 class Estimator:
@@ -380,7 +385,6 @@ class Estimator:
     def _estimate(self) -> Estimate:
         n, e, d = self.axes
         q = self.attitude.q
-        lat, lon, alt = self.home.ned_to_geodetic(n.p, e.p, d.p)
         gps_ok = not self._dr and self._h_init
         eph = math.sqrt(max(0.0, n.P00) + max(0.0, e.P00))
         if gps_ok and eph < self._gps_eph_m:
@@ -388,7 +392,7 @@ class Estimator:
         return Estimate(
             self._time_s, (n.p, e.p, d.p), (n.v, e.v, d.v), q, euler_from_quat(*q),
             self.attitude.rates(), -d.p, d.p, eph, math.sqrt(max(0.0, d.P00)),
-            gps_ok, self._dr, self._in_water, lat, lon, alt)
+            gps_ok, self._dr, self._in_water, self.home)
 
     @property
     def gyro_bias_rad_s(self) -> Vec3:

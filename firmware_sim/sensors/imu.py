@@ -32,7 +32,8 @@ from typing import NamedTuple
 import numpy as np
 
 from firmware_sim.sensors.noise import NormalStream
-from firmware_sim.sensors.truth import Vec3, body_rates, rotation, specific_force_body
+from firmware_sim.sensors.truth import Vec3, quaternion_rotation
+from firmware_sim.vehicle.state import QUAT, VEL
 
 G0 = 9.80665
 
@@ -109,8 +110,16 @@ class Imu:
                 gb[i] += kg * n[6 + i]
                 ab[i] += ka * n[9 + i]
         self._last_t = t
-        f = specific_force_body(x, xdot, w.gravity, rotation(x))
-        rp, rq, rr = body_rates(x)
+        # The truth's floats at once (one conversion, not one per quantity), then what
+        # truth.specific_force_body and body_rates compute, term for term.
+        s = x.tolist()
+        r = quaternion_rotation(s[QUAT], s[QUAT + 1], s[QUAT + 2], s[QUAT + 3])
+        u, v, w_, rp, rq, rr = s[VEL:VEL + 6]
+        du, dv, dw = xdot[VEL:VEL + 3].tolist()
+        g = w.gravity
+        f = (du + rq * w_ - rr * v - g * r[6],
+             dv + rr * u - rp * w_ - g * r[7],
+             dw + rp * v - rq * u - g * r[8])
         gs, as_ = self._gs, self._as
         gl, al = p.gyro_range_rad_s, p.accel_range_m_s2
         gyro = (_clip(rp + gb[0] + gs * n[0], gl),

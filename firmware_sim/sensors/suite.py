@@ -12,6 +12,7 @@ phase: a sensor at rate f is read at t0 + k/f (to the caller's step), never drif
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -98,6 +99,9 @@ class SensorSuite:
                        _Schedule(p.compass.rate_hz))
         self._world: object | None = None
         self._compiled: WorldParams | None = None
+        # When the next of the slow sensors (all but the IMU) is due: most steps only the
+        # IMU is, and asking each of the others costs more than the IMU's own sample.
+        self._slow_next = -math.inf
 
     def _world_params(self, world: World | WorldParams) -> WorldParams:
         if isinstance(world, WorldParams):
@@ -112,14 +116,19 @@ class SensorSuite:
         ``xdot`` and the diagnostics ``diag`` of ``dynamics.evaluate``."""
         w = self._world_params(world)
         s_imu, s_gps, s_baro, s_depth, s_mag = self._sched
-        return Samples(
-            t,
-            self.imu.sample(x, xdot, diag, w, t) if s_imu.due(t) else None,
+        imu = self.imu.sample(x, xdot, diag, w, t) if s_imu.due(t) else None
+        if t + _EPS_S < self._slow_next:
+            return Samples(t, imu)
+        out = Samples(
+            t, imu,
             self.gps.sample(x, xdot, diag, w, t) if s_gps.due(t) else None,
             self.baro.sample(x, xdot, diag, w, t) if s_baro.due(t) else None,
             self.depth.sample(x, xdot, diag, w, t) if s_depth.due(t) else None,
             self.compass.sample(x, xdot, diag, w, t) if s_mag.due(t) else None,
         )
+        self._slow_next = min(s_gps.next_s, s_baro.next_s, s_depth.next_s,  # type: ignore
+                              s_mag.next_s)
+        return out
 
     def sample_vehicle(self, sim) -> Samples:
         """The samples due now from a ``VehicleSim``: its state, the ẋ and diagnostics it

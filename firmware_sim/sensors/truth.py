@@ -32,7 +32,11 @@ def _floats(x: np.ndarray, start: int, count: int) -> list[float]:
 
 def rotation(x: np.ndarray) -> Rot:
     """Row-major body → world rotation matrix of the state's quaternion (normalised)."""
-    w, qx, qy, qz = _floats(x, QUAT, 4)
+    return quaternion_rotation(*_floats(x, QUAT, 4))
+
+
+def quaternion_rotation(w: float, qx: float, qy: float, qz: float) -> Rot:
+    """Row-major body → world rotation matrix of the quaternion (w, x, y, z), normalised."""
     n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
     w, qx, qy, qz = w / n, qx / n, qy / n, qz / n
     return (1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - w * qz), 2.0 * (qx * qz + w * qy),

@@ -403,6 +403,7 @@ class Sitl:
         est = self.loop.estimate if self.loop.estimate is not None else \
             self.loop.estimator.current()
         ap, sim = self.autopilot, self.sim
+        lat, lon, alt = est.geodetic()
         gps, depth = self.loop.last_gps, self.loop.last_depth
         vn, ve, _ = gps.vel_ned_m_s if gps is not None and gps.vel_ned_m_s else (0.0, 0.0, 0.0)
         gps_fix = gps is not None and gps.fix_type >= 2 and gps.lat_deg is not None
@@ -425,7 +426,7 @@ class Sitl:
             landed_state=ap.landed_state, medium=int(ap.medium),
             position_ned_m=est.position_ned_m, velocity_ned_m_s=est.velocity_ned_m_s,
             euler_rad=est.euler_rad, rates_rad_s=est.rates_body_rad_s,
-            lat_deg=est.lat_deg, lon_deg=est.lon_deg, alt_amsl_m=est.alt_amsl_m,
+            lat_deg=lat, lon_deg=lon, alt_amsl_m=alt,
             relative_alt_m=est.altitude_m, home_lat_deg=home_lat, home_lon_deg=home_lon,
             home_alt_amsl_m=home_alt,
             gps_fix_type=gps.fix_type if gps is not None else 0,
