@@ -26,9 +26,11 @@ $(TEST_STAMP): pyproject.toml | $(PY)
 demo: $(STAMP)
 	$(PY) -m gcs.demo --out demo-out
 
+# One worker per core, each test file on one worker (its module fixtures built once): the
+# suite is CPU-bound now that the ground station's flights run in lockstep.
 test: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 bench: $(TEST_STAMP)
 	$(PY) -m benchmarks
