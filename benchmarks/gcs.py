@@ -9,10 +9,11 @@
    ``SPEEDUP`` (10x): at real time a 200-item upload at 20 % loss takes about two minutes
    (ours once: 124 s; the vehicle re-requests a lost item after 1 s, as ArduPilot does, and
    the SITL's round trip is about 27 ms) and MAVProxy's download longer still, which does not
-   fit a benchmark run. The speed-up
-   scales the vehicle's timers and its 50 Hz link service for both ground stations alike; the
-   ground stations' own timers (ours: 0.25 s per item, 1.5 s per ACK; MAVProxy: 2 s before it
-   re-requests) run in wall time. Each trial uploads a different mission (altitudes differ).
+   fit a benchmark run. The speed-up scales the vehicle's timers and its link service for
+   both ground stations alike; ours runs its own timers on the vehicle's clock as it does
+   against any sped-up SITL (docs/time.md: its retries count simulated seconds), MAVProxy
+   its in wall time (2 s before it re-requests), as a user sees them side by side. Each
+   trial uploads a different mission (altitudes differ).
 
    - Times: wall seconds from the call (ours) or from writing the command to MAVProxy's stdin
      to: ours, the call returning (the vehicle's MISSION_ACK received; all items received);

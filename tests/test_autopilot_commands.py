@@ -72,7 +72,7 @@ class Bench:
                 for link in self.links:
                     self.ap.gcs_heartbeat(link, self.t)
                 self._hb = self.t + 1.0
-            self.est = replace(self.est, time_s=self.t)
+            self.est = self.est._replace(time_s=self.t)
             self.ap.update(self.est, self.batteries, self.t)
             self.t += 0.0025
             self.events.extend(self.ap.take_events())

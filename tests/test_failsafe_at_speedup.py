@@ -89,6 +89,7 @@ def test_in_lockstep_a_slow_beating_station_flies_on_and_is_lost_when_it_stops()
     config = SitlConfig(seed=3, vehicle_params={"lipo_capacity_mah": "5000"})
     seen = lockstep.run(main, config, links=("2g4", "wired"), heartbeat_interval_s=10.0)
     assert seen["mode_after_hover"] == float(Mode.GUIDED)
-    assert seen["give_up_s"] == pytest.approx(ARDUPILOT_GIVE_UP_S * 10.0)
+    # Its heartbeats come every 10 s, on the station's 50 ms tick.
+    assert seen["give_up_s"] == pytest.approx(ARDUPILOT_GIVE_UP_S * 10.0, rel=0.01)
     # Its last heartbeat came at most a period before it stopped: lost 40-50 s later.
     assert 40.0 <= seen["rtl_after_s"] <= 51.0, seen

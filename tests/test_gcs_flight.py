@@ -78,9 +78,10 @@ def test_blackout_of_both_radios_under_water_is_waited_out() -> None:
     bands = {d["band"] for d in dip.dark}
     assert bands == {"2g4", "40m"}, dip.dark
     # A 12 s blackout of simulated time, seen from the last message before it to the first
-    # after: on one clock, the ground station measures it to within a message interval.
+    # after (frames already in the air when it began still land): on one clock, the ground
+    # station measures it to within a message interval.
     dark_40m = max(d["duration_s"] for d in dip.dark if d["band"] == "40m")
-    assert 12.0 <= dark_40m < 14.0, dip.dark
+    assert 11.5 <= dark_40m < 14.0, dip.dark
 
 
 def test_resume_after_the_ground_station_restarts() -> None:
