@@ -37,7 +37,7 @@ and beat in wall time: fly those against ``amphib-sitl``), and a wall-clock time
 from __future__ import annotations
 
 import asyncio
-import contextlib
+import functools
 import math
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import replace
@@ -54,7 +54,7 @@ from gcs.errors import GcsError
 from gcs.sequencer import EventCallback, FlightSummary, Timeouts, fly
 from gcs.station import HEARTBEAT_INTERVAL_S, GroundStation
 from gcs.transport import MemoryPipe
-from gcs.virtual_time import run_virtual
+from gcs.virtual_time import VirtualTimeLoop, run_virtual
 from link_models.link_faults import LinkFaults
 
 T = TypeVar("T")
@@ -146,20 +146,15 @@ class Lockstep:
         return Sitl(config, {n: _VehiclePort(n, p) for n, p in self._pipes.items()},
                     state_dir=state, wall_epoch_us=LOCKSTEP_EPOCH_US, log=self._log)
 
-    async def _drive(self, max_sim_s: float) -> None:
-        """Step the vehicle to each service instant of simulated time as the clock reaches it:
-        at each 10 ms, its physics up to that instant, then its endpoints there."""
-        loop = asyncio.get_running_loop()
-        period = COMMS_DIVIDER / self.config.rate_hz
-        ticks = 0
-        while (ticks + 1) * period <= max_sim_s:
-            ticks += 1
-            await asyncio.sleep(ticks * period - loop.time())
-            sitl = self.sitl
-            for _ in range(COMMS_DIVIDER):
-                sitl.step()
-        raise LockstepTimeoutError(f"lockstep: still running after {max_sim_s:g} s of "
-                                   "simulated time")
+    def _tick(self, loop: asyncio.AbstractEventLoop, max_sim_s: float) -> None:
+        """At each 10 ms of simulated time (the loop's ``every``): the vehicle's physics up to
+        that instant, then its endpoints there."""
+        if loop.time() > max_sim_s + 1e-9:
+            raise LockstepTimeoutError(f"lockstep: still running after {max_sim_s:g} s of "
+                                       "simulated time")
+        sitl = self.sitl
+        for _ in range(COMMS_DIVIDER):
+            sitl.step()
 
 
 def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = None, *,
@@ -188,35 +183,23 @@ def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = No
 
     async def world() -> T:
         loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
         ls = Lockstep(config, {name: MemoryPipe(loop) for name in LINKS}, options, vehicle_log)
         try:
             async with ls.station:
                 for line in ("lockstep: tlog stamps are simulated time",
                              f"simulated 0 s is {LOCKSTEP_EPOCH}", f"lockstep seed {config.seed}"):
                     ls.station.note(line)
-                return await _race(main(ls), ls._drive(max_sim_s))
+                loop.every(COMMS_DIVIDER / config.rate_hz,
+                           functools.partial(ls._tick, loop, max_sim_s))
+                try:
+                    return await main(ls)
+                finally:
+                    loop.every(None)
         finally:
             ls.sitl.close()
 
     return run_virtual(world)
-
-
-async def _race(main: Awaitable[T], driver: Awaitable[None]) -> T:
-    """``main``'s result; the driver's error (a timeout, a SITL failure) if it ends first."""
-    main_task = asyncio.ensure_future(main)
-    drive_task = asyncio.ensure_future(driver)
-    try:
-        await asyncio.wait((main_task, drive_task), return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        for task in (main_task, drive_task):
-            if not task.done():
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await task
-    if main_task.done() and not main_task.cancelled():
-        return main_task.result()
-    drive_task.result()  # raises why the vehicle stopped
-    raise LockstepError("lockstep: the vehicle stopped")  # pragma: no cover - result() raised
 
 
 # -- flying a plan --------------------------------------------------------------------------

@@ -109,3 +109,36 @@ def test_a_virtual_loop_with_nothing_to_wake_it_says_so() -> None:
             loop.run_until_complete(stuck())
     finally:
         loop.close()
+
+
+def test_a_clocked_process_ticks_at_each_multiple_before_that_instants_timers() -> None:
+    seen: list[tuple[str, float]] = []
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+        loop.every(0.25, lambda: seen.append(("tick", loop.time())))
+        loop.call_at(0.5, lambda: seen.append(("timer", loop.time())))
+        await asyncio.sleep(1.0)
+        loop.every(None)
+        await asyncio.sleep(1.0)  # detached: no more ticks
+
+    run_virtual(main)
+    assert seen == [("tick", 0.25), ("tick", 0.5), ("timer", 0.5), ("tick", 0.75),
+                    ("tick", 1.0)]
+
+
+def test_a_tick_that_raises_ends_the_run_with_its_error() -> None:
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        assert isinstance(loop, VirtualTimeLoop)
+
+        def tick() -> None:
+            if loop.time() >= 3.0:
+                raise RuntimeError("the world stopped at 3 s")
+
+        loop.every(1.0, tick)
+        await asyncio.get_running_loop().create_future()  # only the ticks keep it going
+
+    with pytest.raises(RuntimeError, match="stopped at 3 s"):
+        run_virtual(main)
