@@ -106,8 +106,7 @@ class Lockstep:
         self._log = log
         self.restarts = 0
         self.sitl = self._new_sitl()
-        self.faults = LinkFaults(LocalFaultClient(self.sitl.channels, lambda: self.sitl.time_s,
-                                                  config.sysid))
+        self.faults = LinkFaults(self._fault_client())
         self.station = self.new_station()
 
     @property
@@ -135,9 +134,12 @@ class Lockstep:
         self.sitl.close()
         self.restarts += 1
         self.sitl = self._new_sitl()
-        self.faults.client = LocalFaultClient(self.sitl.channels, lambda: self.sitl.time_s,
-                                              self.config.sysid)
+        self.faults.client = self._fault_client()
         return self.sitl
+
+    def _fault_client(self) -> LocalFaultClient:
+        sitl = self.sitl
+        return LocalFaultClient(sitl.channels, lambda: sitl.time_s, self.config.sysid)
 
     def _new_sitl(self) -> Sitl:
         config = self.config
