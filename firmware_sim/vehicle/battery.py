@@ -368,15 +368,30 @@ def aquatic_motor_power_w(thrusts_effective: Sequence[float] | np.ndarray,
     thruster draws w |T|^1.5 / sqrt(2ρA) / efficiency with T its own thrust (T_e / w, capped at
     its rating): the module docstring explains the wetted-disc reasoning.
     """
-    limits = (p.heave_thrust_max_n, p.rear_thrust_max_n, p.rear_thrust_max_n)
-    total = 0.0
-    for t_eff, wet, limit in zip(thrusts_effective, wetness, limits, strict=True):
-        w = min(1.0, max(0.0, float(wet)))
-        if w <= 1e-9:
-            continue
-        own = min(limit, abs(float(t_eff)) / w)
-        total += w * thruster_shaft_power_w(own, fluid_density, p)
-    return total / p.thruster_efficiency
+    return ThrusterLoad(p, fluid_density).power_w(thrusts_effective, wetness)
+
+
+class ThrusterLoad:
+    """``aquatic_motor_power_w`` for one vehicle in one fluid, its constants worked out once
+    (a simulation asks fifty times a second)."""
+
+    __slots__ = ("_efficiency", "_limits", "_root")
+
+    def __init__(self, p: VehicleParams, fluid_density: float) -> None:
+        self._limits = (p.heave_thrust_max_n, p.rear_thrust_max_n, p.rear_thrust_max_n)
+        self._root = math.sqrt(2.0 * fluid_density * thruster_disc_area_m2(p))
+        self._efficiency = p.thruster_efficiency
+
+    def power_w(self, thrusts_effective: Sequence[float] | np.ndarray,
+                wetness: Sequence[float] | np.ndarray) -> float:
+        total = 0.0
+        for t_eff, wet, limit in zip(thrusts_effective, wetness, self._limits, strict=True):
+            w = min(1.0, max(0.0, float(wet)))
+            if w <= 1e-9:
+                continue
+            own = min(limit, abs(float(t_eff)) / w)
+            total += w * (abs(own) ** 1.5 / self._root)
+        return total / self._efficiency
 
 
 def aquatic_power_w(thrusts_effective: Sequence[float] | np.ndarray,

@@ -7,7 +7,12 @@ from __future__ import annotations
 import numpy as np
 
 from firmware_sim.vehicle import battery
-from firmware_sim.vehicle.dynamics import D_THRUSTER_THRUST, D_THRUSTER_WET, evaluate
+from firmware_sim.vehicle.dynamics import (
+    D_ROTOR_SHAFT_POWER,
+    D_THRUSTER_THRUST,
+    D_THRUSTER_WET,
+    evaluate,
+)
 from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ, step_evaluate
 from firmware_sim.vehicle.medium import Medium, classify
 from firmware_sim.vehicle.params import VehicleParams
@@ -37,6 +42,8 @@ class VehicleSim:
         self.xdot, self.diag = evaluate(self.state, self.input, params, self.world_params)
         self.aerial_reading = battery.discharge(self.aerial, 0.0, 0.0)[1]
         self.aquatic_reading = battery.discharge(self.aquatic, 0.0, 0.0)[1]
+        self._thrusters = battery.ThrusterLoad(params, self.world_params.fluid_density)
+        self._motor_efficiency = params.motor_efficiency
 
     @property
     def medium(self) -> Medium:
@@ -57,13 +64,15 @@ class VehicleSim:
         diag = self.diag
         # The rotors' power changes within a step (30 ms motors): average it; the thrusters'
         # (100 ms) is sampled once per period.
-        self._aerial_j += battery.aerial_motor_power_w(diag, p) * self.dt_s
+        # battery.aerial_motor_power_w, term for term
+        shaft = diag.item(D_ROTOR_SHAFT_POWER)
+        self._aerial_j += (shaft if shaft > 0.0 else 0.0) / self._motor_efficiency * self.dt_s
         self._battery_s += self.dt_s
         if self._battery_s >= BATTERY_PERIOD_S - 1e-12:
             span = self._battery_s
-            aquatic_w = battery.aquatic_motor_power_w(
-                diag[D_THRUSTER_THRUST:D_THRUSTER_THRUST + 3],
-                diag[D_THRUSTER_WET:D_THRUSTER_WET + 3], self.world_params.fluid_density, p)
+            aquatic_w = self._thrusters.power_w(
+                diag[D_THRUSTER_THRUST:D_THRUSTER_THRUST + 3].tolist(),
+                diag[D_THRUSTER_WET:D_THRUSTER_WET + 3].tolist())
             self.aerial, self.aerial_reading = battery.discharge(
                 self.aerial, self._aerial_j / span, span, current_a=p.aerial_avionics_current_a)
             self.aquatic, self.aquatic_reading = battery.discharge(
