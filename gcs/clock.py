@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-FIRST_WINDOW_S = 0.5  # wall seconds of samples before the first estimate ...
+FIRST_WINDOW_S = 0.2  # wall seconds of samples before the first estimate ...
 WINDOW_S = 2.0  # ... and between later ones
 GAP_S = 1.0  # wall seconds without a sample restart the window (a dark period)
 STALE_S = 10.0  # a vehicle not heard for this long (wall) no longer sets the rate

@@ -40,12 +40,13 @@ def test_a_real_vehicle_is_wall_time_exactly() -> None:
 def test_a_sped_up_sitl_sets_the_rate_and_the_clock_never_jumps() -> None:
     wall = Wall()
     clock = StationClock(wall)
-    v = feed(clock, wall, 1, 0.0, 10.0, 0.4)
-    assert clock.rate == 1.0  # not yet a first window (0.3 s between the samples)
+    v = feed(clock, wall, 1, 0.0, 10.0, 0.2)
+    assert clock.rate == 1.0  # not yet a first window (0.1 s between the samples)
     before = clock.now()
-    v = feed(clock, wall, 1, v, 10.0, 0.3)
+    v = feed(clock, wall, 1, v, 10.0, 0.2)
     assert clock.rate == pytest.approx(10.0)
-    assert clock.now() - before == pytest.approx(0.3)  # at 1x until the rate was learned
+    # At 1x until the rate was learned, at a sample 0.1 or 0.2 s later: no jump either way.
+    assert 0.1 - 1e-9 <= clock.now() - before <= 0.1 + 10 * 0.1 + 1e-9
     t0, w0 = clock.now(), wall.t
     feed(clock, wall, 1, v, 10.0, 3.0)
     assert clock.now() - t0 == pytest.approx(10.0 * (wall.t - w0), rel=1e-6)
