@@ -1,14 +1,10 @@
 """Link faults as a test or script injects them: ``LinkFaults`` over any ``FaultRequester``
-(the zenoh ``FaultClient`` of a SITL process, or lockstep's in-process client), with context
-managers that remove what they added::
-
-    with link_faults.blackout("2g4", seconds=5):   # removed on leaving the block
-        ...
-    link_faults.degrade("40m", extra_loss_db=20, direction="down")   # until cleared
-    link_faults.active()          # [{"band": "40m", "id": 2, "kind": "degrade", ...}]
-    link_faults.clear()           # every band; or clear("2g4", kind="blackout")
-
-Durations are simulated seconds. A request the SITL refuses raises
+(the zenoh ``FaultClient`` of a SITL process, or lockstep's in-process client). Each
+injecting method (``blackout``, ``degrade``, ``corrupt``, ``duplicate``, ``reorder``,
+``bandwidth``, ``inject``, ``schedule``) returns a ``FaultHandle`` that, used as a context
+manager, removes what it added; ``active``, ``state`` and ``clear`` look and tidy up. The
+pytest plugin's ``link_faults`` fixture is one (its docstring has the examples). Durations
+are simulated seconds; a request the SITL refuses raises
 ``link_models.zenoh_session.FaultRefusedError`` with the reason.
 """
 
