@@ -1,6 +1,7 @@
 """The GCS failsafe in a sped-up SITL (docs/time.md): each ground station may be silent for
 FS_GCS_TIMEOUT of its own heartbeat periods, or FS_GCS_TIMEOUT simulated seconds if longer;
-the vehicle's mission upload timers stretch by the same factor for the uploader."""
+the vehicle's mission upload timers (re-request, give-up) stretch by the same factor for the
+uploader."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from firmware_sim.autopilot.failsafe import GcsMonitor
 from firmware_sim.sitl.vehicle import SitlConfig
 from gcs import lockstep
 from protocols.base import mavlink
-from protocols.mission import ARDUPILOT_GIVE_UP_S, MissionItem
+from protocols.mission import ARDUPILOT_GIVE_UP_S, ARDUPILOT_REREQUEST_S, MissionItem
 from protocols.modes import Mode
 
 M = mavlink
@@ -79,6 +80,7 @@ def test_in_lockstep_a_slow_beating_station_flies_on_and_is_lost_when_it_stops()
                              x=517463000 - 100 * i, y=-12585000, z=5.0) for i in range(3)]
         await v.upload_mission(items)
         seen["give_up_s"] = ls.sitl.mission.give_up_s
+        seen["rerequest_s"] = ls.sitl.mission.rerequest_s
         await gs.close()  # it falls silent
         silent_at = ls.time_s
         while ls.sitl.autopilot.mode != Mode.RTL and ls.time_s < silent_at + 200.0:
@@ -91,5 +93,6 @@ def test_in_lockstep_a_slow_beating_station_flies_on_and_is_lost_when_it_stops()
     assert seen["mode_after_hover"] == float(Mode.GUIDED)
     # Its heartbeats come every 10 s, on the station's 50 ms tick.
     assert seen["give_up_s"] == pytest.approx(ARDUPILOT_GIVE_UP_S * 10.0, rel=0.01)
+    assert seen["rerequest_s"] == pytest.approx(ARDUPILOT_REREQUEST_S * 10.0, rel=0.01)
     # Its last heartbeat came at most a period before it stopped: lost 40-50 s later.
     assert 40.0 <= seen["rtl_after_s"] <= 51.0, seen

@@ -126,7 +126,7 @@ class GcsMonitor:
     def time_scale(self, source: GcsSource) -> float:
         """Simulated seconds per second of ``source``'s own time: its heartbeat period when
         sped up (at least 1), else 1. The vehicle's timers that wait on a ground station
-        (this failsafe, a mission upload's give-up) stretch by it."""
+        (this failsafe, a mission upload's re-request and give-up) stretch by it."""
         if not self.scale_by_period:
             return 1.0
         return max(1.0, self.period_s(source))

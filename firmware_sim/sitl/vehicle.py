@@ -40,6 +40,7 @@ from protocols.base import mavlink
 from protocols.command import CommandOutcome, CommandRequest, CommandServer, statustext_message
 from protocols.mission import (
     ARDUPILOT_GIVE_UP_S,
+    ARDUPILOT_REREQUEST_S,
     MissionCleared,
     MissionItem,
     MissionReplaced,
@@ -272,11 +273,13 @@ class Sitl:
             self._outbox[ep.name].extend(self.command_servers[ep.name].receive(msg, now))
         elif kind.startswith("MISSION_"):
             self._mission_link = ep.name
-            # An upload gives up on its uploader in the uploader's own time (a client on wall
-            # time is not dropped ten times too early at 10x); it still asks again after 1 s
-            # of its own, which only speeds up the recovery from a lost frame.
-            self.mission.give_up_s = ARDUPILOT_GIVE_UP_S * self.autopilot.gcs.time_scale(
-                (ep.name, msg.get_srcSystem(), msg.get_srcComponent()))
+            # An upload waits on its uploader in the uploader's own time: a client on wall
+            # time is neither dropped ten times too early at 10x nor asked again ten times a
+            # second (MAVSDK counts each repeated request as one of its five retries).
+            scale = self.autopilot.gcs.time_scale((ep.name, msg.get_srcSystem(),
+                                                   msg.get_srcComponent()))
+            self.mission.rerequest_s = ARDUPILOT_REREQUEST_S * scale
+            self.mission.give_up_s = ARDUPILOT_GIVE_UP_S * scale
             self._outbox[ep.name].extend(self.mission.receive(msg, now))
         elif kind.startswith("PARAM_"):
             self._outbox[ep.name].extend(self.param_servers[ep.name].receive(msg, now))
