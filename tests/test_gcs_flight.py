@@ -139,7 +139,7 @@ def test_a_sitl_at_10x_is_flown_with_no_extra_option(tmp_path: Path) -> None:
             args += ["--connect", f"{name}={url}"]
         done = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT)
         log = list(sitl.log_lines)
-    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.returncode == 0, done.stdout + done.stderr + "\nSITL:\n" + "\n".join(log)
     assert "item 2 of 3" in done.stdout and "completed" in done.stdout
     assert "2g4 lost (expected under water)" in done.stdout
     # No GCS failsafe while it flew; once it has gone, the landed vehicle disarms on one.

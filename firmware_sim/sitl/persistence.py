@@ -3,14 +3,22 @@
 Every write is atomic: a temporary file in the same directory, flushed and fsynced, then
 renamed over the old one, and the directory fsynced, so a crash leaves the old file or the new
 one, never half of either.
+
+The writes happen on a thread of their own, as a flight controller's storage is written by
+its I/O thread and never by its main loop: an fsync can take a second on a busy disk, and a
+vehicle that stops flying and answering for that second loses its links (a mission upload's
+MISSION_ACK would wait on the disk). A save queues the newest contents of its file, a later
+save of the same file replaces a queued one, ``flush`` waits for the disk and ``close`` flushes
+and stops the thread. A failed write is kept for ``take_errors``, not raised.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import tempfile
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -45,9 +53,13 @@ def atomic_write_json(path: Path, data: Any) -> None:
 
 
 class StateDir:
-    """Parameters (name -> value) and the mission (a list of item dicts) under ``root``."""
+    """Parameters (name -> value) and the mission (a list of item dicts) under ``root``.
 
-    def __init__(self, root: Path, wipe: bool = False) -> None:
+    ``write`` is how one file is written (None: ``atomic_write_json``, looked up when the
+    directory opens, so that a test can put a slow or failing disk in its place)."""
+
+    def __init__(self, root: Path, wipe: bool = False,
+                 write: Callable[[Path, Any], None] | None = None) -> None:
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
             raise StateDirError(f"--state-dir {self.root}: exists and is not a directory")
@@ -62,6 +74,13 @@ class StateDir:
         except OSError as exc:
             raise StateDirError(f"--state-dir {self.root}: cannot write there ({exc.strerror})"
                                 ) from None
+        self._write = write or atomic_write_json
+        self._pending: dict[str, Any] = {}  # file name -> the document to write, oldest first
+        self._writing = False
+        self._closed = False
+        self._errors: list[str] = []
+        self._changed = threading.Condition()
+        self._writer: threading.Thread | None = None
 
     def _load(self, name: str, kind: type) -> Any:
         path = self.root / name
@@ -84,15 +103,64 @@ class StateDir:
         return {str(k): float(v) for k, v in data.items()}
 
     def save_params(self, values: dict[str, float]) -> None:
-        atomic_write_json(self.root / PARAMS_FILE, {"version": FORMAT_VERSION, "data": values})
+        """Queue ``values`` (which the caller no longer changes) for ``params.json``."""
+        self._queue(PARAMS_FILE, values)
 
     def load_mission(self) -> list[dict[str, Any]]:
         """The saved mission items ([] when none)."""
         return self._load(MISSION_FILE, list) or []
 
     def save_mission(self, items: list[dict[str, Any]]) -> None:
-        atomic_write_json(self.root / MISSION_FILE, {"version": FORMAT_VERSION, "data": items})
+        """Queue ``items`` (which the caller no longer changes) for ``mission.json``."""
+        self._queue(MISSION_FILE, items)
 
-    def wipe(self) -> None:
-        shutil.rmtree(self.root, ignore_errors=True)
-        self.root.mkdir(parents=True, exist_ok=True)
+    def take_errors(self) -> list[str]:
+        """The writes that failed since the last call, one line each (what and why)."""
+        with self._changed:
+            errors, self._errors = self._errors, []
+        return errors
+
+    def flush(self, timeout_s: float | None = None) -> bool:
+        """Wait until every queued save is on disk (False: still writing after ``timeout_s``)."""
+        with self._changed:
+            return self._changed.wait_for(lambda: not self._pending and not self._writing,
+                                          timeout_s)
+
+    def close(self) -> None:
+        """Write what is queued, then stop the writer; later saves are refused."""
+        with self._changed:
+            self._closed = True
+            self._changed.notify_all()
+        if self._writer is not None:
+            self._writer.join()
+
+    def _queue(self, name: str, data: Any) -> None:
+        with self._changed:
+            if self._closed:
+                raise RuntimeError(f"{self.root}: saved to after close()")
+            self._pending.pop(name, None)  # the newest contents, in the order they came
+            self._pending[name] = {"version": FORMAT_VERSION, "data": data}
+            if self._writer is None:
+                self._writer = threading.Thread(target=self._write_queued, daemon=True,
+                                                name=f"state dir {self.root}")
+                self._writer.start()
+            self._changed.notify_all()
+
+    def _write_queued(self) -> None:
+        while True:
+            with self._changed:
+                self._changed.wait_for(lambda: self._pending or self._closed)
+                if not self._pending:
+                    return
+                name = next(iter(self._pending))
+                doc = self._pending.pop(name)
+                self._writing = True
+            try:
+                self._write(self.root / name, doc)
+            except OSError as exc:
+                with self._changed:
+                    self._errors.append(f"{self.root / name}: not saved ({exc.strerror or exc})")
+            finally:
+                with self._changed:
+                    self._writing = False
+                    self._changed.notify_all()

@@ -331,8 +331,13 @@ class Sitl:
                 for other in self.endpoints:
                     if other != link:
                         self._outbox[other].append(msg)
-        if changed and self.state_dir is not None:
-            self.state_dir.save_params(dict(self.param_table.as_dict()))
+        if self.state_dir is not None:
+            if changed:
+                self.state_dir.save_params(dict(self.param_table.as_dict()))
+            for error in self.state_dir.take_errors():
+                self.log(error)  # the whole line here; a ground station hears that it failed
+                self.broadcast([statustext_message("state dir: a save failed",
+                                                   M.MAV_SEVERITY_WARNING)])
 
     def _drain_autopilot_events(self) -> None:
         events, self.loop.events = self.loop.events, []
@@ -448,8 +453,13 @@ class Sitl:
         )
 
     def close(self) -> None:
+        """Closes the endpoints, then waits for the state directory's queued saves."""
         for ep in self.endpoints.values():
             ep.close()
+        if self.state_dir is not None:
+            self.state_dir.close()
+            for error in self.state_dir.take_errors():
+                self.log(error)
 
 
 def build_sitl(config: SitlConfig, *, seams: dict[str, LinkSeam] | None = None,
