@@ -174,6 +174,19 @@ def statustext_message(text: str, severity: int) -> mavlink.MAVLink_statustext_m
     return mavlink.MAVLink_statustext_message(severity, clean_statustext(text).encode("ascii"))
 
 
+def statustext_chunks(text: str, severity: int, text_id: int
+                      ) -> list[mavlink.MAVLink_statustext_message]:
+    """``text`` as MAVLink 2 STATUSTEXT chunks (``id`` ``text_id``, 1..65535; ``chunk_seq``
+    0, 1, ...), so a reason longer than 50 characters arrives whole; a text that fits is one
+    message with ``id`` 0, as ``statustext_message`` sends it."""
+    clean = clean_statustext(text, limit=STATUSTEXT_LEN * 20)
+    if len(clean) <= STATUSTEXT_LEN:
+        return [statustext_message(clean, severity)]
+    parts = [clean[i:i + STATUSTEXT_LEN] for i in range(0, len(clean), STATUSTEXT_LEN)]
+    return [mavlink.MAVLink_statustext_message(severity, part.encode("ascii"), text_id, seq)
+            for seq, part in enumerate(parts)]
+
+
 def statustext_of(msg: mavlink.MAVLink_message) -> str:
     """The text of a received STATUSTEXT, whether this pymavlink gives ``str`` or ``bytes``."""
     raw = msg.text

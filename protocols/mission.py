@@ -31,12 +31,15 @@ __all__ = [
     "ARDUPILOT_REREQUEST_S",
     "DEFAULT_COMMANDS",
     "DEFAULT_FRAMES",
+    "DIALECT_COMMANDS",
     "MAX_REPEATED_REQUESTS",
     "SPEC_ACK_TIMEOUT_S",
     "SPEC_ITEM_TIMEOUT_S",
     "SPEC_RETRIES",
+    "ClearRefused",
     "CurrentChanged",
     "InvalidItemError",
+    "ItemProblem",
     "MissionCleared",
     "MissionClient",
     "MissionEvent",
@@ -50,6 +53,8 @@ __all__ = [
     "Operation",
     "TransferResult",
     "UploadFailed",
+    "command_name",
+    "item_problem",
     "validate_item",
 ]
 
@@ -65,6 +70,8 @@ CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 
 INT32_MAX = 2**31 - 1
 INT32_MIN = -(2**31)
+# ArduPilot stores an item's altitude in 24 bits of centimetres: about ±83 km.
+LOCATION_ALT_MAX_M = 83_000.0
 
 # What the spec and the peers in /work/shared/REFERENCE.md use.
 SPEC_ACK_TIMEOUT_S = 1.5  # spec default and QGC's ack timeout
@@ -335,37 +342,113 @@ DEFAULT_FRAMES: frozenset[int] = frozenset(
 
 
 @dataclass(frozen=True)
+class _ParamRule:
+    """One parameter's allowed values: ``ok(value)`` for parameter ``index`` (1-4), else the
+    item is refused with MAV_MISSION_INVALID_PARAM<index> and ``must`` as the reason."""
+
+    index: int
+    ok: Callable[[float], bool]
+    must: str
+
+
+@dataclass(frozen=True)
 class _CommandSpec:
     """What validation needs to know about a MAV_CMD.
 
     positional: x/y/z are a position, so the frame matters and lat/lon must be in range.
     nan_ok: parameters (1-4, 7 = z) where NaN is allowed, because the command marks them
     empty/reserved or gives NaN a meaning ("NaN: use the current yaw heading mode").
+    rules: the ranges common.xml gives the parameters that carry a value.
     """
 
     positional: bool
     nan_ok: frozenset[int] = frozenset()
+    rules: tuple[_ParamRule, ...] = ()
 
 
-def _spec(positional: bool, *nan_ok: int) -> _CommandSpec:
-    return _CommandSpec(positional, frozenset(nan_ok))
+def _spec(positional: bool, *nan_ok: int, rules: tuple[_ParamRule, ...] = ()) -> _CommandSpec:
+    return _CommandSpec(positional, frozenset(nan_ok), rules)
 
 
-# From common.xml's MAV_CMD parameter descriptions.
+def _at_least(index: int, lo: float, what: str) -> _ParamRule:
+    return _ParamRule(index, lambda v: v >= lo, f"{what} must be >= {lo:g}")
+
+
+def _within(index: int, lo: float, hi: float, what: str) -> _ParamRule:
+    return _ParamRule(index, lambda v: lo <= v <= hi, f"{what} must be {lo:g}..{hi:g}")
+
+
+def _one_of(index: int, values: tuple[float, ...], what: str) -> _ParamRule:
+    shown = ", ".join(f"{v:g}" for v in values)
+    return _ParamRule(index, lambda v: v in values, f"{what} must be one of {shown}")
+
+
+def _whole(index: int, lo: float, hi: float, what: str) -> _ParamRule:
+    return _ParamRule(index, lambda v: lo <= v <= hi and v == int(v),
+                      f"{what} must be a whole number {lo:g}..{hi:g}")
+
+
+def _pwm(v: float) -> bool:
+    return v == 0 or (500 <= v <= 2500 and v == int(v))
+
+
+# From common.xml's MAV_CMD parameter descriptions (NaN where it marks "unused" or "keep").
 _COMMAND_SPECS: dict[int, _CommandSpec] = {
-    _C.MAV_CMD_NAV_WAYPOINT: _spec(True, 4),  # hold, accept r., pass r. matter; 4 yaw NaN
-    _C.MAV_CMD_NAV_LOITER_UNLIM: _spec(True, 1, 2, 4),
-    _C.MAV_CMD_NAV_LOITER_TURNS: _spec(True, 4),  # 4 xtrack: NaN = default behaviour
-    _C.MAV_CMD_NAV_LOITER_TIME: _spec(True, 4),
+    _C.MAV_CMD_NAV_WAYPOINT: _spec(True, 4, rules=(
+        _at_least(1, 0, "hold time (s)"), _at_least(2, 0, "acceptance radius (m)"))),
+    _C.MAV_CMD_NAV_SPLINE_WAYPOINT: _spec(True, 2, 3, 4, rules=(
+        _at_least(1, 0, "hold time (s)"),)),
+    _C.MAV_CMD_NAV_LOITER_UNLIM: _spec(True, 1, 2, 3, 4),
+    _C.MAV_CMD_NAV_LOITER_TURNS: _spec(True, 2, 4, rules=(
+        _within(1, 0, 255, "turns"), _within(3, -1000, 1000, "radius (m)"))),
+    _C.MAV_CMD_NAV_LOITER_TIME: _spec(True, 2, 3, 4, rules=(_at_least(1, 0, "time (s)"),)),
     _C.MAV_CMD_NAV_RETURN_TO_LAUNCH: _spec(False, 1, 2, 3, 4, 7),  # all empty
-    _C.MAV_CMD_NAV_LAND: _spec(True, 3, 4),  # 1 abort alt, 2 precision mode; 4 yaw NaN
-    _C.MAV_CMD_NAV_TAKEOFF: _spec(True, 2, 3, 4),  # 1 pitch; 4 yaw NaN
+    _C.MAV_CMD_NAV_LAND: _spec(True, 1, 2, 3, 4),  # 1 abort alt, 2 precision mode; 4 yaw NaN
+    _C.MAV_CMD_NAV_TAKEOFF: _spec(True, 1, 2, 3, 4),  # 1 pitch; 4 yaw NaN
     _C.MAV_CMD_NAV_LOITER_TO_ALT: _spec(True, 3, 4),
-    _C.MAV_CMD_NAV_SPLINE_WAYPOINT: _spec(True, 2, 3, 4),
-    _C.MAV_CMD_NAV_DELAY: _spec(False, 7),  # 1 delay s, 2-4 hour/min/s all matter
-    _C.MAV_CMD_DO_JUMP: _spec(False, 3, 4, 7),  # 1 target seq, 2 repeat count
-    _C.MAV_CMD_DO_CHANGE_SPEED: _spec(False, 4, 7),  # 1 type, 2 speed, 3 throttle
+    _C.MAV_CMD_NAV_DELAY: _spec(False, 7, rules=(  # 1 delay s, or -1 and 2-4 a time of day
+        _at_least(1, -1, "delay (s)"),)),
+    _C.MAV_CMD_CONDITION_DELAY: _spec(False, 2, 3, 4, 7, rules=(
+        _at_least(1, 0, "delay (s)"),)),
+    _C.MAV_CMD_CONDITION_DISTANCE: _spec(False, 2, 3, 4, 7, rules=(
+        _at_least(1, 0, "distance (m)"),)),
+    _C.MAV_CMD_CONDITION_YAW: _spec(False, 7, rules=(
+        _within(1, -360, 360, "angle (deg)"), _at_least(2, 0, "rate (deg/s)"),
+        _one_of(3, (-1, 0, 1), "direction"), _one_of(4, (0, 1), "relative"))),
+    _C.MAV_CMD_DO_JUMP: _spec(False, 3, 4, 7, rules=(  # 1 target seq, 2 repeat count
+        _whole(2, -1, 32767, "repeat count"),)),
+    _C.MAV_CMD_DO_CHANGE_SPEED: _spec(False, 3, 4, 7, rules=(  # 1 type, 2 speed, 3 throttle
+        _whole(1, 0, 3, "speed type"),
+        _ParamRule(2, lambda v: v in (-1, -2) or 0 <= v <= 100,
+                   "speed must be 0..100 m/s, or -1/-2 for no change"))),
+    _C.MAV_CMD_DO_SET_HOME: _spec(True, 2, 3, 4, rules=(_one_of(1, (0, 1), "use current"),)),
+    _C.MAV_CMD_DO_LAND_START: _spec(True, 1, 2, 3, 4),
+    _C.MAV_CMD_DO_SET_ROI_LOCATION: _spec(True, 1, 2, 3, 4),
+    _C.MAV_CMD_DO_SET_ROI_NONE: _spec(False, 1, 2, 3, 4, 7),
+    _C.MAV_CMD_DO_SET_ROI: _spec(True, 2, 3, 4, rules=(_whole(1, 0, 4, "ROI mode"),)),
+    _C.MAV_CMD_DO_SET_SERVO: _spec(False, 3, 4, 7, rules=(
+        _whole(1, 1, 32, "servo number"),
+        _ParamRule(2, _pwm, "PWM must be 0 or 500..2500 us"))),
+    _C.MAV_CMD_DO_REPEAT_SERVO: _spec(False, 7, rules=(
+        _whole(1, 1, 32, "servo number"), _ParamRule(2, _pwm, "PWM must be 0 or 500..2500 us"),
+        _whole(3, 0, 10000, "repeat count"), _at_least(4, 0, "cycle time (s)"))),
+    _C.MAV_CMD_DO_SET_RELAY: _spec(False, 3, 4, 7, rules=(
+        _whole(1, 0, 15, "relay number"), _one_of(2, (0, 1, 2), "setting"))),
+    _C.MAV_CMD_DO_REPEAT_RELAY: _spec(False, 4, 7, rules=(
+        _whole(1, 0, 15, "relay number"), _whole(2, 0, 10000, "repeat count"),
+        _at_least(3, 0, "cycle time (s)"))),
+    _C.MAV_CMD_DO_DIGICAM_CONTROL: _spec(False, 1, 2, 3, 4, 7),
+    _C.MAV_CMD_DO_SET_CAM_TRIGG_DIST: _spec(False, 2, 3, 4, 7, rules=(
+        _at_least(1, 0, "distance (m)"), _one_of(3, (0, 1), "trigger once"))),
+    _C.MAV_CMD_DO_FENCE_ENABLE: _spec(False, 2, 3, 4, 7, rules=(
+        _one_of(1, (0, 1, 2), "enable"),)),
 }
+
+#: Every MAV_CMD the common dialect defines. A vehicle that stores what it cannot fly (as
+#: ArduPilot does, to skip it in flight with a message) accepts these at upload.
+DIALECT_COMMANDS: frozenset[int] = frozenset(
+    value for value, entry in mavlink.enums["MAV_CMD"].items()
+    if not entry.name.endswith("ENUM_END"))
 
 _NAN_RESULT = {
     1: mavlink.MAV_MISSION_INVALID_PARAM1,
@@ -385,6 +468,68 @@ def _command_spec(command: int) -> _CommandSpec:
     return _CommandSpec(positional=16 <= command < 100)
 
 
+def command_name(command: int) -> str:
+    """``NAV_WAYPOINT`` for 16; the number for a command the dialect does not define."""
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    if entry is None or entry.name.endswith("ENUM_END"):
+        return f"command {command}"
+    return entry.name.removeprefix("MAV_CMD_")
+
+
+@dataclass(frozen=True)
+class ItemProblem:
+    """Why an item is refused: the MAV_MISSION_RESULT, and the reason in words."""
+
+    result: int
+    reason: str
+
+
+def item_problem(
+    item: MissionItem,
+    supported_commands: Collection[int] = DEFAULT_COMMANDS,
+    supported_frames: Collection[int] = DEFAULT_FRAMES,
+    count: int | None = None,
+) -> ItemProblem | None:
+    """None if the item is good, else the result and reason (see ``validate_item``)."""
+    if item.command not in supported_commands:
+        if item.command in DIALECT_COMMANDS:
+            return ItemProblem(mavlink.MAV_MISSION_UNSUPPORTED, "not supported by this vehicle")
+        return ItemProblem(mavlink.MAV_MISSION_UNSUPPORTED, "no such MAV_CMD")
+    spec = _command_spec(item.command)
+    if spec.positional and item.frame not in supported_frames:
+        entry = mavlink.enums["MAV_FRAME"].get(item.frame)
+        name = entry.name.removeprefix("MAV_FRAME_") if entry is not None else str(item.frame)
+        return ItemProblem(mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {name} unsupported")
+    values = {1: item.param1, 2: item.param2, 3: item.param3, 4: item.param4, 7: item.z}
+    for index, value in values.items():
+        if math.isnan(value) and index not in spec.nan_ok:
+            where = "z" if index == 7 else f"param{index}"
+            return ItemProblem(_NAN_RESULT[index], f"{where} is NaN")
+        if math.isinf(value):
+            where = "z" if index == 7 else f"param{index}"
+            return ItemProblem(_NAN_RESULT[index], f"{where} is infinite")
+    for rule in spec.rules:
+        value = values[rule.index]
+        if not math.isnan(value) and not rule.ok(value):
+            return ItemProblem(_NAN_RESULT[rule.index], f"{rule.must}, got {value:g}")
+    if spec.positional and item.frame in _GLOBAL_FRAMES:
+        if abs(item.x) > 90 * 10**7:
+            return ItemProblem(mavlink.MAV_MISSION_INVALID_PARAM5_X,
+                               f"latitude {item.x / 1e7:g} is beyond ±90°")
+        if abs(item.y) > 180 * 10**7:
+            return ItemProblem(mavlink.MAV_MISSION_INVALID_PARAM6_Y,
+                               f"longitude {item.y / 1e7:g} is beyond ±180°")
+        if not -LOCATION_ALT_MAX_M <= item.z <= LOCATION_ALT_MAX_M:
+            return ItemProblem(mavlink.MAV_MISSION_INVALID_PARAM7,
+                               f"altitude {item.z:g} m is beyond ±{LOCATION_ALT_MAX_M:g} m")
+    if item.command == mavlink.MAV_CMD_DO_JUMP and count is not None:
+        target = item.param1
+        if not math.isfinite(target) or target != int(target) or not 0 <= target < count:
+            return ItemProblem(mavlink.MAV_MISSION_INVALID_PARAM1,
+                               f"jump target {target:g} is not an item of 0..{count - 1}")
+    return None
+
+
 def validate_item(
     item: MissionItem,
     supported_commands: Collection[int] = DEFAULT_COMMANDS,
@@ -394,31 +539,16 @@ def validate_item(
     """Check one item; return a MAV_MISSION_RESULT (MAV_MISSION_ACCEPTED if it is good).
 
     In order: an unsupported command is MAV_MISSION_UNSUPPORTED; a command with a position in a
-    frame outside ``supported_frames`` is MAV_MISSION_UNSUPPORTED_FRAME; NaN in a parameter
-    that needs a value is MAV_MISSION_INVALID_PARAM1..4 / PARAM7 (z); for commands with a
-    position, latitude beyond ±90° is MAV_MISSION_INVALID_PARAM5_X and longitude beyond ±180°
-    MAV_MISSION_INVALID_PARAM6_Y (0, 0 is in range and means "here" to ArduPilot). If the
-    mission length ``count`` is known, a DO_JUMP to a missing item is INVALID_PARAM1.
+    frame outside ``supported_frames`` is MAV_MISSION_UNSUPPORTED_FRAME; NaN or infinity in a
+    parameter that needs a value is MAV_MISSION_INVALID_PARAM1..4 / PARAM7 (z), as is a value
+    outside the range common.xml gives it; for commands with a position, latitude beyond ±90°
+    is MAV_MISSION_INVALID_PARAM5_X, longitude beyond ±180° MAV_MISSION_INVALID_PARAM6_Y (0, 0
+    is in range and means "here" to ArduPilot) and an altitude beyond ArduPilot's ±83 km
+    INVALID_PARAM7. If the mission length ``count`` is known, a DO_JUMP to a missing item is
+    INVALID_PARAM1. ``item_problem`` says the same with the reason in words.
     """
-    if item.command not in supported_commands:
-        return mavlink.MAV_MISSION_UNSUPPORTED
-    spec = _command_spec(item.command)
-    if spec.positional and item.frame not in supported_frames:
-        return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-    values = {1: item.param1, 2: item.param2, 3: item.param3, 4: item.param4, 7: item.z}
-    for index, value in values.items():
-        if math.isnan(value) and index not in spec.nan_ok:
-            return _NAN_RESULT[index]
-    if spec.positional and item.frame in _GLOBAL_FRAMES:
-        if abs(item.x) > 90 * 10**7:
-            return mavlink.MAV_MISSION_INVALID_PARAM5_X
-        if abs(item.y) > 180 * 10**7:
-            return mavlink.MAV_MISSION_INVALID_PARAM6_Y
-    if item.command == mavlink.MAV_CMD_DO_JUMP and count is not None:
-        target = item.param1
-        if not math.isfinite(target) or target != int(target) or not 0 <= target < count:
-            return mavlink.MAV_MISSION_INVALID_PARAM1
-    return ACCEPTED
+    problem = item_problem(item, supported_commands, supported_frames, count)
+    return ACCEPTED if problem is None else problem.result
 
 
 # ---------------------------------------------------------------------------------------------
@@ -451,13 +581,22 @@ class UploadFailed:
 
 
 @dataclass(frozen=True)
+class ClearRefused:
+    """A MISSION_CLEAR_ALL (or an upload of 0 items) from ``peer`` was refused with
+    MAV_MISSION_DENIED: the host had set ``clear_refusal`` to ``reason``."""
+
+    peer: Peer
+    reason: str
+
+
+@dataclass(frozen=True)
 class CurrentChanged:
     """The current item changed (by MISSION_SET_CURRENT or ``set_current``)."""
 
     seq: int
 
 
-MissionEvent = MissionReplaced | MissionCleared | UploadFailed | CurrentChanged
+MissionEvent = MissionReplaced | MissionCleared | UploadFailed | CurrentChanged | ClearRefused
 
 
 # ---------------------------------------------------------------------------------------------
@@ -540,6 +679,9 @@ class MissionServer:
         self._upload: _Upload | None = None
         self._ended: _Ended | None = None
         self._events: list[MissionEvent] = []
+        #: Set by the host while the mission must not be cleared (ArduPilot refuses to clear
+        #: a running mission): the reason, which the refusal's event carries.
+        self.clear_refusal: str | None = None
 
     # -- state -----------------------------------------------------------------------------
 
@@ -711,6 +853,8 @@ class MissionServer:
     def _t_start(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
         count = msg.count
         if count == 0:
+            if self.clear_refusal is not None:
+                return self._refuse_clear(peer, msg.mission_type)
             self._end(None)
             self._clear(peer)
             return [_ack(peer, ACCEPTED, MISSION)]
@@ -740,10 +884,11 @@ class MissionServer:
             item = MissionItem.from_message(msg)
         except InvalidItemError as exc:
             return self._fail(peer, msg.seq, exc.result, f"item {msg.seq}: {exc}")
-        result = validate_item(item, self.supported_commands, self.supported_frames, up.count)
-        if result != ACCEPTED:
-            why = f"item {item.seq} (command {item.command}) rejected: {_result_name(result)}"
-            return self._fail(peer, item.seq, result, why)
+        problem = item_problem(item, self.supported_commands, self.supported_frames, up.count)
+        if problem is not None:
+            why = (f"item {item.seq} {command_name(item.command)}: {problem.reason} "
+                   f"({_result_name(problem.result)})")
+            return self._fail(peer, item.seq, problem.result, why)
         up.items.append(item)
         up.last_progress = now
         if up.expected < up.count:
@@ -779,7 +924,14 @@ class MissionServer:
         self._events.append(UploadFailed(result, MissionRejectedError(why, result), peer))
         return []
 
+    def _refuse_clear(self, peer: Peer, mission_type: int) -> list[Msg]:
+        assert self.clear_refusal is not None
+        self._events.append(ClearRefused(peer, self.clear_refusal))
+        return [_ack(peer, mavlink.MAV_MISSION_DENIED, mission_type)]
+
     def _t_clear(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
+        if self.clear_refusal is not None:
+            return self._refuse_clear(peer, msg.mission_type)
         if self._upload is not None:  # the uploader itself clears: its upload is over
             self._upload = None
         self._ended = None

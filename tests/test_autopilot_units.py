@@ -452,7 +452,7 @@ WP, JUMP, SPEED = M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_DO_JUMP, M.MAV_CMD_DO_CHANGE
 
 def test_mission_runs_items_in_order_with_jumps_and_speed_changes():
     items = [_it(0, WP), _it(1, WP), _it(2, SPEED, p1=1, p2=1.5), _it(3, WP),
-             _it(4, JUMP, p1=1, p2=2), _it(5, M.MAV_CMD_DO_SET_SERVO), _it(6, WP)]
+             _it(4, JUMP, p1=1, p2=2), _it(5, M.MAV_CMD_DO_GRIPPER), _it(6, WP)]
     ex, host = MissionExecutor(), _Host()
     ex.load(items)
     assert ex.state == M.MISSION_STATE_NOT_STARTED
@@ -463,7 +463,7 @@ def test_mission_runs_items_in_order_with_jumps_and_speed_changes():
     current = [e.seq for e in host.events if isinstance(e, ev.CurrentChanged)]
     assert current == [1, 3, 1, 3, 1, 3, 6]
     assert host.speeds == [(1, 1.5)] * 3
-    assert "Item 5 DO_SET_SERVO unsupported: skipped" in \
+    assert "Item 5 DO_GRIPPER unsupported: skipped" in \
         [e.text for e in host.events if isinstance(e, ev.StatusText)]
     assert host.finished == 1 and ex.state == M.MISSION_STATE_COMPLETE
     assert sum(isinstance(e, ev.MissionFinished) for e in host.events) == 1
@@ -501,7 +501,7 @@ UNFLYABLE = [
     ("water", _it(1, WP, z=-3.5), "Item 1 NAV_WAYPOINT below AQUA_DEPTH_MAX: stopped"),
     ("air", _it(1, WP, frame=M.MAV_FRAME_LOCAL_NED),
      "Item 1 NAV_WAYPOINT: frame 1 unsupported; stopped"),
-    ("air", _it(1, M.MAV_CMD_NAV_LOITER_TURNS), "Item 1 NAV_LOITER_TURNS unsupported: stopped"),
+    ("air", _it(1, M.MAV_CMD_NAV_DELAY, p1=-1), "Item 1 NAV_DELAY time of day unsupported: stopped"),
     ("air", _it(1, JUMP, p1=9), "Item 1 DO_JUMP: no item 9; stopped"),
 ]
 

@@ -58,7 +58,7 @@ from firmware_sim.autopilot.failsafe import (
     GcsMonitor,
 )
 from firmware_sim.autopilot.medium import Medium, MediumEstimator, landed_state
-from firmware_sim.autopilot.mission import NAV_COMMANDS, NAV_TAKEOFF, MissionExecutor
+from firmware_sim.autopilot.mission import NAV_TAKEOFF, MissionExecutor, is_nav
 from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change
 from firmware_sim.control.design import AutopilotGains
 from firmware_sim.control.mixer import max_thrust, rear_arm
@@ -149,6 +149,7 @@ class Autopilot:
         self._sticks = _Sticks()
         self._home_ne = (0.0, 0.0)
         self._home_set = False
+        self.fence_enabled = 0  # FENCE_ENABLE, as DO_FENCE_ENABLE last set it
         self.est = None
         self.now = 0.0
         self._first_est_s: float | None = None
@@ -782,7 +783,7 @@ class Autopilot:
 
     def _next_nav(self, seq: int) -> MissionItem | None:
         for item in self.mission.items[seq:]:
-            if item.command in NAV_COMMANDS:
+            if is_nav(item.command):
                 return item
         return None
 
@@ -849,6 +850,18 @@ class Autopilot:
             return
         self._speed_override[key] = min(speed_m_s, hi)
         self._refresh_params()
+
+    def set_home_ne(self, north_m: float, east_m: float) -> None:
+        """DO_SET_HOME: RTL now returns here (NED from the datum; the altitude datum stays)."""
+        self._home_ne = (float(north_m), float(east_m))
+        self._home_set = True
+
+    def fence_enable(self, setting: int) -> None:
+        """DO_FENCE_ENABLE: 0 off, 1 on, 2 the floor off (FENCE_ENABLE's meaning)."""
+        self.fence_enabled = setting
+        text = {0: "Fence disabled", 1: "Fence enabled", 2: "Fence floor disabled"}.get(
+            setting, f"Fence setting {setting}")
+        self._emit(StatusText(INFO, text))
 
     def mission_stopped(self, text: str) -> None:
         est = self.est

@@ -79,5 +79,28 @@ class MissionFinished:
     """The last mission item completed."""
 
 
+@dataclass(frozen=True)
+class PayloadAction:
+    """Mission item ``seq`` worked the payload: ``kind`` "servo" or "relay", ``detail`` in
+    words ("servo 9 = 1900 us"). Logged; the simulated vehicle has nothing on those outputs."""
+
+    seq: int
+    kind: str
+    detail: str
+
+
+@dataclass(frozen=True)
+class CameraTriggered:
+    """The camera took image ``image`` (1, 2, ...) for item ``seq`` at ``north_m``,
+    ``east_m`` (NED from home) and ``alt_m`` above home (CAMERA_FEEDBACK)."""
+
+    seq: int
+    image: int
+    north_m: float
+    east_m: float
+    alt_m: float
+
+
 Event = (StatusText | ItemReached | CurrentChanged | ModeChanged | ArmedChanged
-         | FailsafeTriggered | FailsafeCleared | MissionFinished)
+         | FailsafeTriggered | FailsafeCleared | MissionFinished | PayloadAction
+         | CameraTriggered)

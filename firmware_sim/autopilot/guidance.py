@@ -465,6 +465,11 @@ class WaterNav:
         self.phase = W_HOLD
         self._stopped = True
 
+    def face(self, heading: float) -> None:
+        """Turn to ``heading`` (rad) whenever stopped; a moving vehicle faces its track (it has
+        no sway thruster)."""
+        self.heading = heading
+
     def surface(self, est) -> None:
         self._start(est)
         n, e, _ = est.position_ned_m

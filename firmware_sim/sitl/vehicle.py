@@ -19,6 +19,7 @@ from typing import Any
 
 from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.closed_loop import ClosedLoop
+from firmware_sim.autopilot.mission import UPLOAD_COMMANDS
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
 from firmware_sim.sensors.suite import SensorParams
@@ -37,14 +38,22 @@ from firmware_sim.world.world import World
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
 from protocols.base import mavlink
-from protocols.command import CommandOutcome, CommandRequest, CommandServer, statustext_message
+from protocols.command import (
+    CommandOutcome,
+    CommandRequest,
+    CommandServer,
+    statustext_chunks,
+    statustext_message,
+)
 from protocols.mission import (
     ARDUPILOT_GIVE_UP_S,
     ARDUPILOT_REREQUEST_S,
+    ClearRefused,
     MissionCleared,
     MissionItem,
     MissionReplaced,
     MissionServer,
+    UploadFailed,
 )
 from protocols.params import ParamServer
 
@@ -160,7 +169,7 @@ class Sitl:
                     if not result.accepted:
                         self.log(f"saved parameter ignored: {result.reason}")
             saved_mission = _mission_from_dicts(self.state_dir.load_mission())
-        self.mission = MissionServer(config.sysid, 1, items=saved_mission)
+        self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission)
         if saved_mission:
             self.autopilot.set_mission(list(saved_mission))
 
@@ -186,6 +195,7 @@ class Sitl:
         self._mission_link = "wired"
         self._outbox: dict[str, list] = {link: [] for link in self.endpoints}
         self.internal_errors = 0
+        self._text_id = 0  # the last id of a multi-chunk STATUSTEXT
 
     # -- simulated time --------------------------------------------------------------------
     @property
@@ -218,6 +228,9 @@ class Sitl:
 
     def service_links(self) -> None:
         now = self.time_s
+        # ArduPilot refuses to clear a mission that is being flown.
+        self.mission.clear_refusal = "mission running" if self.autopilot.mission.running \
+            else None
         state = self.sim.state
         for channel in self.channels.values():
             channel.update_pose(state[0:3], state[3:7], now=now)
@@ -323,6 +336,13 @@ class Sitl:
                 self.autopilot.set_mission([])
                 if self.state_dir is not None:
                     self.state_dir.save_mission([])
+            elif isinstance(event, UploadFailed):
+                self.log(f"mission upload failed: {event.reason}")
+                self._text_id = self._text_id % 0xFFFF + 1
+                self.broadcast(statustext_chunks(f"Mission upload failed: {event.reason}",
+                                                 M.MAV_SEVERITY_WARNING, self._text_id))
+            elif isinstance(event, ClearRefused):
+                self.statustext(M.MAV_SEVERITY_WARNING, f"Mission clear refused: {event.reason}")
         changed = False
         for link, server in self.param_servers.items():
             for event in server.take_events():
@@ -349,6 +369,20 @@ class Sitl:
             elif isinstance(event, ap_events.CurrentChanged):
                 self.mission.set_current(event.seq)
                 self.broadcast([self.mission.current_message()])
+            elif isinstance(event, ap_events.PayloadAction):
+                self.log(f"item {event.seq}: {event.detail}")
+            elif isinstance(event, ap_events.CameraTriggered):
+                self.log(f"item {event.seq}: camera image {event.image}")
+                self.broadcast([self._camera_feedback(event)])
+
+    def _camera_feedback(self, event: ap_events.CameraTriggered) -> mavlink.MAVLink_message:
+        """CAMERA_FEEDBACK for one image, where the estimate put the vehicle (as ArduPilot)."""
+        lat, lon, alt = self.home.ned_to_geodetic(event.north_m, event.east_m, -event.alt_m)
+        roll, pitch, yaw = (math.degrees(a) for a in self.estimate.euler_rad)
+        return M.MAVLink_camera_feedback_message(
+            self._epoch_us + int(self.time_s * 1e6), self.config.sysid, 0,
+            event.image - 1, round(lat * 1e7), round(lon * 1e7), alt, event.alt_m,
+            roll, pitch, yaw, 0.0, M.CAMERA_FEEDBACK_PHOTO, event.image)
 
     def set_mission_current(self, seq: int, now: float) -> bool:
         if not self.mission.set_current(seq):
