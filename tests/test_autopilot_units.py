@@ -501,7 +501,8 @@ UNFLYABLE = [
     ("water", _it(1, WP, z=-3.5), "Item 1 NAV_WAYPOINT below AQUA_DEPTH_MAX: stopped"),
     ("air", _it(1, WP, frame=M.MAV_FRAME_LOCAL_NED),
      "Item 1 NAV_WAYPOINT: frame 1 unsupported; stopped"),
-    ("air", _it(1, M.MAV_CMD_NAV_DELAY, p1=-1), "Item 1 NAV_DELAY time of day unsupported: stopped"),
+    ("air", _it(1, M.MAV_CMD_NAV_DELAY, p1=-1),
+     "Item 1 NAV_DELAY time of day unsupported: stopped"),
     ("air", _it(1, JUMP, p1=9), "Item 1 DO_JUMP: no item 9; stopped"),
 ]
 
