@@ -32,7 +32,9 @@ __all__ = [
     "DEFAULT_COMMANDS",
     "DEFAULT_FRAMES",
     "DIALECT_COMMANDS",
+    "FENCE_COMMANDS",
     "MAX_REPEATED_REQUESTS",
+    "RALLY_COMMANDS",
     "SPEC_ACK_TIMEOUT_S",
     "SPEC_ITEM_TIMEOUT_S",
     "SPEC_RETRIES",
@@ -54,6 +56,7 @@ __all__ = [
     "TransferResult",
     "UploadFailed",
     "command_name",
+    "fence_problem",
     "item_problem",
     "validate_item",
 ]
@@ -442,7 +445,51 @@ _COMMAND_SPECS: dict[int, _CommandSpec] = {
         _at_least(1, 0, "distance (m)"), _one_of(3, (0, 1), "trigger once"))),
     _C.MAV_CMD_DO_FENCE_ENABLE: _spec(False, 2, 3, 4, 7, rules=(
         _one_of(1, (0, 1, 2), "enable"),)),
+    _C.MAV_CMD_NAV_FENCE_RETURN_POINT: _spec(True, 1, 2, 3, 4),
+    _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION: _spec(True, 2, 3, 4, 7, rules=(
+        _whole(1, 3, 0xFFFF, "vertex count"),)),
+    _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: _spec(True, 2, 3, 4, 7, rules=(
+        _whole(1, 3, 0xFFFF, "vertex count"),)),
+    _C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION: _spec(True, 2, 3, 4, 7, rules=(
+        _ParamRule(1, lambda v: 0 < v <= 100_000, "radius must be 0..100000 m"),)),
+    _C.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION: _spec(True, 2, 3, 4, 7, rules=(
+        _ParamRule(1, lambda v: 0 < v <= 100_000, "radius must be 0..100000 m"),)),
+    _C.MAV_CMD_NAV_RALLY_POINT: _spec(True, 1, 2, 3, 4),
 }
+
+#: What a fence list holds: polygon vertices and circles, inclusion or exclusion, and the
+#: return point; and what a rally list holds.
+FENCE_COMMANDS: frozenset[int] = frozenset({
+    _C.MAV_CMD_NAV_FENCE_RETURN_POINT,
+    _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    _C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    _C.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+})
+RALLY_COMMANDS: frozenset[int] = frozenset({_C.MAV_CMD_NAV_RALLY_POINT})
+_VERTEX_COMMANDS = (_C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                    _C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+
+
+def fence_problem(items: Sequence[MissionItem]) -> str | None:
+    """None if a fence list holds together, else why not: each polygon is a run of
+    consecutive vertices of one kind whose param1 (the vertex count, at least 3) is the run's
+    length, as ArduPilot's fence loader requires."""
+    i = 0
+    while i < len(items):
+        item = items[i]
+        if item.command not in _VERTEX_COMMANDS:
+            i += 1
+            continue
+        count = int(item.param1)
+        run = items[i:i + count]
+        if len(run) < count or any(v.command != item.command or int(v.param1) != count
+                                   for v in run):
+            return (f"item {item.seq} starts a polygon of {count} vertices, but the next "
+                    f"{count} items are not all its vertices")
+        i += count
+    return None
+
 
 #: Every MAV_CMD the common dialect defines. A vehicle that stores what it cannot fly (as
 #: ArduPilot does, to skip it in flight with a message) accepts these at upload.
@@ -557,18 +604,22 @@ def validate_item(
 
 @dataclass(frozen=True)
 class MissionReplaced:
-    """An upload from ``peer`` completed; ``items`` is now the mission (persist it)."""
+    """An upload from ``peer`` completed; ``items`` is now the mission, fence or rally list
+    (``mission_type``; persist it)."""
 
     items: tuple[MissionItem, ...]
     peer: Peer
+    mission_type: int = MISSION
 
 
 @dataclass(frozen=True)
 class MissionCleared:
     """The mission was cleared (MISSION_CLEAR_ALL, or an upload of 0 items). May repeat when
-    the peer retransmits its request."""
+    the peer retransmits its request. ``mission_type``: which list (a clear of ALL gives one
+    event per list)."""
 
     peer: Peer
+    mission_type: int = MISSION
 
 
 @dataclass(frozen=True)
@@ -578,6 +629,7 @@ class UploadFailed:
     result: int
     reason: MissionTransferError
     peer: Peer
+    mission_type: int = MISSION
 
 
 @dataclass(frozen=True)
@@ -619,6 +671,7 @@ class _Upload:
     items: list[MissionItem] = field(default_factory=list)
     last_progress: float = 0.0
     last_request: float = 0.0
+    mission_type: int = MISSION
 
     @property
     def expected(self) -> int:
@@ -633,6 +686,7 @@ class _Ended:
     peer: Peer
     seq: int | None
     result: int
+    mission_type: int = MISSION
 
 
 def _ack(target: Peer, result: int, mission_type: int) -> Msg:
@@ -645,8 +699,10 @@ class MissionServer:
     """The vehicle side of the mission protocol, for one MAVLink system/component.
 
     Holds the mission (item 0 is home, by ArduPilot convention; the server stores it like any
-    other item) and the current item. Only MAV_MISSION_TYPE_MISSION is kept: fence and rally
-    requests are answered MAV_MISSION_UNSUPPORTED.
+    other item) and the current item, and, if ``supported_types`` names them, the fence and
+    the rally points (no home item in those: ArduPilot's lists start at their first item).
+    Requests for a type it does not keep are answered MAV_MISSION_UNSUPPORTED. A fence upload
+    must also hold together (``fence_problem``).
 
     Time ``now`` is float seconds from the caller's clock. ``rerequest_s`` (1.0 s) and
     ``give_up_s`` (8.0 s) are ArduPilot's upload timeouts.
@@ -663,6 +719,9 @@ class MissionServer:
         max_items: int = 0xFFFF,
         rerequest_s: float = ARDUPILOT_REREQUEST_S,
         give_up_s: float = ARDUPILOT_GIVE_UP_S,
+        supported_types: Collection[int] = (MISSION,),
+        fence: Iterable[MissionItem] = (),
+        rally: Iterable[MissionItem] = (),
     ) -> None:
         self.system = system
         self.component = component
@@ -671,10 +730,17 @@ class MissionServer:
         self.max_items = max_items
         self.rerequest_s = rerequest_s
         self.give_up_s = give_up_s
-        self._items: tuple[MissionItem, ...] = tuple(items)
-        for i, item in enumerate(self._items):
-            if item.seq != i or item.mission_type != MISSION:
-                raise LocalProtocolError(f"initial item {i} has seq {item.seq}")
+        self.supported_types = frozenset(supported_types) | {MISSION}
+        self._stored: dict[int, tuple[MissionItem, ...]] = {t: () for t in self.supported_types}
+        for mission_type, given in ((MISSION, items), (FENCE, fence), (RALLY, rally)):
+            listed = tuple(given)
+            if listed and mission_type not in self.supported_types:
+                raise LocalProtocolError(f"initial items of unsupported type {mission_type}")
+            for i, item in enumerate(listed):
+                if item.seq != i or item.mission_type != mission_type:
+                    raise LocalProtocolError(f"initial item {i} has seq {item.seq}")
+            if mission_type in self._stored:
+                self._stored[mission_type] = listed
         self._current = 0
         self._upload: _Upload | None = None
         self._ended: _Ended | None = None
@@ -688,7 +754,15 @@ class MissionServer:
     @property
     def items(self) -> tuple[MissionItem, ...]:
         """The stored mission (never a partial upload)."""
-        return self._items
+        return self._stored[MISSION]
+
+    @property
+    def _items(self) -> tuple[MissionItem, ...]:
+        return self._stored[MISSION]
+
+    def items_of(self, mission_type: int) -> tuple[MissionItem, ...]:
+        """The stored mission, fence or rally list (empty for a type not kept)."""
+        return self._stored.get(mission_type, ())
 
     @property
     def current(self) -> int:
@@ -748,9 +822,9 @@ class MissionServer:
         if kind == "MISSION_SET_CURRENT":
             return self._on_set_current(msg, peer)
         mission_type = msg.mission_type
-        if mission_type != MISSION:
+        if mission_type not in self.supported_types:
             if kind == "MISSION_CLEAR_ALL" and mission_type == ALL:
-                # "Clear all" of every type: we only have a mission to clear.
+                # "Clear all" of every type: every list this vehicle keeps.
                 return self._upload_event("CLEAR", msg, peer, now)
             if kind == "MISSION_ACK":
                 return []  # never answer an ACK: two cores would ping-pong forever
@@ -758,7 +832,7 @@ class MissionServer:
         if kind == "MISSION_REQUEST_LIST":
             return [
                 mavlink.MAVLink_mission_count_message(
-                    peer.system, peer.component, len(self._items), MISSION
+                    peer.system, peer.component, len(self._stored[mission_type]), mission_type
                 )
             ]
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
@@ -793,9 +867,10 @@ class MissionServer:
     def _on_request(self, msg: Msg, peer: Peer, legacy: bool) -> list[Msg]:
         # Downloads are stateless on this side: any peer may read at any time, even during an
         # upload (it reads the old mission, whole). The peer's final MISSION_ACK needs no answer.
-        if not 0 <= msg.seq < len(self._items):
-            return [_ack(peer, mavlink.MAV_MISSION_INVALID_SEQUENCE, MISSION)]
-        return [self._items[msg.seq].to_message(peer, legacy=legacy)]
+        stored = self._stored[msg.mission_type]
+        if not 0 <= msg.seq < len(stored):
+            return [_ack(peer, mavlink.MAV_MISSION_INVALID_SEQUENCE, msg.mission_type)]
+        return [stored[msg.seq].to_message(peer, legacy=legacy)]
 
     def _on_set_current(self, msg: Msg, peer: Peer) -> list[Msg]:
         if self.set_current(msg.seq):
@@ -807,7 +882,7 @@ class MissionServer:
         """Classify an upload-related message into a table event, then dispatch it."""
         up = self._upload
         if event == "ITEM":
-            if up is None or peer != up.peer:
+            if up is None or peer != up.peer or msg.mission_type != up.mission_type:
                 event = "ITEM_OTHER"
             elif msg.seq == up.expected:
                 event = "ITEM_EXPECTED"
@@ -829,7 +904,7 @@ class MissionServer:
         up.last_request = now
         return [
             mavlink.MAVLink_mission_request_int_message(
-                up.peer.system, up.peer.component, up.expected, MISSION
+                up.peer.system, up.peer.component, up.expected, up.mission_type
             )
         ]
 
@@ -837,27 +912,32 @@ class MissionServer:
         self._upload = None
         self._ended = ended
 
-    def _fail(self, peer: Peer, seq: int | None, result: int, why: str) -> list[Msg]:
-        self._end(_Ended(peer, seq, result))
+    def _fail(self, peer: Peer, seq: int | None, result: int, why: str,
+              mission_type: int = MISSION) -> list[Msg]:
+        self._end(_Ended(peer, seq, result, mission_type))
         cls = MissionTimeoutError if result == CANCELLED else MissionRejectedError
-        self._events.append(UploadFailed(result, cls(why, result), peer))
-        return [_ack(peer, result, MISSION)]
+        self._events.append(UploadFailed(result, cls(why, result), peer, mission_type))
+        return [_ack(peer, result, mission_type)]
 
-    def _clear(self, peer: Peer) -> None:
-        self._items = ()
-        self._current = 0
-        self._events.append(MissionCleared(peer))
+    def _clear(self, peer: Peer, mission_type: int) -> None:
+        for kept in sorted(self._stored):
+            if mission_type in (ALL, kept):
+                self._stored[kept] = ()
+                if kept == MISSION:
+                    self._current = 0
+                self._events.append(MissionCleared(peer, kept))
 
     # -- transitions (see _SERVER_UPLOAD_TABLE) -------------------------------------------------
 
     def _t_start(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
         count = msg.count
+        mission_type = msg.mission_type
         if count == 0:
-            if self.clear_refusal is not None:
-                return self._refuse_clear(peer, msg.mission_type)
+            if self.clear_refusal is not None and mission_type == MISSION:
+                return self._refuse_clear(peer, mission_type)
             self._end(None)
-            self._clear(peer)
-            return [_ack(peer, ACCEPTED, MISSION)]
+            self._clear(peer, mission_type)
+            return [_ack(peer, ACCEPTED, mission_type)]
         if count > self.max_items:
             self._end(None)
             why = f"{count} items do not fit ({self.max_items} at most)"
@@ -866,11 +946,12 @@ class MissionServer:
                     mavlink.MAV_MISSION_NO_SPACE,
                     MissionRejectedError(why, mavlink.MAV_MISSION_NO_SPACE),
                     peer,
+                    mission_type,
                 )
             )
-            return [_ack(peer, mavlink.MAV_MISSION_NO_SPACE, MISSION)]
+            return [_ack(peer, mavlink.MAV_MISSION_NO_SPACE, mission_type)]
         # self._ended stays: another peer's lost final ACK can still be repeated meanwhile.
-        self._upload = _Upload(peer, count, last_progress=now)
+        self._upload = _Upload(peer, count, last_progress=now, mission_type=mission_type)
         return self._request(self._upload, now)
 
     def _t_deny(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
@@ -880,25 +961,35 @@ class MissionServer:
     def _t_item(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
         up = self._upload
         assert up is not None
+        kind = up.mission_type
+        what = {FENCE: "fence item", RALLY: "rally point"}.get(kind, "item")
         try:
             item = MissionItem.from_message(msg)
         except InvalidItemError as exc:
-            return self._fail(peer, msg.seq, exc.result, f"item {msg.seq}: {exc}")
-        problem = item_problem(item, self.supported_commands, self.supported_frames, up.count)
+            return self._fail(peer, msg.seq, exc.result, f"{what} {msg.seq}: {exc}", kind)
+        commands = {FENCE: FENCE_COMMANDS, RALLY: RALLY_COMMANDS}.get(kind,
+                                                                     self.supported_commands)
+        problem = item_problem(item, commands, self.supported_frames, up.count)
         if problem is not None:
-            why = (f"item {item.seq} {command_name(item.command)}: {problem.reason} "
+            why = (f"{what} {item.seq} {command_name(item.command)}: {problem.reason} "
                    f"({_result_name(problem.result)})")
-            return self._fail(peer, item.seq, problem.result, why)
+            return self._fail(peer, item.seq, problem.result, why, kind)
         up.items.append(item)
         up.last_progress = now
         if up.expected < up.count:
             return self._request(up, now)
-        # The last item: swap the whole mission in at once.
-        self._items = tuple(up.items)
-        self._current = 0
-        self._end(_Ended(peer, item.seq, ACCEPTED))
-        self._events.append(MissionReplaced(self._items, peer))
-        return [_ack(peer, ACCEPTED, MISSION)]
+        if kind == FENCE:
+            broken = fence_problem(up.items)
+            if broken is not None:
+                return self._fail(peer, item.seq, mavlink.MAV_MISSION_INVALID,
+                                  f"fence: {broken} (MAV_MISSION_INVALID)", kind)
+        # The last item: swap the whole list in at once.
+        self._stored[kind] = tuple(up.items)
+        if kind == MISSION:
+            self._current = 0
+        self._end(_Ended(peer, item.seq, ACCEPTED, kind))
+        self._events.append(MissionReplaced(self._stored[kind], peer, kind))
+        return [_ack(peer, ACCEPTED, kind)]
 
     def _t_ignore(self, msg: Msg | None, peer: Peer, now: float) -> list[Msg]:
         return []
@@ -921,7 +1012,8 @@ class MissionServer:
         result = msg.type if msg.type != ACCEPTED else CANCELLED
         self._end(None)
         why = f"cancelled by the uploader ({_result_name(msg.type)})"
-        self._events.append(UploadFailed(result, MissionRejectedError(why, result), peer))
+        self._events.append(UploadFailed(result, MissionRejectedError(why, result), peer,
+                                         up.mission_type))
         return []
 
     def _refuse_clear(self, peer: Peer, mission_type: int) -> list[Msg]:
@@ -930,19 +1022,19 @@ class MissionServer:
         return [_ack(peer, mavlink.MAV_MISSION_DENIED, mission_type)]
 
     def _t_clear(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
-        if self.clear_refusal is not None:
+        if self.clear_refusal is not None and msg.mission_type in (MISSION, ALL):
             return self._refuse_clear(peer, msg.mission_type)
         if self._upload is not None:  # the uploader itself clears: its upload is over
             self._upload = None
         self._ended = None
-        self._clear(peer)
-        return [_ack(peer, ACCEPTED, msg.mission_type)]  # MISSION, or ALL
+        self._clear(peer, msg.mission_type)
+        return [_ack(peer, ACCEPTED, msg.mission_type)]
 
     def _t_repeat_ack(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
         # A retransmitted final item: the peer lost our MISSION_ACK. Say it again.
         ended = self._ended
         if ended is not None and ended.peer == peer and ended.seq in (None, msg.seq):
-            return [_ack(peer, ended.result, MISSION)]
+            return [_ack(peer, ended.result, ended.mission_type)]
         return []
 
 

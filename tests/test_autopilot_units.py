@@ -417,6 +417,10 @@ class _Host:
     def home_ned(self):
         return 0.0, 0.0
 
+    @property
+    def rtl_point(self):
+        return 0.0, 0.0
+
     def setting(self, name):
         return {"wp_radius": 1.0, "aqua_radius": 1.0, "aqua_depth_tol": 0.2,
                 "depth_max": 3.0, "rtl_alt": 7.0}[name]

@@ -73,6 +73,10 @@ class _Host:
     def home_ned(self):
         return self.home
 
+    @property
+    def rtl_point(self):
+        return self.home
+
     def setting(self, name):
         return {"wp_radius": 1.0, "aqua_radius": 1.0, "aqua_depth_tol": 0.2,
                 "depth_max": 3.0, "rtl_alt": 15.0}[name]

@@ -11,7 +11,7 @@ STATUSTEXT): the first failing check, in this order (the table is in docs/autopi
 6. AUTO / AQUA_AUTO have a mission;
 7. STABILIZE: the throttle is low (< 10 %).
 
-ARMING_CHECK = 0 skips 2-7; forced arming (MAV_CMD_COMPONENT_ARM_DISARM param2 = 21196)
+ARMING_CHECK = 0 skips 2-8; forced arming (MAV_CMD_COMPONENT_ARM_DISARM param2 = 21196)
 skips them all.
 """
 
@@ -50,6 +50,7 @@ class ArmingContext:
     has_mission: bool
     throttle: float  # pilot throttle 0..1
     arming_check: bool
+    fence_ok: bool = True  # inside every enabled horizontal fence, by FENCE_MARGIN
 
 
 def prearm_failure(c: ArmingContext) -> str | None:
@@ -86,4 +87,6 @@ def prearm_failure(c: ArmingContext) -> str | None:
         return "PreArm: No mission loaded"
     if c.mode == Mode.STABILIZE and c.throttle > THROTTLE_ARM_MAX:
         return "PreArm: Throttle too high"
+    if not c.fence_ok:
+        return "PreArm: vehicle outside fence"
     return None

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from firmware_sim.autopilot import arming, failsafe, guidance
+from firmware_sim.autopilot import arming, failsafe, fence, guidance
 from firmware_sim.autopilot.control import (
     D_DEPTH,
     D_FORCE,
@@ -149,7 +149,10 @@ class Autopilot:
         self._sticks = _Sticks()
         self._home_ne = (0.0, 0.0)
         self._home_set = False
-        self.fence_enabled = 0  # FENCE_ENABLE, as DO_FENCE_ENABLE last set it
+        self._fence_override: int | None = None  # DO_FENCE_ENABLE's, over FENCE_ENABLE
+        self._fence_zones = fence.Zones()
+        self._fence_breach: frozenset[str] = frozenset()
+        self._rally: tuple[tuple[float, float], ...] = ()
         self.est = None
         self.now = 0.0
         self._first_est_s: float | None = None
@@ -661,6 +664,7 @@ class Autopilot:
             self.finite_jumps_only = False
             self._emit(StatusText(INFO, "GCS link restored"))
             self._emit(FailsafeCleared("gcs"))
+        self._check_fence(est)
         # depth
         limit = p["AQUA_DEPTH_MAX"]
         deep = limit > 0.0 and est.in_water and est.depth_m > limit
@@ -805,7 +809,7 @@ class Autopilot:
                 air.idle()
         elif mode == Mode.RTL:
             if not air.landed:
-                air.rtl(est, self._home_ne, self.setting("rtl_alt"))
+                air.rtl(est, self.rtl_point, self.setting("rtl_alt"))
         elif mode == Mode.LAND:
             if not air.landed:
                 air.land(est)
@@ -857,11 +861,86 @@ class Autopilot:
         self._home_set = True
 
     def fence_enable(self, setting: int) -> None:
-        """DO_FENCE_ENABLE: 0 off, 1 on, 2 the floor off (FENCE_ENABLE's meaning)."""
-        self.fence_enabled = setting
-        text = {0: "Fence disabled", 1: "Fence enabled", 2: "Fence floor disabled"}.get(
-            setting, f"Fence setting {setting}")
+        """DO_FENCE_ENABLE: 0 off, 1 on, 2 the floor off (there is no floor: stays on)."""
+        self._fence_override = 0 if setting == 0 else 1
+        text = {0: "Fence disabled", 1: "Fence enabled"}.get(setting, "Fence enabled (no floor)")
         self._emit(StatusText(INFO, text))
+        if setting == 0:
+            self._fence_breach = frozenset()
+
+    @property
+    def fence_enabled(self) -> bool:
+        if self._fence_override is not None:
+            return self._fence_override != 0
+        return self._p["FENCE_ENABLE"] != 0
+
+    @property
+    def fence_status(self) -> tuple[bool, bool, bool]:
+        """(present, enabled, breached) for SYS_STATUS's geofence bits: present once a fence
+        is uploaded or enabled, as ArduPilot reports it."""
+        enabled = self.fence_enabled
+        present = enabled or bool(self._fence_zones.zones)
+        return present, enabled, enabled and bool(self._fence_breach)
+
+    def set_fence(self, items: list[MissionItem]) -> None:
+        """A fence list (uploaded and checked whole) replaces the fence's zones."""
+        self._fence_zones = fence.zones_from_items(items, self.item_ned)
+        self._fence_breach = frozenset()
+
+    def set_rally(self, items: list[MissionItem]) -> None:
+        """A rally list replaces the rally points RTL may go to."""
+        self._rally = tuple(self.item_ned(i.lat_deg, i.lon_deg) for i in items)
+
+    @property
+    def rtl_point(self) -> tuple[float, float]:
+        """Where RTL goes (NED): the nearest rally point, or home when it is nearer
+        (RALLY_INCL_HOME 1) or there is none."""
+        est = self.est
+        if not self._rally or est is None:
+            return self._home_ne
+        n, e, _ = est.position_ned_m
+        choices = list(self._rally)
+        if self._p["RALLY_INCL_HOME"] != 0:
+            choices.append(self._home_ne)
+        point = fence.nearest(choices, n, e)
+        return self._home_ne if point is None else point
+
+    def _fence_limits(self) -> fence.Limits:
+        p = self._p
+        return fence.Limits(int(p["FENCE_TYPE"]), p["FENCE_ALT_MAX"], p["FENCE_RADIUS"],
+                            p["FENCE_DEPTH_MAX"])
+
+    def _check_fence(self, est) -> None:
+        if not self.fence_enabled:
+            return
+        n, e, _ = est.position_ned_m
+        alt = est.altitude_m if not est.in_water else 0.0
+        depth = est.depth_m if est.in_water else 0.0
+        now = fence.breaches(self._fence_zones, self._fence_limits(), n, e, alt, depth,
+                             self._home_ne)
+        new = now - self._fence_breach
+        if not now and self._fence_breach:
+            self._emit(StatusText(INFO, "Fence breach cleared"))
+            self._emit(FailsafeCleared("fence"))
+        self._fence_breach = now
+        if not new:
+            return
+        text = f"Fence breach: {', '.join(sorted(new))}"
+        action = int(self._p["FENCE_ACTION"])
+        if not self._armed or not (self.flying or self.family == WATER):
+            self._emit(StatusText(CRITICAL, text))
+            return
+        if self.family == WATER:
+            to = None if action == fence.ACTION_REPORT or self._mode == Mode.AQUA_SURFACE \
+                else Mode.AQUA_SURFACE
+            self._apply("fence", Decision("surface" if to else "report", to), text, CRITICAL)
+            return
+        target = fence.air_action(action, hasattr(Mode, "BRAKE"))
+        to = None if target is None else Mode[target]
+        if to == self._mode:
+            to = None
+        self._apply("fence", Decision(target.lower() if target else "report", to), text,
+                    CRITICAL)
 
     def mission_stopped(self, text: str) -> None:
         est = self.est
@@ -912,7 +991,16 @@ class Autopilot:
             battery1_thresholds=(s1.low_v, s1.crt_v), battery2_thresholds=(s2.low_v, s2.crt_v),
             has_mission=self.mission.has_items,
             throttle=self._stick_values(self.now)[2] / 1000.0 if self._sticks_live() else 0.0,
-            arming_check=self._p["ARMING_CHECK"] != 0)
+            arming_check=self._p["ARMING_CHECK"] != 0,
+            fence_ok=self._fence_ok_to_arm())
+
+    def _fence_ok_to_arm(self) -> bool:
+        est = self.est
+        if not self.fence_enabled or est is None:
+            return True
+        n, e, _ = est.position_ned_m
+        return fence.inside_margin(self._fence_zones, self._fence_limits(), n, e,
+                                   self._p["FENCE_MARGIN"], self._home_ne)
 
     def arm(self, now: float, force: bool = False) -> CommandOutcome:
         if self._armed:

@@ -129,6 +129,8 @@ class MissionHost(Protocol):
     def home_alt_amsl(self) -> float: ...
     @property
     def home_ned(self) -> tuple[float, float]: ...  # a property, as Autopilot's
+    @property
+    def rtl_point(self) -> tuple[float, float]: ...  # home, or the nearest rally point
     def setting(self, name: str) -> float: ...
     def mission_takeoff(self, alt_m: float) -> str | None: ...
     def change_speed_kind(self, kind: int, speed_m_s: float) -> None: ...
@@ -598,7 +600,7 @@ class MissionExecutor:
                 air.hold(est)
             return
         if cmd == NAV_RETURN_TO_LAUNCH:
-            air.rtl(est, host.home_ned, host.setting("rtl_alt"))
+            air.rtl(est, host.rtl_point, host.setting("rtl_alt"))
             return
         n, e, alt = self._position(host, item)
         pn, pe, _ = est.position_ned_m

@@ -161,6 +161,26 @@ def autopilot_param_specs() -> list[ParamSpec]:
         ParamSpec("AQUA_DEPTH_MAX", 3.0, REAL, 0.0, 100.0,
                   "Maximum depth: deeper, the vehicle surfaces (failsafe); deeper targets are "
                   "refused; 0 disables", "m"),
+        ParamSpec("FENCE_ENABLE", 0, INT8, 0, 1,
+                  "Geofence: 0 off, 1 on (DO_FENCE_ENABLE switches it in flight)"),
+        ParamSpec("FENCE_TYPE", 23, INT8, 0, 31,
+                  "Fences checked (bits): 1 max altitude, 2 circle round home, 4 the uploaded "
+                  "polygons and circles, 16 max depth"),
+        ParamSpec("FENCE_ACTION", 1, INT8, 0, 5,
+                  "On a breach in the air: 0 report only, 1 RTL, 2 LAND, 3 RTL (no SmartRTL), "
+                  "4 BRAKE, 5 LAND; in the water any but 0 surfaces (AQUA_SURFACE)"),
+        ParamSpec("FENCE_ALT_MAX", 100.0, REAL, 1.0, 1000.0,
+                  "Maximum altitude above home's water surface", "m"),
+        ParamSpec("FENCE_RADIUS", 300.0, REAL, 30.0, 10000.0,
+                  "Radius of the circle fence round home", "m"),
+        ParamSpec("FENCE_MARGIN", 2.0, REAL, 0.0, 100.0,
+                  "Arming needs the vehicle at least this far inside every horizontal fence",
+                  "m"),
+        ParamSpec("FENCE_DEPTH_MAX", 3.0, REAL, 0.0, 100.0,
+                  "Maximum depth of the depth fence (FENCE_TYPE bit 16); 0 disables it", "m"),
+        ParamSpec("RALLY_INCL_HOME", 1, INT8, 0, 1,
+                  "RTL goes to the nearest rally point, or to home when it is nearer (1) or "
+                  "only when there are no rally points (0)"),
         ParamSpec("AQUA_BAT_PWR_PCT", 70.0, REAL, 0.0, 100.0,
                   "Aquatic thrusters' power limit: their commands are scaled down so their "
                   "electrical power stays under this share of the power battery 2 can give "

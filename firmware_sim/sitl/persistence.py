@@ -24,6 +24,8 @@ from typing import Any
 
 PARAMS_FILE = "params.json"
 MISSION_FILE = "mission.json"
+FENCE_FILE = "fence.json"
+RALLY_FILE = "rally.json"
 FORMAT_VERSION = 1
 
 
@@ -64,7 +66,7 @@ class StateDir:
         if self.root.exists() and not self.root.is_dir():
             raise StateDirError(f"--state-dir {self.root}: exists and is not a directory")
         if wipe and self.root.exists():
-            for name in (PARAMS_FILE, MISSION_FILE):
+            for name in (PARAMS_FILE, MISSION_FILE, FENCE_FILE, RALLY_FILE):
                 (self.root / name).unlink(missing_ok=True)
         try:
             self.root.mkdir(parents=True, exist_ok=True)
@@ -113,6 +115,20 @@ class StateDir:
     def save_mission(self, items: list[dict[str, Any]]) -> None:
         """Queue ``items`` (which the caller no longer changes) for ``mission.json``."""
         self._queue(MISSION_FILE, items)
+
+    def load_fence(self) -> list[dict[str, Any]]:
+        """The saved fence items ([] when none)."""
+        return self._load(FENCE_FILE, list) or []
+
+    def save_fence(self, items: list[dict[str, Any]]) -> None:
+        self._queue(FENCE_FILE, items)
+
+    def load_rally(self) -> list[dict[str, Any]]:
+        """The saved rally points ([] when none)."""
+        return self._load(RALLY_FILE, list) or []
+
+    def save_rally(self, items: list[dict[str, Any]]) -> None:
+        self._queue(RALLY_FILE, items)
 
     def take_errors(self) -> list[str]:
         """The writes that failed since the last call, one line each (what and why)."""

@@ -48,6 +48,9 @@ from protocols.command import (
 from protocols.mission import (
     ARDUPILOT_GIVE_UP_S,
     ARDUPILOT_REREQUEST_S,
+    FENCE,
+    MISSION,
+    RALLY,
     ClearRefused,
     MissionCleared,
     MissionItem,
@@ -169,9 +172,17 @@ class Sitl:
                     if not result.accepted:
                         self.log(f"saved parameter ignored: {result.reason}")
             saved_mission = _mission_from_dicts(self.state_dir.load_mission())
-        self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission)
+            saved_fence = _mission_from_dicts(self.state_dir.load_fence())
+            saved_rally = _mission_from_dicts(self.state_dir.load_rally())
+        else:
+            saved_fence, saved_rally = [], []
+        self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission,
+                                     supported_types=(MISSION, FENCE, RALLY),
+                                     fence=saved_fence, rally=saved_rally)
         if saved_mission:
             self.autopilot.set_mission(list(saved_mission))
+        self.autopilot.set_fence(saved_fence)
+        self.autopilot.set_rally(saved_rally)
 
         if seams is None:
             # Each radio endpoint goes through its band's model; each radio reports
@@ -328,14 +339,9 @@ class Sitl:
 
     def _after_protocols(self) -> None:
         for event in self.mission.events():
-            if isinstance(event, MissionReplaced):
-                self.autopilot.set_mission(list(event.items))
-                if self.state_dir is not None:
-                    self.state_dir.save_mission(_mission_to_dicts(event.items))
-            elif isinstance(event, MissionCleared):
-                self.autopilot.set_mission([])
-                if self.state_dir is not None:
-                    self.state_dir.save_mission([])
+            if isinstance(event, MissionReplaced | MissionCleared):
+                items = list(event.items) if isinstance(event, MissionReplaced) else []
+                self._store(event.mission_type, items)
             elif isinstance(event, UploadFailed):
                 self.log(f"mission upload failed: {event.reason}")
                 self._text_id = self._text_id % 0xFFFF + 1
@@ -358,6 +364,23 @@ class Sitl:
                 self.log(error)  # the whole line here; a ground station hears that it failed
                 self.broadcast([statustext_message("state dir: a save failed",
                                                    M.MAV_SEVERITY_WARNING)])
+
+    def _store(self, mission_type: int, items: list[MissionItem]) -> None:
+        """A new (or cleared) mission, fence or rally list: to the autopilot and the disk."""
+        rows = _mission_to_dicts(tuple(items))
+        sd = self.state_dir
+        if mission_type == FENCE:
+            self.autopilot.set_fence(items)
+            if sd is not None:
+                sd.save_fence(rows)
+        elif mission_type == RALLY:
+            self.autopilot.set_rally(items)
+            if sd is not None:
+                sd.save_rally(rows)
+        else:
+            self.autopilot.set_mission(items)
+            if sd is not None:
+                sd.save_mission(rows)
 
     def _drain_autopilot_events(self) -> None:
         events, self.loop.events = self.loop.events, []
