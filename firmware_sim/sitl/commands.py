@@ -130,6 +130,15 @@ def _autopilot_capabilities(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, no
     return CommandOutcome.accepted()
 
 
+def _fence_enable(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float
+                  ) -> CommandOutcome:
+    setting = req.param(1)
+    if setting not in (0.0, 1.0, 2.0):
+        return CommandOutcome.denied(f"fence enable: param1 must be 0, 1 or 2, got {setting:g}")
+    sitl.autopilot.fence_enable(int(setting))
+    return CommandOutcome.accepted()
+
+
 HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
     M.MAV_CMD_NAV_TAKEOFF: _takeoff,
@@ -143,6 +152,7 @@ HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _autopilot_capabilities,
+    M.MAV_CMD_DO_FENCE_ENABLE: _fence_enable,
 }
 
 
