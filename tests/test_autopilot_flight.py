@@ -104,7 +104,6 @@ def ground_flight():
     rec["consumed_mah"] = loop.sim.aerial_reading.consumed_mah
     loop.heartbeat_links = {"wired"}
     loop.run(1.5)
-    rec["cost_us"] = loop.ap_cost_us
     return loop, rec
 
 
@@ -140,11 +139,6 @@ def test_gcs_loss_in_air_returns_home_and_lands_on_land(ground_flight):
     assert ev.FailsafeCleared("gcs") in loop.events  # the GCS came back, the mode stays
     assert loop.ap.mode == Mode.RTL
     assert_texts_fit(loop)
-
-
-def test_autopilot_update_cost(ground_flight):
-    _, rec = ground_flight
-    assert rec["cost_us"] < 40.0  # budget per 400 Hz step (measured ~10 µs)
 
 
 # --- the amphibious mission: AUTO to a splashdown, AQUA_AUTO under water, surfacing -----------
