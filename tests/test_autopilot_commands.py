@@ -14,6 +14,7 @@ from firmware_sim.autopilot.autopilot import Autopilot
 from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.autopilot.params import autopilot_param_specs
+from firmware_sim.autopilot.targets import GuidedTarget
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimate
 from firmware_sim.geo import DEFAULT_HOME as HOME
@@ -283,8 +284,11 @@ def test_aquatic_reposition_takes_negative_altitude_as_depth():
             "Reposition refused: deeper than 3.0 m")
     ok(b.ap.reposition(lat, lon, -1.2, b.t))
     assert b.ap.water.target == pytest.approx((22.0, 1.0, 1.2), abs=1e-6)
-    refused(b.ap.set_position_target_global(lat, lon, -1.0, b.t), DENIED,
-            "Target needs GUIDED (mode AQUA_GUIDED)")
+    ok(b.ap.set_position_target_global(lat, lon, -1.0, b.t))  # a position target: depth 1 m
+    assert b.ap.water.target == pytest.approx((22.0, 1.0, 1.0), abs=1e-6)
+    refused(b.ap.set_guided_target(GuidedTarget(velocity=(0.2, 0.0, 0.0)), b.t,
+                                   "POS_TARGET_LOCAL"), DENIED,
+            "POS_TARGET_LOCAL: only positions in AQUA_GUIDED")
     refused(b.ap.land(b.t), DENIED, "Land refused: in water (AQUA_SURFACE)")
 
 

@@ -60,6 +60,13 @@ from firmware_sim.autopilot.failsafe import (
 from firmware_sim.autopilot.medium import Medium, MediumEstimator, landed_state
 from firmware_sim.autopilot.mission import NAV_COMMANDS, NAV_TAKEOFF, MissionExecutor
 from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change
+from firmware_sim.autopilot.speeds import (
+    SpeedChange,
+    SpeedRefusedError,
+    check_speed_change,
+    speed_limits,
+)
+from firmware_sim.autopilot.targets import ALT_MAX_M, DEPTH_MAX_M, GuidedTarget
 from firmware_sim.control.design import AutopilotGains
 from firmware_sim.control.mixer import max_thrust, rear_arm
 from firmware_sim.geo import Home
@@ -96,6 +103,8 @@ _ZEROS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 GOTO_CLEARANCE_M = 1.0  # height above the takeoff point before a takeoff takes a new target
+# A GUIDED velocity or turn rate not renewed within this (s) stops (ArduCopter's GUID_TIMEOUT)
+GUIDED_TIMEOUT_S = 3.0
 
 
 class _Sticks:
@@ -837,18 +846,18 @@ class Autopilot:
         self._start_takeoff(alt_m)
         return None
 
-    def change_speed_kind(self, kind: int, speed_m_s: float) -> None:
-        water = self.family == WATER
-        if kind in (0, 1):
-            key, hi = ("aqua_speed", 0.35) if water else ("speed", 3.0)
-        elif kind == 2:
-            key, hi = ("aqua_up", 0.4) if water else ("speed_up", 1.5)
-        elif kind == 3:
-            key, hi = ("aqua_dn", 0.3) if water else ("speed_dn", 1.5)
-        else:
-            return
-        self._speed_override[key] = min(speed_m_s, hi)
-        self._refresh_params()
+    def change_speed_kind(self, kind: float, speed_m_s: float) -> str | None:
+        """A mission's DO_CHANGE_SPEED (param1 ``kind``, param2 m/s), checked as the command
+        is (``speeds``): the text to report (a refusal or a cap), or None. A speed that is
+        not a positive number is the spec's "no change" (-1) and is skipped quietly."""
+        if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
+            return None
+        try:
+            change = check_speed_change(kind, speed_m_s, self.family == WATER)
+        except SpeedRefusedError as exc:
+            return str(exc)
+        self._apply_speed(change)
+        return change.note
 
     def mission_stopped(self, text: str) -> None:
         est = self.est
@@ -1029,18 +1038,18 @@ class Autopilot:
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_m: float, now: float,
                    change_mode: bool = False) -> CommandOutcome:
-        """MAV_CMD_DO_REPOSITION: GUIDED (alt above home) or AQUA_GUIDED (alt negative =
-        depth). ``change_mode``: switch to the family's guided mode first. NaN lat/lon: here;
-        NaN alt: the current height or depth."""
+        """MAV_CMD_DO_REPOSITION: GUIDED (alt above home, 0-ALT_MAX_M) or AQUA_GUIDED (alt
+        negative = depth). ``change_mode``: switch to the family's guided mode first. NaN
+        lat/lon: here; NaN alt: the current height or depth."""
         if change_mode and self._mode not in (Mode.GUIDED, Mode.AQUA_GUIDED):
             why = self._change_mode(Mode.AQUA_GUIDED if self.family == WATER else Mode.GUIDED,
                                     "gcs")
             if why is not None:
                 return CommandOutcome.denied(why)
         if self._mode == Mode.GUIDED:
-            return self._guided_air(lat_deg, lon_deg, alt_m, "Reposition")
+            return self._guided_air(lat_deg, lon_deg, alt_m, "Reposition refused")
         if self._mode == Mode.AQUA_GUIDED:
-            return self._guided_water(lat_deg, lon_deg, alt_m)
+            return self._guided_water(lat_deg, lon_deg, alt_m, "Reposition refused")
         return CommandOutcome.denied(f"Reposition needs GUIDED (mode {self._mode.name})")
 
     def _target_ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
@@ -1050,55 +1059,157 @@ class Autopilot:
             return n, e
         return self.item_ned(lat_deg, lon_deg)
 
-    def _guided_air(self, lat_deg: float, lon_deg: float, alt_m: float, what: str
-                    ) -> CommandOutcome:
+    def _air_not_ready(self) -> str | None:
+        """Why a GUIDED target cannot be taken now, or None."""
         est = self.est
         if est is None or not self._armed:
-            return CommandOutcome.denied(f"{what} refused: not armed")
+            return "not armed"
         # During a takeoff a new target is taken once the vehicle is clear of the ground
         # (MAVSDK and scripts send the goto as soon as they see some height).
         if self.air.landed or (self.air.taking_off and est.altitude_m
                                < self.air.takeoff_start_alt + GOTO_CLEARANCE_M):
-            return CommandOutcome.denied(f"{what} refused: take off first")
-        if not math.isfinite(alt_m):
-            alt_m = self.air.hold_point[2] if self.air.phase == guidance.A_HOLD else \
-                est.altitude_m
+            return "take off first"
+        return None
+
+    def _air_alt(self, alt_m: float) -> tuple[float, str | None]:
+        """A GUIDED target's altitude above home: NaN is the current height; (alt, None), or
+        (NaN, why) outside 0..ALT_MAX_M (targets.ALT_MAX_M says why that band)."""
+        if math.isnan(alt_m):
+            est = self.est
+            held = self.air.phase == guidance.A_HOLD
+            return (self.air.hold_point[2] if held else est.altitude_m), None
         if alt_m < 0.0:
-            return CommandOutcome.denied(f"{what} refused: alt < 0 (AQUA_GUIDED)")
+            return math.nan, "alt < 0 (AQUA_GUIDED)"
+        if alt_m > ALT_MAX_M:
+            return math.nan, f"alt {alt_m:.3g} m > {ALT_MAX_M:.0f} m max"
+        return alt_m, None
+
+    def _guided_air(self, lat_deg: float, lon_deg: float, alt_m: float, what: str
+                    ) -> CommandOutcome:
+        """Fly to (lat, lon, alt above home) in GUIDED; ``what`` begins a refusal's text."""
+        why = self._air_not_ready()
+        if why is None:
+            alt_m, why = self._air_alt(alt_m)
+        if why is not None:
+            return CommandOutcome.denied(f"{what}: {why}")
         n, e = self._target_ne(lat_deg, lon_deg)
-        self.air.goto(est, n, e, alt_m)
+        self.air.goto(self.est, n, e, alt_m)
         return CommandOutcome.accepted()
 
-    def _guided_water(self, lat_deg: float, lon_deg: float, alt_m: float) -> CommandOutcome:
+    def _water_depth(self, alt_m: float) -> tuple[float, str | None]:
+        """An AQUA_GUIDED target's depth (m, + down) from its altitude (negative = depth; NaN:
+        the current depth), or (NaN, why) above the surface or below the depth limit
+        (AQUA_DEPTH_MAX, or DEPTH_MAX_M when that is 0)."""
         est = self.est
-        if est is None or not self._armed:
-            return CommandOutcome.denied("Reposition refused: not armed")
-        if not math.isfinite(alt_m):
-            alt_m = -self.water.target[2] if self.water.phase in (
-                guidance.W_GOTO, guidance.W_HOLD) else -max(est.depth_m, 0.0)
+        if math.isnan(alt_m):
+            return (self.water.target[2] if self.water.phase in (
+                guidance.W_GOTO, guidance.W_HOLD) else max(est.depth_m, 0.0)), None
         if alt_m > 0.0:
-            return CommandOutcome.denied("Reposition refused: alt > 0 in AQUA_GUIDED")
+            return math.nan, "alt > 0 in AQUA_GUIDED"
         limit = self._p["AQUA_DEPTH_MAX"]
-        if limit > 0.0 and -alt_m > limit:
-            return CommandOutcome.denied(f"Reposition refused: deeper than {limit:.1f} m")
-        n, e = self._target_ne(lat_deg, lon_deg)
-        self.water.goto(est, n, e, -alt_m, radius=self._p["AQUA_WP_RADIUS"])
+        limit = limit if limit > 0.0 else DEPTH_MAX_M
+        if -alt_m > limit:
+            return math.nan, f"deeper than {limit:.1f} m"
+        return -alt_m, None
+
+    def _guided_water(self, lat_deg: float, lon_deg: float, alt_m: float, what: str
+                      ) -> CommandOutcome:
+        """Swim to (lat, lon; NaN: here) at depth -alt in AQUA_GUIDED; ``what`` begins a
+        refusal."""
+        if self.est is None or not self._armed:
+            return CommandOutcome.denied(f"{what}: not armed")
+        return self._swim_to(*self._target_ne(lat_deg, lon_deg), alt_m, what)
+
+    def _swim_to(self, n: float, e: float, alt_m: float, what: str) -> CommandOutcome:
+        if self.est is None or not self._armed:
+            return CommandOutcome.denied(f"{what}: not armed")
+        depth, why = self._water_depth(alt_m)
+        if why is not None:
+            return CommandOutcome.denied(f"{what}: {why}")
+        self.water.goto(self.est, n, e, depth, radius=self._p["AQUA_WP_RADIUS"])
         return CommandOutcome.accepted()
 
     def set_position_target_global(self, lat_deg: float, lon_deg: float, alt_m: float,
                                    now: float) -> CommandOutcome:
-        """SET_POSITION_TARGET_GLOBAL_INT (position only), in GUIDED."""
-        if self._mode != Mode.GUIDED:
-            return CommandOutcome.denied(f"Target needs GUIDED (mode {self._mode.name})")
-        return self._guided_air(lat_deg, lon_deg, alt_m, "Target")
+        """A position target (lat, lon; alt above home, NaN: keep), as ``set_guided_target``."""
+        n, e = self.item_ned(lat_deg, lon_deg)
+        return self.set_guided_target(GuidedTarget(position=(n, e, alt_m)), now,
+                                      "Target refused")
 
-    def change_speed(self, speed_m_s: float, now: float) -> CommandOutcome:
-        """MAV_CMD_DO_CHANGE_SPEED (ground speed): horizontal speed in air, surge in water,
-        until disarmed."""
-        if not math.isfinite(speed_m_s) or speed_m_s <= 0.0:
-            return CommandOutcome.denied("Change speed refused: speed must be > 0")
-        self.change_speed_kind(1, speed_m_s)
+    def set_guided_target(self, target: GuidedTarget, now: float, what: str = "Target",
+                          timeout_s: float = GUIDED_TIMEOUT_S) -> CommandOutcome:
+        """SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED (``targets`` reads the messages).
+
+        GUIDED: a position (goto), a velocity (flown), both (a moving position), and a yaw,
+        a turn rate or both, each within the vehicle's limits; velocities and turn rates
+        last ``timeout_s`` (s) unless renewed. AQUA_GUIDED: a position only (altitude
+        negative = depth). The whole target is checked before anything changes: refused,
+        the previous target stays. ``what`` begins a refusal's text (the message's name)."""
+        if self._mode == Mode.AQUA_GUIDED:
+            if target.velocity is not None or target.yaw is not None or \
+                    target.yaw_rate is not None or target.position is None:
+                return CommandOutcome.denied(f"{what}: only positions in AQUA_GUIDED")
+            return self._swim_to(*target.position, what)
+        if self._mode != Mode.GUIDED:
+            return CommandOutcome.denied(f"{what}: needs GUIDED (mode {self._mode.name})")
+        why = self._air_not_ready() or self._motion_refusal(target)
+        position = target.position
+        if why is None and position is not None:
+            alt, why = self._air_alt(position[2])
+            position = (position[0], position[1], alt)
+        if why is not None:
+            return CommandOutcome.denied(f"{what}: {why}")
+        self._fly_target(position, target, now + timeout_s)
         return CommandOutcome.accepted()
+
+    def _motion_refusal(self, target: GuidedTarget) -> str | None:
+        """Why a target's velocity or turn rate is beyond the vehicle, or None. The limits
+        are the speed parameters' ranges (``speeds``) and the heading loop's rate limit."""
+        if target.velocity is not None:
+            vn, ve, vd = target.velocity
+            speed, top = math.hypot(vn, ve), speed_limits(1, False)[1]
+            if speed > top:
+                return f"speed {speed:.3g} m/s > {top:.2f} max"
+            up, down = speed_limits(2, False)[1], speed_limits(3, False)[1]
+            if -vd > up:
+                return f"climb {-vd:.3g} m/s > {up:.2f} max"
+            if vd > down:
+                return f"descent {vd:.3g} m/s > {down:.2f} max"
+        rate, top = target.yaw_rate, self.air_ctrl.rate_yaw_max
+        if rate is not None and abs(rate) > top:
+            return f"yaw rate {rate:.3g} rad/s > {top:.2f}"
+        return None
+
+    def _fly_target(self, position: tuple[float, float, float] | None, target: GuidedTarget,
+                    until: float) -> None:
+        """Apply a checked GUIDED target (its altitude resolved in ``position``)."""
+        est, air = self.est, self.air
+        if position is not None and target.velocity is not None:
+            air.posvel(est, position, target.velocity, until)
+        elif position is not None:
+            air.goto(est, *position)
+        elif target.velocity is not None:
+            air.velocity(est, target.velocity, until)
+        if target.yaw is not None:
+            air.set_yaw(target.yaw)
+        if target.yaw_rate is not None:
+            air.set_yaw_rate(target.yaw_rate, until)
+
+    def change_speed(self, speed_m_s: float, now: float, speed_type: float = 1.0
+                     ) -> CommandOutcome:
+        """MAV_CMD_DO_CHANGE_SPEED (param1 ``speed_type``: 0/1 ground speed, 2 climb, 3
+        descent; in water surge, rise, dive) until disarmed: refused below the minimum,
+        flown at the maximum above it, with a STATUSTEXT saying so (``speeds``)."""
+        try:
+            change = check_speed_change(speed_type, speed_m_s, self.family == WATER)
+        except SpeedRefusedError as exc:
+            return CommandOutcome.denied(str(exc))
+        self._apply_speed(change)
+        return CommandOutcome.accepted(change.note)
+
+    def _apply_speed(self, change: SpeedChange) -> None:
+        self._speed_override[change.key] = change.speed_m_s
+        self._refresh_params()
 
     def manual_control(self, x: float, y: float, z: float, r: float, now: float
                        ) -> CommandOutcome:

@@ -12,7 +12,11 @@ descends at WPNAV_SPEED_DN down to LAND_ALT_LOW above home, then at LAND_SPEED, 
 landing point; it ends on the ground (descending commanded, |vz| < 0.15 m/s, collective under
 85 % of hover, for 1 s: ArduPilot's land detector) or on the water (the depth sensor wets:
 splashdown, motors off, the vehicle floats). RTL climbs to max(RTL_ALT, current height), flies
-home and lands there.
+home and lands there. GUIDED also flies SET_POSITION_TARGET's velocities: a velocity alone
+(velocity and climb-rate loops) or a position moving at a velocity (the velocity its
+feed-forward), each until ``vel_until``, then it holds (ArduCopter's GUID_TIMEOUT); and
+headings: a yaw, a turn rate, or both (from that yaw at that rate), on top of any steered
+phase.
 
 Water. Depth targets are approached by a reference ramp (AQUA_SPEED_DN down, AQUA_SPEED_UP up)
 that the depth PID follows; "at the surface" (depth 0) means the heave thruster off and the
@@ -33,6 +37,7 @@ from firmware_sim.autopilot.control import (
     D_DEPTH,
     D_FORCE,
     H_POS,
+    H_VEL,
     HD_HEADING,
     HD_MOMENT,
     S_FORCE,
@@ -79,28 +84,40 @@ class NavSettings:
 
 
 class Track:
-    """A straight leg start -> end (north, east, altitude) flown by a moving reference."""
+    """A straight leg start -> end (north, east, altitude) flown by a moving reference.
 
-    __slots__ = ("d", "f", "f_acc", "f_max", "fdot", "start")
+    Its speed limits are read from the settings at every step, so a speed changed mid-leg
+    (DO_CHANGE_SPEED) applies to the leg being flown, as ArduCopter's does: a leg begun at a
+    crawl is not stuck at that crawl once a normal speed is set again."""
+
+    __slots__ = ("d", "f", "fdot", "lh", "lv", "s", "start")
 
     def __init__(self, start: tuple[float, float, float], end: tuple[float, float, float],
                  s: NavSettings) -> None:
         self.start = start
+        self.s = s
         self.d = (end[0] - start[0], end[1] - start[1], end[2] - start[2])
-        lh = math.hypot(self.d[0], self.d[1])
-        lv = abs(self.d[2])
-        vv = s.speed_up if self.d[2] > 0.0 else s.speed_dn
-        rates, accs = [], []
-        if lh > 1e-6:
-            rates.append(s.speed / lh)
-            accs.append(s.accel / lh)
-        if lv > 1e-6:
-            rates.append(vv / lv)
-            accs.append(s.accel / lv)
-        self.f_max = min(rates) if rates else 0.0
-        self.f_acc = min(accs) if accs else 0.0
-        self.f = 0.0 if rates else 1.0
+        self.lh = math.hypot(self.d[0], self.d[1])
+        self.lv = abs(self.d[2])
+        self.f = 0.0 if self.lh > 1e-6 or self.lv > 1e-6 else 1.0
         self.fdot = 0.0
+
+    @property
+    def f_max(self) -> float:
+        """Cruise rate of progress (1/s): WPNAV_SPEED horizontally, _UP or _DN vertically,
+        whichever binds."""
+        s, rates = self.s, []
+        if self.lh > 1e-6:
+            rates.append(s.speed / self.lh)
+        if self.lv > 1e-6:
+            rates.append((s.speed_up if self.d[2] > 0.0 else s.speed_dn) / self.lv)
+        return min(rates) if rates else 0.0
+
+    @property
+    def f_acc(self) -> float:
+        """Acceleration of the progress (1/s²): WPNAV_ACCEL along the longer axis."""
+        length = max(self.lh, self.lv)
+        return self.s.accel / length if length > 1e-6 else 0.0
 
     @property
     def done(self) -> bool:
@@ -115,14 +132,14 @@ class Track:
         if self.f >= 1.0:
             self.fdot = 0.0
             return
-        a = self.f_acc
-        target = 0.0 if leashed else min(self.f_max, math.sqrt(2.0 * a * (1.0 - self.f)))
+        a, f_max = self.f_acc, self.f_max
+        target = 0.0 if leashed else min(f_max, math.sqrt(2.0 * a * (1.0 - self.f)))
         if self.fdot < target:
             self.fdot = min(target, self.fdot + a * dt)
         else:
             self.fdot = max(target, self.fdot - a * dt)
-        if not leashed and self.fdot < 0.05 * self.f_max:
-            self.fdot = 0.05 * self.f_max  # creep in at the very end
+        if not leashed and self.fdot < 0.05 * f_max:
+            self.fdot = 0.05 * f_max  # creep in at the very end
         self.f += self.fdot * dt
         if self.f >= 1.0:
             self.f, self.fdot = 1.0, 0.0
@@ -141,6 +158,15 @@ A_HOLD = "hold"
 A_TRACK = "track"
 A_LAND = "land"  # approach (if far) then descend
 A_RTL = "rtl"
+A_VEL = "velocity"  # GUIDED: fly a velocity (SET_POSITION_TARGET_*, velocity only)
+A_POSVEL = "posvel"  # GUIDED: a position that moves at a velocity (both given)
+# Phases that keep their heading target when another begins (no snap to the current heading).
+_STEERED = (A_HOLD, A_TRACK, A_TAKEOFF, A_VEL, A_POSVEL)
+
+
+def expired(now: float, until: float) -> bool:
+    """A guided velocity or turn rate given until ``until`` (s) has run out at ``now``."""
+    return now >= until
 
 
 class AirNav:
@@ -166,13 +192,29 @@ class AirNav:
         self.landed_on_water = False
         self.just_landed = False  # set by update for one call when a landing completes
         self.takeoff_done = False
+        # GUIDED velocity (A_VEL, A_POSVEL): NED m/s, flown until ``vel_until`` (s), when the
+        # vehicle stops unless a new one came (ArduCopter's GUID_TIMEOUT).
+        self.vel = (0.0, 0.0, 0.0)
+        self.vel_until = -math.inf
+        self.posvel_point = (0.0, 0.0, 0.0)
+        # A GUIDED turn rate (rad/s) on top of any phase that steers, until
+        # ``_yaw_rate_until`` (s).
+        self._yaw_rate = 0.0
+        self._yaw_rate_until = -math.inf
 
     # -- commands ---------------------------------------------------------------------------
+    def _stop_turning(self) -> None:
+        """Every new phase ends a GUIDED heading command (as ArduCopter's default yaw
+        resumes); ``set_yaw`` and ``set_yaw_rate`` come after the motion they go with."""
+        self._yaw_rate = 0.0
+
     def idle(self) -> None:
+        self._stop_turning()
         self.phase = A_IDLE
         self.track = None
 
     def set_landed(self, on_water: bool) -> None:
+        self._stop_turning()
         self.phase = A_IDLE
         self.landed = True
         self.landed_on_water = on_water
@@ -181,6 +223,7 @@ class AirNav:
     def takeoff(self, est, alt_target: float) -> None:
         n, e, _ = est.position_ned_m
         alt = est.altitude_m
+        self._stop_turning()
         self.phase = A_TAKEOFF
         self.landed = False
         self.landed_on_water = False
@@ -206,6 +249,8 @@ class AirNav:
             return n, e, alt
         if self.phase == A_HOLD:
             return self.hold_point
+        if self.phase == A_POSVEL:
+            return self.posvel_point
         return self.stopping_point(est)
 
     def hold(self, est, point: tuple[float, float, float] | None = None) -> None:
@@ -213,24 +258,61 @@ class AirNav:
             self.idle()
             return
         self.hold_point = self.stopping_point(est) if point is None else point
-        if self.phase not in (A_HOLD, A_TRACK, A_TAKEOFF):
+        if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
+        self._stop_turning()
         self.phase = A_HOLD
         self.track = None
 
     def goto(self, est, n: float, e: float, alt: float) -> None:
         start = self._reference_now(est)
-        if self.phase not in (A_HOLD, A_TRACK, A_TAKEOFF):
+        if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
+        self._stop_turning()
         self.track = Track(start, (n, e, alt), self.s)
         self.phase = A_TRACK
+
+    def velocity(self, est, vel_ned: tuple[float, float, float], until: float) -> None:
+        """GUIDED: fly ``vel_ned`` (NED m/s) until ``until`` (s), then stop and hold."""
+        if self.phase not in _STEERED:
+            self.yaw = est.euler_rad[2]
+        self._stop_turning()
+        self.vel = vel_ned
+        self.vel_until = until
+        self.track = None
+        self.phase = A_VEL
+
+    def posvel(self, est, point: tuple[float, float, float], vel_ned: tuple[float, float, float],
+               until: float) -> None:
+        """GUIDED: a position (north, east m; altitude above home m) that moves at ``vel_ned``
+        (NED m/s), the velocity being the controller's feed-forward (ArduCopter's posvel
+        target), until ``until`` (s); then it holds where the point got to."""
+        if self.phase not in _STEERED:
+            self.yaw = est.euler_rad[2]
+        self._stop_turning()
+        self.posvel_point = point
+        self.vel = vel_ned
+        self.vel_until = until
+        self.track = None
+        self.phase = A_POSVEL
+
+    def set_yaw(self, yaw: float) -> None:
+        """GUIDED: turn to ``yaw`` (rad from north, + clockwise), at the heading loop's rate."""
+        self._stop_turning()
+        self.yaw = wrap_pi(yaw)
+
+    def set_yaw_rate(self, rate: float, until: float) -> None:
+        """GUIDED: turn at ``rate`` (rad/s, + clockwise) from the heading target as it is
+        (after ``set_yaw``: from that yaw, ArduCopter's angle-and-rate) until ``until`` (s)."""
+        self._yaw_rate, self._yaw_rate_until = rate, until
 
     def land(self, est, point: tuple[float, float] | None = None) -> None:
         if self.landed:
             self.idle()
             return
-        if self.phase not in (A_HOLD, A_TRACK, A_TAKEOFF, A_RTL):
+        if self.phase not in (*_STEERED, A_RTL):
             self.yaw = est.euler_rad[2]
+        self._stop_turning()
         n, e, _ = est.position_ned_m
         if point is not None and math.hypot(point[0] - n, point[1] - e) > 1.0:
             self.track = Track(self._reference_now(est), (point[0], point[1], est.altitude_m),
@@ -253,8 +335,9 @@ class AirNav:
         alt = est.altitude_m
         self.rtl_home = home
         self.rtl_alt = max(rtl_alt, alt)
-        if self.phase not in (A_HOLD, A_TRACK, A_TAKEOFF):
+        if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
+        self._stop_turning()
         start = self._reference_now(est)
         self.phase = A_RTL
         if self.rtl_alt > alt + 0.5:
@@ -299,10 +382,16 @@ class AirNav:
         sp.max_descent = max(s.speed_dn, s.land_speed)
         sp.h_mode, sp.v_mode = H_POS, V_ALT
         sp.relax = False
+        self._turn(dt, now)
         sp.yaw = self.yaw
         phase = self.phase
         if phase == A_IDLE:
             return
+        if phase in (A_VEL, A_POSVEL) and expired(now, self.vel_until):
+            # No new velocity in time: stop (ArduCopter's GUID_TIMEOUT), where the moving
+            # point had got to or at the stopping point.
+            self.hold(est, self.posvel_point if phase == A_POSVEL else None)
+            phase = self.phase
         if phase == A_TAKEOFF:
             self._follow(est, dt)
             if est.altitude_m < self.takeoff_start_alt + TAKEOFF_RELAX_M:
@@ -318,6 +407,9 @@ class AirNav:
             return
         if phase == A_TRACK:
             self._follow(est, dt)
+            return
+        if phase in (A_VEL, A_POSVEL):
+            self._fly_velocity(est, dt, phase == A_POSVEL)
             return
         if phase == A_RTL:
             self._follow(est, dt)
@@ -348,6 +440,32 @@ class AirNav:
                         self._descent = -est.velocity_ned_m_s[2]
                 return
             self._descend(est, dt, now, thrust_n)
+
+    def _turn(self, dt: float, now: float) -> None:
+        """A GUIDED turn rate moves the heading target (``yaw``) until it runs out."""
+        if self._yaw_rate:
+            if expired(now, self._yaw_rate_until):
+                self._yaw_rate = 0.0
+            else:
+                self.yaw = wrap_pi(self.yaw + self._yaw_rate * dt)
+
+    def _fly_velocity(self, est, dt: float, with_point: bool) -> None:
+        """A_VEL: the velocity alone (velocity and climb-rate loops); A_POSVEL: the moving
+        point with the velocity as feed-forward. The speed limits are raised to what was
+        asked (it was checked against the vehicle's limits), so it is flown, not capped."""
+        sp = self.sp
+        vn, ve, vd = self.vel
+        sp.max_speed = max(sp.max_speed, math.hypot(vn, ve))
+        sp.max_climb = max(sp.max_climb, -vd)
+        sp.max_descent = max(sp.max_descent, vd)
+        sp.vn, sp.ve, sp.climb = vn, ve, -vd
+        if not with_point:
+            sp.h_mode, sp.v_mode = H_VEL, V_RATE
+            return
+        n, e, alt = self.posvel_point
+        n, e, alt = n + vn * dt, e + ve * dt, alt - vd * dt
+        self.posvel_point = (n, e, alt)
+        sp.n, sp.e, sp.alt = n, e, alt
 
     def _follow(self, est, dt: float) -> None:
         sp = self.sp
@@ -421,11 +539,17 @@ class WaterNav:
         self.phase = W_FLOAT
         self.target = (0.0, 0.0, 0.0)  # north, east, depth (m, + down)
         self.radius = 1.0
-        self.speed = 0.25
+        self.given_speed: float | None = None  # a leg's own surge speed; None: AQUA_SPEED
         self.depth_cmd = 0.0  # the ramped depth reference
         self.leg_start = (0.0, 0.0)  # where the current leg's line starts (north, east)
         self.heading = 0.0
         self._stopped = True
+
+    @property
+    def speed(self) -> float:
+        """The surge speed of the leg (m/s): its own, or AQUA_SPEED as it is now (a
+        DO_CHANGE_SPEED mid-leg applies at once)."""
+        return self.s.aqua_speed if self.given_speed is None else self.given_speed
 
     def float_(self) -> None:
         self.phase = W_FLOAT
@@ -446,7 +570,7 @@ class WaterNav:
         self._start(est)
         self.target = (n, e, max(depth, 0.0))
         self.radius = radius
-        self.speed = self.s.aqua_speed if speed is None else speed
+        self.given_speed = speed
         self.phase = W_GOTO
         pn, pe, _ = est.position_ned_m
         self._stopped = math.hypot(n - pn, e - pe) < STOP_RADIUS_M
@@ -460,7 +584,7 @@ class WaterNav:
                 depth = self.target[2] if self.phase == W_HOLD else max(self.depth_cmd, 0.0)
             point = (n, e, depth)
         self.target = (point[0], point[1], max(point[2], 0.0))
-        self.speed = self.s.aqua_speed
+        self.given_speed = None
         self.radius = 1.0
         self.phase = W_HOLD
         self._stopped = True

@@ -30,7 +30,6 @@ DO_JUMPs that repeat forever are not followed, so the mission does end.
 
 from __future__ import annotations
 
-import math
 from typing import Protocol
 
 from firmware_sim.autopilot import events as ev
@@ -101,7 +100,7 @@ class MissionHost(Protocol):
     def home_ned(self) -> tuple[float, float]: ...  # a property, as Autopilot's
     def setting(self, name: str) -> float: ...
     def mission_takeoff(self, alt_m: float) -> str | None: ...
-    def change_speed_kind(self, kind: int, speed_m_s: float) -> None: ...
+    def change_speed_kind(self, kind: float, speed_m_s: float) -> str | None: ...
     def emit(self, event) -> None: ...
     def mission_stopped(self, text: str) -> None: ...
     def mission_finished(self) -> None: ...
@@ -260,9 +259,10 @@ class MissionExecutor:
         """Run a DO_ item (or skip an unsupported one); False if the mission stopped."""
         seq, cmd = item.seq, item.command
         if cmd == DO_CHANGE_SPEED:
-            kind, speed = int(item.param1), float(item.param2)
-            if speed > 0.0 and math.isfinite(speed):
-                host.change_speed_kind(kind, speed)
+            # Checked as the command is: a refusal or a cap is reported, the mission goes on.
+            note = host.change_speed_kind(float(item.param1), float(item.param2))
+            if note:
+                host.emit(ev.StatusText(ev.WARNING, fit(f"Item {seq} {note}")))
             return self._advance(host, seq)
         if cmd == DO_JUMP:
             target, repeat = int(item.param1), int(item.param2)

@@ -3,6 +3,13 @@
 One table maps each supported command to its handler. Commands not in it are answered
 MAV_RESULT_UNSUPPORTED; parameters that are NaN or out of range where a value is needed are
 refused (DENIED) with the reason.
+
+Positional commands honour COMMAND_INT's frame as ArduCopter does (``autopilot.targets``):
+MAV_FRAME_GLOBAL(_INT) altitudes are AMSL, GLOBAL_RELATIVE_ALT(_INT) above home, the terrain
+frames are refused (FAILED: no terrain data), others DENIED. COMMAND_LONG has no frame:
+NAV_TAKEOFF's altitude is above home (ArduCopter's ``mav_frame_for_command_long``), and
+DO_REPOSITION, a command that carries a location but no frame, is answered
+MAV_RESULT_COMMAND_INT_ONLY, as ArduCopter answers it.
 """
 
 from __future__ import annotations
@@ -11,6 +18,11 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from firmware_sim.autopilot.targets import (
+    TargetError,
+    altitude_above_home,
+    command_lat_lon,
+)
 from protocols.base import mavlink
 from protocols.command import CommandOutcome, CommandRequest
 
@@ -37,8 +49,24 @@ def _arm(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float) -> Comman
     return ap.arm(now, force=forced) if arm == 1.0 else ap.disarm(now, force=forced)
 
 
+def _refusal(what: str, exc: TargetError) -> CommandOutcome:
+    return CommandOutcome(exc.result, reason=f"{what}: {exc}")
+
+
+def _relative_alt(sitl: Sitl, req: CommandRequest) -> float:
+    """Param 7 as an altitude above home: COMMAND_INT by its frame, COMMAND_LONG above home
+    (``TargetError`` for a frame that is not honoured)."""
+    z = req.param(7)
+    if not req.is_int:
+        return z
+    return altitude_above_home(int(req.frame), z, sitl.home.alt_m)
+
+
 def _takeoff(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float) -> CommandOutcome:
-    alt = req.param(7)
+    try:
+        alt = _relative_alt(sitl, req)
+    except TargetError as exc:
+        return _refusal("takeoff", exc)
     if not math.isfinite(alt) or not 0.5 <= alt <= 100.0:
         return CommandOutcome.denied(f"takeoff: altitude {alt:g} m is not within 0.5-100 m")
     return sitl.autopilot.takeoff(alt, now)
@@ -68,20 +96,27 @@ def _mission_start(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float
 
 
 def _reposition(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float) -> CommandOutcome:
-    lat, lon = req.position()
-    alt = req.param(7)
-    if not _finite(lat, lon, alt) or not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-        return CommandOutcome.denied("reposition: latitude, longitude and altitude must be "
-                                     "finite and in range")
-    return sitl.autopilot.reposition(lat, lon, alt, now)
+    """DO_REPOSITION (COMMAND_INT only): x, y INT32_MAX mean here, z NaN the current height;
+    param2 bit 0 (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) switches to the guided mode first.
+    Ground speed (param1) and yaw (param4) are ignored, as ArduCopter ignores them."""
+    if not req.is_int:
+        return CommandOutcome(M.MAV_RESULT_COMMAND_INT_ONLY,
+                              reason="reposition: send it as COMMAND_INT (a frame)")
+    try:
+        lat, lon = command_lat_lon(int(req.x), int(req.y))
+        alt = _relative_alt(sitl, req)
+    except TargetError as exc:
+        return _refusal("reposition", exc)
+    flags = req.param(2)
+    change_mode = math.isfinite(flags) and 0 <= flags < 2**24 and \
+        int(flags) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE != 0
+    return sitl.autopilot.reposition(lat, lon, alt, now, change_mode=change_mode)
 
 
 def _change_speed(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float
                   ) -> CommandOutcome:
-    speed = req.param(2)
-    if not math.isfinite(speed) or not 0.0 < speed <= 20.0:
-        return CommandOutcome.denied(f"change speed: {speed:g} m/s is not within 0-20 m/s")
-    return sitl.autopilot.change_speed(speed, now)
+    """DO_CHANGE_SPEED: param1 speed type, param2 m/s (``autopilot.speeds``)."""
+    return sitl.autopilot.change_speed(req.param(2), now, speed_type=req.param(1))
 
 
 def _set_mission_current(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float

@@ -18,7 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from firmware_sim.autopilot import events as ap_events
+from firmware_sim.autopilot.autopilot import GUIDED_TIMEOUT_S
 from firmware_sim.autopilot.closed_loop import ClosedLoop
+from firmware_sim.autopilot.targets import TargetError, global_int_target, local_ned_target
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
 from firmware_sim.sensors.suite import SensorParams
@@ -26,6 +28,7 @@ from firmware_sim.sitl import commands, telemetry
 from firmware_sim.sitl.endpoint import MavEndpoint
 from firmware_sim.sitl.link_seam import LinkSeam
 from firmware_sim.sitl.persistence import StateDir
+from firmware_sim.sitl.repeats import REPEAT_INTERVAL_S, RepeatGate
 from firmware_sim.sitl.udp import Address, DatagramPort, UdpEndpoint
 from firmware_sim.vehicle.battery import MAV_BATTERY_TYPE_LIPO, MAV_BATTERY_TYPE_NIMH
 from firmware_sim.vehicle.dynamics import D_HULL_DEPTH
@@ -56,6 +59,10 @@ COMMS_DIVIDER = 4  # service the endpoints every 4 physics steps: 100 Hz at 400 
 # control by the radio's free buffer (RADIO_STATUS.txbuf), as ArduPilot paces bulk transfers.
 PARAM_QUEUE_SHARE = 0.4
 PARAM_FRAME_MAX_BYTES = 50  # a PARAM_VALUE frame: MAVLink 2 header, 25-byte payload, CRC, signature
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
+# SET_POSITION_TARGET_* by the short name their refusals carry (a STATUSTEXT holds 50 characters)
+TARGET_MESSAGES = {"SET_POSITION_TARGET_GLOBAL_INT": "POS_TARGET_GLOBAL",
+                   "SET_POSITION_TARGET_LOCAL_NED": "POS_TARGET_LOCAL"}
 
 
 @dataclass(frozen=True)
@@ -185,6 +192,7 @@ class Sitl:
             for link in self.endpoints}
         self._mission_link = "wired"
         self._outbox: dict[str, list] = {link: [] for link in self.endpoints}
+        self._target_refusals = RepeatGate()
         self.internal_errors = 0
 
     # -- simulated time --------------------------------------------------------------------
@@ -260,10 +268,20 @@ class Sitl:
                 break
             ep.send(server.tick(now, limit=1), now)
 
+    def _addressed_to_us(self, msg) -> bool:
+        """A message without a target is for everyone; one with a target is ours when its
+        system is 0 (broadcast) or our sysid, and its component (when it names one) 0 or our
+        autopilot's. ArduPilot forwards what is addressed elsewhere and does not act on it.
+        MANUAL_CONTROL names its system ``target``, not ``target_system``."""
+        system = getattr(msg, "target_system", None)
+        if system is None:
+            system = getattr(msg, "target", 0)
+        component = getattr(msg, "target_component", 0)
+        return system in (0, self.config.sysid) and component in (0, COMPONENT_ID)
+
     def _handle(self, ep: MavEndpoint, msg, now: float) -> None:
         kind = msg.get_type()
-        target = getattr(msg, "target_system", 0)
-        if target not in (0, self.config.sysid):
+        if not self._addressed_to_us(msg):
             return
         if kind == "HEARTBEAT":
             if msg.type == M.MAV_TYPE_GCS:
@@ -298,11 +316,40 @@ class Sitl:
         elif kind == "RC_CHANNELS_OVERRIDE":
             channels = [getattr(msg, f"chan{i}_raw") for i in range(1, 9)]
             self.autopilot.rc_override(channels, now)
-        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
-            outcome = self.autopilot.set_position_target_global(
-                msg.lat_int / 1e7, msg.lon_int / 1e7, float(msg.alt), now)
-            if outcome.reason and outcome.result != M.MAV_RESULT_ACCEPTED:
-                self.statustext(M.MAV_SEVERITY_WARNING, outcome.reason)
+        elif kind in TARGET_MESSAGES:
+            self._position_target(ep, msg, now)
+
+    def _position_target(self, ep: MavEndpoint, msg, now: float) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED (``autopilot.targets``). They have no
+        ACK: a refusal is a STATUSTEXT, at most one a second of the sender's time per message
+        type and sender (``repeats``), so a bad 50 Hz stream is heard, not flooded."""
+        kind = msg.get_type()
+        name = TARGET_MESSAGES[kind]
+        sender = (ep.name, msg.get_srcSystem(), msg.get_srcComponent())
+        scale = self.autopilot.gcs.time_scale(sender)
+        ap = self.autopilot
+        try:
+            if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+                target = global_int_target(msg, self.home)
+            else:
+                est = ap.est
+                here = est.position_ned_m if est is not None else (0.0, 0.0, 0.0)
+                target = local_ned_target(msg, here, est.euler_rad[2] if est else 0.0)
+        except TargetError as exc:
+            reason = f"{name}: {exc}"
+        else:
+            # Velocities and turn rates last GUIDED_TIMEOUT_S of the sender's time: a client
+            # streaming at wall time is not stopped between two setpoints when sped up.
+            outcome = ap.set_guided_target(target, now, name,
+                                           timeout_s=GUIDED_TIMEOUT_S * scale)
+            if outcome.result == M.MAV_RESULT_ACCEPTED:
+                return
+            reason = outcome.reason or f"{name}: refused"
+        if self._target_refusals.admit((kind, *sender), now, REPEAT_INTERVAL_S * scale):
+            held = self._target_refusals.take_held((kind, *sender))
+            self.log(f"{kind} refused on {ep.name}: {reason}"
+                     + (f" ({held} more held back)" if held else ""))
+            self.broadcast([statustext_message(reason, M.MAV_SEVERITY_WARNING)])
 
     def _command_handler(self, ep: MavEndpoint) -> Callable[[CommandRequest], CommandOutcome]:
         def handle(req: CommandRequest) -> CommandOutcome:
