@@ -413,3 +413,18 @@ def test_telemetry_state():
     ok(b.ap.takeoff(3.0, b.t))
     b.run(0.2)
     assert 30.0 < b.ap.throttle_pct < 100.0
+
+
+def test_change_speed_in_water_sets_the_surge_of_the_leg_being_swum():
+    b = Bench().floating()
+    ok(b.ap.set_mode(Mode.AQUA_GUIDED, b.t))
+    ok(b.ap.arm(b.t))
+    lat, lon, _ = HOME.ned_to_geodetic(30.0, 0.0, 0.0)
+    ok(b.ap.reposition(lat, lon, -1.0, b.t))
+    assert b.ap.water.speed == pytest.approx(0.25)  # AQUA_SPEED
+    out = b.ap.change_speed(1.0, b.t)
+    assert (out.result, out.reason) == (ACCEPTED, "Surge 1 m/s capped to 0.35 m/s")
+    assert b.ap.water.speed == pytest.approx(0.35)  # the leg already begun follows
+    refused(b.ap.change_speed(0.01, b.t, speed_type=3), DENIED,
+            "Dive 0.01 m/s refused: min 0.02 m/s")
+    refused(b.ap.change_speed(math.nan, b.t), DENIED, "Surge nan m/s refused: must be > 0")

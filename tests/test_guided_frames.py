@@ -391,3 +391,75 @@ def test_pilot_input_for_another_system_is_ignored(ground):
         assert near(g.rel_alt, 3.0, 0.3)
     g.run(2.0, every=0.1, each=lambda: climb(1))
     assert g.rel_alt > 4.0
+
+
+def test_takeoff_by_command_int_in_amsl(ground):
+    g = ground
+    g.run(3.0)
+    assert g.command(M.MAV_CMD_DO_SET_MODE, 1, GUIDED).result == 0
+    assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+    g.texts.clear()
+    ack = g.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 4.0,
+                    frame=M.MAV_FRAME_GLOBAL_TERRAIN_ALT)
+    assert (ack.result, g.texts[-1:]) == (M.MAV_RESULT_FAILED,
+                                          ["takeoff: terrain frame: no terrain data"])
+    ack = g.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, g.home_amsl + 4.0,
+                    frame=M.MAV_FRAME_GLOBAL)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert g.run(20.0, until=lambda: g.rel_alt > 3.8)
+    g.run(3.0)
+    assert near(g.rel_alt, 4.0, 0.5)
+
+
+# --- the pure readers (autopilot.targets) -------------------------------------------------------
+
+def _local(frame: int, mask: int, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0),
+           yaw: float = 0.0, yaw_rate: float = 0.0):
+    return M.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, *pos, *vel,
+                                                           *acc, yaw, yaw_rate)
+
+
+def test_body_frames_turn_by_the_heading_and_offset_from_here():
+    from firmware_sim.autopilot.targets import local_ned_target
+
+    here, east = (10.0, 5.0, -3.0), math.pi / 2
+    t = local_ned_target(_local(M.MAV_FRAME_BODY_NED, IGNORE_ACC | IGNORE_YAW_RATE,
+                                pos=(2.0, 0.0, -1.0), vel=(1.0, 0.0, 0.0), yaw=0.5), here, east)
+    assert t.position == pytest.approx((10.0, 7.0, 4.0))  # 2 m forward = 2 m east; 1 m up
+    assert t.velocity == pytest.approx((0.0, 1.0, 0.0), abs=1e-12)
+    assert t.yaw == pytest.approx(0.5 + east) and t.yaw_rate is None
+    t = local_ned_target(_local(M.MAV_FRAME_LOCAL_OFFSET_NED, POSITION_ONLY, pos=(1.0, 0.0, 0.0)),
+                         here, east)
+    assert t.position == pytest.approx((11.0, 5.0, 3.0)) and t.velocity is None
+
+
+@pytest.mark.parametrize(("mask", "acc", "reason"), [
+    (POSITION_ONLY & ~IGNORE_ACC, (0.0, 0.0, 0.0), None),  # zero acceleration: flown as is
+    (POSITION_ONLY & ~IGNORE_ACC, (0.0, 0.5, 0.0), "acceleration unsupported"),
+    ((POSITION_ONLY & ~IGNORE_ACC) | 512, (0.0, 0.0, 0.0), "force setpoints unsupported"),
+    (POSITION_ONLY | 0b111, (0.0, 0.0, 0.0), "mask ignores everything"),
+    (POSITION_ONLY & ~(1 << 4), (0.0, 0.0, 0.0), "mask: vx,vy,vz must match"),
+])
+def test_masks_that_are_refused(mask, acc, reason):
+    from firmware_sim.autopilot.targets import TargetError, local_ned_target
+
+    msg = _local(M.MAV_FRAME_LOCAL_NED, mask, pos=(1.0, 2.0, -3.0), acc=acc)
+    if reason is None:
+        assert local_ned_target(msg, (0.0, 0.0, 0.0), 0.0).position == (1.0, 2.0, 3.0)
+        return
+    with pytest.raises(TargetError) as err:
+        local_ned_target(msg, (0.0, 0.0, 0.0), 0.0)
+    assert str(err.value) == reason
+
+
+def test_command_lat_lon_reads_int32_max_as_here():
+    from firmware_sim.autopilot.targets import TargetError, command_lat_lon
+
+    lat, lon = command_lat_lon(2**31 - 1, 2**31 - 1)
+    assert math.isnan(lat) and math.isnan(lon)
+    assert command_lat_lon(517463000, -12585000) == pytest.approx((51.7463, -1.2585))
+    for x, y, reason in ((2**31 - 1, 1, "lat and lon: give both or neither"),
+                         (0, 0, "lat and lon both 0"),
+                         (1, 1_900_000_000, "lon 190.0000000 out of range")):
+        with pytest.raises(TargetError, match=reason):
+            command_lat_lon(x, y)
