@@ -63,6 +63,7 @@ from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_cha
 from firmware_sim.autopilot.speeds import (
     SpeedChange,
     SpeedRefusedError,
+    above,
     check_speed_change,
     speed_limits,
 )
@@ -1131,8 +1132,9 @@ class Autopilot:
 
     def set_position_target_global(self, lat_deg: float, lon_deg: float, alt_m: float,
                                    now: float) -> CommandOutcome:
-        """A position target (lat, lon; alt above home, NaN: keep), as ``set_guided_target``."""
-        n, e = self.item_ned(lat_deg, lon_deg)
+        """A position target (lat, lon, NaN: here; alt above home, NaN: keep), as
+        ``set_guided_target``."""
+        n, e = self._target_ne(lat_deg, lon_deg) if self.est is not None else (0.0, 0.0)
         return self.set_guided_target(GuidedTarget(position=(n, e, alt_m)), now,
                                       "Target refused")
 
@@ -1168,15 +1170,15 @@ class Autopilot:
         if target.velocity is not None:
             vn, ve, vd = target.velocity
             speed, top = math.hypot(vn, ve), speed_limits(1, False)[1]
-            if speed > top:
+            if above(speed, top):
                 return f"speed {speed:.3g} m/s > {top:.2f} max"
             up, down = speed_limits(2, False)[1], speed_limits(3, False)[1]
-            if -vd > up:
+            if above(-vd, up):
                 return f"climb {-vd:.3g} m/s > {up:.2f} max"
-            if vd > down:
+            if above(vd, down):
                 return f"descent {vd:.3g} m/s > {down:.2f} max"
         rate, top = target.yaw_rate, self.air_ctrl.rate_yaw_max
-        if rate is not None and abs(rate) > top:
+        if rate is not None and above(abs(rate), top):
             return f"yaw rate {rate:.3g} rad/s > {top:.2f}"
         return None
 

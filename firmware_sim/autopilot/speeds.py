@@ -32,7 +32,11 @@ from functools import cache
 
 from firmware_sim.autopilot.params import autopilot_param_specs
 
-__all__ = ["SpeedChange", "SpeedRefusedError", "check_speed_change", "speed_limits"]
+__all__ = ["SpeedChange", "SpeedRefusedError", "above", "check_speed_change", "speed_limits"]
+
+# MAVLink carries speeds as float32: the minimum 0.02 m/s arrives as 0.0199999996, the maximum
+# 0.4 as 0.4000000060. A limit is passed only beyond this relative margin.
+RELATIVE_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,11 @@ class SpeedChange:
     note: str | None = None
 
 
+def above(value: float, limit: float) -> bool:
+    """``value`` is beyond ``limit`` by more than float32 rounding (``RELATIVE_TOLERANCE``)."""
+    return value > limit * (1.0 + RELATIVE_TOLERANCE)
+
+
 @cache
 def _ranges() -> dict[str, tuple[float, float]]:
     return {s.name: (float(s.minimum), float(s.maximum)) for s in autopilot_param_specs()}
@@ -91,9 +100,9 @@ def check_speed_change(speed_type: float, speed_m_s: float, water: bool) -> Spee
     if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
         raise SpeedRefusedError(f"{setting.name} {speed_m_s:.3g} m/s refused: must be > 0")
     lo, hi = speed_limits(kind, water)
-    if speed_m_s < lo:
-        raise SpeedRefusedError(f"{setting.name} {speed_m_s:.2g} m/s refused: min {lo:.2f} m/s")
-    if speed_m_s > hi:
+    if speed_m_s < lo * (1.0 - RELATIVE_TOLERANCE):
+        raise SpeedRefusedError(f"{setting.name} {speed_m_s:.3g} m/s refused: min {lo:.2f} m/s")
+    if above(speed_m_s, hi):
         return SpeedChange(setting.key, hi,
                            f"{setting.name} {speed_m_s:.3g} m/s capped to {hi:.2f} m/s")
-    return SpeedChange(setting.key, speed_m_s)
+    return SpeedChange(setting.key, min(max(speed_m_s, lo), hi))
