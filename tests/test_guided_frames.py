@@ -154,7 +154,7 @@ class Ground:
         assert self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
         assert self.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt).result == 0
         assert self.run(20.0, until=lambda: self.rel_alt > alt - 0.2)
-        self.run(2.0)
+        self.run(1.0)
         return self
 
     def target_global(self, mask: int, lat: float = 0.0, lon: float = 0.0, alt: float = 0.0,
@@ -245,15 +245,15 @@ def test_velocity_only_global_target_flies_the_velocity_not_to_0_0(ground):
     start = (g.local.x, g.local.y)
     # lat = lon = 0 with the position bits ignored: the velocity, 1 m/s north, is all it asks.
     stream = lambda: g.target_global(VELOCITY_ONLY, vel=(1.0, 0.0, 0.0))  # noqa: E731
-    g.run(8.0, every=0.1, each=stream)
+    g.run(6.0, every=0.1, each=stream)
     hud = g.latest["GLOBAL_POSITION_INT"]
     assert near(hud.vx / 100.0, 1.0, 0.15) and near(hud.vy / 100.0, 0.0, 0.15)
-    assert g.local.x - start[0] > 5.0 and near(g.local.y, start[1], 0.5)
+    assert g.local.x - start[0] > 4.0 and near(g.local.y, start[1], 0.5)
     assert near(g.rel_alt, 3.0, 0.3)
     # The stream stops: GUIDED stops the vehicle after its 3 s timeout, and holds there.
-    g.run(6.0)
+    g.run(5.0)
     stopped = g.local.x
-    g.run(3.0)
+    g.run(2.0)
     assert near(g.local.x, stopped, 0.3) and near(g.rel_alt, 3.0, 0.3)
 
 

@@ -103,8 +103,8 @@ def _reposition(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float) ->
         return CommandOutcome(M.MAV_RESULT_COMMAND_INT_ONLY,
                               reason="reposition: send it as COMMAND_INT (a frame)")
     try:
+        alt = _relative_alt(sitl, req)  # the frame first: x, y mean nothing in another
         lat, lon = command_lat_lon(int(req.x), int(req.y))
-        alt = _relative_alt(sitl, req)
     except TargetError as exc:
         return _refusal("reposition", exc)
     flags = req.param(2)
