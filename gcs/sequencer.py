@@ -267,7 +267,7 @@ class Sequencer:
                         pm.plan_item[seq] is not None:
                     report.reached.append(seq)
             if s.mission_seq is not None and s.mission_seq != shown["seq"] and \
-                    s.mission_total == len(pm.items) and 0 < s.mission_seq <= last:
+                    s.mission_total == last and 0 < s.mission_seq <= last:
                 shown["seq"] = s.mission_seq
                 j = pm.plan_item[s.mission_seq]
                 what = "" if j is None else \
@@ -288,7 +288,7 @@ class Sequencer:
                 return True
             if s.mission_state == M.MISSION_STATE_ACTIVE:
                 shown["active"] = 1
-            done = shown["active"] and s.mission_total == len(pm.items) and \
+            done = shown["active"] and s.mission_total == last and \
                 s.mission_state == M.MISSION_STATE_COMPLETE
             if s.mode is not None and s.mode != target and not done:
                 # Give the rest of the telemetry a moment: a restarted vehicle's first

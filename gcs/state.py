@@ -42,7 +42,7 @@ class VehicleState:
     gps_fix: int | None = None
     batteries: dict[int, Battery] = field(default_factory=dict)
     mission_seq: int | None = None
-    mission_total: int | None = None
+    mission_total: int | None = None  # MISSION_CURRENT.total: items without home
     mission_state: int | None = None
     reached: list[int] = field(default_factory=list)  # MISSION_ITEM_REACHED seqs, in order
     texts: deque[tuple[float, int, str]] = field(default_factory=lambda: deque(maxlen=50))

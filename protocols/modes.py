@@ -20,6 +20,7 @@ class Mode(IntEnum):
     LOITER = 5
     RTL = 6
     LAND = 9
+    BRAKE = 17
     AQUA_MANUAL = 100
     AQUA_DEPTH_HOLD = 101
     AQUA_AUTO = 102

@@ -114,8 +114,8 @@ def test_wrap_pi():
 
 def test_mode_numbers_follow_the_design():
     expected = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
-                "LAND": 9, "AQUA_MANUAL": 100, "AQUA_DEPTH_HOLD": 101, "AQUA_AUTO": 102,
-                "AQUA_SURFACE": 103, "AQUA_GUIDED": 104}
+                "LAND": 9, "BRAKE": 17, "AQUA_MANUAL": 100, "AQUA_DEPTH_HOLD": 101,
+                "AQUA_AUTO": 102, "AQUA_SURFACE": 103, "AQUA_GUIDED": 104}
     assert {m.name: int(m) for m in Mode} == expected
     assert set(MODES) == set(Mode)
     assert [m.name for m in Mode if MODES[m].family == "water"] == [

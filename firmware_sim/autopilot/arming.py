@@ -12,7 +12,8 @@ STATUSTEXT): the first failing check, in this order (the table is in docs/autopi
 7. STABILIZE: the throttle is low (< 10 %).
 
 ARMING_CHECK = 0 skips 2-7; forced arming (MAV_CMD_COMPONENT_ARM_DISARM param2 = 21196)
-skips them all.
+skips them all. ``checks_failure`` is 2-7 alone: what SYS_STATUS reports as the pre-arm health
+(ArduPilot checks the mode only when asked to arm, so a client may switch modes as it arms).
 """
 
 from __future__ import annotations
@@ -54,10 +55,15 @@ class ArmingContext:
 
 def prearm_failure(c: ArmingContext) -> str | None:
     """The first failing check's refusal, or None if the vehicle may arm."""
+    if not MODES[c.mode].armable:
+        return f"PreArm: Mode {c.mode.name} not armable"
+    return checks_failure(c)
+
+
+def checks_failure(c: ArmingContext) -> str | None:
+    """The first failing check but the mode's (2-7), or None; None with ARMING_CHECK 0."""
     info = MODES[c.mode]
     name = c.mode.name
-    if not info.armable:
-        return f"PreArm: Mode {name} not armable"
     if not c.arming_check:
         return None
     if c.estimate_age_s < SETTLE_S or not c.epv_m < EPV_MAX_M or \

@@ -59,7 +59,7 @@ from firmware_sim.autopilot.failsafe import (
 )
 from firmware_sim.autopilot.medium import Medium, MediumEstimator, landed_state
 from firmware_sim.autopilot.mission import NAV_COMMANDS, NAV_TAKEOFF, MissionExecutor
-from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change
+from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change, resolve
 from firmware_sim.control.design import AutopilotGains
 from firmware_sim.control.mixer import max_thrust, rear_arm
 from firmware_sim.geo import Home
@@ -175,6 +175,7 @@ class Autopilot:
         self._surge_max = 2.0 * vehicle_params.rear_thrust_max_n
         self._yaw_moment_max = 2.0 * rear_arm(vehicle_params) * vehicle_params.rear_thrust_max_n
         self._u = _ZEROS
+        self._prearm_ok = False  # the pre-arm checks, the mode aside, passed (10 Hz)
         self._refresh_params()
 
     # ================================================================== read-only state
@@ -224,6 +225,18 @@ class Autopilot:
         if self._fs_gcs or self._fs_depth or any(self._fs.values()):
             return M.MAV_STATE_CRITICAL
         return M.MAV_STATE_ACTIVE
+
+    @property
+    def prearm_checks_enabled(self) -> bool:
+        """ARMING_CHECK is not 0 (SYS_STATUS's PREARM_CHECK "enabled" bit)."""
+        return self._p["ARMING_CHECK"] != 0
+
+    @property
+    def prearm_healthy(self) -> bool:
+        """Armed, or every pre-arm check but the mode's passes now (SYS_STATUS's PREARM_CHECK
+        health bit, MAVSDK's ``is_armable``, QGroundControl's "Ready"). The mode is left out
+        as ArduPilot leaves it out: a client switches to an armable mode as it arms."""
+        return self._armed or self._prearm_ok
 
     @property
     def mission_progress(self) -> tuple[int, int, int]:
@@ -312,6 +325,8 @@ class Autopilot:
         if self._outer_count % PARAM_EVERY == 1:
             self._refresh_params()
             self._update_batteries(now)
+            self._prearm_ok = not self._armed and \
+                arming.checks_failure(self._arming_context()) is None
         on_ground = self.air.landed and not self.air.landed_on_water
         self.medium_est.update(est.in_water, est.depth_m, est.velocity_ned_m_s[2], on_ground,
                                now)
@@ -730,9 +745,11 @@ class Autopilot:
     # ================================================================== modes
     def _change_mode(self, new: Mode, reason: str, forced: bool = False) -> str | None:
         """Switch (guards unless ``forced``: failsafes and the mission's own holds are always
-        allowed within the medium's rules). None on success, else the refusal."""
-        new = Mode(new)
+        allowed within the medium's rules). None on success, else the refusal. BRAKE in the
+        water is the aquatic hold (``modes.resolve``)."""
+        requested = Mode(new)
         old = self._mode
+        new = resolve(old, requested, self.medium, position_ok=self._position_ok())
         if not reason.startswith("failsafe"):
             self._fs_takeoff = ""  # the pilot or the mission took over
         if not forced:
@@ -744,7 +761,11 @@ class Autopilot:
             why = self._auto_guard(new)
             if why:
                 return why
+        if new != requested:
+            self._emit(StatusText(INFO, f"{requested.name} in water: {new.name} holds here"))
         if new == old:
+            if new != requested:  # already in the aquatic hold's mode: stop here all the same
+                self._enter(new)
             return None
         if MODES[old].family != MODES[new].family:
             self._air_on = self._water_on = False
@@ -808,6 +829,8 @@ class Autopilot:
         elif mode == Mode.LAND:
             if not air.landed:
                 air.land(est)
+        elif mode == Mode.BRAKE:
+            air.brake(est)  # landed: motors off
         elif mode in (Mode.AUTO, Mode.AQUA_AUTO):
             if mode == Mode.AQUA_AUTO:
                 water.hold(est)

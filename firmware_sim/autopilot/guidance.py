@@ -12,7 +12,9 @@ descends at WPNAV_SPEED_DN down to LAND_ALT_LOW above home, then at LAND_SPEED, 
 landing point; it ends on the ground (descending commanded, |vz| < 0.15 m/s, collective under
 85 % of hover, for 1 s: ArduPilot's land detector) or on the water (the depth sensor wets:
 splashdown, motors off, the vehicle floats). RTL climbs to max(RTL_ALT, current height), flies
-home and lands there.
+home and lands there. BRAKE (ArduCopter's) stops from whatever the vehicle is doing as hard as
+ANGLE_MAX allows (horizontal velocity reference zero at once; the climb rate ramps to zero at
+BRAKE_DECEL_Z_M_S2), heading held; where it comes to rest it holds.
 
 Water. Depth targets are approached by a reference ramp (AQUA_SPEED_DN down, AQUA_SPEED_UP up)
 that the depth PID follows; "at the surface" (depth 0) means the heave thruster off and the
@@ -33,6 +35,7 @@ from firmware_sim.autopilot.control import (
     D_DEPTH,
     D_FORCE,
     H_POS,
+    H_VEL,
     HD_HEADING,
     HD_MOMENT,
     S_FORCE,
@@ -61,6 +64,12 @@ SINK_DETECT_DEPTH_M = 0.12
 SINK_DETECT_SPEED_M_S = 0.04
 SINK_DETECT_S = 0.3
 STOP_RADIUS_M = 0.5
+# BRAKE: the horizontal velocity reference drops to zero at once, so the velocity loop tilts
+# as far as ANGLE_MAX lets it (a softer reference, ArduCopter's 7.5 m/s/s, stopped 25 % farther
+# here: this vehicle's tilt lags); the climb rate ramps to zero at ArduCopter's vertical rate.
+BRAKE_DECEL_Z_M_S2 = 2.5
+BRAKE_REST_M_S = 0.2  # slower than this: hold where it is
+BRAKE_SETTLE_S = 4.0  # ... or this long after the brake began, whatever the speed
 LOOKAHEAD_M = 1.0  # swimming a leg: steer for the point this far ahead on the leg's line
 SLOW_RADIUS_M = 2.0
 
@@ -141,6 +150,17 @@ A_HOLD = "hold"
 A_TRACK = "track"
 A_LAND = "land"  # approach (if far) then descend
 A_RTL = "rtl"
+A_BRAKE = "brake"  # stopping (then A_HOLD where it stopped)
+
+
+def braking(v0: float, decel: float, t: float) -> tuple[float, float]:
+    """(distance, speed) after ``t`` s of braking from speed ``v0`` (signed) at ``decel``
+    (> 0): both keep v0's sign, the speed ends at 0."""
+    speed = abs(v0)
+    stop_s = speed / decel
+    tt = min(max(t, 0.0), stop_s)
+    sign = 1.0 if v0 >= 0.0 else -1.0
+    return sign * (speed * tt - 0.5 * decel * tt * tt), sign * (speed - decel * tt)
 
 
 class AirNav:
@@ -166,6 +186,10 @@ class AirNav:
         self.landed_on_water = False
         self.just_landed = False  # set by update for one call when a landing completes
         self.takeoff_done = False
+        # BRAKE: the altitude and climb rate when it began, the time since
+        self.brake_alt0 = 0.0
+        self.brake_climb0 = 0.0
+        self.brake_t = 0.0
 
     # -- commands ---------------------------------------------------------------------------
     def idle(self) -> None:
@@ -216,6 +240,19 @@ class AirNav:
         if self.phase not in (A_HOLD, A_TRACK, A_TAKEOFF):
             self.yaw = est.euler_rad[2]
         self.phase = A_HOLD
+        self.track = None
+
+    def brake(self, est) -> None:
+        """Stop as hard as the tilt limit allows, heading held, then hold where it stopped
+        (BRAKE); landed: motors off."""
+        if self.landed:
+            self.idle()
+            return
+        self.brake_alt0 = est.altitude_m
+        self.brake_climb0 = -est.velocity_ned_m_s[2]
+        self.brake_t = 0.0
+        self.yaw = est.euler_rad[2]
+        self.phase = A_BRAKE
         self.track = None
 
     def goto(self, est, n: float, e: float, alt: float) -> None:
@@ -319,6 +356,9 @@ class AirNav:
         if phase == A_TRACK:
             self._follow(est, dt)
             return
+        if phase == A_BRAKE:
+            self._brake(est, dt)
+            return
         if phase == A_RTL:
             self._follow(est, dt)
             if self.rtl_stage == "climb" and self.track is not None and self.track.done:
@@ -348,6 +388,26 @@ class AirNav:
                         self._descent = -est.velocity_ned_m_s[2]
                 return
             self._descend(est, dt, now, thrust_n)
+
+    def _brake(self, est, dt: float) -> None:
+        """The stop: horizontal velocity reference zero (the velocity loop alone, so nothing
+        pulls the vehicle back to a point it overran), the altitude on its stopping
+        reference; at rest, A_HOLD where it is."""
+        sp = self.sp
+        self.brake_t += dt
+        rise, climb = braking(self.brake_climb0, BRAKE_DECEL_Z_M_S2, self.brake_t)
+        sp.h_mode = H_VEL
+        sp.vn = sp.ve = 0.0
+        sp.alt, sp.climb = self.brake_alt0 + rise, climb
+        sp.max_climb = max(sp.max_climb, self.brake_climb0 + 0.5)  # never clip the ramp
+        sp.max_descent = max(sp.max_descent, -self.brake_climb0 + 0.5)
+        vn, ve, _ = est.velocity_ned_m_s
+        if climb == 0.0 and (math.hypot(vn, ve) < BRAKE_REST_M_S or
+                             self.brake_t > BRAKE_SETTLE_S):
+            n, e, _ = est.position_ned_m
+            self.hold_point = (n, e, sp.alt)
+            self.phase = A_HOLD
+            sp.h_mode, sp.n, sp.e = H_POS, n, e
 
     def _follow(self, est, dt: float) -> None:
         sp = self.sp

@@ -14,6 +14,13 @@ The guard between the families (the vehicle's own medium estimate, ``medium.Medi
 
 Within a family any switch is allowed, except that modes that navigate (``needs_position``)
 need a horizontal position estimate (a GPS fix in air; under water dead reckoning counts).
+
+BRAKE is ArduCopter's stop-and-hold, the mode MAVSDK's ``hold()`` and QGroundControl's pause
+ask for. It is an aerial mode, yet a pause must work wherever the vehicle is, so ``resolve``
+turns a BRAKE request in the water (an aquatic mode, or under water) into the aquatic hold:
+AQUA_GUIDED holding the current position and depth (AQUA_DEPTH_HOLD without a position). Unlike
+ArduCopter's, BRAKE is armable: MAVSDK's ``arm()`` switches to it first from a mode that cannot
+arm (AUTO, RTL, LAND after a landing), then arms; on the ground it keeps the motors off.
 """
 
 from __future__ import annotations
@@ -23,7 +30,8 @@ from dataclasses import dataclass
 from firmware_sim.autopilot.medium import Medium
 from protocols.modes import Mode, mode_name
 
-__all__ = ["MODES", "Mode", "ModeInfo", "check_mode_change", "family", "is_aquatic", "mode_name"]
+__all__ = ["MODES", "Mode", "ModeInfo", "check_mode_change", "family", "is_aquatic", "mode_name",
+           "resolve"]
 
 
 AIR = "air"
@@ -52,6 +60,8 @@ MODES: dict[Mode, ModeInfo] = {m.mode: m for m in (
     ModeInfo(Mode.LOITER, AIR, True, True, False, "hold position"),
     ModeInfo(Mode.RTL, AIR, False, True, False, "return to launch and land"),
     ModeInfo(Mode.LAND, AIR, False, False, False, "descend and land, on ground or on water"),
+    ModeInfo(Mode.BRAKE, AIR, True, True, False,
+             "stop as fast as it can and hold there (in water: AQUA_GUIDED holds)"),
     ModeInfo(Mode.AQUA_MANUAL, WATER, True, False, True, "thrusters from RC/MANUAL_CONTROL"),
     ModeInfo(Mode.AQUA_DEPTH_HOLD, WATER, True, False, True,
              "hold depth and heading; sticks change them and drive surge"),
@@ -68,6 +78,17 @@ def family(mode: Mode) -> str:
 
 def is_aquatic(mode: Mode) -> bool:
     return MODES[mode].family == WATER
+
+
+def resolve(current: Mode, requested: Mode, medium: Medium, *, position_ok: bool) -> Mode:
+    """The mode a request means where the vehicle is: ``requested`` itself, except BRAKE in
+    the water (an aquatic mode now, or under water), which is the aquatic hold: AQUA_GUIDED
+    (it holds position and depth), or AQUA_DEPTH_HOLD without a position estimate."""
+    if requested != Mode.BRAKE:
+        return requested
+    if MODES[current].family == WATER or medium == Medium.SUBMERGED:
+        return Mode.AQUA_GUIDED if position_ok else Mode.AQUA_DEPTH_HOLD
+    return requested
 
 
 _WHERE = {Medium.AIR: "flying", Medium.GROUND: "on ground", Medium.SURFACE: "floating",

@@ -130,6 +130,15 @@ def _autopilot_capabilities(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, no
     return CommandOutcome.accepted()
 
 
+def _get_home_position(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float
+                       ) -> CommandOutcome:
+    # As ArduPilot: HOME_POSITION and GPS_GLOBAL_ORIGIN, then ACCEPTED (MAVProxy asks on
+    # connect). Home is always known here: the configured one until the first arming.
+    sitl.queue(ep, sitl.message_now(M.MAVLINK_MSG_ID_HOME_POSITION)
+               + sitl.message_now(M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN))
+    return CommandOutcome.accepted()
+
+
 HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
     M.MAV_CMD_NAV_TAKEOFF: _takeoff,
@@ -143,6 +152,7 @@ HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _autopilot_capabilities,
+    M.MAV_CMD_GET_HOME_POSITION: _get_home_position,
 }
 
 

@@ -4,6 +4,11 @@ Pure functions: a ``Snapshot`` in, pymavlink messages out. Conventions (DESIGN.m
 vehicle presents as ArduCopter (MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_ARDUPILOTMEGA); altitude is
 negative under water (ArduSub); BATTERY_STATUS id 0 is the aerial LiPo, id 1 the aquatic NiMH,
 and SYS_STATUS reports the one powering the active system; water pressure is SCALED_PRESSURE2.
+
+SYS_STATUS also carries two of ArduPilot's status bits: PREARM_CHECK (present; enabled unless
+ARMING_CHECK is 0; healthy while armed or while the pre-arm checks pass) and GEOFENCE, from a
+``FenceStatus`` through ``fence_bits``. MISSION_CURRENT counts as ArduPilot does: ``total``
+leaves out home (so on the last item seq == total), 65535 with no mission.
 """
 
 from __future__ import annotations
@@ -29,6 +34,33 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
+
+
+PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+GEOFENCE = M.MAV_SYS_STATUS_GEOFENCE
+AUTO_MODES = (3, 102)  # AUTO, AQUA_AUTO: MISSION_CURRENT.mission_mode 1 ("in mission mode")
+
+
+class FenceStatus(NamedTuple):
+    """What a geofence tells SYS_STATUS: ``present`` a fence is configured (FENCE_ENABLE),
+    ``enabled`` it acts (not only reports) and is on, ``breached`` a boundary is crossed."""
+
+    present: bool = False
+    enabled: bool = False
+    breached: bool = False
+
+
+NO_FENCE = FenceStatus()
+
+
+def fence_bits(fence: FenceStatus) -> tuple[int, int, int]:
+    """SYS_STATUS (present, enabled, health) GEOFENCE bits, as ArduPilot's AC_Fence gives them:
+    with no fence, present and enabled clear and health set (it is "not failed"), so MAVProxy's
+    fence module, which says "fence breach" when the health bit clears, stays quiet."""
+    present = GEOFENCE if fence.present else 0
+    enabled = GEOFENCE if fence.present and fence.enabled else 0
+    health = 0 if fence.present and fence.breached else GEOFENCE
+    return present, enabled, health
 
 
 class BatteryView(NamedTuple):
@@ -86,9 +118,12 @@ class Snapshot(NamedTuple):
     throttle_pct: float
     # mission
     mission_seq: int
-    mission_total: int
+    mission_total: int  # items on the vehicle, home included
     mission_state: int  # MISSION_STATE
     sensors_healthy: int = SENSORS
+    prearm_enabled: bool = True  # ARMING_CHECK != 0
+    prearm_healthy: bool = False  # armed, or the pre-arm checks pass
+    fence: FenceStatus = NO_FENCE
 
 
 def _i16(v: float) -> int:
@@ -109,8 +144,12 @@ def heartbeat(s: Snapshot) -> mavlink.MAVLink_message:
 
 def sys_status(s: Snapshot) -> mavlink.MAVLink_message:
     b = s.batteries[s.active_battery]
+    f_present, f_enabled, f_health = fence_bits(s.fence)
+    present = SENSORS | PREARM | f_present
+    enabled = SENSORS | (PREARM if s.prearm_enabled else 0) | f_enabled
+    health = s.sensors_healthy | (PREARM if s.prearm_healthy else 0) | f_health
     return M.MAVLink_sys_status_message(
-        SENSORS, SENSORS, s.sensors_healthy, 100, _u16(b.voltage_v * 1000.0),
+        present, enabled, health, 100, _u16(b.voltage_v * 1000.0),
         _i16(b.current_a * 100.0), max(-1, min(100, round(b.remaining_pct))), 0, 0, 0, 0, 0, 0)
 
 
@@ -169,8 +208,20 @@ def scaled_pressure2(s: Snapshot) -> mavlink.MAVLink_message:
                                               round(s.water_temperature_c * 100.0))
 
 
+def mission_total(items: int) -> int:
+    """MISSION_CURRENT.total for ``items`` on the vehicle (home included): ArduPilot's count
+    without home, 65535 with no mission at all (the message definition)."""
+    return items - 1 if items > 0 else 0xFFFF
+
+
+def mission_mode(custom_mode: int) -> int:
+    """MISSION_CURRENT.mission_mode: 1 in a mode that flies the mission, else 0 (ArduPilot)."""
+    return 1 if custom_mode in AUTO_MODES else 0
+
+
 def mission_current(s: Snapshot) -> mavlink.MAVLink_message:
-    return M.MAVLink_mission_current_message(s.mission_seq, s.mission_total, s.mission_state, 0)
+    return M.MAVLink_mission_current_message(s.mission_seq, mission_total(s.mission_total),
+                                             s.mission_state, mission_mode(s.custom_mode))
 
 
 def medium(s: Snapshot) -> mavlink.MAVLink_message:
@@ -186,6 +237,13 @@ def home_position(s: Snapshot) -> mavlink.MAVLink_message:
         round(s.home_lat_deg * 1e7), round(s.home_lon_deg * 1e7),
         round(s.home_alt_amsl_m * 1000.0), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
         s.time_boot_ms * 1000)
+
+
+def gps_global_origin(lat_deg: float, lon_deg: float, alt_amsl_m: float,
+                      time_unix_usec: int) -> mavlink.MAVLink_message:
+    """Where the local NED frame (LOCAL_POSITION_NED) has its origin."""
+    return M.MAVLink_gps_global_origin_message(round(lat_deg * 1e7), round(lon_deg * 1e7),
+                                               round(alt_amsl_m * 1000.0), time_unix_usec)
 
 
 def autopilot_version(system_id: int) -> mavlink.MAVLink_message:

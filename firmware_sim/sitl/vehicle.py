@@ -22,7 +22,7 @@ from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
 from firmware_sim.sensors.suite import SensorParams
-from firmware_sim.sitl import commands, telemetry
+from firmware_sim.sitl import commands, ftp, telemetry
 from firmware_sim.sitl.endpoint import MavEndpoint
 from firmware_sim.sitl.link_seam import LinkSeam
 from firmware_sim.sitl.persistence import StateDir
@@ -298,11 +298,24 @@ class Sitl:
         elif kind == "RC_CHANNELS_OVERRIDE":
             channels = [getattr(msg, f"chan{i}_raw") for i in range(1, 9)]
             self.autopilot.rc_override(channels, now)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._ftp(ep, msg)
         elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
             outcome = self.autopilot.set_position_target_global(
                 msg.lat_int / 1e7, msg.lon_int / 1e7, float(msg.alt), now)
             if outcome.reason and outcome.result != M.MAV_RESULT_ACCEPTED:
                 self.statustext(M.MAV_SEVERITY_WARNING, outcome.reason)
+
+    def _ftp(self, ep: MavEndpoint, msg) -> None:
+        """MAVFTP: there is no file system, so every request is answered at once (a NAK
+        naming why, ``ftp.reply``); MAVProxy then reads the parameters with
+        PARAM_REQUEST_LIST instead of waiting out its FTP timeout."""
+        if msg.target_component not in (0, 1):
+            return
+        payload = ftp.reply(bytes(msg.payload))
+        if payload is not None:
+            self.queue(ep, [M.MAVLink_file_transfer_protocol_message(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), list(payload))])
 
     def _command_handler(self, ep: MavEndpoint) -> Callable[[CommandRequest], CommandOutcome]:
         def handle(req: CommandRequest) -> CommandOutcome:
@@ -348,13 +361,19 @@ class Sitl:
                 self.broadcast([M.MAVLink_mission_item_reached_message(event.seq)])
             elif isinstance(event, ap_events.CurrentChanged):
                 self.mission.set_current(event.seq)
-                self.broadcast([self.mission.current_message()])
+                self.broadcast([self._mission_current()])
+
+    def _mission_current(self) -> Any:
+        """MISSION_CURRENT now, with the state the stream reports too."""
+        ap = self.autopilot
+        return self.mission.current_message(ap.mission_state,
+                                            telemetry.mission_mode(int(ap.mode)))
 
     def set_mission_current(self, seq: int, now: float) -> bool:
         if not self.mission.set_current(seq):
             return False
         self.autopilot.set_current(seq)
-        self.broadcast([self.mission.current_message()])
+        self.broadcast([self._mission_current()])
         return True
 
     def truth(self) -> dict[str, Any]:
@@ -402,6 +421,10 @@ class Sitl:
         """The message ``msg_id`` as of now (for MAV_CMD_REQUEST_MESSAGE)."""
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [telemetry.autopilot_version(self.config.sysid)]
+        if msg_id == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:  # the NED frame's origin
+            home = self.home
+            return [telemetry.gps_global_origin(home.lat_deg, home.lon_deg, home.alt_m,
+                                                self._epoch_us + int(self.time_s * 1e6))]
         return telemetry.build(msg_id, self.snapshot())
 
     def snapshot(self) -> telemetry.Snapshot:
@@ -450,6 +473,8 @@ class Sitl:
             batteries=batteries, active_battery=ap.active_battery,
             throttle_pct=ap.throttle_pct,
             mission_seq=seq, mission_total=total, mission_state=state,
+            prearm_enabled=ap.prearm_checks_enabled, prearm_healthy=ap.prearm_healthy,
+            fence=telemetry.NO_FENCE,  # no geofence yet: ArduPilot's bits with FENCE_ENABLE 0
         )
 
     def close(self) -> None:
