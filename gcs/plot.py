@@ -40,15 +40,12 @@ import numpy as np
 
 from gcs.tlog import TlogFormatError, read_tlog
 from protocols.base import mavlink as m
+from protocols.modes import Mode
 
 __all__ = ["LINK_LOSS_S", "MEDIUM_NAMES", "MODE_NAMES", "FlightSeries", "LinkSeries",
            "PlotError", "Span", "extract_series", "plot_flight", "plot_main", "plot_series"]
 
-MODE_NAMES: dict[int, str] = {
-    0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND",
-    100: "AQUA_MANUAL", 101: "AQUA_DEPTH_HOLD", 102: "AQUA_AUTO", 103: "AQUA_SURFACE",
-    104: "AQUA_GUIDED",
-}
+MODE_NAMES: dict[int, str] = {int(mode): mode.name for mode in Mode}  # in the enum's order
 MEDIUM_NAMES: dict[int, str] = {0: "AIR", 1: "SURFACE", 2: "SUBMERGED", 3: "GROUND"}
 MEDIUM_COLOURS: dict[int, str] = {0: "#9ecae1", 1: "#41b6c4", 2: "#08306b", 3: "#a6761d"}
 LINK_COLOURS: dict[str, str] = {"2g4": "tab:orange", "40m": "tab:purple", "wired": "tab:grey"}

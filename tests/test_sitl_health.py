@@ -172,13 +172,44 @@ def test_mavproxy_connects_with_no_complaint_and_reads_the_parameters(sitl, tmp_
     assert "unsupported" not in text.lower()
 
 
+class _MissionCurrents:
+    """Every MISSION_CURRENT on a ground port, listened to on a thread (never sending)."""
+
+    def __init__(self, port: int) -> None:
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+        self.seen: list[tuple[int, int, int, int]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._listen, daemon=True)
+        self._thread.start()
+
+    def _listen(self) -> None:
+        while not self._stop.is_set():
+            msg = self.conn.recv_match(type="MISSION_CURRENT", blocking=True, timeout=0.2)
+            if msg is not None:
+                self.seen.append((msg.seq, msg.total, msg.mission_state, msg.mission_mode))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.conn.close()
+
+
 @pytest.mark.timeout(240)
 def test_mavsdk_is_armable_holds_rearms_and_sees_the_mission_finished(sitl):
-    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "interop" / "mavsdk_health.py"),
-                           f"udpin://127.0.0.1:{sitl.ground_port('wired')}"],
-                          capture_output=True, text=True, timeout=220)
+    watch = _MissionCurrents(sitl.ground_port("2g4"))
+    try:
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / "tests" / "interop" / "mavsdk_health.py"),
+             f"udpin://127.0.0.1:{sitl.ground_port('wired')}"],
+            capture_output=True, text=True, timeout=220)
+    finally:
+        watch.close()
     lines = [ln for ln in proc.stdout.splitlines() if not ln.startswith("\x1b")]
     log = "\n".join(sitl.log_lines[-15:])
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:] + log
     assert lines == ["armable", "mission finished", "armed after the landing", "held",
                      "armed after the RTL"], proc.stdout[-2000:]
+    # The first mission (home and 3 items) ended as ArduPilot ends one: the last item
+    # current, seq == total (home left out of the count), COMPLETE, in AUTO.
+    assert (3, 3, M.MISSION_STATE_ACTIVE, 1) in watch.seen
+    assert (3, 3, M.MISSION_STATE_COMPLETE, 1) in watch.seen
