@@ -16,7 +16,9 @@ home and lands there. GUIDED also flies SET_POSITION_TARGET's velocities: a velo
 (velocity and climb-rate loops) or a position moving at a velocity (the velocity its
 feed-forward), each until ``vel_until``, then it holds (ArduCopter's GUID_TIMEOUT); and
 headings: a yaw, a turn rate, or both (from that yaw at that rate), on top of any steered
-phase.
+phase. BRAKE (ArduCopter's) stops from whatever the vehicle is doing as hard as
+ANGLE_MAX allows (horizontal velocity reference zero at once; the climb rate ramps to zero at
+BRAKE_DECEL_Z_M_S2), heading held; where it comes to rest it holds.
 
 Water. Depth targets are approached by a reference ramp (AQUA_SPEED_DN down, AQUA_SPEED_UP up)
 that the depth PID follows; "at the surface" (depth 0) means the heave thruster off and the
@@ -66,6 +68,12 @@ SINK_DETECT_DEPTH_M = 0.12
 SINK_DETECT_SPEED_M_S = 0.04
 SINK_DETECT_S = 0.3
 STOP_RADIUS_M = 0.5
+# BRAKE: the horizontal velocity reference drops to zero at once, so the velocity loop tilts
+# as far as ANGLE_MAX lets it (a softer reference, ArduCopter's 7.5 m/s/s, stopped 25 % farther
+# here: this vehicle's tilt lags); the climb rate ramps to zero at ArduCopter's vertical rate.
+BRAKE_DECEL_Z_M_S2 = 2.5
+BRAKE_REST_M_S = 0.2  # slower than this: hold where it is
+BRAKE_SETTLE_S = 4.0  # ... or this long after the brake began, whatever the speed
 LOOKAHEAD_M = 1.0  # swimming a leg: steer for the point this far ahead on the leg's line
 SLOW_RADIUS_M = 2.0
 
@@ -167,6 +175,17 @@ _STEERED = (A_HOLD, A_TRACK, A_TAKEOFF, A_VEL, A_POSVEL)
 def expired(now: float, until: float) -> bool:
     """A guided velocity or turn rate given until ``until`` (s) has run out at ``now``."""
     return now >= until
+A_BRAKE = "brake"  # stopping (then A_HOLD where it stopped)
+
+
+def braking(v0: float, decel: float, t: float) -> tuple[float, float]:
+    """(distance, speed) after ``t`` s of braking from speed ``v0`` (signed) at ``decel``
+    (> 0): both keep v0's sign, the speed ends at 0."""
+    speed = abs(v0)
+    stop_s = speed / decel
+    tt = min(max(t, 0.0), stop_s)
+    sign = 1.0 if v0 >= 0.0 else -1.0
+    return sign * (speed * tt - 0.5 * decel * tt * tt), sign * (speed - decel * tt)
 
 
 class AirNav:
@@ -201,6 +220,10 @@ class AirNav:
         # ``_yaw_rate_until`` (s).
         self._yaw_rate = 0.0
         self._yaw_rate_until = -math.inf
+        # BRAKE: the altitude and climb rate when it began, the time since
+        self.brake_alt0 = 0.0
+        self.brake_climb0 = 0.0
+        self.brake_t = 0.0
 
     # -- commands ---------------------------------------------------------------------------
     def _stop_turning(self) -> None:
@@ -262,6 +285,19 @@ class AirNav:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         self.phase = A_HOLD
+        self.track = None
+
+    def brake(self, est) -> None:
+        """Stop as hard as the tilt limit allows, heading held, then hold where it stopped
+        (BRAKE); landed: motors off."""
+        if self.landed:
+            self.idle()
+            return
+        self.brake_alt0 = est.altitude_m
+        self.brake_climb0 = -est.velocity_ned_m_s[2]
+        self.brake_t = 0.0
+        self.yaw = est.euler_rad[2]
+        self.phase = A_BRAKE
         self.track = None
 
     def goto(self, est, n: float, e: float, alt: float) -> None:
@@ -410,6 +446,8 @@ class AirNav:
             return
         if phase in (A_VEL, A_POSVEL):
             self._fly_velocity(est, dt, phase == A_POSVEL)
+        if phase == A_BRAKE:
+            self._brake(est, dt)
             return
         if phase == A_RTL:
             self._follow(est, dt)
@@ -466,6 +504,25 @@ class AirNav:
         n, e, alt = n + vn * dt, e + ve * dt, alt - vd * dt
         self.posvel_point = (n, e, alt)
         sp.n, sp.e, sp.alt = n, e, alt
+    def _brake(self, est, dt: float) -> None:
+        """The stop: horizontal velocity reference zero (the velocity loop alone, so nothing
+        pulls the vehicle back to a point it overran), the altitude on its stopping
+        reference; at rest, A_HOLD where it is."""
+        sp = self.sp
+        self.brake_t += dt
+        rise, climb = braking(self.brake_climb0, BRAKE_DECEL_Z_M_S2, self.brake_t)
+        sp.h_mode = H_VEL
+        sp.vn = sp.ve = 0.0
+        sp.alt, sp.climb = self.brake_alt0 + rise, climb
+        sp.max_climb = max(sp.max_climb, self.brake_climb0 + 0.5)  # never clip the ramp
+        sp.max_descent = max(sp.max_descent, -self.brake_climb0 + 0.5)
+        vn, ve, _ = est.velocity_ned_m_s
+        if climb == 0.0 and (math.hypot(vn, ve) < BRAKE_REST_M_S or
+                             self.brake_t > BRAKE_SETTLE_S):
+            n, e, _ = est.position_ned_m
+            self.hold_point = (n, e, sp.alt)
+            self.phase = A_HOLD
+            sp.h_mode, sp.n, sp.e = H_POS, n, e
 
     def _follow(self, est, dt: float) -> None:
         sp = self.sp
