@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from missions.check import Report
 from missions.errors import PlanError
 from missions.estimate import PackUse
+from missions.fence import summary_lines
 from missions.files import convert, validate
 from missions.model import Medium
 from missions.ready import ready_plans
@@ -43,6 +44,7 @@ def summary(report: Report, source: str) -> list[str]:
     for vehicle, (aerial, aquatic) in report.estimate.totals().items():
         lines.append(f"  {vehicle}: in the air {_pack(aerial, reserve)}")
         lines.append(f"  {vehicle}: in the water {_pack(aquatic, reserve)}")
+    lines += [f"  {line}" for line in summary_lines(plan, report.estimate)]
     return lines
 
 

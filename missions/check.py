@@ -21,6 +21,12 @@ and why. The loaders add file and line. The rules, in the order they are checked
    less the reserve, with the estimate in the message.
 7. Warnings: aerial legs beyond the 2.4 GHz range (80 m) from every ground antenna of that
    band; a plan ending in the air or submerged; a liquid the vehicle cannot float in.
+8. The fence and rally points (checked with rules 3 and 5): the fence's own values (a
+   FENCE_ACTION number, polygons of 3 to 255 points without crossing edges, positive radii,
+   an inclusion circle wider than the margin); home, the start and the rally points inside
+   it; every item's position at least ``margin_m`` inside it, aerial altitudes under its
+   ``max_alt_m`` and depths above its ``max_depth_m``; and no leg between items crossing
+   its edge.
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from missions.estimate import (
     estimate,
     limits_for,
 )
+from missions.fence import ACTION_NAMES, clearance_m, polygon_problem, zone_path, zone_words
 from missions.geometry import WorldView, build_world, sample_segment
 from missions.model import (
     AERIAL_ITEMS,
@@ -51,6 +58,7 @@ from missions.model import (
     MAX_OFFSET_M,
     ChangeSpeed,
     Dive,
+    Fence,
     Item,
     Land,
     LatLon,
@@ -138,6 +146,7 @@ def check(plan: Plan) -> Report:
     start_ok = _start(plan, view, out)
     for i, phase in enumerate(plan.phases):
         _phase_values(plan, i, phase, out)
+    _fence_rules(plan, out)
     if out.broken:
         _buoyancy(plan, view, out)
         return Report(plan, tuple(out.items), None)
@@ -147,6 +156,8 @@ def check(plan: Plan) -> Report:
         bad_starts |= {min(i for i, p in enumerate(est.phases) if p.vehicle == v)
                        for v in {p.vehicle for p in est.phases}}
     _world_rules(plan, est, view, out, skip=bad_starts)
+    if not any(i.path[:1] in (("fence",), ("rally",)) and i.is_error for i in out.items):
+        _fence_legs(plan, est, out)
     _batteries(plan, est, out)
     _link(plan, est, out)
     _endings(plan, est, out)
@@ -618,3 +629,190 @@ def _buoyancy(plan: Plan, view: WorldView, out: _Issues) -> None:
                  f"({density:.0f} kg/m³ on average) is heavier than the liquid: it does not "
                  "float, so after landing on it the heave thruster must hold it up at once, "
                  "and it sinks if the aquatic system stops")
+
+
+# -- 8. the fence and the rally points --------------------------------------------------------
+
+
+def _finite_position(plan: Plan, path: PathKey, position: Position, out: _Issues,
+                     key: str | None = None) -> bool:
+    """``_position`` for the fence and rally points: a bad one is reported but only stops
+    the fence rules, not the rules that follow the vehicle."""
+    broken = out.broken
+    ok = _position(plan, path, position, out, key)
+    out.broken = broken
+    return ok
+
+
+def _fence_values(plan: Plan, out: _Issues) -> bool:
+    """The fence's and rally points' own values; True if the fence's zones are usable (the
+    containment rules need them)."""
+    ok = True
+    for k, point in enumerate(plan.rally):
+        _finite_position(plan, ("rally", k), point.position, out)
+        if not (math.isfinite(point.alt_m) and 0.0 <= point.alt_m <= 10_000.0):
+            out.error(("rally", k), "alt_m", f"alt_m = {point.alt_m} must be 0 to 10000 m above "
+                                             "the surface (RTL flies there)")
+    fence = plan.fence
+    if fence is None:
+        return False
+    where = ("fence",)
+    if not (isinstance(fence.action, int) and fence.action in ACTION_NAMES):
+        out.error(where, "action", f"action = {fence.action!r} is not a FENCE_ACTION: one of "
+                                   "ArduPilot's 0..5 (0 report only, 1 RTL or LAND, 2 always "
+                                   "LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 "
+                                   "SmartRTL or LAND)")
+    if not (math.isfinite(fence.margin_m) and fence.margin_m >= 0.0):
+        out.error(where, "margin_m", f"margin_m = {fence.margin_m} must be 0 m or more")
+        ok = False
+    for key in ("max_alt_m", "max_depth_m"):
+        value = getattr(fence, key)
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            out.error(where, key, f"{key} = {value} must be a positive number of metres")
+    if not fence.zones and fence.max_alt_m is None and fence.max_depth_m is None:
+        out.error(where, None, "the fence has nothing to enforce: give max_alt_m, max_depth_m, "
+                               "a polygon or a circle (or no [fence] at all)")
+    for k, poly in enumerate(fence.polygons):
+        path = ("fence", "polygon", k)
+        points_ok = all(_finite_position(plan, (*path, "points", v), p, out)
+                        for v, p in enumerate(poly.points))
+        if not points_ok:
+            ok = False
+            continue
+        problem = polygon_problem([resolve(plan.home, p) for p in poly.points])
+        if problem is not None:
+            vertex, why = problem
+            out.error((*path, "points", vertex) if vertex is not None else path,
+                      None if vertex is not None else "points", why)
+            ok = False
+    for k, circle in enumerate(fence.circles):
+        path = ("fence", "circle", k)
+        if not _finite_position(plan, path, circle.center, out, "center"):
+            ok = False
+        if not (math.isfinite(circle.radius_m) and circle.radius_m > 0.0):
+            out.error(path, "radius_m", f"radius_m = {circle.radius_m} must be a positive "
+                                        "number of metres")
+            ok = False
+        elif circle.inclusion and math.isfinite(fence.margin_m) \
+                and circle.radius_m <= fence.margin_m:
+            out.error(path, "radius_m", f"an inclusion circle of radius {_g(circle.radius_m)} m "
+                                        f"within the fence's {_g(fence.margin_m)} m margin "
+                                        "leaves no room inside (ArduPilot refuses to arm "
+                                        "with it)")
+            ok = False
+    return ok
+
+
+def _breach_words(plan: Plan, fence: Fence, n: float, e: float, margin: float) -> str | None:
+    """Why (n, e) is not at least ``margin`` inside the fence, or None if it is."""
+    clear, which = clearance_m(fence, plan.home, [(n, e)])
+    if clear[0] >= margin - 1e-9:
+        return None
+    zone = fence.zones[int(which[0])]
+    if clear[0] < 0.0:
+        side = "outside" if zone.inclusion else "inside"
+        return f"is {side} {zone_words(fence, zone)}"
+    return (f"is only {clear[0]:.2f} m from the edge of {zone_words(fence, zone)}, within the "
+            f"fence's {_g(margin)} m margin (margin_m)")
+
+
+def _action_words(fence: Fence) -> str:
+    name = ACTION_NAMES.get(fence.action, "?")
+    return (f"the vehicle would breach the fence there (action {fence.action}: {name} in the "
+            "air, surface in the water)" if fence.action else
+            "the vehicle would breach the fence there (action 0: report only)")
+
+
+def _fence_rules(plan: Plan, out: _Issues) -> None:
+    """Home, the start, every item's position and height, and the rally points against the
+    fence (the legs between items are ``_fence_legs``')."""
+    zones_ok = _fence_values(plan, out)
+    fence = plan.fence
+    if fence is None:
+        return
+    if zones_ok and fence.zones:
+        where = [("home", (0.0, 0.0))]
+        if plan.start_position is not None and _usable(plan.start_position):
+            n, e = resolve(plan.home, plan.start_position)
+            where.append((f"the start {_where(n, e)}", (n, e)))
+        for what, (n, e) in where:
+            why = _breach_words(plan, fence, n, e, 0.0)
+            if why is not None:
+                zone = fence.zones[int(clearance_m(fence, plan.home, [(n, e)])[1][0])]
+                out.error(zone_path(fence, zone), None,
+                          f"{what} {why}: the vehicle starts there, and ArduCopter will not "
+                          "arm outside its fence")
+        for k, point in enumerate(plan.rally):
+            if not _usable(point.position):
+                continue
+            n, e = resolve(plan.home, point.position)
+            why = _breach_words(plan, fence, n, e, 0.0)
+            if why is not None:
+                out.error(("rally", k), _pos_key(point.position),
+                          f"this rally point {_where(n, e)} {why}: RTL would fly into a "
+                          "breach")
+    if fence.max_alt_m is not None:
+        for k, point in enumerate(plan.rally):
+            if math.isfinite(point.alt_m) and point.alt_m > fence.max_alt_m:
+                out.error(("rally", k), "alt_m",
+                          f"rally altitude {_g(point.alt_m)} m is above the fence's "
+                          f"{_g(fence.max_alt_m)} m ceiling (fence.max_alt_m)")
+    for i, phase in enumerate(plan.phases):
+        aerial = phase.medium is Medium.AERIAL
+        for j, item in enumerate(phase.items):
+            _fence_item(plan, fence, _ip(i, j), item, aerial, zones_ok, out)
+
+
+def _usable(position: Position) -> bool:
+    values = ((position.lat_deg, position.lon_deg) if isinstance(position, LatLon)
+              else (position.north_m, position.east_m))
+    return all(math.isfinite(v) for v in values)
+
+
+def _fence_item(plan: Plan, fence: Fence, path: PathKey, item: Item, aerial: bool,
+                zones_ok: bool, out: _Issues) -> None:
+    """One item against the fence: its position (with the margin), its altitude or depth."""
+    problems: list[tuple[str | None, str]] = []
+    position = getattr(item, "position", None)
+    kind = item_type_name(item)
+    if zones_ok and fence.zones and position is not None and _usable(position):
+        n, e = resolve(plan.home, position)
+        why = _breach_words(plan, fence, n, e, fence.margin_m)
+        if why is not None:
+            problems.append((_pos_key(position), f"this {kind} {_where(n, e)} {why}: "
+                                                  + _action_words(fence)))
+    alt = getattr(item, "alt_m", None)
+    if aerial and fence.max_alt_m is not None and alt is not None and alt > fence.max_alt_m:
+        problems.append(("alt_m", f"altitude {_g(alt)} m is above the fence's "
+                                   f"{_g(fence.max_alt_m)} m ceiling (fence.max_alt_m): "
+                                   + _action_words(fence)))
+    depth = getattr(item, "depth_m", None)
+    if not aerial and fence.max_depth_m is not None and depth is not None \
+            and depth > fence.max_depth_m:
+        problems.append(("depth_m", f"depth {_g(depth)} m is below the fence's "
+                                     f"{_g(fence.max_depth_m)} m floor (fence.max_depth_m): "
+                                     + _action_words(fence)))
+    for key, message in problems:
+        out.error(path, key, message)
+
+
+def _fence_legs(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
+    """The way between items: a leg from inside the fence that leaves it on the way
+    (through an exclusion zone, or out across a concave edge) is a breach too."""
+    fence = plan.fence
+    if fence is None or not fence.zones:
+        return
+    for leg in est.legs:
+        for seg in leg.segments:
+            pts = sample_segment(seg.start, seg.end, _WATER_STEP_M)[:, :2]
+            clear, which = clearance_m(fence, plan.home, pts)
+            if clear[0] < 0.0 or clear[-1] < 0.0 or clear.min() >= 0.0:
+                continue  # the ends' own rules report a breach at either end
+            k = int(np.argmax(clear < 0.0))
+            zone = fence.zones[int(which[k])]
+            out.error(_ip(leg.phase, leg.item), None,
+                      f"the way to this {leg.kind} crosses the edge of "
+                      f"{zone_words(fence, zone)} at {_where(pts[k, 0], pts[k, 1])}: the "
+                      "vehicle goes straight between items, so it would breach the fence; add "
+                      "a waypoint to go round")
+            break

@@ -12,6 +12,9 @@ back what the user wrote. ``resolve`` turns either into NED metres through the p
 An item's position may be None where the item means "here" (land, dive, surface, loiter),
 the vehicle's position when the item starts.
 
+A plan may also carry a geofence (``Fence``: zones, a ceiling and a floor, a breach action)
+and rally points (``RallyPoint``), which the vehicle keeps for the whole plan.
+
 Construction checks nothing beyond types: a plan built in code can hold any mistake, and
 ``missions.check`` finds them all (so the loaders and code-built plans share one set of
 rules and messages).
@@ -20,7 +23,7 @@ rules and messages).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
+from enum import IntEnum, StrEnum
 from typing import ClassVar
 
 from firmware_sim.geo import DEFAULT_HOME, Home
@@ -30,6 +33,8 @@ __all__ = [
     "AQUATIC_ITEMS",
     "DEFAULT_AERIAL_MAH",
     "DEFAULT_AQUATIC_MAH",
+    "DEFAULT_FENCE_ACTION",
+    "DEFAULT_FENCE_MARGIN_M",
     "DEFAULT_MAX_DEPTH_M",
     "FORMAT_VERSION",
     "ITEM_CLASSES",
@@ -41,6 +46,10 @@ __all__ = [
     "Constraints",
     "Delay",
     "Dive",
+    "Fence",
+    "FenceAction",
+    "FenceCircle",
+    "FencePolygon",
     "Item",
     "Land",
     "LatLon",
@@ -50,6 +59,7 @@ __all__ = [
     "Phase",
     "Plan",
     "Position",
+    "RallyPoint",
     "ReturnToLaunch",
     "Speeds",
     "StartMedium",
@@ -348,6 +358,77 @@ class Antenna:
 
 
 
+# -- geofence and rally points -----------------------------------------------------------------
+
+
+class FenceAction(IntEnum):
+    """What the vehicle does on a fence breach: ArduPilot's FENCE_ACTION numbers, as
+    ArduCopter acts on them in the air. In the water any action other than REPORT_ONLY
+    surfaces the vehicle (AQUA_SURFACE)."""
+
+    REPORT_ONLY = 0
+    RTL_OR_LAND = 1
+    ALWAYS_LAND = 2
+    SMART_RTL_OR_RTL_OR_LAND = 3
+    BRAKE_OR_LAND = 4
+    SMART_RTL_OR_LAND = 5
+
+
+@dataclass(frozen=True)
+class FencePolygon:
+    """A fence zone bounded by ``points`` (in order, the edge closing back to the first): the
+    vehicle must stay inside an ``inclusion`` zone, outside an exclusion one."""
+
+    inclusion: bool
+    points: tuple[Position, ...]
+
+
+@dataclass(frozen=True)
+class FenceCircle:
+    """A round fence zone of ``radius_m`` about ``center`` (inclusion: stay inside)."""
+
+    inclusion: bool
+    center: Position
+    radius_m: float
+
+
+#: ArduCopter's defaults: FENCE_ACTION 1 (RTL or LAND), FENCE_MARGIN 2 m.
+DEFAULT_FENCE_ACTION = int(FenceAction.RTL_OR_LAND)
+DEFAULT_FENCE_MARGIN_M = 2.0
+
+
+@dataclass(frozen=True)
+class Fence:
+    """The vehicle's geofence, in three dimensions: zones (``polygons``, ``circles``; inside
+    every inclusion zone and outside every exclusion zone), a ceiling ``max_alt_m`` above the
+    water surface and a floor ``max_depth_m`` below it (None: no such limit). ``action``: a
+    FENCE_ACTION number (``FenceAction``); ``margin_m``: how far inside the fence the plan's
+    items must keep (FENCE_MARGIN).
+
+    Unlike ``Constraints`` (limits the plan is checked against), the fence is uploaded and
+    the vehicle enforces it in flight."""
+
+    polygons: tuple[FencePolygon, ...] = ()
+    circles: tuple[FenceCircle, ...] = ()
+    max_alt_m: float | None = None
+    max_depth_m: float | None = None
+    action: int = DEFAULT_FENCE_ACTION
+    margin_m: float = DEFAULT_FENCE_MARGIN_M
+
+    @property
+    def zones(self) -> tuple[FencePolygon | FenceCircle, ...]:
+        return (*self.polygons, *self.circles)
+
+
+@dataclass(frozen=True)
+class RallyPoint:
+    """Where RTL may go instead of home (the closest of home and the rally points, as in
+    ArduCopter), at ``alt_m`` above the water surface."""
+
+    position: Position
+    alt_m: float
+
+
 @dataclass(frozen=True)
 class Metadata:
     name: str
@@ -361,7 +442,8 @@ class Metadata:
 class Plan:
     """A whole amphibious plan. ``start``: what the vehicles stand on when it starts, at
     ``start_position`` (None: home). ``antennas`` empty means one antenna per band at home,
-    1.5 m high (``effective_antennas``)."""
+    1.5 m high (``effective_antennas``). ``fence`` (None: none) and ``rally`` are the whole
+    plan's: uploaded once, kept through every phase."""
 
     metadata: Metadata
     phases: tuple[Phase, ...]
@@ -372,6 +454,8 @@ class Plan:
     world: World = World()
     antennas: tuple[Antenna, ...] = ()
     constraints: Constraints = Constraints()
+    fence: Fence | None = None
+    rally: tuple[RallyPoint, ...] = ()
 
     def vehicle_for(self, phase: Phase) -> Vehicle | None:
         """The vehicle that flies ``phase`` (None if it names one the plan lacks)."""

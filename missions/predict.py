@@ -53,6 +53,7 @@ from link_models.media import medium as get_medium
 from link_models.rf import Medium as RadioMedium
 from missions.errors import Issue, PlanError, format_path
 from missions.estimate import Leg, PlanEstimate, Point, Segment, State, estimate
+from missions.fence import FenceApproach, approach, summary_lines
 from missions.geometry import WorldView, build_world
 from missions.model import Medium, Plan, resolve
 
@@ -208,7 +209,8 @@ class AntennaSpot:
 @dataclass(frozen=True)
 class Prediction:
     """The whole plan: its name, water, the bands (the order of every per-band tuple), the
-    ground antennas, the sampling steps, the phases in plan order and every dark period."""
+    ground antennas, the sampling steps, the phases in plan order and every dark period; and
+    the fence's closest approach along the path, with the fence and rally summary."""
 
     plan: str
     fluid: str
@@ -219,6 +221,8 @@ class Prediction:
     phases: tuple[PhasePrediction, ...]
     dark_periods: tuple[DarkPeriod, ...]
     warnings: tuple[str, ...] = field(default=())
+    fence: FenceApproach | None = None  # how close the path comes to the plan's fence
+    fence_lines: tuple[str, ...] = ()  # the fence and rally summary (fence.summary_lines)
 
     @property
     def legs(self) -> tuple[LegPrediction, ...]:
@@ -240,6 +244,8 @@ class Prediction:
             "up_rule": f"both directions deliver at least {UP_DELIVERY:.0%} of reference frames",
             "phases": [_phase_json(p, self.bands, samples) for p in self.phases],
             "dark_periods": [_dark_json(d) for d in self.dark_periods],
+            "fence": _fence_json(self.fence),
+            "fence_summary": list(self.fence_lines),
             "warnings": list(self.warnings),
         }
 
@@ -502,8 +508,10 @@ def predict(plan: Plan, *, step_m: float = DEFAULT_STEP_M, step_s: float = DEFAU
             pe.index, pe.name, pe.medium, pe.vehicle, pe.start_time_s, pe.duration_s, own_air,
             own_aqua, pe.aerial.used_mah, pe.aquatic.used_mah, pe.aerial.usable_mah,
             pe.aquatic.usable_mah, pe.before, pe.after, legs, mine))
+    near = approach(plan, est)
     return Prediction(plan.metadata.name, plan.world.fluid, bands, spots, step_m, step_s,
-                      tuple(out), tuple(dark), tuple(warnings))
+                      tuple(out), tuple(dark), tuple(warnings), near,
+                      tuple(summary_lines(plan, est, near)))
 
 
 # -- JSON -------------------------------------------------------------------------------------
@@ -529,6 +537,14 @@ def _dark_json(d: DarkPeriod) -> dict[str, Any]:
             "start": _point(d.start), "end_phase": d.end_phase, "end_item": d.end_item,
             "end": _point(d.end), "worst_margin_db": _r(d.worst_margin_db, 2),
             "to_end": d.to_end}
+
+
+def _fence_json(f: FenceApproach | None) -> dict[str, Any] | None:
+    if f is None:
+        return None
+    return {"clearance_m": _r(f.clearance_m), "north_m": _r(f.north_m), "east_m": _r(f.east_m),
+            "phase": f.phase, "item": f.item, "zone": f.zone or None,
+            "highest_m": _r(f.highest_m), "deepest_m": _r(f.deepest_m)}
 
 
 def _leg_json(leg: LegPrediction, bands: tuple[str, ...], samples: bool) -> dict[str, Any]:
@@ -631,6 +647,9 @@ def format_table(pred: Prediction, *, with_warnings: bool = True) -> str:
             lines.append(f"  {d.band}{who}: dark at {d.start_time_s:.1f} s for "
                          f"{_time(d.duration_s)}, from {d.where} {d.kind} at {_where(d.start)} "
                          f"{until}{worst}")
+    if pred.fence_lines:
+        lines.append("")
+        lines.extend(pred.fence_lines)
     for w in pred.warnings if with_warnings else ():
         lines.append(f"warning: {w}")
     return "\n".join(lines)

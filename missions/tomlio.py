@@ -32,6 +32,8 @@ from missions.errors import Issue, PathKey, PlanError, Severity
 from missions.model import (
     DEFAULT_AERIAL_MAH,
     DEFAULT_AQUATIC_MAH,
+    DEFAULT_FENCE_ACTION,
+    DEFAULT_FENCE_MARGIN_M,
     DEFAULT_MAX_DEPTH_M,
     FORMAT_VERSION,
     MAX_OFFSET_M,
@@ -42,6 +44,9 @@ from missions.model import (
     Constraints,
     Delay,
     Dive,
+    Fence,
+    FenceCircle,
+    FencePolygon,
     Item,
     Land,
     LatLon,
@@ -51,6 +56,7 @@ from missions.model import (
     Phase,
     Plan,
     Position,
+    RallyPoint,
     ReturnToLaunch,
     Speeds,
     StartMedium,
@@ -470,6 +476,102 @@ def _constraints(t: _Table | None) -> Constraints | None:
     return Constraints(depth, alt, reserve)
 
 
+# The fence and rally points (docs/missions.md, "Geofence and rally points").
+_FENCE_KINDS = ("inclusion", "exclusion")
+
+
+def _point_table(t: _Table, key: str, value: Any, path: PathKey) -> Any:
+    """A position written as an inline table (``{ north_m = 1, east_m = 2 }``)."""
+    if not isinstance(value, dict):
+        t.r.error(path, None, f"{key} must be a position table ({{ north_m = ..., east_m = ... "
+                              f"}} or {{ lat_deg = ..., lon_deg = ... }}), got {_kind(value)}")
+        return _Missing
+    pt = _Table(t.r, value, path)
+    pos = pt.position(required=True)
+    pt.finish()
+    return pos
+
+
+def _fence_polygon(t: _Table) -> FencePolygon | None:
+    kind = t.text("kind", required=True, choices=_FENCE_KINDS)
+    t.known.add("points")
+    value = t.data.get("points", _Missing)
+    points: list[Any] = []
+    if value is _Missing:
+        t.error(None, "missing 'points': a polygon's corners, in order, each a position "
+                      "({ north_m = ..., east_m = ... } or { lat_deg = ..., lon_deg = ... })")
+    elif not isinstance(value, list) or len(value) < 3:
+        count = f"{len(value)} point{'s' if len(value) != 1 else ''}" if isinstance(
+            value, list) else _kind(value)
+        t.error("points", f"points must be an array of at least 3 positions (the polygon's "
+                          f"corners, in order), got {count}")
+    else:
+        points = [_point_table(t, "points[]", p, (*t.path, "points", v))
+                  for v, p in enumerate(value)]
+    t.finish()
+    if kind is None or not points or _Missing in points:
+        return None
+    return FencePolygon(kind == "inclusion", tuple(points))
+
+
+def _fence_circle(t: _Table) -> FenceCircle | None:
+    kind = t.text("kind", required=True, choices=_FENCE_KINDS)
+    t.known.add("center")
+    center: Any = _Missing
+    if "center" not in t.data:
+        t.error(None, "missing 'center': the circle's centre, a position ({ north_m = ..., "
+                      "east_m = ... } or { lat_deg = ..., lon_deg = ... })")
+    else:
+        center = _point_table(t, "center", t.data["center"], (*t.path, "center"))
+    radius = t.quantity("radius", "m", required=True, lo=0.0, hi=2 * MAX_OFFSET_M, lo_open=True,
+                        why="a circle's radius")
+    t.finish()
+    if kind is None or _Missing in (center, radius):
+        return None
+    return FenceCircle(kind == "inclusion", center, radius)
+
+
+def _fence(t: _Table | None) -> Any:
+    """The [fence] table: None if absent, _Missing if unusable."""
+    if t is None:
+        return None
+    max_alt = t.quantity("max_alt", "m", lo=0.0, hi=10_000.0, lo_open=True,
+                         why="the fence's ceiling above the surface")
+    max_depth = t.quantity("max_depth", "m", lo=0.0, hi=11_000.0, lo_open=True,
+                           why="the fence's floor below the surface")
+    action = t.integer("action", 0, 5, default=DEFAULT_FENCE_ACTION,
+                       why="ArduPilot's FENCE_ACTION: 0 report only, 1 RTL or LAND, 2 always "
+                           "LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 SmartRTL or "
+                           "LAND")
+    margin = t.quantity("margin", "m", default=DEFAULT_FENCE_MARGIN_M, lo=0.0, hi=1000.0,
+                        why="how far inside the fence the items keep")
+    polygon_tables = t.tables("polygon")
+    circle_tables = t.tables("circle")
+    polygons = [_fence_polygon(pt) for pt in polygon_tables or []]
+    circles = [_fence_circle(ct) for ct in circle_tables or []]
+    t.finish()
+    if (_Missing in (max_alt, max_depth, margin) or action is None or polygon_tables is None
+            or circle_tables is None or None in polygons or None in circles):
+        return _Missing
+    if not polygons and not circles and max_alt is None and max_depth is None:
+        t.error(None, "the fence has nothing to enforce: give max_alt_m, max_depth_m, a "
+                      "[[fence.polygon]] or a [[fence.circle]] (or leave [fence] out)")
+        return _Missing
+    return Fence(tuple(p for p in polygons if p is not None),
+                 tuple(c for c in circles if c is not None), max_alt, max_depth, action,
+                 margin)
+
+
+def _rally(t: _Table) -> RallyPoint | None:
+    pos = t.position(required=True)
+    alt = t.quantity("alt", "m", required=True, lo=0.0, hi=10_000.0,
+                     why="a rally point is where RTL flies, above the surface")
+    t.finish()
+    if _Missing in (pos, alt):
+        return None
+    return RallyPoint(pos, alt)
+
+
 # Per item type: a function reading the item's own keys (``note`` and ``type`` are common).
 _ALT = dict(lo=0.0, hi=10_000.0)
 _DEPTH = dict(lo=0.0, hi=11_000.0)
@@ -641,6 +743,8 @@ def parse_document(data: Mapping[str, Any]) -> tuple[Plan | None, list[Issue]]:
     world = _world(top.subtable("world"))
     antennas = [_antenna(at, i) for i, at in enumerate(top.tables("antennas") or [])]
     constraints = _constraints(top.subtable("constraints"))
+    fence = _fence(top.subtable("fence"))
+    rally = [_rally(rt) for rt in top.tables("rally") or []]
     phase_tables = top.tables("phases", required=True)
     phases = [_phase(pt, i) for i, pt in enumerate(phase_tables or [])]
     if phase_tables is not None and not phase_tables:
@@ -649,7 +753,7 @@ def parse_document(data: Mapping[str, Any]) -> tuple[Plan | None, list[Issue]]:
     if any(i.is_error for i in r.issues):
         return None, r.issues
     assert meta is not None and home is not None and world is not None and start is not None
-    assert constraints is not None
+    assert constraints is not None and fence is not _Missing and None not in rally
     plan = Plan(
         metadata=meta,
         phases=tuple(p for p in phases if p is not None),
@@ -660,6 +764,8 @@ def parse_document(data: Mapping[str, Any]) -> tuple[Plan | None, list[Issue]]:
         world=world,
         antennas=tuple(a for a in antennas if a is not None),
         constraints=constraints,
+        fence=fence,
+        rally=tuple(p for p in rally if p is not None),
     )
     return plan, r.issues
 
@@ -804,6 +910,29 @@ def _constraint_fields(c: Constraints) -> list[tuple[str, object]]:
                                 ("reserve_pct", c.reserve_pct)) if v is not None]
 
 
+def _fence_out(out: list[str], fence: Fence) -> None:
+    fields: list[tuple[str, object]] = []
+    if fence.max_alt_m is not None:
+        fields.append(("max_alt_m", fence.max_alt_m))
+    if fence.max_depth_m is not None:
+        fields.append(("max_depth_m", fence.max_depth_m))
+    fields += [("action", int(fence.action)), ("margin_m", fence.margin_m)]
+    _table(out, "[fence]", fields)
+    for poly in fence.polygons:
+        out.append("[[fence.polygon]]")
+        out.append(f"kind = {_toml_str('inclusion' if poly.inclusion else 'exclusion')}")
+        out.append("points = [")  # one corner per line, so each has its own line for messages
+        out.extend(f"  {_inline(_position_fields(p))}," for p in poly.points)
+        out.append("]")
+        out.append("")
+    for circle in fence.circles:
+        out.append("[[fence.circle]]")
+        out.append(f"kind = {_toml_str('inclusion' if circle.inclusion else 'exclusion')}")
+        out.append(f"center = {_inline(_position_fields(circle.center))}")
+        out.append(f"radius_m = {_toml_num(circle.radius_m)}")
+        out.append("")
+
+
 def dumps_toml(plan: Plan) -> str:
     """The plan in the canonical TOML form (``loads_toml`` reads it back to an equal plan)."""
     m = plan.metadata
@@ -844,6 +973,10 @@ def dumps_toml(plan: Plan) -> str:
                                      *_position_fields(a.position), ("height_m", a.height_m)])
     if _constraint_fields(plan.constraints):
         _table(out, "[constraints]", _constraint_fields(plan.constraints))
+    if plan.fence is not None:
+        _fence_out(out, plan.fence)
+    for r in plan.rally:
+        _table(out, "[[rally]]", [*_position_fields(r.position), ("alt_m", r.alt_m)])
     for p in plan.phases:
         out.append("[[phases]]")
         out.append(f"name = {_toml_str(p.name)}")
