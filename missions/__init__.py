@@ -14,6 +14,9 @@ and its rules are documented in docs/missions.md.
 - ``to_missions(plan)``: each phase as the MAVLink items (``protocols.mission.MissionItem``,
   item 0 home, MISSION_ITEM_INT conventions) and mode the ground station uploads;
   ``phases_from_missions`` / ``plan_from_items`` go back.
+- ``fence_items(plan)`` / ``rally_items(plan)`` / ``fence_params(plan)``: the plan's geofence
+  and rally points as ArduPilot's FENCE and RALLY item lists and FENCE_* parameters;
+  ``fence_from_items`` / ``rally_from_items`` go back (``missions.fence``).
 - ``save(plan, path)`` / ``convert(src, dst)`` / ``dumps_toml``: writing.
 - ``ready_plans()`` / ``load_ready(name)``: the paper's applications, shipped in
   ``missions/plans/``.
@@ -24,6 +27,13 @@ This package holds no MAVLink I/O: uploading and flying are the ground station's
 from missions.check import LINK_RANGE_2G4_M, Report, check
 from missions.errors import Issue, PlanError, Severity
 from missions.estimate import PlanEstimate, battery_model, estimate
+from missions.fence import (
+    fence_from_items,
+    fence_items,
+    fence_params,
+    rally_from_items,
+    rally_items,
+)
 from missions.files import convert, format_of, load, loads, mission_items, save, validate
 from missions.model import (
     NE,
@@ -33,6 +43,10 @@ from missions.model import (
     Constraints,
     Delay,
     Dive,
+    Fence,
+    FenceAction,
+    FenceCircle,
+    FencePolygon,
     Item,
     Land,
     LatLon,
@@ -42,6 +56,7 @@ from missions.model import (
     Phase,
     Plan,
     Position,
+    RallyPoint,
     ReturnToLaunch,
     Speeds,
     StartMedium,
@@ -51,7 +66,7 @@ from missions.model import (
     Waypoint,
     World,
 )
-from missions.qgcplan import dumps_qgc_plan, loads_qgc_plan
+from missions.qgcplan import QgcPlanFile, dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
 from missions.ready import load_ready, ready_plans
 from missions.tomlio import dumps_toml, loads_toml
 from missions.translate import (
@@ -76,6 +91,10 @@ __all__ = [
     "Constraints",
     "Delay",
     "Dive",
+    "Fence",
+    "FenceAction",
+    "FenceCircle",
+    "FencePolygon",
     "Issue",
     "Item",
     "Land",
@@ -89,6 +108,8 @@ __all__ = [
     "PlanError",
     "PlanEstimate",
     "Position",
+    "QgcPlanFile",
+    "RallyPoint",
     "Report",
     "ReturnToLaunch",
     "Severity",
@@ -106,10 +127,14 @@ __all__ = [
     "dumps_toml",
     "dumps_wpl",
     "estimate",
+    "fence_from_items",
+    "fence_items",
+    "fence_params",
     "format_of",
     "load",
     "load_ready",
     "loads",
+    "loads_qgc_document",
     "loads_qgc_plan",
     "loads_toml",
     "loads_wpl",
@@ -117,6 +142,8 @@ __all__ = [
     "phase_from_items",
     "phases_from_missions",
     "plan_from_items",
+    "rally_from_items",
+    "rally_items",
     "ready_plans",
     "save",
     "to_missions",

@@ -4,7 +4,7 @@
 | --- | --- | --- |
 | ``.toml`` | the amphibious plan (docs/missions.md) | a whole plan |
 | ``.waypoints`` | QGC WPL 110 | one mission: one phase |
-| ``.plan`` | QGroundControl plan (JSON) | one mission: one phase |
+| ``.plan`` | QGroundControl plan (JSON) | one mission: one phase; the fence zones, rally points |
 
 Loading always checks: a file gives a valid plan or raises one PlanError listing every
 problem, each with the file and line (or the item) it is about. A mission file becomes a
@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError
 from missions.model import Medium, Plan
-from missions.qgcplan import dumps_qgc_plan, loads_qgc_plan
+from missions.qgcplan import dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
 from missions.tomlio import dumps_toml, loads_toml
 from missions.translate import PhaseMission, plan_from_items, to_missions
 from missions.wpl import dumps_wpl, loads_wpl
@@ -77,11 +78,13 @@ def loads(text: str, fmt: str, *, source: str | None = None, medium: Medium | No
     north/east positions instead of latitude/longitude)."""
     if fmt == "toml":
         return loads_toml(text, source)
+    fence, rally = None, ()
     if fmt == "wpl":
         items, lines = loads_wpl(text, source)
         locate = _line_locator(source, lines)
     elif fmt == "qgc":
-        items = loads_qgc_plan(text, source)
+        doc = loads_qgc_document(text, source, local=local)
+        items, fence, rally = doc.items, doc.fence, doc.rally
         locate = _json_locator(source)
     else:
         raise ValueError(f"unknown format {fmt!r}")
@@ -89,6 +92,7 @@ def loads(text: str, fmt: str, *, source: str | None = None, medium: Medium | No
         plan = plan_from_items(items, name=name, medium=medium, local=local)
     except PlanError as exc:
         raise PlanError([locate(i) for i in exc.issues]) from None
+    plan = replace(plan, fence=fence, rally=rally)
     report = check(plan)
     if not report.ok:
         missions = _safe_missions(plan)
@@ -125,6 +129,12 @@ def _line_locator(source: str | None, lines: Sequence[int]) -> Callable[[Issue],
     return locate
 
 
+# the plan's paths of the fence and rally points -> the .plan file's
+_JSON_PLACES: dict[str, PathKey] = {"polygon": ("geoFence", "polygons"),
+                                    "circle": ("geoFence", "circles"),
+                                    "points": ("polygon",), "center": ("circle", "center")}
+
+
 def _json_locator(source: str | None) -> Callable[[Issue], Issue]:
     def locate(issue: Issue) -> Issue:
         path: PathKey = issue.path
@@ -132,6 +142,12 @@ def _json_locator(source: str | None) -> Callable[[Issue], Issue]:
             seq = int(path[1])
             path = ("mission", "plannedHomePosition") if seq == 0 else (
                 "mission", "items", seq - 1)
+        elif path[:1] == ("fence",):
+            path = tuple(q for part in path[1:] for q in (
+                _JSON_PLACES.get(part, (part,)) if isinstance(part, str) else (part,))
+            ) or ("geoFence",)
+        elif path[:1] == ("rally",):
+            path = ("rallyPoints", "points", *path[1:])
         return Issue(issue.message, path, issue.key, issue.line, issue.source or source,
                      issue.severity)
     return locate
@@ -155,7 +171,9 @@ def _mission_text(fmt: str, mission: PhaseMission, plan: Plan) -> str:
         return dumps_wpl(mission.items)
     phase = plan.phases[mission.index]
     speed = phase.speeds.speed_m_s or (3.0 if mission.medium is Medium.AERIAL else 0.25)
-    return dumps_qgc_plan(mission.items, cruise_speed_m_s=speed, hover_speed_m_s=speed)
+    # the fence and rally points are the whole plan's: every phase's file carries them
+    return dumps_qgc_plan(mission.items, cruise_speed_m_s=speed, hover_speed_m_s=speed,
+                          fence=plan.fence, rally=plan.rally, home=plan.home)
 
 
 def save(plan: Plan, path: str | Path, *, phase: int | None = None) -> tuple[Path, ...]:

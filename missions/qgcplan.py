@@ -7,29 +7,53 @@ Written as QGroundControl writes them, so it opens them: ``fileType`` "Plan", ``
 home as a ``SimpleItem`` with ``autoContinue``, ``command``, ``doJumpId`` (its seq),
 ``frame`` (relative altitude as 3, as QGroundControl writes it), ``params`` (7 numbers,
 latitude and longitude in degrees, NaN as null) and, for items with a position,
-``AltitudeMode`` 1, ``Altitude`` and ``AMSLAltAboveTerrain`` null; and an empty
-``geoFence`` and ``rallyPoints``.
+``AltitudeMode`` 1, ``Altitude`` and ``AMSLAltAboveTerrain`` null; ``geoFence`` (version 2)
+with the plan's fence zones, as QGroundControl's GeoFenceController saves them: ``polygons``,
+each ``{inclusion, polygon: [[lat, lon], ...], version: 1}``, and ``circles``, each
+``{circle: {center: [lat, lon], radius}, inclusion, version: 1}``; and ``rallyPoints``
+(version 2) with ``points`` ``[[lat, lon, alt], ...]``, the altitude relative to home.
 
 Read: the same, leniently where QGroundControl is (a missing ``doJumpId``, null params as
-NaN, the old ``coordinate`` key); a ``ComplexItem`` (survey, corridor) has no equivalent
-here and is refused with the advice to convert it to simple items first.
+NaN, the old ``coordinate`` key, a circle without its ``version``, rally points in the newer
+version 3 form ``{coordinate, frame}``); a ``ComplexItem`` (survey, corridor) has no
+equivalent here and is refused with the advice to convert it to simple items first. The
+fence's ceiling, floor, action and margin have no place in a .plan: written, they are
+dropped; read, the fence has none of the first two and ArduCopter's default action and
+margin. A fence ``breachReturn`` point (ArduPlane's; ArduCopter does not use it) is ignored.
+Data QGroundControl itself ignores (geoFence or rallyPoints version 1) is refused rather than
+dropped, as is a home-centred circle (ArduCopter's is the FENCE_RADIUS parameter).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from firmware_sim.geo import Home, HomeError
 from missions.errors import Issue, PathKey, PlanError
+from missions.model import (
+    Fence,
+    FenceCircle,
+    FencePolygon,
+    LatLon,
+    Position,
+    RallyPoint,
+    to_latlon,
+)
 from missions.wpl import file_frame, memory_frame
 from protocols.base import mavlink as mav
 from protocols.mission import MissionItem
 
-__all__ = ["dumps_qgc_plan", "loads_qgc_plan"]
+__all__ = ["QgcPlanFile", "dumps_qgc_plan", "loads_qgc_document", "loads_qgc_plan"]
+
+GEOFENCE_VERSION = 2  # GeoFenceController's
+FENCE_SHAPE_VERSION = 1  # QGCFencePolygon's and the circles'
+RALLY_VERSION = 2  # RallyPointController's [lat, lon, alt] form (version 3 is read too)
 
 FIRMWARE_ARDUPILOT = mav.MAV_AUTOPILOT_ARDUPILOTMEGA  # 3
 VEHICLE_QUADROTOR = mav.MAV_TYPE_QUADROTOR  # 2
@@ -51,12 +75,37 @@ def repr_f32(value: float) -> str:
     return np.format_float_positional(np.float32(value), unique=True, trim="0")
 
 
+def _latlon_json(home: Home | None, position: Position) -> list[float]:
+    if isinstance(position, LatLon):
+        return [position.lat_deg, position.lon_deg]
+    if home is None:
+        raise ValueError("north/east positions need the plan's home to be written as latitude "
+                         "and longitude")
+    lat, lon = to_latlon(home, position)
+    return [round(lat * 1e7) / 1e7, round(lon * 1e7) / 1e7]  # degE7, as the vehicle keeps it
+
+
+def _geofence_json(fence: Fence | None, home: Home | None) -> dict[str, Any]:
+    polygons = [{"inclusion": p.inclusion, "polygon": [_latlon_json(home, q) for q in p.points],
+                 "version": FENCE_SHAPE_VERSION} for p in (fence.polygons if fence else ())]
+    circles = [{"circle": {"center": _latlon_json(home, c.center), "radius": c.radius_m},
+                "inclusion": c.inclusion, "version": FENCE_SHAPE_VERSION}
+               for c in (fence.circles if fence else ())]
+    return {"circles": circles, "polygons": polygons, "version": GEOFENCE_VERSION}
+
+
 def dumps_qgc_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 3.0,
-                   hover_speed_m_s: float = 3.0) -> str:
-    """``items`` (seq 0 = home) as a QGroundControl .plan file."""
+                   hover_speed_m_s: float = 3.0, fence: Fence | None = None,
+                   rally: Sequence[RallyPoint] = (), home: Home | None = None) -> str:
+    """``items`` (seq 0 = home) as a QGroundControl .plan file, with the plan's ``fence``
+    zones and ``rally`` points (``home``: the plan's, to place north/east positions; by
+    default item 0's)."""
     if not items:
         raise ValueError("a mission needs at least item 0, home")
-    home = items[0]
+    if home is None and (fence is not None or rally):
+        home = Home(items[0].x / 1e7, items[0].y / 1e7, items[0].z)
+    rally_json = [[*_latlon_json(home, r.position), r.alt_m] for r in rally]
+    home_item = items[0]
     out_items: list[dict[str, Any]] = []
     for it in items[1:]:
         entry: dict[str, Any] = {
@@ -75,7 +124,7 @@ def dumps_qgc_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 3.
         out_items.append(dict(sorted(entry.items())))
     doc = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": _geofence_json(fence, home),
         "groundStation": "QGroundControl",
         "mission": {
             "cruiseSpeed": cruise_speed_m_s,
@@ -83,11 +132,12 @@ def dumps_qgc_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 3.
             "globalPlanAltitudeMode": ALTITUDE_MODE_RELATIVE,
             "hoverSpeed": hover_speed_m_s,
             "items": out_items,
-            "plannedHomePosition": [home.x / 1e7, home.y / 1e7, _json_num(home.z)],
+            "plannedHomePosition": [home_item.x / 1e7, home_item.y / 1e7,
+                                    _json_num(home_item.z)],
             "vehicleType": VEHICLE_QUADROTOR,
             "version": 2,
         },
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": {"points": rally_json, "version": RALLY_VERSION},
         "version": 1,
     }
     return json.dumps(doc, indent=4, allow_nan=False) + "\n"
@@ -103,9 +153,29 @@ def _number(value: Any) -> float | None:
     return None
 
 
+@dataclass(frozen=True)
+class QgcPlanFile:
+    """What a .plan file holds: the mission (home as item 0), the fence (None: no zones) and
+    the rally points."""
+
+    items: tuple[MissionItem, ...]
+    fence: Fence | None
+    rally: tuple[RallyPoint, ...]
+
+
 def loads_qgc_plan(text: str, source: str | None = None) -> tuple[MissionItem, ...]:
     """The mission of a .plan file, home (``plannedHomePosition``) as item 0. Raises
-    PlanError listing every problem, each located by its JSON path."""
+    PlanError listing every problem (the fence's and rally points' too), each located by its
+    JSON path."""
+    return loads_qgc_document(text, source).items
+
+
+def loads_qgc_document(text: str, source: str | None = None, *,
+                       local: bool = False) -> QgcPlanFile:
+    """The mission, fence and rally points of a .plan file. ``local``: fence and rally
+    positions as north/east metres from home (rounded as ``translate.local_position``
+    does) instead of latitude/longitude. Raises PlanError listing every problem, each located
+    by its JSON path."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -156,9 +226,182 @@ def loads_qgc_plan(text: str, source: str | None = None) -> tuple[MissionItem, .
         item = _simple_item(raw, len(items), path, bad)
         if item is not None:
             items.append(item)
+    plan_home = None
+    if items:
+        try:
+            plan_home = Home(items[0].x / 1e7, items[0].y / 1e7, items[0].z)
+        except HomeError:
+            plan_home = None
+    place = _placer(plan_home, local)
+    fence = _geofence(doc.get("geoFence"), place, bad)
+    rally = _rally_points(doc.get("rallyPoints"), place, plan_home, bad)
     if problems:
         raise PlanError(problems)
-    return tuple(items)
+    return QgcPlanFile(tuple(items), fence, rally)
+
+
+Placer = Callable[[float, float], Position]
+
+
+def _placer(home: Home | None, local: bool) -> Placer:
+    def place(lat: float, lon: float) -> Position:
+        if local and home is not None:
+            from missions.translate import local_position
+
+            return local_position(home, round(lat * 1e7), round(lon * 1e7))
+        return LatLon(lat, lon)
+    return place
+
+
+def _is_num(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(
+        value)
+
+
+def _latlon(raw: Any, path: PathKey, bad: Any, place: Placer, *,
+            with_alt: bool = False) -> tuple[Position, float] | None:
+    """A [lat, lon] (or [lat, lon, alt]) array, as QGroundControl's JsonHelper writes it."""
+    if not (isinstance(raw, list) and len(raw) in ((3,) if with_alt else (2, 3))
+            and all(_is_num(v) for v in raw)):
+        what = "[lat, lon, alt]" if with_alt else "[lat, lon]"
+        bad(path, f"a point must be {what} numbers, got {raw!r}")
+        return None
+    lat, lon = float(raw[0]), float(raw[1])
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        bad(path, f"latitude {lat:g}, longitude {lon:g} is out of range (-90..90, -180..180 "
+                  "degrees)")
+        return None
+    return place(lat, lon), float(raw[2]) if with_alt else 0.0
+
+
+def _version(obj: dict[str, Any], path: PathKey, bad: Any, want: int, what: str,
+             ignored_by_qgc: bool = False) -> bool:
+    version = obj.get("version")
+    if version == want:
+        return True
+    if ignored_by_qgc and version in (None, 1):
+        bad((*path, "version"), f"{what} version {version!r} is the old format, which "
+                                "QGroundControl itself ignores: open and save the plan in a "
+                                "current QGroundControl (it is refused here rather than "
+                                "silently dropped)")
+    else:
+        bad((*path, "version"), f"{what} version {version!r} is not supported (expected {want})")
+    return False
+
+
+def _geofence(raw: Any, place: Placer, bad: Any) -> Fence | None:
+    if raw is None:
+        return None
+    path: PathKey = ("geoFence",)
+    if not isinstance(raw, dict):
+        bad(path, "geoFence must be a JSON object")
+        return None
+    if not _version(raw, path, bad, GEOFENCE_VERSION, "geoFence", ignored_by_qgc=True):
+        return None
+    polygons = [p for k, entry in enumerate(_array(raw, "polygons", path, bad))
+                if (p := _fence_polygon(entry, (*path, "polygons", k), bad, place)) is not None]
+    circles = [c for k, entry in enumerate(_array(raw, "circles", path, bad))
+               if (c := _fence_circle(entry, (*path, "circles", k), bad, place)) is not None]
+    if not polygons and not circles:
+        return None
+    return Fence(tuple(polygons), tuple(circles))
+
+
+def _array(obj: dict[str, Any], key: str, path: PathKey, bad: Any) -> list[Any]:
+    value = obj.get(key, [])
+    if not isinstance(value, list):
+        bad((*path, key), f"{key} must be an array, got {value!r}")
+        return []
+    return value
+
+
+def _inclusion(entry: dict[str, Any], path: PathKey, bad: Any) -> bool | None:
+    value = entry.get("inclusion")
+    if not isinstance(value, bool):
+        bad((*path, "inclusion"), f"inclusion must be true or false, got {value!r}")
+        return None
+    return value
+
+
+def _fence_polygon(entry: Any, path: PathKey, bad: Any, place: Placer) -> FencePolygon | None:
+    if not isinstance(entry, dict):
+        bad(path, "a fence polygon must be a JSON object")
+        return None
+    if not _version(entry, path, bad, FENCE_SHAPE_VERSION, "fence polygon"):
+        return None
+    inclusion = _inclusion(entry, path, bad)
+    raw = entry.get("polygon")
+    if not isinstance(raw, list):
+        bad((*path, "polygon"), f"polygon must be an array of [lat, lon] points, got {raw!r}")
+        return None
+    points = [_latlon(p, (*path, "polygon", v), bad, place) for v, p in enumerate(raw)]
+    if inclusion is None or None in points:
+        return None
+    return FencePolygon(inclusion, tuple(p[0] for p in points if p is not None))
+
+
+def _fence_circle(entry: Any, path: PathKey, bad: Any, place: Placer) -> FenceCircle | None:
+    if not isinstance(entry, dict):
+        bad(path, "a fence circle must be a JSON object")
+        return None
+    if entry.get("homeCentered") is True or entry.get("version") == 2:
+        bad(path, "a home-centred circle has no plan equivalent (ArduCopter's is the "
+                  "FENCE_RADIUS parameter): use a circle about a fixed centre")
+        return None
+    if "version" in entry and not _version(entry, path, bad, FENCE_SHAPE_VERSION,
+                                           "fence circle"):
+        return None
+    inclusion = _inclusion(entry, path, bad)
+    circle = entry.get("circle")
+    if not isinstance(circle, dict):
+        bad((*path, "circle"), f"circle must be an object with center and radius, got "
+                               f"{circle!r}")
+        return None
+    center = _latlon(circle.get("center"), (*path, "circle", "center"), bad, place)
+    radius = circle.get("radius")
+    if not _is_num(radius):
+        bad((*path, "circle", "radius"), f"radius must be a number of metres, got {radius!r}")
+        return None
+    if inclusion is None or center is None:
+        return None
+    return FenceCircle(inclusion, center[0], float(radius))
+
+
+def _rally_points(raw: Any, place: Placer, home: Home | None,
+                  bad: Any) -> tuple[RallyPoint, ...]:
+    if raw is None:
+        return ()
+    path: PathKey = ("rallyPoints",)
+    if not isinstance(raw, dict):
+        bad(path, "rallyPoints must be a JSON object")
+        return ()
+    version = raw.get("version")
+    if version != 3 and not _version(raw, path, bad, RALLY_VERSION, "rallyPoints",
+                                     ignored_by_qgc=True):
+        return ()
+    points = raw.get("points", [])
+    if not isinstance(points, list):
+        bad((*path, "points"), "rallyPoints.points must be an array")
+        return ()
+    out = []
+    for k, entry in enumerate(points):
+        where: PathKey = (*path, "points", k)
+        alt_offset = 0.0
+        if version == 3:  # {coordinate: [lat, lon, alt], frame}
+            frame = entry.get("frame") if isinstance(entry, dict) else None
+            if frame == mav.MAV_FRAME_GLOBAL and home is not None:
+                alt_offset = home.alt_m  # above mean sea level: make it relative to home
+            elif frame != mav.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+                bad((*where, "frame"), f"a rally point in frame {frame!r}: only 3 (relative "
+                                       "to home) and 0 (above mean sea level) have a plan "
+                                       "equivalent (the vehicle has no terrain database)")
+                continue
+            entry = entry.get("coordinate")
+            where = (*where, "coordinate")
+        point = _latlon(entry, where, bad, place, with_alt=True)
+        if point is not None:
+            out.append(RallyPoint(point[0], point[1] - alt_offset))
+    return tuple(out)
 
 
 def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | None:
