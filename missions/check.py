@@ -651,8 +651,8 @@ def _fence_values(plan: Plan, out: _Issues) -> bool:
     for k, point in enumerate(plan.rally):
         _finite_position(plan, ("rally", k), point.position, out)
         if not (math.isfinite(point.alt_m) and 0.0 <= point.alt_m <= 10_000.0):
-            out.error(("rally", k), "alt_m", f"alt_m = {point.alt_m} must be 0 to 10000 m above "
-                                             "the surface (RTL flies there)")
+            out.error(("rally", k), "alt_m", f"alt_m = {_g(point.alt_m)} must be 0 to 10000 m "
+                                             "above the surface (RTL flies there)")
     fence = plan.fence
     if fence is None:
         return False
@@ -663,12 +663,12 @@ def _fence_values(plan: Plan, out: _Issues) -> bool:
                                    "LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 "
                                    "SmartRTL or LAND)")
     if not (math.isfinite(fence.margin_m) and fence.margin_m >= 0.0):
-        out.error(where, "margin_m", f"margin_m = {fence.margin_m} must be 0 m or more")
+        out.error(where, "margin_m", f"margin_m = {_g(fence.margin_m)} must be 0 m or more")
         ok = False
     for key in ("max_alt_m", "max_depth_m"):
         value = getattr(fence, key)
         if value is not None and not (math.isfinite(value) and value > 0.0):
-            out.error(where, key, f"{key} = {value} must be a positive number of metres")
+            out.error(where, key, f"{key} = {_g(value)} must be a positive number of metres")
     if not fence.zones and fence.max_alt_m is None and fence.max_depth_m is None:
         out.error(where, None, "the fence has nothing to enforce: give max_alt_m, max_depth_m, "
                                "a polygon or a circle (or no [fence] at all)")
@@ -690,7 +690,7 @@ def _fence_values(plan: Plan, out: _Issues) -> bool:
         if not _finite_position(plan, path, circle.center, out, "center"):
             ok = False
         if not (math.isfinite(circle.radius_m) and circle.radius_m > 0.0):
-            out.error(path, "radius_m", f"radius_m = {circle.radius_m} must be a positive "
+            out.error(path, "radius_m", f"radius_m = {_g(circle.radius_m)} must be a positive "
                                         "number of metres")
             ok = False
         elif circle.inclusion and math.isfinite(fence.margin_m) \

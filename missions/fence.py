@@ -299,8 +299,9 @@ def _position_of(home: Home, x: int, y: int, local: bool) -> Position:
 
 
 def _cmd_name(command: int) -> str:
+    """"MAV_CMD_NAV_RALLY_POINT (5100)", or "command 5005" for one the dialect lacks."""
     entry = mav.enums["MAV_CMD"].get(command)
-    return entry.name if entry is not None else f"command {command}"
+    return f"{entry.name} ({command})" if entry is not None else f"command {command}"
 
 
 def _frame_name(frame: int) -> str:
@@ -354,7 +355,7 @@ def fence_from_items(items: Sequence[MissionItem], home: Home,
                 bad(k, f"a return point inside the polygon that starts at seq {run[0].seq}")
             continue
         if item.command not in _POLYGON_CMDS and item.command not in _CIRCLE_CMDS:
-            bad(k, f"{_cmd_name(item.command)} ({item.command}) has no plan equivalent: a "
+            bad(k, f"{_cmd_name(item.command)} has no plan equivalent: a "
                    "fence is polygon vertices and circles (ArduCopter's home circle is "
                    "FENCE_RADIUS, not a fence item)")
             run.clear()
@@ -460,7 +461,7 @@ def rally_from_items(items: Sequence[MissionItem], home: Home, *,
         elif item.seq != k:
             why = f"seq {item.seq} at position {k}: a rally list runs from seq 0 in order"
         elif item.command != mav.MAV_CMD_NAV_RALLY_POINT:
-            why = (f"{_cmd_name(item.command)} ({item.command}) in a rally list: rally points "
+            why = (f"{_cmd_name(item.command)} in a rally list: rally points "
                    "are MAV_CMD_NAV_RALLY_POINT")
         elif item.frame not in _RALLY_FRAMES:
             why = (f"a rally point in {_frame_name(item.frame)}: ArduPilot takes rally points "
