@@ -788,3 +788,15 @@ def test_check_prints_the_fence_and_its_closest_approach(
                             "item": 1, "zone": "fence.polygon[0]", "highest_m": 1.5,
                             "deepest_m": 0.5}
     assert doc["fence_summary"][1] == "rally: 1 point: N 2.0 E 0.0 at 5 m"
+
+
+def test_the_documented_fence_validates() -> None:
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "missions.md").read_text()
+    block = doc.split("## Geofence and rally points", 1)[1].split("```toml\n", 1)[1]
+    block = block.split("```", 1)[0]
+    text = BASE[:BASE.index("[fence]")] + block + "\n" + BASE[BASE.index("[[phases]]"):]
+    report = loads_toml(text, "docs/missions.md")
+    assert report.ok and not report.warnings
+    fence = report.plan.fence
+    assert fence is not None and fence.action == FenceAction.RTL_OR_LAND
+    assert [len(p.points) for p in fence.polygons] == [4] and len(fence.circles) == 1
