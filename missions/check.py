@@ -674,8 +674,8 @@ def _fence_values(plan: Plan, out: _Issues) -> bool:
                                "a polygon or a circle (or no [fence] at all)")
     for k, poly in enumerate(fence.polygons):
         path = ("fence", "polygon", k)
-        points_ok = all(_finite_position(plan, (*path, "points", v), p, out)
-                        for v, p in enumerate(poly.points))
+        points_ok = all([_finite_position(plan, (*path, "points", v), p, out)
+                         for v, p in enumerate(poly.points)])  # report every bad point
         if not points_ok:
             ok = False
             continue
@@ -703,20 +703,25 @@ def _fence_values(plan: Plan, out: _Issues) -> bool:
     return ok
 
 
-def _breach_words(plan: Plan, fence: Fence, n: float, e: float, margin: float) -> str | None:
-    """Why (n, e) is not at least ``margin`` inside the fence, or None if it is."""
+def _breach_words(plan: Plan, fence: Fence, n: float, e: float,
+                  margin: float) -> tuple[str, bool, PathKey] | None:
+    """Why (n, e) is not at least ``margin`` inside the fence, whether it is a breach (not
+    only within the margin), and the zone concerned; None if it is well inside."""
     clear, which = clearance_m(fence, plan.home, [(n, e)])
     if clear[0] >= margin - 1e-9:
         return None
     zone = fence.zones[int(which[0])]
     if clear[0] < 0.0:
         side = "outside" if zone.inclusion else "inside"
-        return f"is {side} {zone_words(fence, zone)}"
+        return f"is {side} {zone_words(fence, zone)}", True, zone_path(fence, zone)
     return (f"is only {clear[0]:.2f} m from the edge of {zone_words(fence, zone)}, within the "
-            f"fence's {_g(margin)} m margin (margin_m)")
+            f"fence's {_g(margin)} m margin (margin_m)", False, zone_path(fence, zone))
 
 
-def _action_words(fence: Fence) -> str:
+def _action_words(fence: Fence, breach: bool = True) -> str:
+    if not breach:
+        return ("items keep that far inside so that a GPS error or an overshoot does not "
+                "breach the fence")
     name = ACTION_NAMES.get(fence.action, "?")
     return (f"the vehicle would breach the fence there (action {fence.action}: {name} in the "
             "air, surface in the water)" if fence.action else
@@ -736,21 +741,19 @@ def _fence_rules(plan: Plan, out: _Issues) -> None:
             n, e = resolve(plan.home, plan.start_position)
             where.append((f"the start {_where(n, e)}", (n, e)))
         for what, (n, e) in where:
-            why = _breach_words(plan, fence, n, e, 0.0)
-            if why is not None:
-                zone = fence.zones[int(clearance_m(fence, plan.home, [(n, e)])[1][0])]
-                out.error(zone_path(fence, zone), None,
-                          f"{what} {why}: the vehicle starts there, and ArduCopter will not "
-                          "arm outside its fence")
+            found = _breach_words(plan, fence, n, e, 0.0)
+            if found is not None:
+                out.error(found[2], None, f"{what} {found[0]}: the vehicle starts there, and "
+                                          "ArduCopter will not arm outside its fence")
         for k, point in enumerate(plan.rally):
             if not _usable(point.position):
                 continue
             n, e = resolve(plan.home, point.position)
-            why = _breach_words(plan, fence, n, e, 0.0)
-            if why is not None:
+            found = _breach_words(plan, fence, n, e, 0.0)
+            if found is not None:
                 out.error(("rally", k), _pos_key(point.position),
-                          f"this rally point {_where(n, e)} {why}: RTL would fly into a "
-                          "breach")
+                          f"this rally point {_where(n, e)} {found[0]}: RTL would fly into "
+                          "a breach")
     if fence.max_alt_m is not None:
         for k, point in enumerate(plan.rally):
             if math.isfinite(point.alt_m) and point.alt_m > fence.max_alt_m:
@@ -777,10 +780,10 @@ def _fence_item(plan: Plan, fence: Fence, path: PathKey, item: Item, aerial: boo
     kind = item_type_name(item)
     if zones_ok and fence.zones and position is not None and _usable(position):
         n, e = resolve(plan.home, position)
-        why = _breach_words(plan, fence, n, e, fence.margin_m)
-        if why is not None:
-            problems.append((_pos_key(position), f"this {kind} {_where(n, e)} {why}: "
-                                                  + _action_words(fence)))
+        found = _breach_words(plan, fence, n, e, fence.margin_m)
+        if found is not None:
+            problems.append((_pos_key(position), f"this {kind} {_where(n, e)} {found[0]}: "
+                                                  + _action_words(fence, found[1])))
     alt = getattr(item, "alt_m", None)
     if aerial and fence.max_alt_m is not None and alt is not None and alt > fence.max_alt_m:
         problems.append(("alt_m", f"altitude {_g(alt)} m is above the fence's "

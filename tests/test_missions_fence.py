@@ -253,7 +253,8 @@ def test_a_bad_fence_is_reported_with_every_other_problem_and_nothing_is_half_re
      '{ type = "land", north_m = 6.0, east_m = -4.5 }',
      "t.toml:39: phases[0].items[1]: this land (6.0 m N, -4.5 m E of home) is only 0.50 m "
      "from the edge of the inclusion polygon fence.polygon[0], within the fence's 1 m margin "
-     "(margin_m)"),
+     "(margin_m): items keep that far inside so that a GPS error or an overshoot does not "
+     "breach the fence"),
     ('{ type = "land", north_m = 6.0, east_m = 0.0 }',
      '{ type = "land", north_m = 12.0, east_m = 5.5 }',
      "t.toml:39: phases[0].items[1]: this land (12.0 m N, 5.5 m E of home) is inside the "
