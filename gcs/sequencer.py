@@ -28,10 +28,13 @@ from gcs.errors import GcsError
 from gcs.station import GroundStation
 from gcs.vehicle import Vehicle, same_mission
 from missions import Medium, PhaseMission, Plan
+from missions.fence import fence_items, fence_params, rally_items
 from protocols.base import mavlink
 from protocols.modes import Mode
 
 M = mavlink
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+RALLY = mavlink.MAV_MISSION_TYPE_RALLY
 AIR, SURFACE, SUBMERGED, GROUND = 0, 1, 2, 3
 
 
@@ -402,6 +405,28 @@ class Sequencer:
         self.emit("step", "pre-flight: plan valid, batteries as the plan assumes, links up",
                   links=self._link_summary())
 
+    async def send_fence(self) -> None:
+        """The plan's geofence and rally points, as a QGroundControl plan upload sends them:
+        the FENCE_* parameters, the fence and rally lists (an empty one clears what was
+        there), then FENCE_ENABLE. A plan with neither leaves the vehicle's as they are (set
+        with MAVProxy, say)."""
+        plan = self.plan
+        if plan.fence is None and not plan.rally:
+            return
+        params = fence_params(plan)
+        enable = params.pop("FENCE_ENABLE")
+        try:
+            for name, value in params.items():
+                await self.vehicle.set_param(name, value)
+            await self.vehicle.upload_mission(fence_items(plan), mission_type=FENCE)
+            await self.vehicle.upload_mission(rally_items(plan), mission_type=RALLY)
+            await self.vehicle.set_param("FENCE_ENABLE", enable)
+        except GcsError as exc:
+            raise GcsError(f"the plan's fence and rally points: {exc}") from exc
+        zones = len(plan.fence.zones) if plan.fence is not None else 0
+        self.emit("step", f"pre-flight: fence sent ({zones} zones, "
+                  f"{'enabled' if enable else 'off'}), {len(plan.rally)} rally points")
+
     async def _resume_point(self) -> tuple[int, int | None]:
         """(phase index, None) to start fresh, or the phase whose mission the vehicle holds
         and is flying, with its current seq."""
@@ -430,6 +455,7 @@ class Sequencer:
                       f"{len(self._missions)} phases", links=self._link_summary())
             if not resume:
                 await self.check_vehicle()
+                await self.send_fence()
             first, seq = (await self._resume_point()) if resume else (0, None)
             for pm in self._missions[first:]:
                 await self._fly_phase(pm, resume_seq=seq if pm.index == first else None)

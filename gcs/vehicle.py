@@ -48,6 +48,10 @@ UPLOAD_ATTEMPTS = 3  # whole transfers, when the vehicle gave up waiting on a lo
 BYTEWISE_AUTOPILOTS = frozenset({M.MAV_AUTOPILOT_PX4, M.MAV_AUTOPILOT_GENERIC})
 
 
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+_LIST_NAMES = {mavlink.MAV_MISSION_TYPE_FENCE: "fence", mavlink.MAV_MISSION_TYPE_RALLY: "rally"}
+
+
 def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
     """Same mission, to the precision MISSION_ITEM_INT carries (floats compared as float32)."""
     if len(a) != len(b):
@@ -296,13 +300,17 @@ class Vehicle:
             raise GcsError(f"vehicle {self.sysid}: mission {what} failed: {why}")
         return result
 
-    async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True) -> None:
-        """Upload; with ``verify``, download it again and check the vehicle holds exactly it."""
+    async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True,
+                             mission_type: int = MISSION) -> None:
+        """Upload; with ``verify``, download it again and check the vehicle holds exactly it.
+        ``mission_type``: the mission, or the fence or rally list (MAV_MISSION_TYPE_*)."""
         items = list(items)
+        what = _LIST_NAMES.get(mission_type, "mission")
         for attempt in range(1, self.upload_attempts + 1):
             try:
-                await self._mission_op(lambda now: self.mission.start_upload(items, now),
-                                       "upload")
+                await self._mission_op(
+                    lambda now: self.mission.start_upload(items, now, mission_type),
+                    f"{what} upload")
                 break
             except GcsError:
                 # A vehicle that gave up waiting (it cancels after its own retries) or our
@@ -314,14 +322,16 @@ class Vehicle:
                         not self.station.any_link_up(self.sysid):
                     raise
         if verify:
-            held = await self.download_mission()
+            held = await self.download_mission(mission_type)
             if not same_mission(held, items):
-                raise GcsError(f"vehicle {self.sysid}: mission verification failed: the "
+                raise GcsError(f"vehicle {self.sysid}: {what} verification failed: the "
                                f"vehicle holds {len(held)} items that differ from the "
                                f"{len(items)} sent")
 
-    async def download_mission(self) -> list[MissionItem]:
-        result = await self._mission_op(self.mission.start_download, "download")
+    async def download_mission(self, mission_type: int = MISSION) -> list[MissionItem]:
+        what = _LIST_NAMES.get(mission_type, "mission")
+        result = await self._mission_op(
+            lambda now: self.mission.start_download(now, mission_type), f"{what} download")
         return list(result.items or ())
 
     async def clear_mission(self) -> None:

@@ -45,9 +45,13 @@ def _down_while_diving(events) -> list[set[str]]:
 
 @pytest.mark.timeout(120)
 def test_bridge_inspection_over_the_radios() -> None:
-    summary, _, events = _fly("bridge_inspection")
+    summary, log, events = _fly("bridge_inspection")
     print("\n".join(summary.lines()))
     assert summary.ok, summary.lines()
+    # The plan's fence and rally point went up before the first phase, and held it all along.
+    assert "pre-flight: fence sent (1 zones, enabled), 1 rally points" in \
+        [e.text for e in events]
+    assert not [ln for ln in log if "Fence breach" in ln], log
     assert all(p.ok for p in summary.phases), summary.lines()
     dives = _down_while_diving(events)
     assert dives and all(d == {"2g4"} for d in dives), dives  # 40 MHz carries fresh water

@@ -282,3 +282,52 @@ def closing_watch(port: int) -> Iterator[_Watch]:
         yield watch
     finally:
         watch.close()
+
+
+def _fence_file(home_lat: float, home_lon: float, path: Path) -> None:
+    """MAVProxy's classic fence file: the return point, then the polygon (closed): a 30 m
+    square south of home, over land, with home 5 m inside its north edge."""
+    deg_e = 1.0 / (111_111.0 * math.cos(math.radians(home_lat)))
+    corners = [(5, -15), (5, 15), (-25, 15), (-25, -15), (5, -15)]
+    lines = [f"{home_lat - 10 / 111_111.0:.7f} {home_lon:.7f}"]
+    lines += [f"{home_lat + n / 111_111.0:.7f} {home_lon + e * deg_e:.7f}" for n, e in corners]
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.timeout(300)
+def test_mavproxy_loads_a_fence_and_a_breach_brings_the_vehicle_home_at_10x(tmp_path):
+    with SitlProcess(tmp_path / "state", speedup=10.0, extra_args=BIG_PACK) as sitl, \
+            mavproxy(sitl, tmp_path) as (proc, out, watch):
+        assert watch.wait_heartbeat(timeout=60) is not None
+        pos = watch.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=30)
+        home_lat, home_lon = pos.lat / 1e7, pos.lon / 1e7
+        _fence_file(home_lat, home_lon, tmp_path / "fence.txt")
+        out.wait_for("STABILIZE>", 60)
+        _say(proc, "fence load fence.txt")
+        out.wait_for("Sent all 5 fence items", 60)
+        _say(proc, "fence enable")
+        out.wait_for("fence enabled", 30)
+        assert watch.recv_match(type="GPS_RAW_INT", blocking=True, timeout=30,
+                                condition="GPS_RAW_INT.fix_type>=3") is not None
+        _say(proc, "mode GUIDED")
+        out.wait_for("GUIDED>", 30)
+        _arm(proc, watch)
+        _say(proc, "takeoff 5")
+        assert watch.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=60,
+                                condition="GLOBAL_POSITION_INT.relative_alt>4000") is not None
+        assert not [ln for ln in out.lines if "fence breach" in ln], out.lines  # not yet
+        # 10 m north of home: 5 m past the fence's north edge.
+        _say(proc, f"guided {home_lat + 10 / 111_111.0:.7f} {home_lon:.7f} 5")
+        out.wait_for("fence breach", 60)
+        assert watch.recv_match(type="HEARTBEAT", blocking=True, timeout=30,
+                                condition=f"HEARTBEAT.custom_mode=={RTL}") is not None
+        assert watch.recv_match(type="EXTENDED_SYS_STATE", blocking=True, timeout=90,
+                                condition="EXTENDED_SYS_STATE.landed_state==1") is not None
+        back = watch.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=10)
+        out.wait_for("fence OK", 30)
+        log = list(sitl.log_lines)
+    n = (back.lat / 1e7 - home_lat) * 111_111.0
+    e = (back.lon / 1e7 - home_lon) * 111_111.0 * math.cos(math.radians(home_lat))
+    assert math.hypot(n, e) < 3.0, (n, e)  # landed at home, inside the fence
+    assert [ln for ln in log if "Fence breach: zone" in ln], log
+    assert not [ln for ln in out.lines if "unsupported" in ln.lower()], out.lines
