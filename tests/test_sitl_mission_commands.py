@@ -12,6 +12,7 @@ launch point; DO_FENCE_ENABLE 0; DO_LAND_START; NAV_DELAY 2 s; RTL.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -21,6 +22,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
+from firmware_sim.sitl.persistence import StateDir
 from firmware_sim.testing import SitlProcess, free_udp_port
 from protocols.command import statustext_of
 
@@ -207,3 +209,71 @@ def test_mavproxy_loads_the_autotest_style_mission_and_it_is_flown_to_the_end(tm
     text = out.read_text()
     assert "unsupported" not in text.lower().replace("do_gripper unsupported", ""), text[-3000:]
     _check(flight)
+
+
+def _qgc_plan(path: Path) -> None:
+    """A QGroundControl plan as QGC writes one, around the SITL's default home over land
+    (the river is north): take off, speed, an ROI, a waypoint, CONDITION_YAW, a photo, a
+    loiter, camera spacing along a leg, RTL; a fence round the work area and a rally point."""
+    from firmware_sim.geo import DEFAULT_HOME as H
+
+    def at(n: float, e: float) -> tuple[float, float]:
+        lat, lon, _ = H.ned_to_geodetic(n, e, 0.0)
+        return lat, lon
+
+    def item(jump: int, cmd: int, params: list, frame: int = 3) -> dict:
+        return {"type": "SimpleItem", "autoContinue": True, "command": cmd,
+                "doJumpId": jump, "frame": frame, "params": params}
+
+    rows = []
+    for cmd, p, pos, alt in [
+            (22, [0, 0, 0, None], (0, 0), 6), (178, [1, 3, -1, 0], None, 0),
+            (195, [0, 0, 0, 0], (-20, 8), 0), (16, [0, 0, 0, None], (-10, 0), 6),
+            (197, [0, 0, 0, 0], None, 0), (115, [180, 45, 0, 0], None, 0),
+            (203, [0, 0, 0, 0], "shoot", 0), (19, [3, 0, 0, None], (-15, -5), 6),
+            (206, [3, 0, 1, 0], None, 0), (16, [0, 0, 0, None], (-15, 8), 6),
+            (206, [0, 0, 0, 0], None, 0), (20, [0, 0, 0, 0], None, 0)]:
+        if pos == "shoot":
+            tail = [1, 0, 0]
+        elif pos is None:
+            tail = [0, 0, alt]
+        else:
+            tail = [*at(*pos), alt]
+        rows.append(item(len(rows) + 1, cmd, [*p, *tail]))
+    lat0, lon0 = at(0, 0)
+    corners = [at(6, -12), at(6, 14), at(-28, 14), at(-28, -12)]
+    plan = {"fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
+            "mission": {"cruiseSpeed": 3, "firmwareType": 3, "hoverSpeed": 3,
+                        "items": rows, "plannedHomePosition": [lat0, lon0, H.alt_m],
+                        "vehicleType": 2, "version": 2},
+            "geoFence": {"circles": [], "polygons": [
+                {"inclusion": True, "polygon": [list(c) for c in corners], "version": 1}],
+                "version": 2},
+            "rallyPoints": {"points": [[*at(-3, 3), 5]], "version": 2}}
+    path.write_text(json.dumps(plan, indent=4))
+
+
+@pytest.mark.timeout(240)
+def test_mavsdk_imports_a_qgc_plan_with_fence_and_rally_and_flies_it_to_the_end(tmp_path):
+    plan = tmp_path / "inspection.plan"
+    _qgc_plan(plan)
+    with SitlProcess(tmp_path / "state", speedup=10.0,
+                     extra_args=("--param", "lipo_capacity_mah=3000")) as sitl:
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / "tests" / "interop" / "mavsdk_qgc_plan.py"),
+             f"udpin://127.0.0.1:{sitl.ground_port('wired')}", str(plan)],
+            capture_output=True, text=True, timeout=220)
+        log = list(sitl.log_lines)
+    state = StateDir(tmp_path / "state")  # what the vehicle kept (after it stopped)
+    try:
+        held = {"mission": len(state.load_mission()), "fence": len(state.load_fence()),
+                "rally": len(state.load_rally())}
+    finally:
+        state.close()
+    lines = [ln for ln in proc.stdout.splitlines() if not ln.startswith("\x1b")]
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:] + "\n".join(log[-15:])
+    assert lines == ["imported 13 mission items, 4 fence items, 1 rally points", "uploaded",
+                     "mission finished"], proc.stdout[-2000:]
+    assert held == {"mission": 13, "fence": 4, "rally": 1}
+    assert not [ln for ln in log if "unsupported" in ln or "Fence breach" in ln], log
+    assert any("camera image" in ln for ln in log), log
