@@ -17,7 +17,7 @@ from typing import Protocol
 from gcs.errors import GcsError
 from gcs.state import VehicleState
 from protocols.base import Peer, mavlink
-from protocols.command import CommandClient, CommandResult
+from protocols.command import CommandClient, CommandResult, StatusTextWatch
 from protocols.mission import (
     MissionClient,
     MissionItem,
@@ -118,6 +118,7 @@ class Vehicle:
                                         asyncio.Future[ParamResult]]] = []
         self._mission_waiter: asyncio.Future[TransferResult] | None = None
         self._mission_lock = asyncio.Lock()
+        self._mission_texts: StatusTextWatch | None = None  # while a transfer runs
         self._listeners: list[Callable[[mavlink.MAVLink_message], None]] = []
 
     # -- plumbing --
@@ -134,6 +135,9 @@ class Vehicle:
         self._send(self.commands.receive(msg, now))
         self._send(self.params.receive(msg, now))
         self._send(self.mission.receive(msg, now))
+        if self._mission_texts is not None and msg.get_type() == "STATUSTEXT" and \
+                msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
+            self._mission_texts.add(msg)
         for listener in list(self._listeners):
             listener(msg)
         self._collect()
@@ -286,6 +290,7 @@ class Vehicle:
             self._no_link_reason = None
             fut: asyncio.Future[TransferResult] = asyncio.get_running_loop().create_future()
             self._mission_waiter = fut
+            texts = self._mission_texts = StatusTextWatch()
             self._send(start(self.station.now()))
             try:
                 result = await fut
@@ -295,9 +300,14 @@ class Vehicle:
                 self._mission_waiter = None
                 self._send(self.mission.cancel(self.station.now()))
                 raise
+            finally:
+                self._mission_texts = None
         if not result.ok:
             why = result.reason or self._no_link_reason or "cancelled"
-            raise GcsError(f"vehicle {self.sysid}: mission {what} failed: {why}")
+            said = texts.reason  # the vehicle names the item and why, as ArduPilot does
+            if said and result.reason is not None and said not in str(why):
+                why = f"{why} ({said})"
+            raise GcsError(f"vehicle {self.sysid}: {what} failed: {why}")
         return result
 
     async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True,
@@ -335,8 +345,8 @@ class Vehicle:
         return list(result.items or ())
 
     async def clear_mission(self) -> None:
-        await self._mission_op(self.mission.start_clear, "clear")
+        await self._mission_op(self.mission.start_clear, "mission clear")
 
     async def set_current(self, seq: int) -> None:
         await self._mission_op(lambda now: self.mission.start_set_current(seq, now),
-                               "set current")
+                               "mission set current")

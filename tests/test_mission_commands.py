@@ -302,3 +302,59 @@ def test_the_vehicle_stores_a_command_it_does_not_fly_and_names_a_bad_one():
     assert str(failed[0].reason) == ("item 2 DO_SET_SERVO: servo number must be a whole number "
                                      "1..32, got 0 (MAV_MISSION_INVALID_PARAM1)")
     assert server.items == ()  # nothing half-applied
+
+
+# -- what the ground station hears, against the vehicle in lockstep ----------------------------
+
+def _abs(seq: int, cmd: int, n: float = 0.0, e: float = 0.0, z: float = 0.0, **params):
+    from firmware_sim.geo import DEFAULT_HOME as H
+    lat, lon, _ = H.ned_to_geodetic(n, e, 0.0)
+    return MissionItem(seq, REL, cmd, x=round(lat * 1e7), y=round(lon * 1e7), z=z, **params)
+
+
+GOOD = [_abs(0, WP), _abs(1, M.MAV_CMD_NAV_TAKEOFF, z=3.0), _abs(2, WP, -8.0, 0.0, 3.0),
+        _abs(3, WP, -8.0, 4.0, 3.0), _abs(4, M.MAV_CMD_NAV_LAND, -8.0, 4.0)]
+
+
+def test_a_refused_upload_names_the_item_and_the_old_mission_stays(lockstep):
+    from gcs.errors import GcsError
+    from gcs.vehicle import same_mission
+
+    async def main(ls):
+        vehicle = await ls.station.wait_vehicle()
+        await vehicle.upload_mission(GOOD)
+        bad = [*GOOD[:2], _abs(2, M.MAV_CMD_DO_SET_SERVO, param1=0, param2=1500)]
+        with pytest.raises(GcsError) as info:
+            await vehicle.upload_mission(bad)
+        message = str(info.value)
+        assert "\n" not in message
+        assert message.startswith("vehicle 1: mission upload failed: vehicle refused the upload:"
+                                  " MAV_MISSION_INVALID_PARAM1"), message
+        assert "item 2 DO_SET_SERVO: servo number must be a whole number 1..32, got 0" in \
+            message, message
+        assert same_mission(await vehicle.download_mission(), GOOD)
+
+    lockstep.run(main)
+
+
+def test_a_running_mission_is_not_cleared(lockstep):
+    from gcs.errors import GcsError
+    from gcs.vehicle import same_mission
+    from protocols.modes import Mode
+
+    async def main(ls):
+        vehicle = await ls.station.wait_vehicle()
+        await vehicle.upload_mission(GOOD)
+        await ls.station.sleep(5.0)  # the estimator settles, the GPS gets its fix
+        await vehicle.set_mode(Mode.GUIDED)
+        await vehicle.arm()
+        await vehicle.mission_start()
+        await vehicle.wait_for(lambda s: (s.mission_seq or 0) >= 2, 30.0, "item 2")
+        with pytest.raises(GcsError) as info:
+            await vehicle.clear_mission()
+        assert "MAV_MISSION_DENIED" in str(info.value)
+        assert "Mission clear refused: mission running" in str(info.value)
+        assert same_mission(await vehicle.download_mission(), GOOD)
+        await vehicle.wait_for(lambda s: s.mission_seq == 4, 60.0, "the landing item")
+
+    lockstep.run(main)
