@@ -15,7 +15,8 @@ Timing (defaults are the firmware's parameter defaults, firmware_sim/autopilot/p
       moving both ways takes the longer of its horizontal and vertical times (ArduCopter
       flies them together). Landing descends at the descent speed to 2 m (LAND_ALT_LOW),
       then at 0.5 m/s (LAND_SPEED); NAV_LAND with a position first flies there at its
-      height. RTL climbs to at least 7 m (RTL_ALT), flies home and lands.
+      height. RTL climbs to at least 7 m (RTL_ALT), flies to the nearer of home and the nearest
+      rally point, and lands there.
     - aquatic, as the firmware flies it (guidance.WaterNav; docs/missions.md): a swim turns
       onto its bearing first (TURN_RATE_RAD_S), cruises at the speed the surge loop holds for
       AQUA_SPEED (SURGE_HELD_M_S), slows within SLOW_RADIUS_M and arrives at AQUA_WP_RADIUS;
@@ -573,6 +574,13 @@ class _Walker:
             heave = m.net_buoyancy_n + (drag if vz < 0 else -drag)
         return m.current_a(heave, surge, surface=surface)
 
+    def _rtl_point(self, v: _Vehicle) -> tuple[float, float]:
+        """Where RTL goes, as the firmware picks it: the nearest of home and the plan's rally
+        points (RALLY_INCL_HOME 1)."""
+        here = (v.pos.north_m, v.pos.east_m)
+        points = [(0.0, 0.0), *(resolve(self.plan.home, r.position) for r in self.plan.rally)]
+        return min(points, key=lambda p: math.hypot(p[0] - here[0], p[1] - here[1]))
+
     def _xy(self, position: Position | None, v: _Vehicle) -> tuple[float, float]:
         if position is None:
             return v.pos.north_m, v.pos.east_m
@@ -627,12 +635,13 @@ class _Walker:
                     self._descend(v, segs, speeds)
                 v.state = State.FLOATING if self.view.over_water(n, e) else State.GROUND
             case ReturnToLaunch() if aerial:
+                n, e = self._rtl_point(v)
                 if v.state is State.AIR:
                     if v.pos.up_m < RTL_ALT_M:
                         move(Point(v.pos.north_m, v.pos.east_m, RTL_ALT_M), True)
-                    move(Point(0.0, 0.0, v.pos.up_m), True)
+                    move(Point(n, e, v.pos.up_m), True)
                     self._descend(v, segs, speeds)
-                v.state = State.FLOATING if self.view.over_water(0.0, 0.0) else State.GROUND
+                v.state = State.FLOATING if self.view.over_water(n, e) else State.GROUND
             case Waypoint() | Loiter() | Dive() | Surface() if not aerial:
                 n, e = self._xy(item.position, v)
                 if isinstance(item, Surface):

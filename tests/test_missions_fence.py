@@ -801,3 +801,20 @@ def test_the_documented_fence_validates() -> None:
     fence = report.plan.fence
     assert fence is not None and fence.action == FenceAction.RTL_OR_LAND
     assert [len(p.points) for p in fence.polygons] == [4] and len(fence.circles) == 1
+
+
+def test_the_estimate_flies_an_rtl_to_the_nearest_rally_point_as_the_vehicle_does():
+    from missions import ReturnToLaunch, Waypoint
+    from missions import estimate as estimate_plan
+
+    def plan(rally: tuple[RallyPoint, ...]) -> Plan:
+        items = (Takeoff(alt_m=5.0), Waypoint(position=NE(-30.0, 0.0), alt_m=5.0),
+                 ReturnToLaunch())
+        return Plan(Metadata("rtl"), (Phase("air", Medium.AERIAL, items),), rally=rally)
+
+    home_only = estimate_plan(plan(())).phases[0].legs[-1].end
+    near = estimate_plan(plan((RallyPoint(NE(-25.0, 0.0), 5.0),))).phases[0].legs[-1].end
+    far = estimate_plan(plan((RallyPoint(NE(40.0, 0.0), 5.0),))).phases[0].legs[-1].end
+    assert (home_only.north_m, home_only.east_m) == (0.0, 0.0)
+    assert (near.north_m, near.east_m) == (-25.0, 0.0)  # nearer than home: lands there
+    assert (far.north_m, far.east_m) == (0.0, 0.0)  # home is nearer
