@@ -14,33 +14,21 @@ import asyncio
 import math
 import sys
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem
+from mavsdk_client import autopilot, first, run_script
 
 NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND = 16, 22, 21
 FRAME_REL_ALT_INT = 6
 M_PER_DEG = 111_111.0
 
 
-async def first(gen, cond, timeout: float):
-    async def scan():
-        async for value in gen:
-            if cond(value):
-                return value
-        return None
-    return await asyncio.wait_for(scan(), timeout)
 
 
 async def fly(url: str, hover: bool = False) -> None:
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(url)
-        system = await mavsdk.first_autopilot(30.0)
-        if system is None:
-            raise RuntimeError("no autopilot within 30 s")
+    async with autopilot(url) as system:
         print("connected", flush=True)
         action, mission, telemetry = ActionAsync(system), MissionRawAsync(system), \
             TelemetryAsync(system)
@@ -85,12 +73,7 @@ async def fly(url: str, hover: bool = False) -> None:
 
 
 def main() -> int:
-    try:
-        asyncio.run(fly(sys.argv[1], hover=sys.argv[2:3] == ["hover"]))
-    except Exception as exc:  # report the step that failed, as a script does
-        print(f"failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return run_script(fly(sys.argv[1], hover=sys.argv[2:3] == ["hover"]))
 
 
 if __name__ == "__main__":

@@ -14,30 +14,18 @@ from __future__ import annotations
 import asyncio
 import sys
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk_client import autopilot, first, run_script
 
 M_PER_DEG = 111_111.0
 ABOVE_HOME_M = 6.0
 
 
-async def first(gen, cond, timeout: float):
-    async def scan():
-        async for value in gen:
-            if cond(value):
-                return value
-        return None
-    return await asyncio.wait_for(scan(), timeout)
 
 
 async def fly(url: str) -> None:
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(url)
-        system = await mavsdk.first_autopilot(30.0)
-        if system is None:
-            raise RuntimeError("no autopilot within 30 s")
+    async with autopilot(url) as system:
         print("connected", flush=True)
         action, telemetry = ActionAsync(system), TelemetryAsync(system)
         await first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok, 60)
@@ -67,12 +55,7 @@ async def fly(url: str) -> None:
 
 
 def main() -> int:
-    try:
-        asyncio.run(fly(sys.argv[1]))
-    except Exception as exc:  # report the step that failed, as a script does
-        print(f"failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return run_script(fly(sys.argv[1]))
 
 
 if __name__ == "__main__":

@@ -14,35 +14,20 @@ import asyncio
 import math
 import sys
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem
 from mavsdk.plugins.telemetry import FlightMode
+from mavsdk_client import autopilot, first, run_script, until
 
 NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND = 16, 22, 21
 FRAME_REL_ALT_INT = 6
 M_PER_DEG = 111_111.0
 
 
-async def first(gen, cond, timeout: float):
-    async def scan():
-        async for value in gen:
-            if cond(value):
-                return value
-        return None
-    return await asyncio.wait_for(scan(), timeout)
 
 
-async def until(check, timeout: float, what: str) -> None:
-    """Poll an async predicate (wall time: this is a client)."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout
-    while not await check():
-        if loop.time() > deadline:
-            raise TimeoutError(f"never {what}")
-        await asyncio.sleep(0.2)
 
 
 def mission(home, south_m: float) -> list[MissionItem]:
@@ -67,12 +52,7 @@ async def landed_and_disarmed(telemetry: TelemetryAsync) -> None:
 
 
 async def run(url: str) -> None:
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(url)
-        system = await mavsdk.first_autopilot(30.0)
-        if system is None:
-            raise RuntimeError("no autopilot within 30 s")
+    async with autopilot(url) as system:
         action, missions, telemetry = ActionAsync(system), MissionRawAsync(system), \
             TelemetryAsync(system)
         home = await first(telemetry.subscribe_position(), lambda p: p.latitude_deg != 0, 30)
@@ -120,12 +100,7 @@ async def run(url: str) -> None:
 
 
 def main() -> int:
-    try:
-        asyncio.run(run(sys.argv[1]))
-    except Exception as exc:  # report the step that failed, as a script does
-        print(f"failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return run_script(run(sys.argv[1]))
 
 
 if __name__ == "__main__":

@@ -9,40 +9,16 @@ Prints one line per step; exits 0 when every step succeeded.
 
 from __future__ import annotations
 
-import asyncio
 import sys
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-
-
-async def first(gen, cond, timeout: float):
-    async def scan():
-        async for value in gen:
-            if cond(value):
-                return value
-        return None
-    return await asyncio.wait_for(scan(), timeout)
-
-
-async def until(check, timeout: float, what: str) -> None:
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout
-    while not await check():
-        if loop.time() > deadline:
-            raise TimeoutError(f"never {what}")
-        await asyncio.sleep(0.2)
+from mavsdk_client import autopilot, first, run_script, until
 
 
 async def run(url: str, plan: str) -> None:
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(url)
-        system = await mavsdk.first_autopilot(30.0)
-        if system is None:
-            raise RuntimeError("no autopilot within 30 s")
+    async with autopilot(url) as system:
         action, missions, telemetry = ActionAsync(system), MissionRawAsync(system), \
             TelemetryAsync(system)
         data = await missions.import_qgroundcontrol_mission(plan)
@@ -63,12 +39,7 @@ async def run(url: str, plan: str) -> None:
 
 
 def main() -> int:
-    try:
-        asyncio.run(run(sys.argv[1], sys.argv[2]))
-    except Exception as exc:  # report the step that failed, as a script does
-        print(f"failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return run_script(run(sys.argv[1], sys.argv[2]))
 
 
 if __name__ == "__main__":
