@@ -39,6 +39,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import math
+from collections import deque
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -80,9 +81,14 @@ class _VehiclePort:
         self.name = name
         self.default_peer = _GROUND
         self.local_address = Address("lockstep-vehicle", 0)
+        # Datagrams from senders other than the ground station (``Lockstep.inject``).
+        self.others: deque[tuple[bytes, tuple[str, int]]] = deque()
 
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
-        return [(data, _GROUND) for data in self.pipe.take(limit)]
+        got = [(data, _GROUND) for data in self.pipe.take(limit)]
+        while self.others and len(got) < limit:
+            got.append(self.others.popleft())
+        return got
 
     def send(self, data: bytes) -> None:
         self.pipe.to_ground(data)
@@ -105,9 +111,19 @@ class Lockstep:
         self._station_options = dict(station_options)
         self._log = log
         self.restarts = 0
+        self._ports: dict[str, _VehiclePort] = {}
         self.sitl = self._new_sitl()
         self.faults = LinkFaults(self._fault_client())
         self.station = self.new_station()
+
+    #: The address the ground station's datagrams come from, as the vehicle sees it.
+    GROUND_ADDRESS = _GROUND
+
+    def inject(self, link: str, data: bytes, sender: tuple[str, int]) -> None:
+        """A datagram reaches the vehicle's ``link`` port from ``sender`` (any address; with
+        ``GROUND_ADDRESS``, as if from the ground station): a hostile or third-party client,
+        as a test plays one. Nothing it is answered reaches it."""
+        self._ports[link].others.append((bytes(data), sender))
 
     @property
     def time_s(self) -> float:
@@ -145,8 +161,9 @@ class Lockstep:
         config = self.config
         state = StateDir(config.state_dir, wipe=config.wipe and not self.restarts) \
             if config.state_dir else None
-        return Sitl(config, {n: _VehiclePort(n, p) for n, p in self._pipes.items()},
-                    state_dir=state, wall_epoch_us=LOCKSTEP_EPOCH_US, log=self._log)
+        self._ports = {n: _VehiclePort(n, p) for n, p in self._pipes.items()}
+        return Sitl(config, dict(self._ports), state_dir=state,
+                    wall_epoch_us=LOCKSTEP_EPOCH_US, log=self._log)
 
     def _tick(self, loop: asyncio.AbstractEventLoop, max_sim_s: float) -> None:
         """At each 10 ms of simulated time (the loop's ``every``): the vehicle's physics up to

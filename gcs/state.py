@@ -14,6 +14,7 @@ from protocols.command import statustext_of
 from protocols.modes import is_aquatic, medium_name, mode_name
 
 M = mavlink
+REBOOT_BACK_MS = 10_000  # time_boot_ms back more than this: the vehicle restarted
 
 
 @dataclass
@@ -69,9 +70,15 @@ class VehicleState:
             return None
         return max(0.0, -self.relative_alt_m) if self.medium == 2 else 0.0
 
-    def update(self, msg: mavlink.MAVLink_message, now: float) -> None:
-        handler = _HANDLERS.get(msg.get_type())
-        if handler is not None:
+    def update(self, msg: mavlink.MAVLink_message, now: float, primary: bool = True) -> None:
+        """Take ``msg`` in. ``primary``: it came on the link the station sends on (its best
+        live link). The vehicle's state (mode, position, mission, batteries...) is read from
+        that link only: another, slower link may deliver an older copy seconds late (a queued
+        radio), and taking it would turn the state back. Events (MISSION_ITEM_REACHED,
+        STATUSTEXT) count from every link; the station has already dropped duplicates."""
+        kind = msg.get_type()
+        handler = _HANDLERS.get(kind)
+        if handler is not None and (primary or kind in _EVENTS):
             handler(self, msg, now)
 
     def _heartbeat(self, msg: mavlink.MAVLink_message, now: float) -> None:
@@ -89,8 +96,16 @@ class VehicleState:
             self.heading_deg = msg.hdg / 100.0
 
     def _boot(self, boot_ms: int, now: float) -> None:
-        if self.boot_ms is not None and boot_ms + 1000 < self.boot_ms:
-            self.reboots += 1
+        last = self.boot_ms
+        if last is not None and boot_ms < last:
+            back = last - boot_ms
+            # A restart starts the clock again: back by more than REBOOT_BACK_MS (as the
+            # station clock judges one), or back into the first seconds of a boot. Anything
+            # else is a late copy from a slower link (a queued radio), not a newer reading.
+            if back > REBOOT_BACK_MS or (back > 1000 and boot_ms < REBOOT_BACK_MS):
+                self.reboots += 1
+            else:
+                return
         self.boot_ms = boot_ms
         self.boot_at_s = now
 
@@ -141,6 +156,7 @@ class VehicleState:
         }
 
 
+_EVENTS = frozenset({"MISSION_ITEM_REACHED", "STATUSTEXT"})
 _HANDLERS = {
     "HEARTBEAT": VehicleState._heartbeat,
     "GLOBAL_POSITION_INT": VehicleState._position,

@@ -300,7 +300,7 @@ class GroundStation:
                 return
             vehicle = self.vehicles[sysid] = Vehicle(self, sysid)
             self._new_vehicle.set()
-        vehicle.receive(msg, now)
+        vehicle.receive(msg, now, primary=self.best_link(sysid) in (name, None))
         for callback in self._message_callbacks:
             callback(name, msg)
 

@@ -127,8 +127,10 @@ class Vehicle:
         for msg in msgs:
             self.station.send(msg, sysid=self.sysid)
 
-    def receive(self, msg: mavlink.MAVLink_message, now: float) -> None:
-        self.state.update(msg, now)
+    def receive(self, msg: mavlink.MAVLink_message, now: float, primary: bool = True) -> None:
+        """A message from the vehicle; ``primary``: on the station's best live link (the
+        state is read from that one, ``VehicleState.update``)."""
+        self.state.update(msg, now, primary)
         if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
             # PX4 and MAVSDK's servers send integer parameters byte-wise, ArduPilot C-cast.
             self.params.bytewise = msg.autopilot in BYTEWISE_AUTOPILOTS

@@ -17,6 +17,7 @@ import pytest
 from firmware_sim.testing import SitlProcess
 from link_models.bands import band
 from protocols.base import mavlink
+from protocols.hostile import mutate
 
 FRAMES_PER_PORT = 100_000
 SPEEDUP = 10.0  # the example's client beats at 1 Hz of wall time: fine at any speedup
@@ -73,22 +74,6 @@ def _valid_frames(rng: random.Random) -> list[bytes]:
     return [bytes(m.pack(enc)) for m in msgs]
 
 
-def _mutate(frame: bytes, rng: random.Random) -> bytes:
-    kind = rng.randrange(5)
-    data = bytearray(frame)
-    if kind == 0:  # bit flips (the CRC rejects them)
-        for _ in range(rng.randint(1, 4)):
-            i = rng.randrange(len(data))
-            data[i] ^= 1 << rng.randrange(8)
-    elif kind == 1:  # truncated
-        data = data[:rng.randrange(len(data))]
-    elif kind == 2:  # random bytes with a MAVLink 2 start marker
-        data = bytearray([0xFD]) + bytearray(rng.randbytes(rng.randrange(1, 300)))
-    elif kind == 3:  # several frames glued with junk
-        data = data + bytearray(rng.randbytes(rng.randrange(20))) + data
-    return bytes(data)
-
-
 @pytest.mark.timeout(600)
 def test_fuzzed_ports_then_a_normal_mission(tmp_path):
     """100,000 random and mutated frames to each port; the vehicle neither crashes nor stalls,
@@ -101,7 +86,7 @@ def test_fuzzed_ports_then_a_normal_mission(tmp_path):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for i in range(FRAMES_PER_PORT):
                 frame = rng.choice(pool)
-                datagram = frame if i % 5 == 0 else _mutate(frame, rng)
+                datagram = frame if i % 5 == 0 else mutate(frame, rng)
                 for addr in targets:
                     s.sendto(datagram, addr)
                 if i % 1000 == 0:
