@@ -215,6 +215,12 @@ def _run_config(args: argparse.Namespace):
                                 "tcp/127.0.0.1:7450")
     if args.no_zenoh and (args.zenoh_listen or args.zenoh_connect):
         problems.append("--no-zenoh: cannot be combined with --zenoh-listen or --zenoh-connect")
+    zenoh_auth = None
+    if not problems:
+        try:
+            zenoh_auth = _zenoh_auth(args)
+        except UsageError as exc:
+            problems.extend(exc.lines)
     from firmware_sim.sensors.gps import UnknownGpsError, gps_type
     try:
         gps_type(args.gps)
@@ -246,20 +252,55 @@ def _run_config(args: argparse.Namespace):
                       gps=args.gps.strip().lower(),
                       zenoh=not args.no_zenoh,
                       zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
-                      zenoh_connect=tuple(args.zenoh_connect))
+                      zenoh_connect=tuple(args.zenoh_connect), zenoh_auth=zenoh_auth)
+
+
+def _zenoh_auth(args: argparse.Namespace):
+    """The simulation plane's credentials from the ``--zenoh-*`` options, checked against
+    where it listens and connects: off loopback they are required (``UsageError``, one line,
+    before anything is opened)."""
+    from link_models.zenoh_session import (
+        PlaneAuth,
+        PlaneConfigError,
+        credential_problems,
+        instance_endpoint,
+        session_config,
+    )
+
+    given = [o for o, v in (("--zenoh-users", args.zenoh_users),
+                            ("--zenoh-operator", args.zenoh_operator),
+                            ("--zenoh-user", args.zenoh_user),
+                            ("--zenoh-password-file", args.zenoh_password_file),
+                            ("--zenoh-config", args.zenoh_config)) if v]
+    if args.no_zenoh:
+        if given:
+            raise UsageError([f"--no-zenoh: cannot be combined with {given[0]}"])
+        return None
+    listen = list(args.zenoh_listen) or [instance_endpoint(args.instance)]
+    try:
+        auth = PlaneAuth.from_options(args.zenoh_user, args.zenoh_password_file,
+                                      args.zenoh_users, args.zenoh_operator, args.zenoh_config)
+        config = session_config(listen, args.zenoh_connect, "router", auth)
+    except PlaneConfigError as exc:
+        raise UsageError([str(exc)]) from None
+    problems = credential_problems(listen, args.zenoh_connect, config)
+    if problems:
+        raise UsageError(problems)
+    return auth
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from firmware_sim.sitl import run
     from firmware_sim.sitl.persistence import StateDirError
     from firmware_sim.sitl.udp import PortInUseError
+    from link_models.zenoh_session import PlaneConfigError
 
     config = _run_config(args)
     try:
         return run.run(config, duration_s=args.duration)
     except PortInUseError as exc:
         raise UsageError([f"{exc.strerror}"]) from None
-    except StateDirError as exc:
+    except (StateDirError, PlaneConfigError) as exc:
         raise UsageError([str(exc)]) from None
 
 
@@ -316,6 +357,21 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
                      help="simulation plane: also join this zenoh router (or peer); repeatable")
     run.add_argument("--no-zenoh", action="store_true",
                      help="no simulation plane (no truth, link state or fault injection)")
+    run.add_argument("--zenoh-users", default=None, metavar="FILE",
+                     help="simulation plane: accept only these users (zenoh's user/password "
+                          "dictionary, user:password a line); required to listen off loopback")
+    run.add_argument("--zenoh-operator", action="append", default=[], metavar="USER",
+                     help="simulation plane: only these users may inject, list or clear faults "
+                          "(default every user); repeatable")
+    run.add_argument("--zenoh-user", default=None, metavar="USER",
+                     help="simulation plane: log in as USER where --zenoh-connect goes "
+                          "(required off loopback), with --zenoh-password-file")
+    run.add_argument("--zenoh-password-file", default=None, metavar="FILE",
+                     help="the password of --zenoh-user: the file's first line")
+    run.add_argument("--zenoh-config", default=None, metavar="FILE",
+                     help="simulation plane: a zenoh JSON5 configuration to start from (TLS, "
+                          "access control); where to listen and connect still come from the "
+                          "options above")
     run.add_argument("--duration", type=float, default=None, metavar="S",
                      help="stop after S simulated seconds")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -24,7 +24,9 @@ Installed with the package, so a user's own suite gets three fixtures:
         link_faults.clear()           # every band; or clear("2g4", kind="blackout")
 
     Durations are simulated seconds. A request the SITL refuses raises
-    ``link_models.zenoh_session.FaultRefusedError`` with the reason.
+    ``link_models.zenoh_session.FaultRefusedError`` with the reason. Against a SITL that
+    wants a login (``extra_args=("--zenoh-users", FILE)``) give the marker
+    ``zenoh_login=("user", "password")``: the fixture logs in with it.
 
 ``lockstep``
     A runner of lockstep worlds (``gcs.lockstep``): the vehicle, both radio channels and a
@@ -68,7 +70,8 @@ if TYPE_CHECKING:
 __all__ = ["FaultHandle", "LinkFaults", "LockstepRunner", "link_faults", "lockstep", "sitl"]
 T = TypeVar("T")
 MARKER = "amphib_sitl"
-_OPTIONS = {"speedup", "sysid", "seed", "params", "extra_args", "start_timeout_s"}
+_OPTIONS = {"speedup", "sysid", "seed", "params", "extra_args", "start_timeout_s",
+            "zenoh_login"}
 LOCKSTEP_MARKER = "amphib_lockstep"
 _LOCKSTEP_OPTIONS = {"sysid", "seed", "params", "extra_args", "links", "tlogs"}
 
@@ -115,13 +118,30 @@ def _sitl_argv(options: dict[str, Any]) -> list[str]:
     return extra
 
 
+def _zenoh_login(options: dict[str, Any]) -> Any:
+    """The marker's ``zenoh_login`` (a ``(user, password)`` pair) as a ``PlaneAuth``."""
+    login = options.get("zenoh_login")
+    if login is None:
+        return None
+    from link_models.zenoh_session import PlaneAuth
+
+    if isinstance(login, PlaneAuth):
+        return login
+    try:
+        user, password = login
+    except (TypeError, ValueError):
+        raise pytest.UsageError("zenoh_login must be a (user, password) pair") from None
+    return PlaneAuth(user=str(user), password=str(password))
+
+
 def make_sitl(state_dir: Path, options: dict[str, Any]) -> SitlProcess:
     """A ``SitlProcess`` (not started) from the fixture's options."""
     extra = _sitl_argv(options)
     return SitlProcess(state_dir, speedup=float(options.get("speedup", 5.0)),
                        sysid=int(options.get("sysid", 1)), seed=int(options.get("seed", 0)),
                        extra_args=tuple(extra),
-                       start_timeout_s=float(options.get("start_timeout_s", 60.0)))
+                       start_timeout_s=float(options.get("start_timeout_s", 60.0)),
+                       zenoh_auth=_zenoh_login(options))
 
 
 @pytest.fixture

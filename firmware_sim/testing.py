@@ -7,7 +7,9 @@ The vehicle is the UDP client: it sends each link to a ground port on 127.0.0.1 
 helper picks free; the test (or MAVProxy, MAVSDK, pymavlink) listens there. Its zenoh
 simulation plane listens on a free TCP port too (``zenoh_endpoint``; connect a session there,
 or use ``fault_client()``). Everything is on loopback. Teardown sends SIGTERM, waits, then
-kills.
+kills. A SITL started with ``--zenoh-users`` wants a login: give ``zenoh_auth`` (a
+``link_models.zenoh_session.PlaneAuth`` with ``user`` and ``password``), which
+``open_zenoh()`` uses.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import zenoh
+
+    from link_models.zenoh_session import PlaneAuth
 
 LINKS = ("2g4", "40m", "wired")
 _READY = re.compile(r"amphib-sitl: sysid (\d+), speedup ")
@@ -49,7 +53,7 @@ class SitlProcess:
 
     def __init__(self, state_dir: Path, *, speedup: float = 1.0, sysid: int = 1, seed: int = 0,
                  extra_args: tuple[str, ...] = (), start_timeout_s: float = 60.0,
-                 zenoh: bool = True) -> None:
+                 zenoh: bool = True, zenoh_auth: PlaneAuth | None = None) -> None:
         self.state_dir = Path(state_dir)
         self.speedup = speedup
         self.sysid = sysid
@@ -59,6 +63,7 @@ class SitlProcess:
                      "--seed", str(seed), "--state-dir", str(self.state_dir)]
         for link, port in self.ports.items():
             self.args += ["--out", f"{link}=127.0.0.1:{port}"]
+        self.zenoh_auth = zenoh_auth
         self.zenoh_port = free_tcp_port() if zenoh else None
         self.args += ["--zenoh-listen", self.zenoh_endpoint] if zenoh else ["--no-zenoh"]
         self.args += list(extra_args)
@@ -82,11 +87,13 @@ class SitlProcess:
             raise LookupError("this SITL runs without its zenoh plane")
         return f"tcp/127.0.0.1:{self.zenoh_port}"
 
-    def open_zenoh(self) -> zenoh.Session:
-        """A loopback zenoh session connected to this SITL (close it when done)."""
+    def open_zenoh(self, auth: PlaneAuth | None = None) -> zenoh.Session:
+        """A loopback zenoh session connected to this SITL (close it when done), logged in
+        with ``auth`` (default ``zenoh_auth``)."""
         from link_models.zenoh_session import open_session, wait_for_peer
 
-        session = open_session(connect=[self.zenoh_endpoint])
+        session = open_session(connect=[self.zenoh_endpoint],
+                               auth=self.zenoh_auth if auth is None else auth)
         if not wait_for_peer(session, 15.0):
             session.close()
             alive = self.proc is not None and self.proc.poll() is None

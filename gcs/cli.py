@@ -74,6 +74,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish the ground station's state through this zenoh endpoint "
                    "(default: instance I's, tcp/127.0.0.1:7450+I)")
     f.add_argument("--no-zenoh", action="store_true", help="publish nothing on zenoh")
+    f.add_argument("--zenoh-user", default=None, metavar="USER",
+                   help="log in to the zenoh plane as USER (a SITL started with --zenoh-users), "
+                   "with --zenoh-password-file")
+    f.add_argument("--zenoh-password-file", default=None, metavar="FILE",
+                   help="the password of --zenoh-user: the file's first line")
+    f.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="a zenoh JSON5 configuration to start from (TLS certificates)")
     f.add_argument("--heartbeat-hz", type=float, default=1.0, metavar="HZ",
                    help="our HEARTBEAT rate per second of the vehicle's time (default 1): "
                    "simulated seconds against a sped-up SITL, as its FS_GCS_TIMEOUT")
@@ -209,7 +216,9 @@ def _report(args: argparse.Namespace, summary: Any, out: Path | None) -> int:
 # Options of ``fly`` that lockstep cannot honour: it has no sockets, no SITL to find and no
 # zenoh plane, and its vehicle starts fresh.
 _NOT_IN_LOCKSTEP = (("--instance", "instance"), ("--connect", "connect"),
-                    ("--zenoh-connect", "zenoh_connect"), ("--resume", "resume"))
+                    ("--zenoh-connect", "zenoh_connect"), ("--zenoh-user", "zenoh_user"),
+                    ("--zenoh-password-file", "zenoh_password_file"),
+                    ("--zenoh-config", "zenoh_config"), ("--resume", "resume"))
 
 
 def _fly_lockstep(args: argparse.Namespace) -> int:
@@ -288,12 +297,19 @@ class _StatePublisher:
     def maybe(cls, args: argparse.Namespace) -> _StatePublisher | None:
         if args.no_zenoh:
             return None
+        from link_models.zenoh_session import PlaneAuth, PlaneConfigError
+        try:
+            auth = PlaneAuth.from_options(args.zenoh_user, args.zenoh_password_file,
+                                          config_file=args.zenoh_config)
+        except PlaneConfigError as exc:  # the user's mistake: say so, before flying
+            raise UsageError(f"amphib-gcs: {exc}") from None
         try:
             from link_models.zenoh_session import instance_endpoint, open_session, wait_for_peer
             # A client: everything it publishes goes through the SITL (a router) or the
             # router given, to whoever subscribes there.
             session = open_session(connect=args.zenoh_connect or
-                                   [instance_endpoint(_instance(args))], mode="client")
+                                   [instance_endpoint(_instance(args))], mode="client",
+                                   auth=auth)
             wait_for_peer(session, 2.0)  # so the first events are not published to nobody
         except Exception:  # the simulation plane is optional for a ground station
             print("amphib-gcs: no zenoh router or SITL at "

@@ -59,6 +59,10 @@ _RANDOM_BLOCK = 4096
 # Below this SNR the receiver does not even detect a preamble: a lost frame is silence, not an
 # rx error.
 DETECT_SNR_DB = 0.0
+# A direction whose frames would take longer than this to arrive is reported down: the
+# shortest time a MAVLink peer waits before calling the link lost (MAVSDK 3 s; QGroundControl
+# 3.5 s, MAVProxy 5 s).
+LINK_LOST_DELAY_S = 3.0
 # Home on the slipway, the antenna a little above the ground: the geometry until told otherwise.
 DEFAULT_GEOMETRY = LinkGeometry((0.0, 0.0, -0.13), submerged=False)
 
@@ -265,23 +269,21 @@ class BandChannel:
 
     # -- faults ------------------------------------------------------------------------------
     def add_fault(self, fault: Fault, now: float | None = None) -> int:
-        """Add a fault (validated); it starts at ``now`` (default the channel's time) unless it
-        has a ``start_s``. Returns its id."""
-        fid = self.faults.add(fault, self.now if now is None else now)
-        self._fx_version = -1
-        return fid
+        """Add a fault (validated, also against this band: ``Fault.check_band``); it starts at
+        ``now`` (default the channel's time) unless it has a ``start_s``. Returns its id."""
+        return self.add_faults([fault], now)[0]
 
     def add_faults(self, faults: list[Fault], now: float | None = None) -> list[int]:
-        """Add several faults, all or none: if one is refused, none is added."""
+        """Add several faults, all or none: if one is refused (``FaultError``: the reason),
+        none is added. The channel's bounds (``link_models.faults``: how far ahead, how many)
+        are checked for the whole batch first."""
         t = self.now if now is None else now
+        self.faults.check(faults, t)
         for f in faults:
-            if not isinstance(f, Fault):
-                raise FaultError(f"expected a Fault, got {type(f).__name__}")
-            start = t if f.start_s is None else f.start_s
-            if f.duration_s is not None and start + f.duration_s <= t:
-                raise FaultError(f"the {f.kind} fault ended at {start + f.duration_s:g} s, "
-                                 f"before now ({t:g} s)")
-        return [self.add_fault(f, t) for f in faults]
+            f.check_band(self.band)
+        ids = [self.faults.add(f, t) for f in faults]
+        self._fx_version = -1
+        return ids
 
     def remove_fault(self, fault_id: int) -> bool:
         return self.faults.remove(fault_id)
@@ -521,9 +523,25 @@ class BandChannel:
         ge = fx.bursts or self.band.bursts
         return (1.0 - b.per) * (1.0 - ge.loss_rate) * (1.0 - fx.loss_probability)
 
+    def frame_delay_s(self, direction: str, now: float | None = None) -> float:
+        """How long a reference frame offered now would take to arrive, if not lost: the wait
+        for the air, its air time at the rate in force, the latencies, and the frames still in
+        flight ahead of it (delivery is in order). What a peer sees as lag."""
+        d = self._dir(direction)
+        t = self.now if now is None else now
+        fx = self._effects(d.name, t)
+        b = self.band
+        start = t if d.air.free_at < t else d.air.free_at
+        arrive = (start + b.airtime_s(b.reference_frame_bytes, fx.bit_rate_bps)
+                  + b.latency_s + fx.extra_latency_s)
+        return max(arrive, d.last_delivery) - t
+
     def is_up(self, direction: str, now: float | None = None) -> bool:
-        """A direction is up while at least half the reference frames get through."""
-        return self.delivery_probability(direction, now) >= 0.5
+        """A direction is up while at least half the reference frames get through, and a
+        frame sent now would arrive within ``LINK_LOST_DELAY_S``: a link whose frames are
+        all late is down to every peer, whatever its loss."""
+        return (self.delivery_probability(direction, now) >= 0.5
+                and self.frame_delay_s(direction, now) <= LINK_LOST_DELAY_S)
 
     def link_state(self, now: float | None = None) -> dict[str, Any]:
         """The link-state publication (``amphib/<sysid>/link/<band>/state``), JSON-ready."""
@@ -538,8 +556,10 @@ class BandChannel:
             b = self.budget(name)
             fx = self._effects(name, t)
             p_ok = self.delivery_probability(name, t)
+            delay = self.frame_delay_s(name, t)
             out[name] = {
-                "up": p_ok >= 0.5,
+                "up": p_ok >= 0.5 and delay <= LINK_LOST_DELAY_S,
+                "delay_s": round(delay, 6),
                 "rssi_dbm": round(b.rssi_dbm, 2) if not fx.blackout else round(b.noise_dbm, 2),
                 "rx_power_dbm": round(b.rx_power_dbm, 2),
                 "noise_dbm": round(b.noise_dbm, 2),

@@ -23,8 +23,10 @@ model, the geometry from the vehicle's GLOBAL_POSITION_INT (``link_models.relay`
 
 ``fault`` and ``status`` find the SITL on the zenoh simulation plane (DESIGN.md §5): they
 connect to instance I's endpoint (tcp/127.0.0.1:(7450 + I)), or to a router with
-``--zenoh-connect``. A user's mistake is one line on stderr and exit 2; a SITL that is not
-there, or refuses, is one line and exit 1; never a traceback.
+``--zenoh-connect``; a SITL (or router) that wants a login gets ``--zenoh-user`` and
+``--zenoh-password-file``, and ``--zenoh-config`` adds a zenoh configuration (TLS). A user's
+mistake is one line on stderr and exit 2; a SITL that is not there, or refuses, is one line
+and exit 1; never a traceback.
 """
 
 from __future__ import annotations
@@ -237,6 +239,13 @@ def _add_plane_options(p: argparse.ArgumentParser, sysid_help: str) -> None:
     p.add_argument("--sysid", type=int, default=None, metavar="N", help=sysid_help)
     p.add_argument("--timeout", type=_finite, default=3.0, metavar="S",
                    help="wall-clock seconds to wait for the SITL (default 3)")
+    p.add_argument("--zenoh-user", default=None, metavar="USER",
+                   help="log in as USER (a SITL started with --zenoh-users, or a router that "
+                   "asks), with --zenoh-password-file")
+    p.add_argument("--zenoh-password-file", default=None, metavar="FILE",
+                   help="the password of --zenoh-user: the file's first line")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="a zenoh JSON5 configuration to start from (TLS certificates)")
     p.add_argument("--json", action="store_true", help="print the SITL's JSON reply")
 
 
@@ -292,14 +301,27 @@ class _PlaneError(Exception):
     """No SITL, or a refusal: one line for stderr, exit 1."""
 
 
+def _plane_auth(args: argparse.Namespace, command: str):
+    from link_models.zenoh_session import PlaneAuth, PlaneConfigError
+
+    try:
+        return PlaneAuth.from_options(args.zenoh_user, args.zenoh_password_file,
+                                      config_file=args.zenoh_config)
+    except PlaneConfigError as exc:
+        raise UsageError(f"amphib-link {command}: {exc}") from None
+
+
 def _open_plane(args: argparse.Namespace, command: str):
     import zenoh
 
-    from link_models.zenoh_session import open_session, wait_for_peer
+    from link_models.zenoh_session import PlaneConfigError, open_session, wait_for_peer
 
     endpoints = _plane_endpoints(args, command)
+    auth = _plane_auth(args, command)
     try:
-        session = open_session(connect=endpoints)
+        session = open_session(connect=endpoints, auth=auth)
+    except PlaneConfigError as exc:
+        raise UsageError(f"amphib-link {command}: {exc}") from None
     except zenoh.ZError as exc:
         raise UsageError(f"amphib-link {command}: cannot open a zenoh session to "
                          f"{', '.join(endpoints)}: {str(exc).split(' at /')[0]}") from None
@@ -307,13 +329,19 @@ def _open_plane(args: argparse.Namespace, command: str):
         session.close()
         hint = ("" if args.zenoh_connect else
                 f" (is amphib-sitl --instance {args.instance} running?)")
+        if auth is None or auth.user is None:
+            hint += " (a SITL started with --zenoh-users wants --zenoh-user and " \
+                    "--zenoh-password-file)"
+        else:
+            hint += f" (or it refused the login of {auth.user})"
         raise _PlaneError(f"amphib-link {command}: no SITL answered at "
                             f"{', '.join(endpoints)}{hint}")
     return session
 
 
 def _fault_body(args: argparse.Namespace) -> dict:
-    from link_models.faults import Fault, FaultError
+    from link_models.bands import band
+    from link_models.faults import MAX_LEAD_S, Fault, FaultError
 
     if args.kind == "clear":
         given = [o for o, field, _m, _h in _MAGNITUDE_OPTIONS if getattr(args, field) is not None]
@@ -342,10 +370,11 @@ def _fault_body(args: argparse.Namespace) -> dict:
         value = getattr(args, field)
         if value is not None:
             fields[field] = int(value) if field == "bit_flips" and value.is_integer() else value
-    if args.after is not None and args.after < 0.0:
-        raise UsageError("amphib-link fault: --after must be >= 0 s")
+    if args.after is not None and not 0.0 <= args.after <= MAX_LEAD_S:
+        raise UsageError(f"amphib-link fault: --after must be within 0..{MAX_LEAD_S:g} s")
     try:
         fault = Fault.from_dict(fields)  # the SITL checks again; say what is wrong first
+        fault.check_band(band(args.band))
     except FaultError as exc:
         raise UsageError(f"amphib-link fault: {exc}") from None
     if args.after is not None:
@@ -386,11 +415,15 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(reply, indent=2))
         return 0
-    done = (f"added {', '.join(f'#{i}' for i in reply['added'])}" if reply["op"] != "clear"
-            else f"cleared {reply['removed']}")
-    print(f"sysid {sysid} {args.band} at {reply['time_s']:.2f} s: {done}")
-    for line in _faults_lines(reply):
-        print(line)
+    try:
+        done = (f"added {', '.join(f'#{i}' for i in reply['added'])}"
+                if reply["op"] != "clear" else f"cleared {reply['removed']}")
+        lines = [f"sysid {sysid} {args.band} at {reply['time_s']:.2f} s: {done}",
+                 *_faults_lines(reply)]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _PlaneError(f"amphib-link fault: sysid {sysid} sent a malformed reply "
+                          f"({type(exc).__name__}: {exc})") from None
+    print("\n".join(lines))
     return 0
 
 
@@ -416,20 +449,26 @@ def _cmd_status(args: argparse.Namespace) -> int:
     if not replies:
         who = "no SITL" if sysid is None else f"no SITL with sysid {sysid}"
         raise _PlaneError(f"amphib-link status: {who} answered on {key}")
-    replies.sort(key=lambda r: (r.get("sysid", 0), r.get("band", "")))
+    replies.sort(key=lambda r: (str(r.get("sysid", "")).zfill(3), str(r.get("band", ""))))
     if args.json:
         print(json.dumps(replies, indent=2))
         return 0
-    for r in replies:
-        link = r["link"]
-        g = link["geometry"]
-        where = f"{g['depth_m']:.2f} m deep" if g["in_water"] else "in air"
-        print(f"sysid {r['sysid']} {r['band']} at {r['time_s']:.2f} s (antenna {where}):")
-        print(_state_line("down", link["down"]))
-        print(_state_line("up", link["up"]))
-        for line in _faults_lines(r):
-            print(line)
+    try:
+        lines = [line for r in replies for line in _status_lines(r)]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _PlaneError(f"amphib-link status: a malformed reply ({type(exc).__name__}: "
+                          f"{exc})") from None
+    print("\n".join(lines))
     return 0
+
+
+def _status_lines(r: dict) -> list[str]:
+    link = r["link"]
+    g = link["geometry"]
+    where = f"{g['depth_m']:.2f} m deep" if g["in_water"] else "in air"
+    return [f"sysid {r['sysid']} {r['band']} at {r['time_s']:.2f} s (antenna {where}):",
+            _state_line("down", link["down"]), _state_line("up", link["up"]),
+            *_faults_lines(r)]
 
 
 def _fmt(value: float, unit: str) -> str:

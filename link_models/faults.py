@@ -19,6 +19,13 @@ Kinds and their magnitudes (defaults in brackets):
 
 ``blackout(channel, seconds=5)`` and friends are context managers over a channel (or a
 mapping band → channel with ``band=``), driven by simulated time.
+
+Every number is bounded by what the link models can mean, because a fault arrives from
+outside (the zenoh plane) and an absurd one used to kill a link for good. The bounds (``LIMITS``
+below, with why) hold per fault and, where faults add up, for the sum; a channel holds at most
+``MAX_FAULTS_PER_CHANNEL`` faults, active and pending together. After a fault ends or is
+cleared the link works again within ``MAX_AFTERMATH_S``: frames already in flight keep their
+delay, and nothing a fault can set outlasts it by more.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, fields, replace
 from typing import Any, Protocol
 
-from link_models.bands import GilbertElliott
+from link_models.bands import Band, GilbertElliott
 
 FAULT_KINDS = ("blackout", "degrade", "corrupt", "duplicate", "reorder", "bandwidth")
 FAULT_DIRECTIONS = ("up", "down", "both")
@@ -48,15 +55,56 @@ _MAGNITUDES = ("extra_loss_db", "loss_probability", "extra_latency_s", "burst_p"
                "probability", "bit_flips", "delay_s", "bit_rate_bps")
 MAX_BIT_FLIPS = 64
 
+# -- the bounds (docs/link_models.md, "Faults") ---------------------------------------------
+MAX_AFTERMATH_S = 10.0
+"""How long a fault may keep affecting a link after it ends: MAVLink peers call a link lost
+after 3-5 s of silence (MAVSDK 3 s, QGroundControl 3.5 s, MAVProxy 5 s), so a frame more
+than 10 s late is, to every peer, a frame lost; a blackout says that honestly."""
+MAX_EXTRA_LATENCY_S = MAX_AFTERMATH_S
+"""degrade ``extra_latency_s``, alone and summed over the active faults; also the ``delay_s``
+of duplicate and reorder faults. Delivery is in order, so a frame held this long holds up
+the ones behind it: the bound is the aftermath."""
+MAX_DRAIN_S = MAX_AFTERMATH_S
+"""A bandwidth fault's rate must let the band's full transmit buffer onto the air within this
+(``min_bit_rate_bps``): frames queued at the low rate are sent at it, after the fault too."""
+MAX_BIT_RATE_BPS = 1e9
+"""A bandwidth fault may also raise the rate (a test that wants no queueing): up to 1 Gb/s,
+a thousand times the fastest band."""
+MAX_EXTRA_LOSS_DB = 200.0
+"""Three times the best SNR any geometry gives (64 dB: 40 MHz at 1 m); more changes nothing."""
+MAX_DURATION_S = 86_400.0
+"""A day of simulated time; longer is "until cleared" (no duration)."""
+MAX_LEAD_S = 3_600.0
+"""How far ahead a fault may start (``start_s`` or a schedule's ``after_s``): an hour of
+simulated time, beyond either battery; pending faults are state the SITL keeps."""
+MAX_FAULTS_PER_CHANNEL = 64
+"""Active and pending together on one band: more than any scenario here needs (a minute of
+one-second faults), few enough that refolding them stays in microseconds."""
+
 
 class FaultError(ValueError):
     """A fault that cannot be applied; the message says why."""
+
+
+def min_bit_rate_bps(band: Band) -> float:
+    """The least bandwidth-fault rate on ``band``: its full transmit buffer (``queue_bytes``)
+    gets onto the air within ``MAX_DRAIN_S`` (2g4: about 2.1 kb/s, 40m: about 0.86 kb/s)."""
+    gaps = band.air_packets(band.queue_bytes) * band.packet_gap_s
+    return band.air_bits(band.queue_bytes) / (MAX_DRAIN_S - gaps)
 
 
 def _number(name: str, v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise FaultError(f"{name} must be a finite number, got {v!r}")
     return float(v)
+
+
+def _within(name: str, v: Any, low: float, high: float, unit: str) -> float:
+    """``v`` as a finite number within [low, high], or ``FaultError`` naming the range."""
+    x = _number(name, v)
+    if not low <= x <= high:
+        raise FaultError(f"{name} must be within {low:g}..{high:g} {unit}, got {v!r}")
+    return x
 
 
 def _probability(name: str, v: Any, *, open_low: bool = False) -> float:
@@ -97,10 +145,15 @@ class Fault:
         if self.direction not in FAULT_DIRECTIONS:
             raise FaultError(f"unknown direction {self.direction!r} (choose one of "
                              f"{', '.join(FAULT_DIRECTIONS)})")
-        if self.start_s is not None:
-            _number("start_s", self.start_s)
-        if self.duration_s is not None and _number("duration_s", self.duration_s) <= 0.0:
-            raise FaultError(f"duration_s must be > 0 s, got {self.duration_s!r}")
+        if self.start_s is not None and _number("start_s", self.start_s) < 0.0:
+            raise FaultError(f"start_s must be >= 0 s (simulated time starts at 0), got "
+                             f"{self.start_s!r}")
+        if self.duration_s is not None:
+            if _number("duration_s", self.duration_s) <= 0.0:
+                raise FaultError(f"duration_s must be > 0 s, got {self.duration_s!r}")
+            if self.duration_s > MAX_DURATION_S:
+                raise FaultError(f"duration_s must be at most {MAX_DURATION_S:g} s (a day; "
+                                 f"give none for until cleared), got {self.duration_s!r}")
         allowed = _KIND_FIELDS[self.kind]
         for name in _MAGNITUDES:
             if getattr(self, name) is not None and name not in allowed:
@@ -115,11 +168,9 @@ class Fault:
     def _check_magnitudes(self) -> None:
         k = self.kind
         if k == "degrade":
-            if _number("extra_loss_db", self.extra_loss_db) < 0.0:
-                raise FaultError(f"extra_loss_db must be >= 0 dB, got {self.extra_loss_db!r}")
+            _within("extra_loss_db", self.extra_loss_db, 0.0, MAX_EXTRA_LOSS_DB, "dB")
             _probability("loss_probability", self.loss_probability)
-            if _number("extra_latency_s", self.extra_latency_s) < 0.0:
-                raise FaultError(f"extra_latency_s must be >= 0 s, got {self.extra_latency_s!r}")
+            _within("extra_latency_s", self.extra_latency_s, 0.0, MAX_EXTRA_LATENCY_S, "s")
             if (self.burst_p is None) != (self.burst_r is None):
                 raise FaultError("burst_p and burst_r go together (a Gilbert-Elliott chain)")
             if self.burst_p is not None:
@@ -137,15 +188,28 @@ class Fault:
                     raise FaultError(f"bit_flips must be an integer within 1..{MAX_BIT_FLIPS}, "
                                      f"got {b!r}")
             else:
-                d = _number("delay_s", self.delay_s)
-                if d < 0.0 or (k == "reorder" and d == 0.0):
-                    need = "> 0" if k == "reorder" else ">= 0"
-                    raise FaultError(f"delay_s must be {need} s, got {self.delay_s!r}")
+                d = _within("delay_s", self.delay_s, 0.0, MAX_EXTRA_LATENCY_S, "s")
+                if k == "reorder" and d == 0.0:
+                    raise FaultError(f"delay_s must be > 0 s, got {self.delay_s!r}")
         elif k == "bandwidth":
             if self.bit_rate_bps is None:
                 raise FaultError("a bandwidth fault needs bit_rate_bps")
             if _number("bit_rate_bps", self.bit_rate_bps) <= 0.0:
                 raise FaultError(f"bit_rate_bps must be > 0, got {self.bit_rate_bps!r}")
+            if self.bit_rate_bps > MAX_BIT_RATE_BPS:
+                raise FaultError(f"bit_rate_bps must be at most {MAX_BIT_RATE_BPS:g} b/s, "
+                                 f"got {self.bit_rate_bps!r}")
+
+    def check_band(self, band: Band) -> None:
+        """The bounds that depend on the band (``FaultError`` if one is broken): a bandwidth
+        fault's rate must drain the band's transmit buffer within ``MAX_DRAIN_S``."""
+        if self.kind == "bandwidth" and self.bit_rate_bps is not None:
+            low = min_bit_rate_bps(band)
+            if self.bit_rate_bps < low:
+                raise FaultError(
+                    f"bit_rate_bps must be at least {math.ceil(low)} b/s on {band.name} (its "
+                    f"{band.queue_bytes}-byte transmit buffer must drain within "
+                    f"{MAX_DRAIN_S:g} s), got {self.bit_rate_bps!r}")
 
     @property
     def end_s(self) -> float:
@@ -214,8 +278,8 @@ NO_EFFECTS = Effects()
 def fold(faults: list[Fault], direction: str) -> Effects:
     """Combine the faults (assumed active) that apply to ``direction``.
 
-    Independent probabilities combine as 1 − ∏(1 − p); losses and latencies add; the lowest
-    bit rate wins; the latest-added burst chain wins.
+    Independent probabilities combine as 1 − ∏(1 − p); losses and latencies add (up to their
+    single-fault bounds); the lowest bit rate wins; the latest-added burst chain wins.
     """
     fx: dict[str, Any] = {}
     keep_lp = keep_c = keep_d = keep_r = 1.0
@@ -244,6 +308,10 @@ def fold(faults: list[Fault], direction: str) -> Effects:
             fx["bit_rate_bps"] = f.bit_rate_bps if rate is None else min(rate, f.bit_rate_bps)
     if not fx and keep_lp == keep_c == keep_d == keep_r == 1.0:
         return NO_EFFECTS
+    if fx.get("extra_latency_s", 0.0) > MAX_EXTRA_LATENCY_S:
+        fx["extra_latency_s"] = MAX_EXTRA_LATENCY_S  # the aftermath bound holds for the sum
+    if fx.get("extra_loss_db", 0.0) > MAX_EXTRA_LOSS_DB:
+        fx["extra_loss_db"] = MAX_EXTRA_LOSS_DB
     return Effects(loss_probability=1.0 - keep_lp, corrupt_probability=1.0 - keep_c,
                    duplicate_probability=1.0 - keep_d, reorder_probability=1.0 - keep_r, **fx)
 
@@ -256,15 +324,33 @@ class FaultSet:
         self._next_id = 1
         self.version = 0  # bumps on every change, so users can cache what they fold
 
-    def add(self, fault: Fault, now: float) -> int:
-        """Add ``fault`` (starting at ``now`` if it has no start); returns its id."""
-        if not isinstance(fault, Fault):
-            raise FaultError(f"expected a Fault, got {type(fault).__name__}")
+    def check(self, faults: list[Fault], now: float) -> None:
+        """``FaultError`` if adding ``faults`` at ``now`` would break a bound: each must start
+        within ``MAX_LEAD_S`` and not be over already, and the set must stay within
+        ``MAX_FAULTS_PER_CHANNEL``. Nothing is changed either way."""
         _number("now", now)
+        for fault in faults:
+            if not isinstance(fault, Fault):
+                raise FaultError(f"expected a Fault, got {type(fault).__name__}")
+            start = now if fault.start_s is None else fault.start_s
+            if start > now + MAX_LEAD_S:
+                raise FaultError(f"the {fault.kind} fault would start at {start:g} s, more than "
+                                 f"{MAX_LEAD_S:g} s after now ({now:g} s)")
+            end = math.inf if fault.duration_s is None else start + fault.duration_s
+            if end <= now:
+                raise FaultError(f"the {fault.kind} fault ended at {end:g} s, before now "
+                                 f"({now:g} s)")
+        held = sum(1 for f in self._faults.values() if f.end_s > now)
+        if held + len(faults) > MAX_FAULTS_PER_CHANNEL:
+            raise FaultError(f"a link holds at most {MAX_FAULTS_PER_CHANNEL} faults, active and "
+                             f"pending ({held} now, {len(faults)} more asked): clear some first")
+
+    def add(self, fault: Fault, now: float) -> int:
+        """Add ``fault`` (starting at ``now`` if it has no start); returns its id. Refused
+        (``FaultError``) past the bounds of ``check``."""
+        self.check([fault], now)
         if fault.start_s is None:
             fault = replace(fault, start_s=now)
-        if fault.end_s <= now:
-            raise FaultError(f"the fault ended at {fault.end_s:g} s, before now ({now:g} s)")
         self.prune(now)
         fid = self._next_id
         self._next_id += 1

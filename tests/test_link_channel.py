@@ -291,9 +291,9 @@ def test_degrade_and_bandwidth_faults() -> None:
         ch.budget("down", extra_loss_db=3.0).per)
     assert ch.budget("up").per == pytest.approx(base)
     ch.clear_faults()
-    ch.add_fault(Fault("bandwidth", bit_rate_bps=1000.0))
+    ch.add_fault(Fault("bandwidth", bit_rate_bps=2500.0))  # at least the 2g4 floor
     ch.downlink(bytes(40), 0.0)
-    expect = (8 * 40 + 2 * b.frame_overhead_bits) / 1000.0 + 2 * b.packet_gap_s
+    expect = (8 * 40 + 2 * b.frame_overhead_bits) / 2500.0 + 2 * b.packet_gap_s
     assert ch.next_delivery_s("down") >= expect + b.latency_s
     assert len(ch.tick(0.9)[0]) == 1
     ch.clear_faults()

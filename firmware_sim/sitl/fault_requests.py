@@ -4,6 +4,10 @@ simulated time, all or nothing, and report. The zenoh plane (``zenoh_plane.py``)
 queries with these; ``LocalFaultClient`` gives the same requests to a SITL in the same process
 (lockstep), behind the same API as the zenoh ``FaultClient``. The request table is in
 ``zenoh_plane.py``'s docstring.
+
+A request comes from whoever reached the plane, so it is bounded before it is parsed
+(``MAX_REQUEST_BYTES``, ``MAX_REQUEST_DEPTH``: ``link_models.plane_json``), every field is
+checked, and a refusal is a ``FaultError`` whose message is the one line the reply carries.
 """
 
 from __future__ import annotations
@@ -15,12 +19,26 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from link_models.channel import BandChannel
-from link_models.faults import FAULT_DIRECTIONS, FAULT_KINDS, Fault, FaultError
+from link_models.faults import (
+    FAULT_DIRECTIONS,
+    FAULT_KINDS,
+    MAX_FAULTS_PER_CHANNEL,
+    MAX_LEAD_S,
+    Fault,
+    FaultError,
+)
+from link_models.plane_json import PayloadError, loads_bounded
 from link_models.zenoh_session import FaultRefusedError, FaultRequester
 
 OPS = ("inject", "schedule", "list", "clear")
 _ENVELOPE = {"op", "fault", "faults", "schedule", "kind", "direction", "id", "ids"}
-MAX_FAULTS_PER_REQUEST = 256
+MAX_FAULTS_PER_REQUEST = MAX_FAULTS_PER_CHANNEL  # a request cannot add more than a link holds
+MAX_REQUEST_BYTES = 32 * 1024
+"""A full request (64 faults with every field, pretty-printed) is under 27 kB."""
+MAX_REQUEST_DEPTH = 4
+"""The deepest valid request, a schedule: {"schedule": [{"fault": {...}}]}."""
+MAX_PARAMETERS = 8
+MAX_PARAMETER_CHARS = 64
 
 
 @dataclass(frozen=True)
@@ -64,6 +82,9 @@ def _schedule(value: Any) -> list[tuple[Fault, float]]:
         if isinstance(after, bool) or not isinstance(after, (int, float)) \
                 or not math.isfinite(after) or after < 0.0:
             raise FaultError(f"schedule[{i}].after_s must be a number >= 0 s, got {after!r}")
+        if after > MAX_LEAD_S:
+            raise FaultError(f"schedule[{i}].after_s must be at most {MAX_LEAD_S:g} s, "
+                             f"got {after!r}")
         try:
             fault = Fault.from_dict(entry["fault"])
         except (FaultError, TypeError) as exc:
@@ -88,25 +109,38 @@ def _ids(body: Mapping[str, Any]) -> tuple[int, ...] | None:
     return tuple(raw)
 
 
+def _parameters_body(parameters: Mapping[str, str] | None) -> dict[str, Any]:
+    """The request a query's selector parameters stand for (``?op=clear;kind=blackout``)."""
+    params = dict(parameters or {})
+    if len(params) > MAX_PARAMETERS:
+        raise FaultError(f"at most {MAX_PARAMETERS} selector parameters, got {len(params)}")
+    for name, value in params.items():
+        if len(name) > MAX_PARAMETER_CHARS or len(value) > MAX_PARAMETER_CHARS:
+            raise FaultError(f"a selector parameter is at most {MAX_PARAMETER_CHARS} "
+                             "characters")
+    body: dict[str, Any] = dict(params)
+    if "id" in body:
+        text = body["id"].strip()
+        if not (text.isdigit() and len(text) <= 12):
+            raise FaultError(f"a fault id is an integer >= 1, got {body['id']!r}")
+        body["id"] = int(text)
+    body.setdefault("op", "list")
+    if body["op"] in ("inject", "schedule"):
+        raise FaultError(f"{body['op']} needs the faults as a JSON payload")
+    return body
+
+
 def parse_request(payload: bytes, parameters: Mapping[str, str] | None = None) -> FaultRequest:
     """The request in a query's payload (or its selector parameters); ``FaultError`` with
-    the reason if it is malformed."""
-    text = payload.decode("utf-8", "replace").strip() if payload else ""
-    if not text:
-        body: Any = dict(parameters or {})
-        if "id" in body:
-            try:
-                body["id"] = int(body["id"])
-            except ValueError:
-                raise FaultError(f"a fault id is an integer >= 1, got {body['id']!r}") from None
-        body.setdefault("op", "list")
-        if body["op"] in ("inject", "schedule"):
-            raise FaultError(f"{body['op']} needs the faults as a JSON payload")
-    else:
+    the reason, one line, if it is too big, too deep, malformed or out of range."""
+    if payload and payload.strip():
         try:
-            body = json.loads(text)
-        except ValueError as exc:
-            raise FaultError(f"the request is not JSON: {exc}") from None
+            body: Any = loads_bounded(payload, max_bytes=MAX_REQUEST_BYTES,
+                                      max_depth=MAX_REQUEST_DEPTH)
+        except PayloadError as exc:
+            raise FaultError(str(exc)) from None
+    else:
+        body = _parameters_body(parameters)
     if isinstance(body, list):
         return FaultRequest("inject", tuple((f, None) for f in _fault_list(body, "faults")))
     if not isinstance(body, Mapping):

@@ -48,7 +48,7 @@ def open_plane(sitl: Sitl, log: Callable[[str], None]) -> ZenohPlane | None:
 
     listen = config.zenoh_endpoints()
     try:
-        plane = ZenohPlane.open(sitl, listen, config.zenoh_connect)
+        plane = ZenohPlane.open(sitl, listen, config.zenoh_connect, auth=config.zenoh_auth)
     except zenoh.ZError as exc:
         where = ", ".join(listen)
         reason = "in use" if "in use" in str(exc) else str(exc).split(" at /")[0]
@@ -59,8 +59,18 @@ def open_plane(sitl: Sitl, log: Callable[[str], None]) -> ZenohPlane | None:
         return None
     log(f"zenoh: listening on {', '.join(listen)}"
         + (f", connected to {', '.join(config.zenoh_connect)}" if config.zenoh_connect else "")
-        + f"; keys amphib/{config.sysid}/...")
+        + f"; keys amphib/{config.sysid}/...; {_access(config)}")
     return plane
+
+
+def _access(config: SitlConfig) -> str:
+    """Who may use the plane, for the log line."""
+    auth = config.zenoh_auth
+    if auth is None or auth.users_file is None:
+        return "open to whoever reaches it" if auth is None or auth.config_file is None \
+            else f"access as {auth.config_file} says"
+    faults = ", ".join(auth.operators) if auth.operators else "every user"
+    return f"users of {auth.users_file} only; faults: {faults}"
 
 
 def run(config: SitlConfig, duration_s: float | None = None,

@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.autopilot import GUIDED_TIMEOUT_S
@@ -41,6 +41,9 @@ from firmware_sim.world.world import World
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
 from protocols.base import mavlink
+
+if TYPE_CHECKING:
+    from link_models.zenoh_session import PlaneAuth
 from protocols.command import (
     CommandOutcome,
     CommandRequest,
@@ -106,6 +109,9 @@ class SitlConfig:
     zenoh: bool = True
     zenoh_listen: tuple[str, ...] | None = None
     zenoh_connect: tuple[str, ...] = ()
+    # Its credentials and access control (link_models.zenoh_session.PlaneAuth); None: open,
+    # which the command line allows only on loopback.
+    zenoh_auth: PlaneAuth | None = None
 
     def zenoh_endpoints(self) -> tuple[str, ...]:
         """Where the simulation plane listens."""

@@ -11,6 +11,13 @@ channel and then replies, so the channels are only ever touched by the simulatio
 a reply says what is active after the change. Publishing happens in ``service`` too, and only
 builds the JSON when someone is subscribed.
 
+Whoever reaches the plane may send anything, so nothing they send can stop the vehicle: a
+payload over ``MAX_REQUEST_BYTES`` is refused on zenoh's thread without being queued, the
+queue holds at most ``MAX_QUEUED_QUERIES`` (more are refused at once: "busy"), ``service``
+answers at most ``MAX_ANSWERS_PER_SERVICE`` per call (a flood cannot stall a simulation
+step), and a request that still raises is logged as an internal error and refused, never
+propagated. Every refusal is one line (``MAX_REASON_CHARS`` at most).
+
 Fault requests (the query's payload, JSON; times are simulated seconds):
 
 | request | does |
@@ -36,6 +43,7 @@ list: each band replies.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 from collections.abc import Sequence
@@ -43,16 +51,33 @@ from typing import Any
 
 import zenoh
 
-from firmware_sim.sitl.fault_requests import apply_request, fault_report, parse_request
+from firmware_sim.sitl.fault_requests import (
+    MAX_REQUEST_BYTES,
+    apply_request,
+    fault_report,
+    parse_request,
+)
 from link_models.channel import BandChannel
 from link_models.faults import FaultError
 from link_models.zenoh_session import (
+    PlaneAuth,
     alive_key,
     fault_key,
     link_state_key,
     open_session,
     truth_key,
 )
+
+MAX_QUEUED_QUERIES = 64
+MAX_ANSWERS_PER_SERVICE = 16  # x 100 services a simulated second: far above any real use
+MAX_REASON_CHARS = 240
+
+
+def one_line(text: str, limit: int = MAX_REASON_CHARS) -> str:
+    """``text`` as one line of at most ``limit`` characters (a refusal quotes the sender's
+    own input back, which may be long or hold newlines)."""
+    line = " ".join(text.split())
+    return line if len(line) <= limit else line[:limit - 1] + "…"
 
 
 def _is_pattern(key: str) -> bool:
@@ -68,6 +93,7 @@ class ZenohPlane:
         if not (truth_rate_hz > 0.0 and link_rate_hz > 0.0):
             raise ValueError("publication rates must be > 0 Hz")
         self.sitl = sitl
+        self._log = getattr(sitl, "log", None) or (lambda _line: None)
         self.session = session
         self.sysid: int = sitl.config.sysid
         self.channels: dict[str, BandChannel] = dict(sitl.channels)
@@ -90,14 +116,16 @@ class ZenohPlane:
 
     @classmethod
     def open(cls, sitl: Any, listen: Sequence[str], connect: Sequence[str] = (),
-             **kwargs: Any) -> ZenohPlane:
-        """Open a loopback-only session (``link_models.zenoh_session``) and the plane on it.
-        Raises ``zenoh.ZError`` if zenoh refuses (a listen port in use).
+             auth: PlaneAuth | None = None, **kwargs: Any) -> ZenohPlane:
+        """Open a session (``link_models.zenoh_session``: only where told, with ``auth``'s
+        credentials and access control) and the plane on it. Raises ``zenoh.ZError`` if zenoh
+        refuses (a listen port in use), ``PlaneConfigError`` for unusable credentials.
 
         The session is a router: the tools that connect to this SITL (``amphib-link``, the
         ground station, a test) have no listeners of their own, so peers could not reach
         each other; through a router the ground station's ``amphib/gcs/...`` reaches them."""
-        session = open_session(listen=list(listen), connect=list(connect), mode="router")
+        session = open_session(listen=list(listen), connect=list(connect), mode="router",
+                               auth=auth)
         try:
             return cls(sitl, session, owns_session=True, **kwargs)
         except BaseException:
@@ -106,19 +134,39 @@ class ZenohPlane:
 
     # -- zenoh's threads -------------------------------------------------------------------
     def _on_query(self, query: zenoh.Query) -> None:
-        # Never touch the simulation from here: hand the query to the simulation thread.
-        self._requests.put(query)
+        # Never touch the simulation from here: hand the query to the simulation thread, but
+        # refuse at once what it would refuse anyway, so a flood costs no simulation time and
+        # the queue stays bounded.
+        try:
+            size = 0 if query.payload is None else len(query.payload)
+            if size > MAX_REQUEST_BYTES:
+                reason = f"the request is {size} bytes (at most {MAX_REQUEST_BYTES})"
+            elif self._requests.qsize() >= MAX_QUEUED_QUERIES:
+                reason = f"busy: {MAX_QUEUED_QUERIES} requests are waiting; ask again"
+            else:
+                self._requests.put(query)
+                return
+            self.refused += 1
+            query.reply_err(json.dumps({"ok": False, "sysid": self.sysid, "error": reason}))
+            query.drop()
+        except Exception:  # never let a query end zenoh's thread; it times out instead
+            pass
 
     # -- the simulation thread -------------------------------------------------------------
     def service(self, now: float) -> None:
-        """Answer the fault requests that arrived, then publish what is due."""
-        while True:
+        """Answer the fault requests that arrived (up to ``MAX_ANSWERS_PER_SERVICE``; the rest
+        wait for the next call), then publish what is due."""
+        for _ in range(MAX_ANSWERS_PER_SERVICE):
             try:
                 query = self._requests.get_nowait()
             except queue.Empty:
                 break
             try:
                 self._answer(query, now)
+            except Exception as exc:  # a bug must not stop the vehicle: say so, refuse
+                self._log(f"internal error answering a fault request: "
+                              f"{type(exc).__name__}: {one_line(str(exc))}")
+                self._refuse_quietly(query, "internal error; nothing applied")
             finally:
                 query.drop()
         if now >= self._next_truth:
@@ -135,8 +183,13 @@ class ZenohPlane:
 
     def _refuse(self, query: zenoh.Query, reason: str, **extra: Any) -> None:
         self.refused += 1
-        body = {"ok": False, "sysid": self.sysid, "error": reason, **extra}
+        body = {"ok": False, "sysid": self.sysid, "error": one_line(reason), **extra}
         query.reply_err(json.dumps(body))
+
+    def _refuse_quietly(self, query: zenoh.Query, reason: str) -> None:
+        # The query may be the broken part: then it times out at the caller instead.
+        with contextlib.suppress(Exception):
+            self._refuse(query, reason)
 
     def _answer(self, query: zenoh.Query, now: float) -> None:
         key = str(query.key_expr)
@@ -168,6 +221,7 @@ class ZenohPlane:
         band = parts[3] if len(parts) == 5 else key
         channel = self.channels.get(band)
         if channel is None:
+            band = one_line(band, 40)
             self._refuse(query, f"unknown band {band!r} (bands: {', '.join(self.channels)})",
                          band=band, time_s=now)
             return
@@ -192,7 +246,7 @@ class ZenohPlane:
             except queue.Empty:
                 break
             try:
-                self._refuse(query, "the SITL is stopping")
+                self._refuse_quietly(query, "the SITL is stopping")
             finally:
                 query.drop()
         self._token.undeclare()
