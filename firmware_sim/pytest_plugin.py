@@ -79,9 +79,10 @@ _LOCKSTEP_OPTIONS = {"sysid", "seed", "params", "extra_args", "links", "tlogs"}
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers",
-        f"{MARKER}(speedup=5, sysid=1, seed=0, params={{}}, extra_args=()): configure the "
-        "amphib `sitl` fixture (params: vehicle parameters NAME=VALUE; extra_args: more "
-        "amphib-sitl options)")
+        f"{MARKER}(speedup=5, sysid=1, seed=0, params={{}}, extra_args=(), "
+        "zenoh_login=None): configure the amphib `sitl` fixture (params: vehicle parameters "
+        "NAME=VALUE; extra_args: more amphib-sitl options; zenoh_login: (user, password) for "
+        "a SITL started with --zenoh-users)")
     config.addinivalue_line(
         "markers",
         f"{LOCKSTEP_MARKER}(sysid=1, seed=0, params={{}}, extra_args=(), links=('2g4', '40m', "

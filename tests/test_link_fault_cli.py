@@ -112,7 +112,7 @@ def test_a_missing_sitl_is_one_line_and_exit_1() -> None:
     (["fault", "--band", "2g4", "corrupt", "--bit-rate", "10"], "does not apply"),
     (["fault", "--band", "2g4", "clear", "--duration", "3"], "clear takes"),
     (["fault", "--band", "2g4", "blackout", "--id", "3"], "go with KIND clear"),
-    (["fault", "--band", "2g4", "blackout", "--after", "-1"], "--after must be >= 0"),
+    (["fault", "--band", "2g4", "blackout", "--after", "-1"], "--after must be within 0..3600 s"),
     (["status", "--instance", "500"], "--instance must be within 0..99"),
     (["status", "--zenoh-connect", "nowhere"], "expected a zenoh endpoint"),
 ])

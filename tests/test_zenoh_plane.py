@@ -208,10 +208,10 @@ def test_each_fault_kind_acts_on_the_channel(faults: FaultClient, fault: dict,
 
 
 def test_a_bandwidth_cap_fills_the_radio_queue(faults: FaultClient) -> None:
-    faults.inject("2g4", {"kind": "bandwidth", "bit_rate_bps": 300.0, "direction": "down"})
+    faults.inject("2g4", {"kind": "bandwidth", "bit_rate_bps": 2200.0, "direction": "down"})
     time.sleep(0.4)
     link = faults.list("2g4")["link"]["down"]
-    assert link["queue_bytes"] > 200  # at 300 b/s the telemetry piles up in the buffer
+    assert link["queue_bytes"] > 200  # at 2.2 kb/s (the floor) the telemetry piles up
     assert [f["kind"] for f in link["faults"]] == ["bandwidth"]
 
 
