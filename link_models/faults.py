@@ -21,11 +21,12 @@ Kinds and their magnitudes (defaults in brackets):
 mapping band → channel with ``band=``), driven by simulated time.
 
 Every number is bounded by what the link models can mean, because a fault arrives from
-outside (the zenoh plane) and an absurd one used to kill a link for good. The bounds (``LIMITS``
+outside (the zenoh plane) and an absurd one used to kill a link for good. The bounds (``MAX_*``
 below, with why) hold per fault and, where faults add up, for the sum; a channel holds at most
 ``MAX_FAULTS_PER_CHANNEL`` faults, active and pending together. After a fault ends or is
-cleared the link works again within ``MAX_AFTERMATH_S``: frames already in flight keep their
-delay, and nothing a fault can set outlasts it by more.
+cleared the link works again: frames already in flight keep their delay, and each effect that
+can outlast a fault (a slowed buffer draining, frames held by latency) lasts at most
+``MAX_AFTERMATH_S`` more; both together, twice that.
 """
 
 from __future__ import annotations
@@ -57,9 +58,9 @@ MAX_BIT_FLIPS = 64
 
 # -- the bounds (docs/link_models.md, "Faults") ---------------------------------------------
 MAX_AFTERMATH_S = 10.0
-"""How long a fault may keep affecting a link after it ends: MAVLink peers call a link lost
-after 3-5 s of silence (MAVSDK 3 s, QGroundControl 3.5 s, MAVProxy 5 s), so a frame more
-than 10 s late is, to every peer, a frame lost; a blackout says that honestly."""
+"""How long one effect of a fault may outlast it (draining, or latency): MAVLink peers call a
+link lost after 3-5 s of silence (MAVSDK 3 s, QGroundControl 3.5 s, MAVProxy 5 s), so a frame
+more than 10 s late is, to every peer, a frame lost; a blackout says that honestly."""
 MAX_EXTRA_LATENCY_S = MAX_AFTERMATH_S
 """degrade ``extra_latency_s``, alone and summed over the active faults; also the ``delay_s``
 of duplicate and reorder faults. Delivery is in order, so a frame held this long holds up
