@@ -49,6 +49,7 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlProcess]:
 @pytest.fixture(scope="module")
 def session(sitl: SitlProcess) -> Iterator[zenoh.Session]:
     s = sitl.open_zenoh()
+    FaultClient(s, SYSID).list("2g4")  # asks until the queryable's declaration has arrived
     yield s
     s.close()
 
@@ -279,9 +280,22 @@ def _ask(client: zenoh.Session, n: int, timeout: float) -> tuple[list[str], thre
     return errors, done
 
 
+def _warm_up(p: ZenohPlane, client: zenoh.Session) -> None:
+    """Ask until one query is answered: the queryable's declaration has reached the client."""
+    for _ in range(100):
+        _, done = _ask(client, 1, timeout=0.5)
+        while not done.is_set():
+            p.service(0.0)
+            time.sleep(0.005)
+        if p.answered:
+            return
+        time.sleep(0.02)
+    raise AssertionError("the plane's queryable never answered")
+
+
 def test_a_flood_is_refused_busy_beyond_the_queue(plane) -> None:
     p, client, _ = plane
-    time.sleep(0.2)  # let the queryable's declaration reach the client
+    _warm_up(p, client)
     errors, done = _ask(client, MAX_QUEUED_QUERIES + 40, timeout=10.0)
     deadline = time.monotonic() + 5.0
     while len(errors) < 40 and time.monotonic() < deadline:  # nobody services meanwhile
@@ -291,7 +305,7 @@ def test_a_flood_is_refused_busy_beyond_the_queue(plane) -> None:
         p.service(step * 0.01)
         if done.wait(0.01):
             break
-    assert done.is_set() and p.answered == MAX_QUEUED_QUERIES and len(errors) == 40
+    assert done.is_set() and p.answered == 1 + MAX_QUEUED_QUERIES and len(errors) == 40
 
 
 def test_a_bug_in_a_handler_is_logged_and_refused_not_raised(plane, monkeypatch) -> None:
@@ -300,6 +314,7 @@ def test_a_bug_in_a_handler_is_logged_and_refused_not_raised(plane, monkeypatch)
     def broken(*_args: object, **_kw: object) -> dict:
         raise RuntimeError("a bug\nover two lines")
 
+    _warm_up(p, client)
     monkeypatch.setattr(zenoh_plane, "apply_request", broken)
     errors, done = _ask(client, 1, timeout=5.0)
     while not done.is_set():

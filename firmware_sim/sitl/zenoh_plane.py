@@ -136,21 +136,23 @@ class ZenohPlane:
     def _on_query(self, query: zenoh.Query) -> None:
         # Never touch the simulation from here: hand the query to the simulation thread, but
         # refuse at once what it would refuse anyway, so a flood costs no simulation time and
-        # the queue stays bounded.
-        try:
-            size = 0 if query.payload is None else len(query.payload)
-            if size > MAX_REQUEST_BYTES:
-                reason = f"the request is {size} bytes (at most {MAX_REQUEST_BYTES})"
-            elif self._requests.qsize() >= MAX_QUEUED_QUERIES:
-                reason = f"busy: {MAX_QUEUED_QUERIES} requests are waiting; ask again"
-            else:
-                self._requests.put(query)
-                return
-            self.refused += 1
-            query.reply_err(json.dumps({"ok": False, "sysid": self.sysid, "error": reason}))
-            query.drop()
-        except Exception:  # never let a query end zenoh's thread; it times out instead
-            pass
+        # the queue stays bounded. Nothing may end zenoh's thread: a query that breaks here
+        # times out at its sender instead.
+        with contextlib.suppress(Exception):
+            self._admit(query)
+
+    def _admit(self, query: zenoh.Query) -> None:
+        size = 0 if query.payload is None else len(query.payload)
+        if size > MAX_REQUEST_BYTES:
+            reason = f"the request is {size} bytes (at most {MAX_REQUEST_BYTES})"
+        elif self._requests.qsize() >= MAX_QUEUED_QUERIES:
+            reason = f"busy: {MAX_QUEUED_QUERIES} requests are waiting; ask again"
+        else:
+            self._requests.put(query)
+            return
+        self.refused += 1
+        query.reply_err(json.dumps({"ok": False, "sysid": self.sysid, "error": reason}))
+        query.drop()
 
     # -- the simulation thread -------------------------------------------------------------
     def service(self, now: float) -> None:
@@ -165,7 +167,7 @@ class ZenohPlane:
                 self._answer(query, now)
             except Exception as exc:  # a bug must not stop the vehicle: say so, refuse
                 self._log(f"internal error answering a fault request: "
-                              f"{type(exc).__name__}: {one_line(str(exc))}")
+                          f"{type(exc).__name__}: {one_line(str(exc))}")
                 self._refuse_quietly(query, "internal error; nothing applied")
             finally:
                 query.drop()
