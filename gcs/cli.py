@@ -10,7 +10,9 @@
 
 Vehicle commands connect to instance I's ground ports (``--instance``, default 0; ``--links``
 picks which) or to explicit ``--connect LINK=URL`` connection strings (``udpin:HOST:PORT``,
-``udpout:HOST:PORT``, ``tcp:HOST:PORT``). ``fly --lockstep`` needs no SITL: it flies the
+``udpout:HOST:PORT``, ``tcp:HOST:PORT``); ``--signing-key HEX`` or ``--signing-key-file PATH``
+signs what we send and accepts only signed frames, as ``amphib-sitl --signing-key`` does.
+``fly --lockstep`` needs no SITL: it flies the
 plan against the vehicle the plan describes, in its world, in this process on simulated time
 (``gcs.lockstep``), as fast as the CPU allows and the same on every run with the same seed.
 A user's mistake or a failed operation is one line on stderr and a non-zero exit: 1 when the
@@ -58,6 +60,26 @@ def _connection_options(p: argparse.ArgumentParser) -> None:
                    "first vehicle heard)")
     p.add_argument("--timeout", type=float, default=15.0, metavar="S",
                    help="seconds to wait for the vehicle (default 15)")
+    key = p.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", default=None, metavar="HEX",
+                     help="MAVLink 2 signing key, 64 hex digits (the vehicle's): sign what we "
+                     "send, accept only signed frames (and the radios' RADIO_STATUS)")
+    key.add_argument("--signing-key-file", default=None, metavar="PATH",
+                     help="the same key read from a file (64 hex digits), so that it is not "
+                     "on the command line for every user of the machine to see")
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    """The key ``--signing-key`` or ``--signing-key-file`` gives (UsageError if bad)."""
+    from protocols.signing import SigningKeyError, load_key_file, parse_key
+    try:
+        if getattr(args, "signing_key", None) is not None:
+            return parse_key(args.signing_key, "--signing-key")
+        if getattr(args, "signing_key_file", None) is not None:
+            return load_key_file(args.signing_key_file, "--signing-key-file")
+    except SigningKeyError as exc:
+        raise UsageError(f"amphib-gcs: {exc}") from None
+    return None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -140,7 +162,7 @@ def _instance(args: argparse.Namespace) -> int:
 async def _with_vehicle(args: argparse.Namespace, job: Callable[..., Awaitable[int]],
                         tlog_dir: Path | None = None) -> int:
     hz = getattr(args, "heartbeat_hz", 1.0)
-    async with GroundStation(_links(args), tlog_dir=tlog_dir,
+    async with GroundStation(_links(args), tlog_dir=tlog_dir, signing_key=_signing_key(args),
                              heartbeat_interval_s=1.0 / hz) as gs:
         vehicle = await gs.wait_vehicle(args.sysid, args.timeout)
         return await job(gs, vehicle)
@@ -169,6 +191,7 @@ def _fly(args: argparse.Namespace) -> int:
     from gcs.sequencer import Sequencer
     plan = _load_plan(args.plan)
     _links(args)  # usage mistakes first, before anything is opened
+    _signing_key(args)
     out: Path | None = args.out
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -247,6 +270,10 @@ def _fly_lockstep(args: argparse.Namespace) -> int:
         if not args.json:
             print(line, flush=True)
 
+    key = _signing_key(args)
+    if key is not None:  # both ends sign: the vehicle in this process has the key too
+        from dataclasses import replace
+        config = replace(config, signing_key=key)
     wall0 = time.perf_counter()
     summary = lockstep.fly_config(plan, config, out=out, links=names, log=progress,
                                   heartbeat_interval_s=1.0 / args.heartbeat_hz)

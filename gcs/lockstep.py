@@ -84,8 +84,8 @@ class _VehiclePort:
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
         return [(data, _GROUND) for data in self.pipe.take(limit)]
 
-    def send(self, data: bytes) -> None:
-        self.pipe.to_ground(data)
+    def send(self, data: bytes, peers: object = ()) -> None:
+        self.pipe.to_ground(data)  # one ground station at the far end: no peers to choose
 
     def close(self) -> None:
         self.pipe.from_ground.clear()
@@ -145,8 +145,12 @@ class Lockstep:
         config = self.config
         state = StateDir(config.state_dir, wipe=config.wipe and not self.restarts) \
             if config.state_dir else None
+        # A vehicle that restarts boots at 0 s, but its UNIX time (SYSTEM_TIME, its signing
+        # timestamps) goes on from where the world's clock is, as a real vehicle's GPS time
+        # does: else a signing ground station would take its frames for replays.
+        booted_us = round(asyncio.get_running_loop().time() * 1e6) if self.restarts else 0
         return Sitl(config, {n: _VehiclePort(n, p) for n, p in self._pipes.items()},
-                    state_dir=state, wall_epoch_us=LOCKSTEP_EPOCH_US, log=self._log)
+                    state_dir=state, wall_epoch_us=LOCKSTEP_EPOCH_US + booted_us, log=self._log)
 
     def _tick(self, loop: asyncio.AbstractEventLoop, max_sim_s: float) -> None:
         """At each 10 ms of simulated time (the loop's ``every``): the vehicle's physics up to
@@ -171,7 +175,9 @@ def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = No
     the ground station holds (each vehicle endpoint is there either way). ``tlog_dir``: the
     ground station's tlogs. ``max_sim_s``: ``LockstepTimeoutError`` when ``main`` has not
     returned by then. ``vehicle_log``: the vehicle's log lines (its STATUSTEXTs and the like).
-    ``station_options``: more ``GroundStation`` keyword arguments (``link_timeout_s``, ...)."""
+    ``station_options``: more ``GroundStation`` keyword arguments (``link_timeout_s``, ...);
+    the station signs with the vehicle's ``config.signing_key`` unless they say otherwise
+    (``{"signing_key": None}``: an unsigned station, which a signing vehicle ignores)."""
     names = list(links)
     unknown = [n for n in names if n not in LINKS]
     if unknown or not names:
@@ -180,7 +186,7 @@ def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = No
     if not (math.isfinite(max_sim_s) and max_sim_s > 0):
         raise LockstepError(f"max_sim_s {max_sim_s!r}: must be a number > 0")
     config = replace(config or SitlConfig(), speedup=math.inf, zenoh=False)
-    options = {"links": names, "tlog_dir": tlog_dir,
+    options = {"links": names, "tlog_dir": tlog_dir, "signing_key": config.signing_key,
                "heartbeat_interval_s": heartbeat_interval_s, **dict(station_options or {})}
 
     async def world() -> T:

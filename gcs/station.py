@@ -17,6 +17,15 @@ real vehicle, simulated time against a sped-up SITL (the clock learns the vehicl
 its ``time_boot_ms``), so the heartbeat, the link-loss timeout and the protocol retries count
 the same seconds as the vehicle. Tlog stamps are UNIX microseconds from ``stamp_us`` (the wall
 clock, unless lockstep gives simulated time on a fixed epoch).
+
+Receiving. Each datagram is parsed on its own, from a fresh state (``protocols.framing``): a
+truncated frame in one never eats the start of the next; a TCP link is a byte stream and keeps
+its decoder. With ``signing_key`` every frame we send is signed, its timestamp from the
+station's ``stamp_us`` clock (the wall clock; lockstep's simulated one on its epoch) and never
+behind the newest timestamp accepted from the vehicle, and every frame received must carry a
+good signature and a fresh timestamp (``protocols.signing``; one table for all links) or be a
+RADIO_STATUS, which a SiK radio injects unsigned. A ``udpin`` link answers the sender of the
+last datagram that held an accepted frame, not of any datagram.
 """
 
 from __future__ import annotations
@@ -38,6 +47,8 @@ from gcs.transport import Transport, make_transport
 from gcs.vehicle import Vehicle
 from protocols.base import encode, mavlink
 from protocols.command import statustext_message
+from protocols.framing import Decoded, StreamDecoder, decode_datagram, new_parser
+from protocols.signing import SigningClock, StreamTable, sign_with, timestamp_from_unix_us
 
 M = mavlink
 GCS_SYSID = 255
@@ -77,6 +88,8 @@ class _Link:
     monitor: LinkMonitor
     tlog: Any = None  # gcs.tlog.TlogWriter
     sent: int = 0
+    stream: StreamDecoder | None = None  # a byte stream's decoder (TCP); None: datagrams
+    rejected: int = 0  # frames dropped: broken, or refused by signing
 
 
 class GroundStation:
@@ -94,11 +107,17 @@ class GroundStation:
             raise GcsError("a ground station needs at least one link")
         if not 1 <= sysid <= 255:
             raise GcsError(f"ground station system id {sysid} is not 1-255")
+        if signing_key is not None and len(signing_key) != 32:
+            raise GcsError(f"signing key: must be 32 bytes, got {len(signing_key)}")
         self.sysid, self.compid = sysid, compid
         self.tlog_dir = None if tlog_dir is None else Path(tlog_dir)
         self.signing_key = signing_key
         self.clock = clock if clock is not None else StationClock()
         self._stamp_us = stamp_us
+        # Our signing timestamp follows stamp_us; one table judges every link's frames.
+        self.signing_clock = SigningClock(timestamp_from_unix_us(stamp_us()))
+        self.signing: StreamTable | None = None if signing_key is None else \
+            StreamTable(signing_key, self.signing_clock)
         # Transports by link name, made from the connection string unless given (lockstep's
         # in-memory links): each factory takes the on_data callback.
         self._transports = dict(transports or {})
@@ -134,14 +153,10 @@ class GroundStation:
 
     async def start(self) -> GroundStation:
         for name, url in self._urls.items():
-            parser = mavlink.MAVLink(None)
-            parser.robust_parsing = True
+            parser = new_parser()
             encoder = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
             if self.signing_key is not None:
-                for m in (parser, encoder):
-                    m.signing.secret_key = self.signing_key
-                    m.signing.link_id = len(self.links)
-                encoder.signing.sign_outgoing = True
+                sign_with(encoder, self.signing_key, len(self.links))
             monitor = LinkMonitor(name, self.sysid,
                                   **({} if self._link_timeout_s is None
                                      else {"timeout_s": self._link_timeout_s}))
@@ -149,6 +164,8 @@ class GroundStation:
             factory = self._transports.get(name)
             transport = factory(on_data) if factory is not None else make_transport(url, on_data)
             link = _Link(name, url, transport, parser, encoder, monitor)
+            if not getattr(transport, "datagrams", True):
+                link.stream = StreamDecoder(self.signing)
             if self.tlog_dir is not None:
                 from gcs.tlog import TlogWriter
                 self.tlog_dir.mkdir(parents=True, exist_ok=True)
@@ -249,6 +266,9 @@ class GroundStation:
                 lk.tlog.write(frame, self._stamp_us())
 
     def _send_on(self, lk: _Link, msg: mavlink.MAVLink_message) -> None:
+        if self.signing is not None:
+            self.signing_clock.advance_to(timestamp_from_unix_us(self._stamp_us()))
+            lk.encoder.signing.timestamp = self.signing_clock.next()
         frame = encode(msg, lk.encoder)
         if lk.transport.send(frame):
             lk.sent += 1
@@ -257,16 +277,23 @@ class GroundStation:
 
     # -- receiving --
 
+    def _decode(self, lk: _Link, data: bytes) -> Decoded:
+        if lk.stream is not None:
+            return lk.stream.feed(data)
+        decoded = decode_datagram(data, lk.parser, self.signing)
+        if decoded.messages:
+            # Valid MAVLink (signed, with signing on): only now is its sender our peer.
+            adopt = getattr(lk.transport, "adopt_sender", None)
+            if adopt is not None:
+                adopt()
+        return decoded
+
     def _on_data(self, name: str, data: bytes) -> None:
         lk = self.links[name]
         now = self.now()
-        try:
-            msgs = lk.parser.parse_buffer(data) or []
-        except mavlink.MAVError:
-            return
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                continue
+        decoded = self._decode(lk, data)
+        lk.rejected += decoded.rejected
+        for msg in decoded.messages:
             if lk.tlog is not None:
                 lk.tlog.write(bytes(msg.get_msgbuf()), self._stamp_us())
             boot_ms = getattr(msg, "time_boot_ms", None)

@@ -1,14 +1,17 @@
 """Byte transports for the ground station's links, named as pymavlink names them.
 
-- ``udpin:HOST:PORT``: listen there; reply to whoever last sent to us (the vehicle is the UDP
-  client in ArduPilot and PX4 SITL, and in ours: it sends to the ground port).
+- ``udpin:HOST:PORT``: listen there; reply to whoever last sent us valid MAVLink (the vehicle
+  is the UDP client in ArduPilot and PX4 SITL, and in ours: it sends to the ground port). The
+  transport knows no MAVLink: its owner calls ``adopt_sender()`` for a datagram that held an
+  accepted frame, so that a stray datagram cannot turn our replies elsewhere.
 - ``udpout:HOST:PORT``: send there from an ephemeral port and take the replies.
 - ``tcp:HOST:PORT``: connect as a client; reconnect if the connection drops.
 - ``MemoryTransport``: one end of a ``MemoryPipe``, a datagram pipe to something in the same
   process and event loop (lockstep's vehicle, a scripted vehicle in a test); no sockets.
 
 Each transport hands every received chunk to ``on_data(data)`` and sends with ``send(data)``,
-never blocking. Nothing here knows MAVLink.
+never blocking; ``datagrams`` says whether a chunk is a whole datagram (UDP, memory) or a
+piece of a byte stream (TCP). Nothing here knows MAVLink.
 """
 
 from __future__ import annotations
@@ -76,11 +79,14 @@ class _Datagrams(asyncio.DatagramProtocol):
 class UdpTransport:
     """``udpin`` or ``udpout`` (see the module docstring)."""
 
+    datagrams = True
+
     def __init__(self, endpoint: Endpoint, on_data: OnData) -> None:
         self.endpoint = endpoint
         self.on_data = on_data
         self.peer: tuple[str, int] | None = (
             (endpoint.host, endpoint.port) if endpoint.kind == "udpout" else None)
+        self._delivering: tuple[str, int] | None = None  # the sender of the datagram in hand
         self.local: tuple[str, int] | None = None
         self.send_errors = 0
         self.unsent = 0  # sends dropped because no peer is known yet (udpin before traffic)
@@ -103,9 +109,17 @@ class UdpTransport:
         self.local = transport.get_extra_info("sockname")[:2]
 
     def _received(self, data: bytes, addr: tuple[str, int]) -> None:
-        if self.endpoint.kind == "udpin":
-            self.peer = addr
-        self.on_data(data)
+        self._delivering = (addr[0], addr[1])
+        try:
+            self.on_data(data)
+        finally:
+            self._delivering = None
+
+    def adopt_sender(self) -> None:
+        """The datagram being delivered held valid MAVLink: a ``udpin`` link answers its
+        sender from now on (called from within ``on_data``)."""
+        if self.endpoint.kind == "udpin" and self._delivering is not None:
+            self.peer = self._delivering
 
     def send(self, data: bytes) -> bool:
         if self._transport is None or self.peer is None:
@@ -122,6 +136,8 @@ class UdpTransport:
 
 class TcpTransport:
     """``tcp:HOST:PORT`` as a client that keeps reconnecting."""
+
+    datagrams = False
 
     def __init__(self, endpoint: Endpoint, on_data: OnData) -> None:
         self.endpoint = endpoint
@@ -221,6 +237,8 @@ class MemoryPipe:
 
 class MemoryTransport:
     """The ground station's end of a ``MemoryPipe``."""
+
+    datagrams = True
 
     def __init__(self, pipe: MemoryPipe, on_data: OnData) -> None:
         self.pipe = pipe

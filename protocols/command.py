@@ -35,6 +35,7 @@ import logging
 import math
 import struct
 import unicodedata
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -79,6 +80,11 @@ REPEAT_WINDOW_S = 3.0
 
 It must cover the client's whole retry span between two attempts (one timeout, at most 3 s);
 longer would risk treating a deliberate second command as a resend."""
+
+MAX_SERVED = 256
+"""How many (sender, command) answers the server remembers for resends. Bounded, and expired
+oldest first: a flood of commands from made-up senders must cost neither memory nor a scan of
+every entry per command (which once slowed a flooded vehicle to a crawl)."""
 
 STATUSTEXT_LEN = 50
 """STATUSTEXT.text is char[50]: NUL-terminated only when shorter."""
@@ -513,7 +519,9 @@ class CommandServer:
         self.handler = handler
         self.repeat_window = repeat_window
         # The latest request per (sender, command id), for recognising resends.
-        self._served: dict[tuple[Peer, int], _Served] = {}
+        # Oldest answer first (each answer moves its entry to the end): expiry looks only at
+        # the front.
+        self._served: OrderedDict[tuple[Peer, int], _Served] = OrderedDict()
         # Every request left IN_PROGRESS, including ones a newer request (an update) replaced
         # in _served: the vehicle may still complete them.
         self._running: dict[_RunKey, CommandRequest] = {}
@@ -539,11 +547,15 @@ class CommandServer:
         if served is not None and self._is_resend(request, served):
             self.repeats += 1
             served.answered_at = now
+            self._served.move_to_end(slot)
             return self._answer(served.request, served.outcome)
         outcome = self._decide(request)
         if outcome.result == mavlink.MAV_RESULT_IN_PROGRESS:
             self._running[_run_key(request)] = request
         self._served[slot] = _Served(request, request.key(), outcome, now)
+        self._served.move_to_end(slot)
+        while len(self._served) > MAX_SERVED:
+            self._served.popitem(last=False)  # the oldest answer: its resend runs anew
         return self._answer(request, outcome)
 
     def tick(self, now: float) -> list[mavlink.MAVLink_message]:
@@ -649,15 +661,18 @@ class CommandServer:
         served = self._served.get((request.sender, request.command))
         if served is not None and served.key == request.key():
             served.outcome, served.answered_at = outcome, now
+            self._served.move_to_end((request.sender, request.command))
 
     def _expire(self, now: float) -> None:
-        stale = [
-            slot
-            for slot, s in self._served.items()
-            if now - s.answered_at > self.repeat_window
-            and (slot[0], slot[1], s.key) not in self._running
-        ]
-        for slot in stale:
+        # From the front (the oldest answers) until one is fresh; a running command's entry
+        # is kept (moved behind) since the vehicle may still complete it.
+        for _ in range(len(self._served)):
+            slot, s = next(iter(self._served.items()))
+            if now - s.answered_at <= self.repeat_window:
+                return
+            if (slot[0], slot[1], s.key) in self._running:
+                self._served.move_to_end(slot)
+                continue
             del self._served[slot]
 
 

@@ -705,7 +705,15 @@ class MissionServer:
     must also hold together (``fence_problem``).
 
     Time ``now`` is float seconds from the caller's clock. ``rerequest_s`` (1.0 s) and
-    ``give_up_s`` (8.0 s) are ArduPilot's upload timeouts.
+    ``give_up_s`` (8.0 s) are ArduPilot's upload timeouts. ``max_items``: a MISSION_COUNT
+    above it is answered MAV_MISSION_NO_SPACE at once, and starts nothing.
+
+    One upload at a time: a MISSION_COUNT from another peer meanwhile is DENIED, unless the
+    host's ``ground_station(peer)`` says the newcomer is an established ground station (it
+    sends GCS HEARTBEATs) and the uploader is not: the stalled or hostile upload of a sender
+    that never said it was a ground station is then cancelled (OPERATION_CANCELLED to it,
+    ``UploadFailed``) and the ground station's starts, rather than being locked out for
+    ``give_up_s``. ``ground_station`` None: nobody outranks anybody.
     """
 
     def __init__(
@@ -748,6 +756,8 @@ class MissionServer:
         #: Set by the host while the mission must not be cleared (ArduPilot refuses to clear
         #: a running mission): the reason, which the refusal's event carries.
         self.clear_refusal: str | None = None
+        #: Set by the host: whether a peer is an established ground station (class docstring).
+        self.ground_station: Callable[[Peer], bool] | None = None
 
     # -- state -----------------------------------------------------------------------------
 
@@ -773,6 +783,11 @@ class MissionServer:
     def busy(self) -> bool:
         """An upload is in progress."""
         return self._upload is not None
+
+    @property
+    def uploader(self) -> Peer | None:
+        """Who the upload in progress is from (None: no upload)."""
+        return None if self._upload is None else self._upload.peer
 
     @property
     def _state(self) -> _Up:
@@ -892,7 +907,13 @@ class MissionServer:
                 event = "ITEM_AHEAD"
         elif up is not None and event in ("COUNT", "ACK", "CLEAR"):
             event += "_SAME" if peer == up.peer else "_OTHER"
+            if event == "COUNT_OTHER" and self._outranks(peer, up.peer):
+                event = "COUNT_GCS_OVER_OTHER"
         return self._dispatch(event, msg, peer, now)
+
+    def _outranks(self, newcomer: Peer, uploader: Peer) -> bool:
+        known = self.ground_station
+        return known is not None and known(newcomer) and not known(uploader)
 
     def _dispatch(self, event: str, msg: Msg | None, peer: Peer, now: float) -> list[Msg]:
         handler = _SERVER_UPLOAD_TABLE.get((self._state, event))
@@ -953,6 +974,17 @@ class MissionServer:
         # self._ended stays: another peer's lost final ACK can still be repeated meanwhile.
         self._upload = _Upload(peer, count, last_progress=now, mission_type=mission_type)
         return self._request(self._upload, now)
+
+    def _t_take_over(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
+        # A ground station's upload replaces one from a sender that never said it was one.
+        up = self._upload
+        assert up is not None
+        why = (f"replaced by an upload from ground station {peer.system}/{peer.component} "
+               f"after {up.expected} of {up.count} items")
+        self._end(_Ended(up.peer, None, CANCELLED, up.mission_type))
+        self._events.append(UploadFailed(CANCELLED, MissionRejectedError(why, CANCELLED),
+                                         up.peer, up.mission_type))
+        return [_ack(up.peer, CANCELLED, up.mission_type), *self._t_start(msg, peer, now)]
 
     def _t_deny(self, msg: Msg, peer: Peer, now: float) -> list[Msg]:
         # Busy with someone else's upload. Their transfer is not disturbed.
@@ -1055,14 +1087,16 @@ _SERVER_KINDS = frozenset(
 _ServerHandler = Callable[[MissionServer, Msg | None, Peer, float], list[Msg]]
 
 #: The server's upload state machine: (state, event) -> transition. Events: COUNT, ITEM_*,
-#: ACK_*, CLEAR_* from a peer (_SAME = the uploader, _OTHER = anyone else); REREQUEST and
-#: GIVE_UP from tick(). Pairs not listed are ignored.
+#: ACK_*, CLEAR_* from a peer (_SAME = the uploader, _OTHER = anyone else; COUNT_GCS_OVER_OTHER
+#: = an established ground station while the uploader is not one); REREQUEST and GIVE_UP from
+#: tick(). Pairs not listed are ignored.
 _SERVER_UPLOAD_TABLE: dict[tuple[_Up, str], _ServerHandler] = {
     (_Up.IDLE, "COUNT"): MissionServer._t_start,
     (_Up.IDLE, "CLEAR"): MissionServer._t_clear,
     (_Up.IDLE, "ITEM_OTHER"): MissionServer._t_repeat_ack,
     (_Up.RECEIVING, "COUNT_SAME"): MissionServer._t_start,  # the uploader restarts
     (_Up.RECEIVING, "COUNT_OTHER"): MissionServer._t_deny,
+    (_Up.RECEIVING, "COUNT_GCS_OVER_OTHER"): MissionServer._t_take_over,
     (_Up.RECEIVING, "ITEM_EXPECTED"): MissionServer._t_item,
     (_Up.RECEIVING, "ITEM_OLD"): MissionServer._t_ignore,  # duplicate
     (_Up.RECEIVING, "ITEM_AHEAD"): MissionServer._t_rerequest,  # out of order: ask again

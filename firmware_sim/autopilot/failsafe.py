@@ -88,6 +88,9 @@ LEVEL_NAMES = ("ok", "low", "critical")
 
 
 PERIOD_SAMPLES = 4
+# Ground stations remembered: a flood of GCS heartbeats from made-up system ids must not grow
+# the table the failsafe reads every step. The one heard longest ago makes room.
+MAX_GCS_SOURCES = 16
 GcsSource = tuple[str, int, int]  # (link, system, component) of a ground station's heartbeats
 
 
@@ -107,6 +110,10 @@ class GcsMonitor:
                   ) -> None:
         source = (link, system, component)
         before = self.last_by_source.get(source)
+        if before is None and len(self.last_by_source) >= MAX_GCS_SOURCES:
+            oldest = min(self.last_by_source, key=self.last_by_source.__getitem__)
+            del self.last_by_source[oldest]
+            self._intervals.pop(oldest, None)
         if before is not None and now > before:
             recent = self._intervals.setdefault(source, [])
             recent.append(now - before)

@@ -23,6 +23,7 @@ from firmware_sim.autopilot.targets import (
     altitude_above_home,
     command_lat_lon,
 )
+from firmware_sim.sitl.streams import IntervalRefusedError
 from protocols.base import mavlink
 from protocols.command import CommandOutcome, CommandRequest
 
@@ -134,12 +135,15 @@ def _set_message_interval(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now:
     msg_id, interval_us = req.param(1), req.param(2)
     if not _finite(msg_id, interval_us) or msg_id < 0 or msg_id != int(msg_id):
         return CommandOutcome.denied("set message interval: bad message id or interval")
-    if interval_us == 0:
-        ok = ep.streams.reset(int(msg_id), now)
-    elif interval_us < 0:
-        ok = ep.streams.set_interval(int(msg_id), None, now)
-    else:
-        ok = ep.streams.set_interval(int(msg_id), interval_us / 1e6, now)
+    try:
+        if interval_us == 0:
+            ok = ep.streams.reset(int(msg_id), now)
+        elif interval_us < 0:
+            ok = ep.streams.set_interval(int(msg_id), None, now)
+        else:
+            ok = ep.streams.set_interval(int(msg_id), interval_us / 1e6, now)
+    except IntervalRefusedError as exc:  # the link cannot carry it (streams.min_interval_s)
+        return CommandOutcome.denied(f"interval {exc}")
     if not ok:
         return CommandOutcome.denied(f"set message interval: message {int(msg_id)} is not "
                                      "streamed by this vehicle")

@@ -1,77 +1,107 @@
 """One MAVLink endpoint of the vehicle: a datagram port (a UDP socket or an in-memory link),
-its link seam, its own MAVLink encoder (sequence numbers and signing per link) and decoder, and
-its own stream rates."""
+its link seam, its own MAVLink encoder (sequence numbers and signing link id), its stream
+rates and the senders it sends telemetry to.
+
+Receiving. Each datagram is parsed on its own, from a fresh state (``protocols.framing``), so
+a truncated frame from one sender never eats the next sender's frame. With signing on, every
+frame is checked by the vehicle's one ``StreamTable`` (shared by all three endpoints, so a
+frame captured on one link is a replay on the others) before anything acts on it. A sender is
+learned as a peer (``peers.PeerTable``) only from a datagram that held an accepted frame. A
+radio endpoint judges the sender as its datagram arrives, before the air (the radio's ground
+side knows who is plugged into it), and decodes what the air hands up afterwards.
+
+Sending. The timestamp of every signed frame comes from the vehicle's ``SigningClock``, which
+follows its clock (``Sitl``), not a counter of frames.
+"""
 
 from __future__ import annotations
 
+from collections import Counter
+
 from firmware_sim.sitl.link_seam import LinkSeam, PassThrough
+from firmware_sim.sitl.peers import PeerTable
 from firmware_sim.sitl.streams import StreamSchedule
 from firmware_sim.sitl.udp import DatagramPort
 from protocols.base import encode, mavlink
+from protocols.framing import Decoded, decode_datagram, new_parser
+from protocols.signing import SigningClock, StreamTable, Verdict, sign_with
 
 LINK_IDS = {"wired": 0, "2g4": 1, "40m": 2}
+M = mavlink
 
 
 class MavEndpoint:
-    """Decode what arrives, encode what leaves, through the seam."""
+    """Decode what arrives, encode what leaves, through the seam (module docstring).
+    ``signing``: the vehicle's stream table (its key and clock), None when signing is off;
+    ``assumed_period_s``: a ground station's heartbeat period until measured (peers)."""
 
     def __init__(self, name: str, port: DatagramPort, system: int, component: int = 1,
-                 seam: LinkSeam | None = None, signing_key: bytes | None = None,
-                 now: float = 0.0, sign_epoch_us: int = 0) -> None:
+                 seam: LinkSeam | None = None, signing: StreamTable | None = None,
+                 now: float = 0.0, assumed_period_s: float = 1.0) -> None:
         self.name = name
         self.port = port
         self.seam: LinkSeam = seam or PassThrough()
+        self._direct = isinstance(self.seam, PassThrough)
         self.streams = StreamSchedule(name, now)
+        self.peers = PeerTable(assumed_period_s=assumed_period_s)
         self._enc = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
-        self._dec = mavlink.MAVLink(None)
-        self._dec.robust_parsing = True
-        if signing_key is not None:
-            # Signing timestamps count 10 µs units since 2015-01-01 (mavlink.io signing).
-            stamp = max(0, sign_epoch_us - 1420070400 * 1_000_000) // 10
-            for m in (self._enc, self._dec):
-                m.signing.secret_key = signing_key
-                m.signing.link_id = LINK_IDS.get(name, 3)
-                m.signing.timestamp = stamp
-                m.signing.allow_unsigned_callback = None
-            self._enc.signing.sign_outgoing = True
+        self._parser = new_parser()
+        self.signing = signing
+        self._clock: SigningClock | None = None
+        if signing is not None:
+            sign_with(self._enc, signing.key, LINK_IDS.get(name, 3))
+            self._clock = signing.clock
         self.rejected_frames = 0
+        self.refused: Counter[Verdict] = Counter()  # by signing verdict, since the start
 
     def poll(self, now: float, limit: int = 256) -> list[mavlink.MAVLink_message]:
-        """Decoded messages that arrived (bad frames are counted and dropped)."""
+        """Decoded messages that arrived and were accepted (the rest are counted)."""
         out: list[mavlink.MAVLink_message] = []
-        for datagram, _addr in self.port.receive(limit):
+        for datagram, addr in self.port.receive(limit):
+            if self._direct:
+                decoded = self._decode(datagram)
+                self._learn(addr, decoded, now)
+                out.extend(decoded.messages)
+                continue
+            # Who sent it is known here, before the air; nothing is kept from this look.
+            self._learn(addr, decode_datagram(datagram, self._parser, self.signing,
+                                              commit=False), now)
             for delivered in self.seam.uplink(datagram, now):
-                out.extend(self._decode(delivered))
+                out.extend(self._decode(delivered).messages)
         return out
 
-    def _decode(self, data: bytes) -> list[mavlink.MAVLink_message]:
-        try:
-            msgs = self._dec.parse_buffer(data) or []
-        except Exception:  # a hostile datagram must never stop the vehicle
-            self.rejected_frames += 1
-            return []
-        good = []
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.rejected_frames += 1
-            else:
-                good.append(msg)
-        return good
+    def _decode(self, datagram: bytes) -> Decoded:
+        decoded = decode_datagram(datagram, self._parser, self.signing)
+        self.rejected_frames += decoded.rejected
+        self.refused.update(decoded.refused)
+        return decoded
+
+    def _learn(self, addr: tuple[str, int], decoded: Decoded, now: float) -> None:
+        if not decoded.messages:
+            return  # nothing valid (or nothing signed): the sender is not a peer
+        gcs = any(m.get_msgId() == M.MAVLINK_MSG_ID_HEARTBEAT and m.type == M.MAV_TYPE_GCS
+                  for m in decoded.messages)
+        self.peers.heard(addr, now, gcs)
 
     def send(self, msgs: list[mavlink.MAVLink_message], now: float) -> None:
+        peers = self.peers.addresses
         for msg in msgs:
+            if self._clock is not None:
+                self._enc.signing.timestamp = self._clock.next()
             frame = encode(msg, self._enc)
             for out in self.seam.downlink(frame, now):
-                self.port.send(out)
+                self.port.send(out, peers)
 
     def tick(self, now: float) -> list[mavlink.MAVLink_message]:
         """Deliver what the seam held back; returns uplink messages now due."""
         down, up = self.seam.tick(now)
-        for frame in down:
-            self.port.send(frame)
+        if down:
+            peers = self.peers.addresses
+            for frame in down:
+                self.port.send(frame, peers)
         out: list[mavlink.MAVLink_message] = []
         for frame in up:
-            out.extend(self._decode(frame))
+            out.extend(self._decode(frame).messages)
         return out
 
     def close(self) -> None:

@@ -26,6 +26,9 @@ PARAMS_FILE = "params.json"
 MISSION_FILE = "mission.json"
 FENCE_FILE = "fence.json"
 RALLY_FILE = "rally.json"
+# The MAVLink signing timestamp must never go backwards, across restarts too (mavlink.io):
+# kept apart from the parameters and the mission, and not forgotten by --wipe.
+SIGNING_FILE = "signing.json"
 FORMAT_VERSION = 1
 
 
@@ -129,6 +132,19 @@ class StateDir:
 
     def save_rally(self, items: list[dict[str, Any]]) -> None:
         self._queue(RALLY_FILE, items)
+
+    def load_signing_timestamp(self) -> int:
+        """The saved signing timestamp (0 when none): the vehicle starts at least there."""
+        data = self._load(SIGNING_FILE, dict) or {}
+        stamp = data.get("timestamp", 0)
+        if not isinstance(stamp, int) or stamp < 0:
+            raise StateDirError(f"{self.root / SIGNING_FILE}: timestamp {stamp!r} is not a "
+                                "whole number >= 0; remove the file")
+        return stamp
+
+    def save_signing_timestamp(self, timestamp: int) -> None:
+        """Queue the signing timestamp the vehicle will not have passed before the next save."""
+        self._queue(SIGNING_FILE, {"timestamp": int(timestamp)})
 
     def take_errors(self) -> list[str]:
         """The writes that failed since the last call, one line each (what and why)."""

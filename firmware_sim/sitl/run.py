@@ -86,6 +86,7 @@ def run(config: SitlConfig, duration_s: float | None = None,
     pacer = Pacer(config.speedup, time.monotonic())
     try:
         while not stop and (duration_s is None or sitl.time_s < duration_s):
+            sitl.observe_wall_clock(time.time_ns() // 1000)  # the signing timestamp's floor
             for _ in range(COMMS_DIVIDER):
                 sitl.step()
             if plane is not None:

@@ -1,13 +1,15 @@
 """A MAVLink UDP endpoint as ArduPilot and PX4 SITL have it: the vehicle is the client.
 
-It sends to a ground address (its default peer) and answers whoever else talks to it there.
-Thin I/O only: datagrams in, datagrams out; parsing and protocols live elsewhere.
+It sends to a ground address (its default peer) and to the peers its owner names: the
+senders it has heard valid MAVLink from (``peers.PeerTable``; a datagram alone teaches
+nothing). Thin I/O only: datagrams in, datagrams out; parsing and protocols live elsewhere.
 """
 
 from __future__ import annotations
 
 import errno
 import socket
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -51,17 +53,20 @@ class DatagramPort(Protocol):
 
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]: ...
 
-    def send(self, data: bytes) -> None: ...
+    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = ()) -> None:
+        """To the default peer and to each of ``peers`` (a port with one far end, such as
+        lockstep's pipe, ignores them)."""
+        ...
 
     def close(self) -> None: ...
 
 
 class UdpEndpoint:
-    """A non-blocking UDP socket bound to ``bind``, sending to ``peer`` and to every address
-    that has sent to it (at most ``max_peers``, newest kept)."""
+    """A non-blocking UDP socket bound to ``bind``, sending to ``peer`` and to the peers each
+    send names."""
 
-    def __init__(self, name: str, peer: Address, bind: Address = Address("127.0.0.1", 0),
-                 max_peers: int = 8) -> None:
+    def __init__(self, name: str, peer: Address, bind: Address = Address("127.0.0.1", 0)
+                 ) -> None:
         self.name = name
         self.default_peer = (peer.host, peer.port)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -73,8 +78,6 @@ class UdpEndpoint:
                 raise PortInUseError(exc.errno, f"{name}: {bind} is already in use") from None
             raise
         self._sock.setblocking(False)
-        self._peers: list[tuple[str, int]] = [self.default_peer]
-        self._max_peers = max_peers
         self.sent_datagrams = 0
         self.received_datagrams = 0
         self.send_errors = 0
@@ -84,12 +87,8 @@ class UdpEndpoint:
         host, port = self._sock.getsockname()[:2]
         return Address(host, port)
 
-    @property
-    def peers(self) -> list[tuple[str, int]]:
-        return list(self._peers)
-
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
-        """Every datagram waiting (up to ``limit``), learning new peers on the way."""
+        """Every datagram waiting (up to ``limit``), with its sender."""
         out: list[tuple[bytes, tuple[str, int]]] = []
         for _ in range(limit):
             try:
@@ -99,18 +98,14 @@ class UdpEndpoint:
             except OSError:
                 # ICMP port-unreachable from an earlier send surfaces here on Linux: ignore.
                 continue
-            addr = (addr[0], addr[1])
-            if addr not in self._peers:
-                self._peers.append(addr)
-                if len(self._peers) > self._max_peers:
-                    del self._peers[1]  # keep the default peer, drop the oldest learned
             self.received_datagrams += 1
-            out.append((data, addr))
+            out.append((data, (addr[0], addr[1])))
         return out
 
-    def send(self, data: bytes) -> None:
-        """Send one datagram to every peer; a peer that is not listening is not an error."""
-        for addr in self._peers:
+    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = ()) -> None:
+        """Send one datagram to the default peer and to ``peers``; a peer that is not
+        listening is not an error."""
+        for addr in (self.default_peer, *(p for p in peers if p != self.default_peer)):
             try:
                 self._sock.sendto(data, addr)
                 self.sent_datagrams += 1

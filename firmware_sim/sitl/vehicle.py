@@ -28,8 +28,9 @@ from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.sitl import commands, ftp, telemetry
 from firmware_sim.sitl.endpoint import MavEndpoint
 from firmware_sim.sitl.link_seam import LinkSeam
+from firmware_sim.sitl.peers import HOLD_BEATS
 from firmware_sim.sitl.persistence import StateDir
-from firmware_sim.sitl.repeats import REPEAT_INTERVAL_S, RepeatGate
+from firmware_sim.sitl.repeats import REPEAT_INTERVAL_S, LineBudget, RepeatGate
 from firmware_sim.sitl.udp import Address, DatagramPort, UdpEndpoint
 from firmware_sim.vehicle.battery import MAV_BATTERY_TYPE_LIPO, MAV_BATTERY_TYPE_NIMH
 from firmware_sim.vehicle.dynamics import D_HULL_DEPTH
@@ -40,7 +41,7 @@ from firmware_sim.world.fluids import fluid
 from firmware_sim.world.world import World
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
-from protocols.base import mavlink
+from protocols.base import Peer, mavlink
 from protocols.command import (
     CommandOutcome,
     CommandRequest,
@@ -62,6 +63,7 @@ from protocols.mission import (
     UploadFailed,
 )
 from protocols.params import ParamServer
+from protocols.signing import UNITS_PER_S, SigningClock, StreamTable, timestamp_from_unix_us
 
 M = mavlink
 LINKS = ("2g4", "40m", "wired")
@@ -75,6 +77,15 @@ COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 # SET_POSITION_TARGET_* by the short name their refusals carry (a STATUSTEXT holds 50 characters)
 TARGET_MESSAGES = {"SET_POSITION_TARGET_GLOBAL_INT": "POS_TARGET_GLOBAL",
                    "SET_POSITION_TARGET_LOCAL_NED": "POS_TARGET_LOCAL"}
+# The most items a mission (or fence, or rally list) may have: a MISSION_COUNT above it is
+# answered NO_SPACE at once. ArduPilot's limit is its storage (15 bytes a command in the
+# board's mission area: several hundred on common boards); 700 is of that order, and far above
+# any plan here, while a count of 65535 from anyone cannot start an upload that holds the
+# mission protocol for its 8 s timeout.
+MISSION_MAX_ITEMS = 700
+# The signing timestamp is saved ahead of itself: the file holds a value the vehicle will not
+# pass before its next save (it saves again halfway), so a restart never reuses a timestamp.
+SIGNING_RESERVE = 60 * UNITS_PER_S
 
 
 @dataclass(frozen=True)
@@ -185,7 +196,9 @@ class Sitl:
             saved_fence, saved_rally = [], []
         self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission,
                                      supported_types=(MISSION, FENCE, RALLY),
-                                     fence=saved_fence, rally=saved_rally)
+                                     fence=saved_fence, rally=saved_rally,
+                                     max_items=MISSION_MAX_ITEMS)
+        self.mission.ground_station = self._is_ground_station
         if saved_mission:
             self.autopilot.set_mission(list(saved_mission))
         self.autopilot.set_fence(saved_fence)
@@ -198,10 +211,12 @@ class Sitl:
                                   radio_status_interval_s=1.0)
         self.channels = {link: seam for link, seam in seams.items()
                          if isinstance(seam, BandChannel)}
+        self._init_signing(wall_epoch_us)
         self.endpoints: dict[str, MavEndpoint] = {
             link: MavEndpoint(link, ports[link], config.sysid, 1,
                               None if link == "wired" else seams.get(link),
-                              config.signing_key, 0.0, wall_epoch_us)
+                              self.signing, 0.0,
+                              assumed_period_s=self.autopilot.gcs.assumed_period_s)
             for link in LINKS}
         self.command_servers = {
             link: CommandServer(config.sysid, 1, self._command_handler(ep))
@@ -213,8 +228,74 @@ class Sitl:
         self._mission_link = "wired"
         self._outbox: dict[str, list] = {link: [] for link in self.endpoints}
         self._target_refusals = RepeatGate()
+        # Refusals are logged at a bounded rate: a flood costs a few lines a second.
+        self._refusals = LineBudget(self.log)
+        self._log_interval_s = REPEAT_INTERVAL_S * (
+            config.speedup if math.isfinite(config.speedup) and config.speedup > 1.0 else 1.0)
+        self._refused_told: dict[str, int] = {link: 0 for link in self.endpoints}
         self.internal_errors = 0
         self._text_id = 0  # the last id of a multi-chunk STATUSTEXT
+
+    # -- signing ---------------------------------------------------------------------------
+    def _init_signing(self, wall_epoch_us: int) -> None:
+        """One signing clock and one stream table for all three links (``protocols.signing``):
+        the clock starts at the vehicle's UNIX time, or past the saved timestamp."""
+        self.signing_clock = SigningClock(timestamp_from_unix_us(wall_epoch_us))
+        self.signing: StreamTable | None = None
+        self.wall_clock_us: int | None = None
+        self._signing_saved = 0
+        if self.config.signing_key is None:
+            return
+        self.signing = StreamTable(self.config.signing_key, self.signing_clock)
+        if self.state_dir is not None:
+            self.signing_clock.advance_to(self.state_dir.load_signing_timestamp())
+
+    def observe_wall_clock(self, unix_us: int) -> None:
+        """The wall clock now, from whoever runs the vehicle against it (``run``). The
+        signing timestamp follows the simulated clock on its wall epoch (ahead of the wall
+        when sped up) but never falls behind the wall clock: a client started later, whose
+        own timestamp is the wall clock, refuses a new stream more than a minute behind it.
+        As a real ArduPilot raises its timestamp to the GPS time. Lockstep, which reads no
+        wall clock, never calls this: its timestamps count from its fixed epoch."""
+        self.wall_clock_us = unix_us
+
+    def _advance_signing_clock(self, now: float) -> None:
+        clock = self.signing_clock
+        clock.advance_to(timestamp_from_unix_us(self._epoch_us + int(now * 1e6)))
+        if self.wall_clock_us is not None:
+            clock.advance_to(timestamp_from_unix_us(self.wall_clock_us))
+        if self.signing is not None and self.state_dir is not None and \
+                clock.timestamp >= self._signing_saved - SIGNING_RESERVE // 2:
+            self._signing_saved = clock.timestamp + SIGNING_RESERVE
+            self.state_dir.save_signing_timestamp(self._signing_saved)
+
+    def _report_refused_frames(self, now: float) -> None:
+        """Frames refused by signing, in one line per link at most every interval."""
+        for link, ep in self.endpoints.items():
+            total = sum(ep.refused.values())
+            if total == self._refused_told[link]:
+                continue
+            kinds = ", ".join(f"{verdict.value} {n}" for verdict, n in ep.refused.items() if n)
+            if self._refusals.line(("signing", link), f"{link}: frames refused by signing "
+                                   f"({kinds} since the start)", now, self._log_interval_s):
+                self._refused_told[link] = total
+
+    def _is_ground_station(self, peer: Peer) -> bool:
+        """``peer`` has sent GCS HEARTBEATs lately on some link (the mission protocol lets
+        it take over an upload from a sender that never did)."""
+        gcs = self.autopilot.gcs
+        now = self.time_s
+        return any(
+            (system, component) == (peer.system, peer.component)
+            and now - last <= HOLD_BEATS * max(1.0, gcs.period_s((link, system, component)))
+            for (link, system, component), last in gcs.last_by_source.items())
+
+    def _tell_refusal(self, ep: MavEndpoint, key: tuple, line: str, text: str,
+                      now: float) -> None:
+        """A refusal that has no ACK to travel in: logged and told in a STATUSTEXT at a
+        bounded rate (``LineBudget``), so that a flood neither fills stderr nor the links."""
+        if self._refusals.line(key, f"{line} on {ep.name}: {text}", now, self._log_interval_s):
+            self.broadcast([statustext_message(text, M.MAV_SEVERITY_WARNING)])
 
     # -- simulated time --------------------------------------------------------------------
     @property
@@ -247,6 +328,7 @@ class Sitl:
 
     def service_links(self) -> None:
         now = self.time_s
+        self._advance_signing_clock(now)
         # ArduPilot refuses to clear a mission that is being flown.
         self.mission.clear_refusal = "mission running" if self.autopilot.mission.running \
             else None
@@ -265,6 +347,8 @@ class Sitl:
             if link not in self.channels:  # radio links are paced by their buffer, below
                 self._outbox[link].extend(self.param_servers[link].tick(now))
         self._outbox[self._mission_link].extend(self.mission.tick(now))
+        self._report_refused_frames(now)
+        self._refusals.flush(now, self._log_interval_s)
         self._after_protocols()
         self._drain_autopilot_events()
         snapshot = None
@@ -314,24 +398,33 @@ class Sitl:
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._outbox[ep.name].extend(self.command_servers[ep.name].receive(msg, now))
         elif kind.startswith("MISSION_"):
-            self._mission_link = ep.name
-            # An upload waits on its uploader in the uploader's own time: a client on wall
-            # time is neither dropped ten times too early at 10x nor asked again ten times a
-            # second (MAVSDK counts each repeated request as one of its five retries).
-            scale = self.autopilot.gcs.time_scale((ep.name, msg.get_srcSystem(),
-                                                   msg.get_srcComponent()))
-            self.mission.rerequest_s = ARDUPILOT_REREQUEST_S * scale
-            self.mission.give_up_s = ARDUPILOT_GIVE_UP_S * scale
             self._outbox[ep.name].extend(self.mission.receive(msg, now))
+            if self.mission.uploader == Peer.of(msg):
+                # The upload's re-requests go where the uploader is, and wait on it in its
+                # own time: a client on wall time is neither dropped ten times too early at
+                # 10x nor asked again ten times a second (MAVSDK counts each repeated request
+                # as one of its five retries). Only the uploader's messages set these: anyone
+                # else's would steer the upload's timers and link.
+                self._mission_link = ep.name
+                scale = self.autopilot.gcs.time_scale((ep.name, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()))
+                self.mission.rerequest_s = ARDUPILOT_REREQUEST_S * scale
+                self.mission.give_up_s = ARDUPILOT_GIVE_UP_S * scale
         elif kind.startswith("PARAM_"):
             self._outbox[ep.name].extend(self.param_servers[ep.name].receive(msg, now))
         elif kind == "SET_MODE":
             outcome = self.autopilot.set_mode(int(msg.custom_mode), now)
             if outcome.reason and outcome.result != M.MAV_RESULT_ACCEPTED:
-                self.statustext(M.MAV_SEVERITY_WARNING, outcome.reason)
+                self._tell_refusal(ep, (kind, ep.name, msg.get_srcSystem(),
+                                        msg.get_srcComponent()),
+                                   kind + " refused", outcome.reason, now)
         elif kind == "REQUEST_DATA_STREAM":
-            ep.streams.request_data_stream(msg.req_stream_id, float(msg.req_message_rate),
-                                           bool(msg.start_stop), now)
+            refusal = ep.streams.request_data_stream(
+                msg.req_stream_id, float(msg.req_message_rate), bool(msg.start_stop), now)
+            if refusal is not None:
+                self._tell_refusal(ep, (kind, ep.name, msg.get_srcSystem(),
+                                        msg.get_srcComponent()),
+                                   kind + " refused", f"stream rate: {refusal}", now)
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 self.queue(ep, [M.MAVLink_timesync_message(int(now * 1e9), msg.ts1)])
@@ -393,7 +486,10 @@ class Sitl:
             outcome = commands.dispatch(self, ep, req, self.time_s)
             if outcome.reason and outcome.result not in (M.MAV_RESULT_ACCEPTED,
                                                          M.MAV_RESULT_IN_PROGRESS):
-                self.log(f"{req.name} refused on {ep.name}: {outcome.reason}")
+                # The reason travels in the ACK's STATUSTEXT every time; the log is bounded.
+                self._refusals.line(("command", ep.name, req.sender), f"{req.name} refused "
+                                    f"on {ep.name}: {outcome.reason}", self.time_s,
+                                    self._log_interval_s)
             return outcome
         return handle
 
@@ -403,12 +499,17 @@ class Sitl:
                 items = list(event.items) if isinstance(event, MissionReplaced) else []
                 self._store(event.mission_type, items)
             elif isinstance(event, UploadFailed):
-                self.log(f"mission upload failed: {event.reason}")
-                self._text_id = self._text_id % 0xFFFF + 1
-                self.broadcast(statustext_chunks(f"Mission upload failed: {event.reason}",
-                                                 M.MAV_SEVERITY_WARNING, self._text_id))
+                # Bounded per uploader: a flood of absurd MISSION_COUNTs is not a flood of text.
+                if self._refusals.line(("mission", event.peer), f"mission upload failed: "
+                                       f"{event.reason}", self.time_s, self._log_interval_s):
+                    self._text_id = self._text_id % 0xFFFF + 1
+                    self.broadcast(statustext_chunks(f"Mission upload failed: {event.reason}",
+                                                     M.MAV_SEVERITY_WARNING, self._text_id))
             elif isinstance(event, ClearRefused):
-                self.statustext(M.MAV_SEVERITY_WARNING, f"Mission clear refused: {event.reason}")
+                text = f"Mission clear refused: {event.reason}"
+                if self._refusals.line(("clear", event.peer), text, self.time_s,
+                                       self._log_interval_s):
+                    self.broadcast([statustext_message(text, M.MAV_SEVERITY_WARNING)])
         changed = False
         for link, server in self.param_servers.items():
             for event in server.take_events():
