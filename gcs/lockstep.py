@@ -117,16 +117,16 @@ class Lockstep:
     def new_station(self, links: Iterable[str] | None = None, **options: Any) -> GroundStation:
         """Another ground station on this world's links (not started: ``async with`` it), as
         a ground station restarted; close the one before it first. ``links`` default to the
-        first station's; ``options`` to its keyword arguments."""
+        first station's; ``options`` to its keyword arguments (its ``clock`` and
+        ``stamp_us`` to the world's simulated time)."""
         loop = asyncio.get_running_loop()
         kwargs = {**self._station_options, **options}
         names = list(links) if links is not None else kwargs.pop("links")
         kwargs.pop("links", None)
-        return GroundStation(
-            {n: f"lockstep:{n}" for n in names},
-            clock=StationClock(loop.time, follow_vehicle=False),
-            stamp_us=lambda: LOCKSTEP_EPOCH_US + round(loop.time() * 1e6),
-            transports={n: self._pipes[n].transport for n in names}, **kwargs)
+        kwargs = {"clock": StationClock(loop.time, follow_vehicle=False),
+                  "stamp_us": lambda: LOCKSTEP_EPOCH_US + round(loop.time() * 1e6), **kwargs}
+        return GroundStation({n: f"lockstep:{n}" for n in names},
+                             transports={n: self._pipes[n].transport for n in names}, **kwargs)
 
     def restart_vehicle(self) -> Sitl:
         """The vehicle restarts: a new one, booting at 0 s, with what its state directory kept

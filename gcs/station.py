@@ -211,7 +211,7 @@ class GroundStation:
             if sysid is not None and sysid in self.vehicles:
                 return self.vehicles[sysid]
             left = deadline - self.now()
-            if left <= 0:
+            if left <= 1e-9:  # not 0: a float remainder would spin a virtual-time loop
                 who = "any vehicle" if sysid is None else f"vehicle {sysid}"
                 where = ", ".join(f"{n} {lk.url}" for n, lk in self.links.items())
                 raise GcsError(f"no heartbeat from {who} within {timeout_s:g} s on {where}")

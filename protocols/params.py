@@ -386,8 +386,12 @@ class ParamServer:
 
     ``max_per_tick`` paces PARAM_REQUEST_LIST: None (the default, right for the wired link)
     answers the whole list from ``receive``; a number K streams at most K values per ``tick``
-    (on a radio ticked at 50 Hz, K = 1 is 50 values/s, under 2 kB/s of the link). A new
-    list request restarts the stream from index 0. Reads and sets are always answered at once.
+    (on a radio ticked at 50 Hz, K = 1 is 50 values/s, under 2 kB/s of the link). A list
+    request while a stream is under way does not restart it (a flood of requests would then
+    starve everyone of every value past the first few): the stream goes on and then sends
+    again the values it had sent before the request, so every requester gets them all, and
+    any number of requests cost one list at a time (PARAM_VALUE has no target: one stream
+    serves every ground station). Reads and sets are always answered at once.
 
     Unknown names in PARAM_REQUEST_READ get no answer (the spec has no negative answer; the
     client times out) and are counted in ``unknown_requests``; in PARAM_SET they get a
@@ -480,9 +484,11 @@ class ParamServer:
     # -- internals --
 
     def _on_list(self) -> list[mavlink.MAVLink_message]:
-        self._stream = deque(range(len(self.table)))
         if self.max_per_tick is None:
+            self._stream = deque(range(len(self.table)))
             return self.tick(0.0)
+        pending = set(self._stream)
+        self._stream.extend(i for i in range(len(self.table)) if i not in pending)
         return []
 
     def _on_read(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
