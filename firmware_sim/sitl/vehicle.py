@@ -398,8 +398,15 @@ class Sitl:
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._outbox[ep.name].extend(self.command_servers[ep.name].receive(msg, now))
         elif kind.startswith("MISSION_"):
-            self._outbox[ep.name].extend(self.mission.receive(msg, now))
-            if self.mission.uploader == Peer.of(msg):
+            before, sender = self.mission.uploader, Peer.of(msg)
+            for reply in self.mission.receive(msg, now):
+                # An upload cancelled by a ground station's taking over: its uploader hears
+                # it where it was uploading.
+                to_before = before is not None and before != sender and \
+                    (reply.target_system, reply.target_component) == \
+                    (before.system, before.component)
+                self._outbox[self._mission_link if to_before else ep.name].append(reply)
+            if self.mission.uploader == sender:
                 # The upload's re-requests go where the uploader is, and wait on it in its
                 # own time: a client on wall time is neither dropped ten times too early at
                 # 10x nor asked again ten times a second (MAVSDK counts each repeated request
