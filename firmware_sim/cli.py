@@ -186,13 +186,14 @@ def _run_config(args: argparse.Namespace):
         problems.append(f"--home: {exc}")
         home = DEFAULT_HOME
     key = None
-    if args.signing_key is not None:
-        try:
-            key = bytes.fromhex(args.signing_key)
-            if len(key) != 32:
-                raise ValueError
-        except ValueError:
-            problems.append("--signing-key: must be 64 hexadecimal digits (32 bytes)")
+    from protocols.signing import SigningKeyError, load_key_file, parse_key
+    try:
+        if args.signing_key is not None:
+            key = parse_key(args.signing_key, "--signing-key")
+        elif args.signing_key_file is not None:
+            key = load_key_file(args.signing_key_file, "--signing-key-file")
+    except SigningKeyError as exc:
+        problems.append(str(exc))
     world = None
     antennas: dict[str, tuple[GroundAntenna, ...]] = {}
     if args.world is not None:
@@ -300,9 +301,13 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
                      help="forget the parameters and mission saved in --state-dir")
     run.add_argument("--seed", type=int, default=0, metavar="N",
                      help="seed of every random draw (sensor noise, ...); default 0")
-    run.add_argument("--signing-key", default=None, metavar="HEX",
+    key = run.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", default=None, metavar="HEX",
                      help="MAVLink 2 signing key, 64 hex digits: sign everything, accept only "
-                          "signed frames")
+                          "signed frames (docs/security.md)")
+    key.add_argument("--signing-key-file", default=None, metavar="PATH",
+                     help="the same key read from a file, so that it is not on the command "
+                          "line")
     run.add_argument("--gcs-host", default="127.0.0.1", metavar="HOST",
                      help="where the ground station listens (default 127.0.0.1)")
     run.add_argument("--out", action="append", default=[], metavar="LINK=HOST:PORT",

@@ -392,7 +392,59 @@ def test_pymavlink_signing_and_our_station_against_a_signed_sitl(tmp_path: Path)
                 return await _exercise(gs)
 
         seen = asyncio.run(station())
+        # Over UDP too: a signed command is obeyed once; sent again to another port, with an
+        # older timestamp, or signed with another key, it is not.
+        replies = _raw_commands(sitl)
+        time.sleep(0.5)  # the refusal lines come once the vehicle has seen them
     assert seen["capacity"] > 0 and seen["ack"] == M.MAV_RESULT_ACCEPTED, seen
     assert not seen["refused"], seen
-    assert any("frames refused by signing (bad signature 1" in line
-               for line in sitl.log_lines), sitl.log_lines[-10:]
+    assert replies == {"first": 1, "replayed on 2g4": 0, "older": 0, "wrong key": 0}, replies
+    log = "\n".join(sitl.log_lines)
+    assert "wired: frames refused by signing (bad signature 1" in log, log
+    assert "2g4: frames refused by signing (bad signature 1, replayed 1" in log, log
+
+
+def _raw_commands(sitl: SitlProcess) -> dict[str, int]:
+    """ACKs a plain socket gets for signed commands of a stream of its own (link 9, 200/1)."""
+    ahead = timestamp_from_unix_us(time.time_ns() // 1000) + 600 * UNITS_PER_S
+    first = frame(command(), link_id=9, system=200, component=1, stamp=ahead)
+    sends = {"first": [(first, "wired")], "replayed on 2g4": [(first, "2g4")],
+             "older": [(frame(command(), link_id=9, system=200, component=1,
+                              stamp=ahead - 5), "wired")],
+             "wrong key": [(frame(command(), key=OTHER_KEY, link_id=9, system=200,
+                                  component=1, stamp=ahead + 5), "wired")]}
+    out = {}
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.1)
+        for what, datagrams in sends.items():
+            for data, link in datagrams:
+                s.sendto(data, sitl.vehicle_address(link))
+            got, end = 0, time.monotonic() + 1.0
+            while time.monotonic() < end:
+                try:
+                    data = s.recv(65535)
+                except TimeoutError:
+                    continue
+                got += sum(1 for m in M.MAVLink(None).parse_buffer(data) or []
+                           if m.get_type() == "COMMAND_ACK" and m.target_system == 200)
+            out[what] = got
+    return out
+
+
+def test_a_bad_key_on_either_command_line_is_one_clear_line(tmp_path: Path, capsys):
+    from firmware_sim.cli import UsageError, config_from_argv
+    from gcs.cli import main as gcs_main
+
+    key_file = tmp_path / "key"
+    key_file.write_text(KEY.hex() + "\n")
+    assert config_from_argv(["--signing-key-file", str(key_file)]).signing_key == KEY
+    for argv, why in ((["--signing-key", "abc"], "got 3 characters"),
+                      (["--signing-key", "g" * 64], "not hexadecimal"),
+                      (["--signing-key-file", str(tmp_path / "none")], "cannot be read")):
+        with pytest.raises(UsageError) as exc:
+            config_from_argv(argv)
+        assert len(exc.value.lines) == 1 and why in exc.value.lines[0], exc.value.lines
+        code = gcs_main(["status", "--connect", "wired=udpin:127.0.0.1:0", *argv])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and why in err[0], err
