@@ -281,8 +281,10 @@ class GroundStation:
         if lk.stream is not None:
             return lk.stream.feed(data)
         decoded = decode_datagram(data, lk.parser, self.signing)
-        if decoded.messages:
-            # Valid MAVLink (signed, with signing on): only now is its sender our peer.
+        allowed = self.signing.allow_unsigned if self.signing is not None else frozenset()
+        if any(m.get_msgId() not in allowed for m in decoded.messages):
+            # Valid MAVLink (signed, with signing on; a RADIO_STATUS, which may come
+            # unsigned, proves nothing): only now is its sender our peer.
             adopt = getattr(lk.transport, "adopt_sender", None)
             if adopt is not None:
                 adopt()

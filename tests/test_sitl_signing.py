@@ -164,12 +164,12 @@ class Port:
         self.name = name
         self.default_peer = ("ground", 0)
         self.local_address = Address("memory", 0)
-        self.inbox: list[bytes] = []
+        self.inbox: list[bytes | tuple[bytes, tuple[str, int]]] = []  # (datagram, sender)
         self.sent: list[bytes] = []
 
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
         out, self.inbox = self.inbox[:limit], self.inbox[limit:]
-        return [(data, self.default_peer) for data in out]
+        return [(d, self.default_peer) if isinstance(d, bytes) else d for d in out]
 
     def send(self, data: bytes, peers: object = ()) -> None:
         self.sent.append(data)
@@ -247,6 +247,25 @@ def test_unsigned_commands_are_refused_but_radio_status_passes():
     assert acks(wired) == []
     refused = sitl.endpoints["wired"].refused
     assert refused[Verdict.UNSIGNED] == 1 and sum(refused.values()) == 1
+
+
+def test_only_a_signed_frame_makes_its_sender_a_peer():
+    sitl, ports = signed_vehicle()
+    run(sitl, 0.1)
+    stamp = sitl.signing_clock.timestamp
+    radio = M.MAVLink_radio_status_message(200, 190, 100, 40, 40, 0, 0)
+    strangers = {("127.0.0.1", 50001): frame(heartbeat(), key=None),
+                 ("127.0.0.1", 50002): frame(heartbeat(), key=OTHER_KEY, stamp=stamp + 1),
+                 ("127.0.0.1", 50003): frame(radio, key=None, system=51, component=68),
+                 ("127.0.0.1", 50004): b"\xfd"}
+    signed = ("127.0.0.1", 50005)
+    for link in ("wired", "2g4"):  # a radio judges the sender before the air
+        for addr, data in strangers.items():
+            ports[link].inbox.append((data, addr))
+        ports[link].inbox.append((frame(heartbeat(), stamp=stamp + 2), signed))
+        run(sitl, 0.05)
+        assert sitl.endpoints[link].peers.addresses == [signed], link
+        stamp += 10
 
 
 def _stamps(ports: dict[str, Port]) -> list[int]:

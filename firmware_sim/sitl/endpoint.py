@@ -77,10 +77,13 @@ class MavEndpoint:
         return decoded
 
     def _learn(self, addr: tuple[str, int], decoded: Decoded, now: float) -> None:
-        if not decoded.messages:
+        msgs = decoded.messages
+        if self.signing is not None:  # what passes unsigned (RADIO_STATUS) proves nothing
+            msgs = [m for m in msgs if m.get_msgId() not in self.signing.allow_unsigned]
+        if not msgs:
             return  # nothing valid (or nothing signed): the sender is not a peer
         gcs = any(m.get_msgId() == M.MAVLINK_MSG_ID_HEARTBEAT and m.type == M.MAV_TYPE_GCS
-                  for m in decoded.messages)
+                  for m in msgs)
         self.peers.heard(addr, now, gcs)
 
     def send(self, msgs: list[mavlink.MAVLink_message], now: float) -> None:
