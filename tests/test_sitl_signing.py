@@ -467,3 +467,13 @@ def test_a_bad_key_on_either_command_line_is_one_clear_line(tmp_path: Path, caps
         code = gcs_main(["status", "--connect", "wired=udpin:127.0.0.1:0", *argv])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and why in err[0], err
+
+
+def test_a_damaged_signing_timestamp_file_is_one_clear_line(tmp_path: Path):
+    from firmware_sim.sitl.persistence import StateDirError
+
+    root = tmp_path / "state"
+    root.mkdir()
+    (root / "signing.json").write_text("{not json")
+    with pytest.raises(StateDirError, match=r"signing\.json: not a saved signing timestamp"):
+        signed_vehicle(StateDir(root))

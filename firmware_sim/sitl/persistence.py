@@ -134,12 +134,17 @@ class StateDir:
         self._queue(RALLY_FILE, items)
 
     def load_signing_timestamp(self) -> int:
-        """The saved signing timestamp (0 when none): the vehicle starts at least there."""
-        data = self._load(SIGNING_FILE, dict) or {}
+        """The saved signing timestamp (0 when none): the vehicle starts at least there.
+        ``--wipe`` keeps the file, so a damaged one must be removed by hand."""
+        path = self.root / SIGNING_FILE
+        try:
+            data = self._load(SIGNING_FILE, dict) or {}
+        except StateDirError:
+            data = {"timestamp": None}
         stamp = data.get("timestamp", 0)
-        if not isinstance(stamp, int) or stamp < 0:
-            raise StateDirError(f"{self.root / SIGNING_FILE}: timestamp {stamp!r} is not a "
-                                "whole number >= 0; remove the file")
+        if not isinstance(stamp, int) or isinstance(stamp, bool) or stamp < 0:
+            raise StateDirError(f"{path}: not a saved signing timestamp; remove it (signing "
+                                "then starts from the clock)")
         return stamp
 
     def save_signing_timestamp(self, timestamp: int) -> None:
