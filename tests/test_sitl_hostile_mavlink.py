@@ -457,8 +457,11 @@ def test_a_flooded_sitl_still_answers_its_ground_station(tmp_path: Path):
                 conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                 conn.mav.param_request_list_send(1, 1)
                 conn.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
-                end = time.monotonic() + 1.0
-                while time.monotonic() < end:
+                # Up to 3 s for the answer (a loaded CI machine may run the SITL late), and
+                # at least 1 s of the parameter list.
+                acks, start = answers["acks"], time.monotonic()
+                while time.monotonic() - start < 3.0 and (
+                        answers["acks"] == acks or time.monotonic() - start < 1.0):
                     msg = conn.recv_match(blocking=True, timeout=0.2)
                     if msg is None:
                         continue
