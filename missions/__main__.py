@@ -27,9 +27,12 @@ from missions.ready import ready_plans
 
 def _pack(use: PackUse, reserve_pct: float) -> str:
     time = f"{use.time_s:.1f} s" if use.time_s < 120 else f"{use.time_s / 60:.1f} min"
+    # the budget is the plan's reserve's or, when that leaves more, the low failsafe's
+    limit = (f"the low failsafe's {use.failsafe_mah:g} mAh kept" if use.failsafe_binds(
+        reserve_pct) else f"a {reserve_pct:g} % reserve")
     return (f"{time} ≈ {use.used_mah:.0f} of {use.usable_mah:.0f} mAh usable "
             f"({use.capacity_mah:g} mAh pack; budget {use.budget_mah(reserve_pct):.0f} mAh with "
-            f"a {reserve_pct:g} % reserve)")
+            f"{limit})")
 
 
 def summary(report: Report, source: str) -> list[str]:

@@ -525,10 +525,11 @@ def _collision_radius_m() -> float:
 
 def pack_summary(name: str, use: PackUse, reserve_pct: float) -> str:
     """One line on a pack's use: "aerial pack: 26.1 s, 345 mAh of 398 usable (400 mAh)"."""
+    limit = (f"the low failsafe's {use.failsafe_mah:g} mAh" if use.failsafe_binds(reserve_pct)
+             else f"a {reserve_pct:g} % reserve")
     return (f"{name} pack {use.capacity_mah:g} mAh: {_duration(use.time_s)} at "
             f"{use.current_a:.3g} A = {use.used_mah:.0f} mAh of {use.usable_mah:.0f} mAh "
-            f"usable, budget {use.budget_mah(reserve_pct):.0f} mAh with a {reserve_pct:g} % "
-            "reserve")
+            f"usable, budget {use.budget_mah(reserve_pct):.0f} mAh with {limit}")
 
 
 def _duration(seconds: float) -> str:
@@ -539,7 +540,6 @@ def _duration(seconds: float) -> str:
 
 def _batteries(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
     reported: set[tuple[str, str]] = set()
-    model = battery_model()
     for p in est.phases:
         phase = plan.phases[p.index]
         reserve = phase.constraints.over(plan.constraints).reserve_pct or 0.0
@@ -550,17 +550,27 @@ def _batteries(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
             budget = use.budget_mah(reserve)
             if use.used_mah > budget + 1e-9:
                 reported.add((p.vehicle, pack))
-                endurance = (model.aerial_endurance_s if pack == "aerial"
-                             else model.aquatic_endurance_s)
-                scale = use.capacity_mah / (DEFAULT_AERIAL_MAH if pack == "aerial"
-                                            else DEFAULT_AQUATIC_MAH)
                 out.error(("phases", p.index), None,
                           f"battery budget exceeded by the end of this phase: the {pack} pack "
                           f"({use.capacity_mah:g} mAh) would need to give {use.used_mah:.0f} mAh "
                           f"({_duration(use.time_s)} {what} at {use.current_a:.3g} A), more "
-                          f"than its budget of {budget:.0f} mAh ({use.usable_mah:.0f} mAh "
-                          f"usable, about {_duration(endurance * scale)}, less a "
-                          f"{reserve:g} % reserve)")
+                          f"than its budget of {budget:.0f} mAh "
+                          f"({_budget_words(pack, use, reserve)})")
+
+
+def _budget_words(pack: str, use: PackUse, reserve: float) -> str:
+    """Where a budget comes from: the plan's reserve, or the firmware's low failsafe."""
+    model = battery_model()
+    aerial = pack == "aerial"
+    if use.failsafe_binds(reserve):
+        action = "land" if aerial else "surface"
+        seconds = use.budget_mah(reserve) * 3.6 / use.current_a if use.current_a > 0 else 0.0
+        return (f"its {use.capacity_mah:g} mAh less the {use.failsafe_mah:g} mAh the low "
+                f"failsafe keeps to {action}, about {_duration(seconds)}")
+    endurance = model.aerial_endurance_s if aerial else model.aquatic_endurance_s
+    scale = use.capacity_mah / (DEFAULT_AERIAL_MAH if aerial else DEFAULT_AQUATIC_MAH)
+    return (f"{use.usable_mah:.0f} mAh usable, about {_duration(endurance * scale)}, less a "
+            f"{reserve:g} % reserve")
 
 
 # -- 7. warnings ------------------------------------------------------------------------------

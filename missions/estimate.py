@@ -40,8 +40,15 @@ Energy (``BatteryModel``, from firmware_sim/vehicle/battery.py's own calibration
       Power becomes current at the calibrated cruise's amperes per watt (means over a whole
       discharge: a fresh pack draws a little less).
     - usable charge is what the pack gives before its critical voltage at the hover current
-      (aerial) or the cruise in the plan's fluid (aquatic, battery.aquatic_cruise_endurance_min:
-      110 mAh fresh, 101 mAh at sea); a pack's rating other than the paper's scales it.
+      (aerial: 398 of 400 mAh) or the cruise in the plan's fluid (aquatic,
+      battery.aquatic_cruise_endurance_min: 110 mAh fresh, 101 mAh at sea); a pack's rating
+      other than the paper's scales it.
+    - the budget (``PackUse.budget_mah``) is the usable charge less the plan's reserve, and
+      never more than the pack's rating less what the firmware's low failsafe keeps back
+      (BATT_LOW_MAH 150 mAh, BATT2_LOW_MAH 12 mAh, firmware_sim/autopilot/params.py): the
+      charge a LAND from 5 m (a surfacing) needs, so a plan that draws more is landed where
+      it is by the failsafe. That reserve does not scale with the pack (a landing needs the
+      same charge from any). On the paper's 400 mAh LiPo the failsafe binds: 250 mAh.
 """
 
 from __future__ import annotations
@@ -132,7 +139,8 @@ class BatteryModel:
     ``aerial_current_a``: mean hover draw until the sag-compensated critical voltage;
     ``aerial_usable_fraction``: the share of the rated capacity drawn by then;
     ``aerial_endurance_s``: that hover time on the paper's 400 mAh. The same for the aquatic
-    pack at the calibrated cruise (0.25 m/s at 1 m in fresh water).
+    pack at the calibrated cruise (0.25 m/s at 1 m in fresh water). ``*_reserve_mah``: what
+    the firmware's low failsafe keeps back (BATT_LOW_MAH, BATT2_LOW_MAH): no plan may use it.
     """
 
     aerial_current_a: float
@@ -141,15 +149,19 @@ class BatteryModel:
     aquatic_current_a: float
     aquatic_usable_fraction: float
     aquatic_endurance_s: float
+    aerial_reserve_mah: float = 0.0
+    aquatic_reserve_mah: float = 0.0
 
 
 @cache
 def battery_model() -> BatteryModel:
     """Computed once from firmware_sim's battery model and DEFAULT_PARAMS."""
+    from firmware_sim.autopilot.params import autopilot_param_specs
     from firmware_sim.vehicle import battery as b
     from firmware_sim.vehicle.params import DEFAULT_PARAMS
 
     p = DEFAULT_PARAMS
+    defaults = {s.name: s.default for s in autopilot_param_specs()}
     hover = b.hover_endurance(p)
     resting = b.run_to_cutoff(b.aerial_battery(p), hover.motor_power_w,
                               p.aerial_avionics_current_a, b.HOVER_STEP_S, resting=True)
@@ -162,6 +174,8 @@ def battery_model() -> BatteryModel:
         aquatic_current_a=cruise.mean_current_a,
         aquatic_usable_fraction=(cruise.mean_current_a * aq_s / 3.6) / p.nimh_capacity_mah,
         aquatic_endurance_s=aq_s,
+        aerial_reserve_mah=float(defaults["BATT_LOW_MAH"]),
+        aquatic_reserve_mah=float(defaults["BATT2_LOW_MAH"]),
     )
 
 
@@ -360,13 +374,15 @@ class Leg:
 
 @dataclass(frozen=True)
 class PackUse:
-    """A pack's charge drawn so far against what it can give (mAh), and the time it ran."""
+    """A pack's charge drawn so far against what it can give (mAh), and the time it ran;
+    ``failsafe_mah``: what the firmware's low failsafe keeps back (BATT_LOW_MAH)."""
 
     capacity_mah: float
     usable_mah: float
     current_a: float
     used_mah: float
     time_s: float
+    failsafe_mah: float = 0.0
 
     @property
     def used_pct(self) -> float:
@@ -374,7 +390,15 @@ class PackUse:
         return 100.0 * self.used_mah / self.usable_mah if self.usable_mah > 0 else math.inf
 
     def budget_mah(self, reserve_pct: float) -> float:
-        return self.usable_mah * (1.0 - reserve_pct / 100.0)
+        """The usable charge less ``reserve_pct`` of it, and at most the rating less the
+        failsafe's reserve: a plan must leave both (module docstring)."""
+        return max(0.0, min(self.usable_mah * (1.0 - reserve_pct / 100.0),
+                            self.capacity_mah - self.failsafe_mah))
+
+    def failsafe_binds(self, reserve_pct: float) -> bool:
+        """The low failsafe's reserve, not the plan's, sets the budget."""
+        return self.failsafe_mah > 0.0 and self.budget_mah(reserve_pct) >= \
+            self.capacity_mah - self.failsafe_mah - 1e-9
 
 
 @dataclass(frozen=True)
@@ -460,13 +484,13 @@ class _Walker:
     def _pack(self, v: _Vehicle, aerial: bool) -> PackUse:
         m = self.model
         if aerial:
-            cap, cur, frac, t = (v.spec.aerial_battery_mah, m.aerial_current_a,
-                                 m.aerial_usable_fraction, v.air_s)
-            return PackUse(cap, cap * frac, cur, t * cur / 3.6, t)
+            cap, cur, t = v.spec.aerial_battery_mah, m.aerial_current_a, v.air_s
+            return PackUse(cap, cap * m.aerial_usable_fraction, cur, t * cur / 3.6, t,
+                           m.aerial_reserve_mah)
         a = self.aqua
         cap, t = v.spec.aquatic_battery_mah, v.aqua_s
         cur = v.aqua_mah * 3.6 / t if t > 0 else a.cruise_current_a
-        return PackUse(cap, cap * a.usable_fraction, cur, v.aqua_mah, t)
+        return PackUse(cap, cap * a.usable_fraction, cur, v.aqua_mah, t, m.aquatic_reserve_mah)
 
     def phase(self, index: int, phase: Phase) -> PhaseEstimate | None:
         spec = self.plan.vehicle_for(phase)

@@ -26,7 +26,8 @@ hears the GCS is normal under water and is no failsafe. The action depends on wh
 
 Batteries. Battery 1 (BATT_*) is the aerial LiPo, battery 2 (BATT2_*) the aquatic NiMH. Each is
 judged on its raw or sag-compensated voltage (BATTn_FS_VOLTSRC) and its remaining capacity;
-a threshold must be crossed for BATT_LOW_TIMER; brownout counts as critical.
+a voltage threshold must be crossed for BATT_LOW_TIMER, a capacity threshold acts at once (as
+ArduPilot's); brownout counts as critical (after the timer: a touchdown's spike passes).
 The low and critical failsafes act on the system the battery powers, while it is in use: the
 LiPo while flying (1 LAND, 2 RTL), the NiMH while in the water in an aquatic mode (1 and 2:
 AQUA_SURFACE). Otherwise they only warn. A level clears once its condition has been false
@@ -224,20 +225,28 @@ class BatteryMonitor:
         if s.capacity_mah > 0.0:
             self.remaining_mah = s.capacity_mah - float(reading.consumed_mah)
         vu, rem = self.used_v, self.remaining_mah
-        crit = (self.brownout or (s.crt_v > 0.0 and vu < s.crt_v) or
-                (s.crt_mah > 0.0 and rem < s.crt_mah))
-        low = crit or (s.low_v > 0.0 and vu < s.low_v) or (s.low_mah > 0.0 and rem < s.low_mah)
-        conds = (False, low, crit)
+        # Voltages (and a brownout) must hold for the timer: a sag or a glitch passes. The
+        # coulomb count never bounces back, so a capacity threshold acts at once, as in
+        # ArduPilot (AP_BattMonitor_Backend::update_failsafes): BATT_CRT_MAH and BATT_LOW_MAH
+        # are sized for a landing that starts when they are crossed (land_reserve.py).
+        crt_mah = s.crt_mah > 0.0 and rem < s.crt_mah
+        low_mah = crt_mah or (s.low_mah > 0.0 and rem < s.low_mah)
+        crt_v = self.brownout or (s.crt_v > 0.0 and vu < s.crt_v)
+        low_v = crt_v or (s.low_v > 0.0 and vu < s.low_v)
+        timed, at_once = (False, low_v, crt_v), (False, low_mah, crt_mah)
         old = self.level
         new = old
-        for lvl in (CRITICAL, LOW):  # escalate after the timer
-            if conds[lvl]:
-                if self._cond_since[lvl] is None:
-                    self._cond_since[lvl] = now
-                if lvl > new and now - self._cond_since[lvl] >= s.timer_s:
-                    new = lvl
-            else:
-                self._cond_since[lvl] = None
+        for lvl in (CRITICAL, LOW):  # escalate at once, or after the timer
+            since = self._cond_since[lvl]
+            if not timed[lvl]:
+                since = None
+            elif since is None:
+                since = now
+            self._cond_since[lvl] = since
+            held = since is not None and now - since >= s.timer_s
+            if lvl > new and (at_once[lvl] or held):
+                new = lvl
+        low = low_v or low_mah
         if new == old and old > OK:  # clear (with hysteresis) after the timer
             margin = VOLT_HYSTERESIS_V
             if old == CRITICAL:

@@ -22,9 +22,20 @@ under the 3.3 V low threshold at the first dive of a full pack.
 The LiPo's resting voltage only reaches the 3.6 V low threshold at 5 % charge (its OCV curve
 is flat from 40 % to 10 %, then falls to 3.27 V over the last 5 %): about 2 s of hover before
 the cell is empty, not enough to land from a few metres. So battery 1 also has capacity
-thresholds by default (ArduPilot's default is 0, disabled): BATT_LOW_MAH 80 (20 %, about 7 s
-of hover left: a landing from 5 m takes 7 s) and BATT_CRT_MAH 40 (10 %). The coulomb count is
-the SITL's exact one; on a real vehicle BATT_CAPACITY must match the pack.
+thresholds by default (ArduPilot's default is 0, disabled), sized by ``land_reserve`` for a
+LAND from 5 m (the documented altitude, ``land_reserve.RESERVE_ALT_M``): 3 s down at
+WPNAV_SPEED_DN to LAND_ALT_LOW, 3.9 s at LAND_SPEED to the ground, 0.25 s lost accelerating and
+the land detector's 1 s, 8.15 s in all, at the hover's 149 W through the OCV curve and the
+sag (42 A from a full cell, 50 A near the end). From 118.5 mAh left that ends at the cut-off
+(resting 3.3 V), so BATT_CRT_MAH is 120 (30 %); a landing a quarter longer (MARGIN 1.25: in
+the model, the same as a LAND from RTL_ALT's 7 m) needs 146.4 mAh, so BATT_LOW_MAH is 150
+(37.5 %): a LAND from 5 m begun there ends with about 37 mAh left by the model (the closed
+loop, whose descent draws about 40 A rather than the hover's 50, lands with more). Both
+act the moment they are crossed, as ArduPilot's capacity failsafe does (BATT_LOW_TIMER delays
+only the voltage thresholds). The old 80 / 40 mAh (20 % / 10 %) had no margin: a LAND from
+5 m begun at 80 mAh, after the timer, emptied the cell 1.5 m up (2.38 V under load). This
+leaves about 250 mAh, some 18 s of flight, for a mission. The coulomb count is the SITL's
+exact one; on a real vehicle BATT_CAPACITY must match the pack.
 
 Compensated, the critical voltages (3.3 V LiPo, 3.0 V NiMH) sit at or below the packs' empty
 open-circuit voltage (3.27 V, 3.0 V), so the critical level comes from the capacity in
@@ -39,7 +50,8 @@ from firmware_sim.vehicle.params import DEFAULT_PARAMS
 from protocols.base import mavlink
 from protocols.params import ParamSpec
 
-__all__ = ["ACTION_LAND", "ACTION_NONE", "ACTION_RTL", "autopilot_param_specs"]
+__all__ = ["ACTION_LAND", "ACTION_NONE", "ACTION_RTL", "BATT_CRT_MAH", "BATT_LOW_MAH",
+           "autopilot_param_specs"]
 
 REAL = mavlink.MAV_PARAM_TYPE_REAL32
 INT8 = mavlink.MAV_PARAM_TYPE_INT8
@@ -56,6 +68,11 @@ FS_GCS_DISABLED = 0
 FS_GCS_RTL = 1
 FS_GCS_RTL_OR_CONTINUE = 2  # continue the mission in AUTO, RTL otherwise
 FS_GCS_LAND = 5
+
+# Battery 1's capacity thresholds (module docstring; land_reserve.thresholds_mah derives them
+# and a test keeps the two equal).
+BATT_LOW_MAH = 150
+BATT_CRT_MAH = 120
 
 _ACT_TEXT = ("0: warn only, 1: LAND in air / AQUA_SURFACE in water, 2: RTL in air / "
              "AQUA_SURFACE in water")
@@ -74,9 +91,9 @@ def _battery(prefix: str, n: int, chem, capacity_mah: float, voltsrc: int, syste
                   f"Battery {n} critical voltage (or a brownout): the critical failsafe; "
                   "0 disables", "V"),
         ParamSpec(f"{prefix}_LOW_MAH", low_mah, INT32, 0, 100000,
-                  f"Battery {n} low remaining capacity; 0 disables", "mAh"),
+                  f"Battery {n} low remaining capacity (acts at once); 0 disables", "mAh"),
         ParamSpec(f"{prefix}_CRT_MAH", crt_mah, INT32, 0, 100000,
-                  f"Battery {n} critical remaining capacity; 0 disables", "mAh"),
+                  f"Battery {n} critical remaining capacity (acts at once); 0 disables", "mAh"),
         ParamSpec(f"{prefix}_FS_LOW_ACT", ACTION_LAND, INT8, 0, 2,
                   f"Battery {n} low failsafe action while the {system} system is in use: "
                   + _ACT_TEXT),
@@ -108,13 +125,13 @@ def autopilot_param_specs() -> list[ParamSpec]:
                   "GCS failsafe under water: 0 finish the aquatic mission, then surface "
                   "(surface at once outside AQUA_AUTO), 1 surface at once"),
         *_battery("BATT", 1, LIPO_1S, p.lipo_capacity_mah, 1, "aerial",
-                  low_mah=round(0.2 * p.lipo_capacity_mah),
-                  crt_mah=round(0.1 * p.lipo_capacity_mah)),
+                  low_mah=BATT_LOW_MAH, crt_mah=BATT_CRT_MAH),
         *_battery("BATT2", 2, NIMH_3S, p.nimh_capacity_mah, 1, "aquatic",
                   low_mah=round(0.1 * p.nimh_capacity_mah),
                   crt_mah=round(0.05 * p.nimh_capacity_mah)),
         ParamSpec("BATT_LOW_TIMER", 2.0, REAL, 0.0, 120.0,
-                  "A battery threshold must be crossed this long before its failsafe fires "
+                  "A battery voltage threshold (or a brownout) must be crossed this long before "
+                  "its failsafe fires; the capacity thresholds act at once "
                   "(ArduPilot's 10 s default is a third of this vehicle's hover endurance)",
                   "s"),
         ParamSpec("WPNAV_SPEED", 300, REAL, 20.0, 300.0,

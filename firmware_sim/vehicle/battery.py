@@ -558,16 +558,25 @@ class HoverEndurance:
     brownout_resistance_ohm: float  # a full pack browns out above this internal resistance
 
 
+def _hover_rotors(p: VehicleParams, world: World | None) -> tuple[float, float, float]:
+    """Hover's rotor speed (rad/s), shaft power and electrical motor power (W)."""
+    w = open_water("fresh") if world is None else world
+    omega = math.sqrt(p.mass_kg * w.gravity_m_s2 / (4.0 * p.lift_constant))
+    shaft = 4.0 * p.drag_constant * omega ** 3
+    return omega, shaft, shaft / p.motor_efficiency
+
+
+def hover_motor_power_w(p: VehicleParams, world: World | None = None) -> float:
+    """Electrical power into the four motors at hover (W; the avionics current is extra)."""
+    return _hover_rotors(p, world)[2]
+
+
 def hover_endurance(p: VehicleParams, world: World | None = None) -> HoverEndurance:
     """Hover (module docstring) through the LiPo to its critical voltage or a brownout.
 
     Only the world's gravity is used: k and b are the paper's constants (sea-level air).
     """
-    w = open_water("fresh") if world is None else world
-    g = w.gravity_m_s2
-    omega = math.sqrt(p.mass_kg * g / (4.0 * p.lift_constant))
-    shaft = 4.0 * p.drag_constant * omega ** 3
-    motor = shaft / p.motor_efficiency
+    omega, shaft, motor = _hover_rotors(p, world)
     battery = aerial_battery(p)
     run = run_to_cutoff(battery, motor, p.aerial_avionics_current_a, HOVER_STEP_S)
     e, i_c = LIPO_1S.full_v, p.aerial_avionics_current_a
