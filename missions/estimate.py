@@ -391,7 +391,10 @@ class PackUse:
 
     def budget_mah(self, reserve_pct: float) -> float:
         """The usable charge less ``reserve_pct`` of it, and at most the rating less the
-        failsafe's reserve: a plan must leave both (module docstring)."""
+        failsafe's reserve: a plan must leave both (module docstring). NaN for a pack
+        without a rating (a plan's own error, reported by check)."""
+        if not (math.isfinite(self.capacity_mah) and self.capacity_mah > 0.0):
+            return math.nan
         return max(0.0, min(self.usable_mah * (1.0 - reserve_pct / 100.0),
                             self.capacity_mah - self.failsafe_mah))
 

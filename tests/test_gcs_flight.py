@@ -172,7 +172,7 @@ def test_cli_mistakes_are_one_line(args: tuple[str, ...], code: int, says: str) 
 
 def test_cli_invalid_plan_and_missing_vehicle(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
-    bad.write_text(SMOKE.read_text().replace('alt_m = 1.5', 'alt_m = "high"', 1))
+    bad.write_text(SMOKE.read_text().replace('alt_m = 1.0', 'alt_m = "high"', 1))
     done = _gcs("fly", str(bad), "--no-zenoh")
     assert done.returncode == 1 and "bad.toml" in done.stderr and "alt_m" in done.stderr
     assert "Traceback" not in done.stderr

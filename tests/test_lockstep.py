@@ -146,7 +146,7 @@ def test_cli_lockstep_refuses_a_plan_it_cannot_fly(tmp_path: Path) -> None:
     away.write_text(SMOKE.read_text().replace('[start]\n', '[start]\nnorth_m = -2.0\n'
                                               'east_m = 0.0\n', 1))
     broken = tmp_path / "broken.toml"
-    broken.write_text(SMOKE.read_text().replace("alt_m = 1.5", 'alt_m = "high"', 1))
+    broken.write_text(SMOKE.read_text().replace("alt_m = 1.0", 'alt_m = "high"', 1))
     for plan, says in ((tmp_path / "nope.toml", "nope.toml: no such file"),
                        (broken, "alt_m"),
                        (away, "lockstep starts the vehicle at home")):

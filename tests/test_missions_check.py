@@ -165,8 +165,9 @@ def test_altitudes() -> None:
                        replace(BACK, constraints=Constraints(max_alt_m=2.0)),
                        constraints=ceiling)).ok
     rtl = aerial("back", Takeoff(alt_m=1.5), ReturnToLaunch())
+    big = (Vehicle(aerial_battery_mah=1000.0),)  # the climb to 7 m overdraws the paper's pack
     assert "rtl climbs to RTL_ALT (7 m) before returning, above the 2 m max_alt_m here" in \
-        one_error(_plan(HOP, DIP, rtl, constraints=Constraints(max_alt_m=2.0)))
+        one_error(_plan(HOP, DIP, rtl, constraints=Constraints(max_alt_m=2.0), vehicles=big))
 
 
 def test_depth_beyond_the_vehicle_and_the_constraint() -> None:
@@ -301,8 +302,13 @@ def test_aerial_budget_with_the_estimate_shown() -> None:
     found = one_error(_plan(long, DIP, BACK))
     assert found.startswith("phases[0]: battery budget exceeded by the end of this phase: the "
                             "aerial pack (400 mAh) would need to give ")
-    assert "s in the air at 47.5 A), more than its budget of 398 mAh (398 mAh usable, about " \
-           "30.2 s, less a 0 % reserve)" in found
+    # the low failsafe keeps 150 mAh to land from 5 m: that, not the reserve, is the limit
+    assert "s in the air at 47.5 A), more than its budget of 250 mAh (its 400 mAh less the " \
+           "150 mAh the low failsafe keeps to land, about 18.9 s)" in found
+    # a reserve that leaves more than the failsafe does is the limit then
+    strict = one_error(_plan(long, DIP, BACK, constraints=Constraints(reserve_pct=50)))
+    assert "more than its budget of 199 mAh (398 mAh usable, about 30.2 s, less a 50 % " \
+           "reserve)" in strict
     # a bigger pack, stated in the plan, makes it fit
     assert check(_plan(long, DIP, BACK, vehicles=(Vehicle(aerial_battery_mah=1000.0),))).ok
 
@@ -327,7 +333,8 @@ def test_aquatic_budget() -> None:
                             "aquatic pack (120 mAh) would need to give ")
     # the mean current: holding 1 m down (the net buoyancy) and swimming at the 0.20 m/s the
     # surge loop holds for AQUA_SPEED 0.25, a little under the 0.657 A cruise calibration
-    assert "min in the water at 0.593 A), more than its budget of 110 mAh" in found
+    assert "min in the water at 0.593 A), more than its budget of 108 mAh (its 120 mAh less " \
+           "the 12 mAh the low failsafe keeps to surface" in found
 
 
 def test_aquatic_load_follows_the_fluid() -> None:

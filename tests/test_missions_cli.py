@@ -43,8 +43,10 @@ def test_validate_a_ready_plan(capsys: pytest.CaptureFixture[str]) -> None:
     lines = out.splitlines()
     assert lines[0] == (f"{path}: valid: 'bridge-inspection', 3 phases (aerial, aquatic, "
                         "aerial), 12 items")
-    assert lines[1].startswith("  amphib: in the air 23.9 s ≈ 316 of 398 mAh usable (400 mAh "
-                               "pack; budget 319 mAh with a 20 % reserve)")
+    # the 600 mAh pack the plan states (the paper's 400 mAh leaves it too little once the
+    # low failsafe keeps its 150 mAh to land): the failsafe, not the 20 % reserve, binds
+    assert lines[1].startswith("  amphib: in the air 23.9 s ≈ 316 of 597 mAh usable (600 mAh "
+                               "pack; budget 450 mAh with the low failsafe's 150 mAh kept)")
     # the aquatic estimate follows the firmware (turns, slowing, depth lag) and its loads
     assert lines[2].startswith("  amphib: in the water 2.7 min ≈ 17 of 110 mAh usable")
 
@@ -54,7 +56,7 @@ def test_validate_prints_warnings_with_lines(capsys: pytest.CaptureFixture[str])
     assert main(["validate", str(path)]) == 0
     _, err = capsys.readouterr()
     (warning,) = err.splitlines()
-    assert warning.startswith(f"{path}:44: world: warning: in oil (870 kg/m³) the vehicle")
+    assert warning.startswith(f"{path}:50: world: warning: in oil (870 kg/m³) the vehicle")
 
 
 def test_validate_a_bad_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -141,7 +143,12 @@ def test_every_ready_plan_validates_within_its_budgets() -> None:
 def test_ready_plans_follow_the_applications() -> None:
     bridge = load_ready("bridge_inspection")
     assert [p.medium.value for p in bridge.phases] == ["aerial", "aquatic", "aerial"]
-    assert bridge.vehicles[0].aerial_battery_mah == 400  # the paper's packs
+    # a 600 mAh LiPo: on the paper's 400 mAh the low failsafe (150 mAh kept to land from 5 m)
+    # would land it before the last hop; the plan says so
+    assert bridge.vehicles[0].aerial_battery_mah == 600
+    assert "NOT POSSIBLE ON THE PAPER'S AERIAL PACK" in ready_plans()["bridge_inspection"
+                                                                      ].read_text()
+    assert load_ready("pipeline_inspection").vehicles[0].aerial_battery_mah == 400
     kinds = [type(i).__name__ for i in bridge.phases[1].items]
     assert kinds[:4] == ["Dive", "Waypoint", "Loiter", "Surface"]
     pipe = load_ready("pipeline_inspection")

@@ -366,14 +366,15 @@ def test_dark_period_where():
 # --- the prediction against the flight ---------------------------------------------------------
 
 # Measured on the smoke plan over sensor seeds 2-12 (docs/missions.md, "Prediction"): hop-out
-# flies 0.3-1.1 s faster than its 9.25 s estimate (6-17 mAh less); hop-home 0.5-2.2 s slower
-# than its 9.3 s (up to 28 mAh more: the GPS comes back after the dive, the dead-reckoned
+# flies 0.3-1.05 s faster than its 7.9 s estimate (7-16 mAh less); hop-home 0.6-2.6 s slower
+# than its 8.0 s (2-29 mAh more: the GPS comes back after the dive, the dead-reckoned
 # estimate jumps and the vehicle detours). The aquatic dip, estimated as the firmware flies it
 # (the turn onto the leg, the slowing within 2 m, the depth loop's lag, the float up after the
-# last item), takes 14.7-17.9 s against its 16.0 s (-1.2 to +2.0 s: the GPS error at the
-# landing moves where the swim starts), and draws 4-29 % less NiMH than its 2.9 mAh (the
+# last item), takes 14.9-17.8 s against its 16.0 s (-1.0 to +1.8 s: the GPS error at the
+# landing moves where the swim starts), and draws 7-28 % less NiMH than its 2.9 mAh (the
 # estimate's currents are means over a whole discharge, a full pack draws less). The 2g4 dark
-# period starts -0.7 to +0.8 s from the predicted 9.9 s and lasts -0.9 to +2.6 s from 13.0 s.
+# period starts -0.1 to +1.0 s from the predicted 8.6 s and lasts -0.4 to +2.3 s from 13.0 s.
+# Both hops together draw 198-227 mAh, under the 250 the low failsafe leaves (BATT_LOW_MAH).
 AERIAL_TIME_TOL_S = 3.5
 AERIAL_MAH_TOL = 45.0  # about 3.5 s of hover
 AQUATIC_TIME_TOL_S = 3.0  # either way: the estimate is no longer biased
@@ -392,6 +393,15 @@ def test_the_flight_flew_the_plan(smoke_flight):
     _, flight = smoke_flight
     assert [p.name for p in flight.phases] == ["hop-out", "dip", "hop-home"]
     assert [p.end_medium for p in flight.phases] == ["SURFACE", "SURFACE", "GROUND"]
+
+
+def test_the_flight_leaves_what_the_low_failsafe_keeps(smoke_flight):
+    from firmware_sim.autopilot.params import BATT_LOW_MAH
+    from firmware_sim.vehicle.params import DEFAULT_PARAMS
+
+    _, flight = smoke_flight
+    flown = sum(p.aerial_mah for p in flight.phases)
+    assert flown < DEFAULT_PARAMS.lipo_capacity_mah - BATT_LOW_MAH - 15.0, flown
 
 
 def test_predicted_time_and_energy_per_phase_match_the_flight(smoke_flight):

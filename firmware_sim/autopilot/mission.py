@@ -77,6 +77,13 @@ SUPPORTED_COMMANDS = NAV_COMMANDS | DO_COMMANDS | CONDITION_COMMANDS
 #: What the vehicle stores at upload: every command of the dialect (the rest are skipped in
 #: flight, with a message, as ArduPilot does), checked by protocols.mission.item_problem.
 UPLOAD_COMMANDS = DIALECT_COMMANDS
+#: How many items the vehicle stores in each list (the mission with its home item, the fence,
+#: the rally points): an upload of more is refused with MAV_MISSION_NO_SPACE, a saved list of
+#: more is refused at start, and ``missions`` refuses a plan whose phase needs more. MAVLink's
+#: count would allow 65 535; a flight controller's storage holds far fewer (ArduPilot about
+#: 700 items on a Pixhawk-class board, PX4 500 in RAM), and this vehicle's 30 s of flight and
+#: 10 minutes of swimming use a few dozen.
+MISSION_MAX_ITEMS = 700
 RELATIVE_FRAMES = frozenset({M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                              M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
 AMSL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT})

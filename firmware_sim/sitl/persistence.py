@@ -10,27 +10,212 @@ vehicle that stops flying and answering for that second loses its links (a missi
 MISSION_ACK would wait on the disk). A save queues the newest contents of its file, a later
 save of the same file replaces a queued one, ``flush`` waits for the disk and ``close`` flushes
 and stops the thread. A failed write is kept for ``take_errors``, not raised.
+
+Reading is as wary as an upload: whatever is in the files was written by someone. A file that
+cannot be read (not UTF-8, not JSON, nested or sized past anything this module writes, a key
+twice) or that holds the wrong thing (no version, the wrong type) refuses the start with one
+line naming the file and why, as does a saved mission, fence or rally list with any item an
+upload would refuse (``load_items``: the same ``item_problem`` and ``fence_problem``, each
+field of its type, the items numbered 0, 1, 2, ... in order, at most ``max_items``): nothing of
+it is half loaded. A saved parameter value that is not a number is skipped with a line, as
+the vehicle skips a value its table refuses (``load_params``).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
+import reprlib
 import tempfile
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Collection
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
+
+from protocols.mission import (
+    DEFAULT_FRAMES,
+    FENCE,
+    FENCE_COMMANDS,
+    MISSION,
+    RALLY,
+    RALLY_COMMANDS,
+    MissionItem,
+    command_name,
+    fence_problem,
+    item_problem,
+)
 
 PARAMS_FILE = "params.json"
 MISSION_FILE = "mission.json"
 FENCE_FILE = "fence.json"
 RALLY_FILE = "rally.json"
 FORMAT_VERSION = 1
+# A state file this module writes is a few hundred kilobytes at most (700 items of a mission);
+# a bigger one is not ours, and is refused before it is read into memory.
+MAX_FILE_BYTES = 4 * 1024 * 1024
+# json nests no deeper than three levels in what we write; Python's parser recurses, so a
+# deeper file is refused before it can exhaust the stack.
+MAX_NESTING = 32
+_FIX = "remove it or use --wipe"
+_INT_FIELDS = ("seq", "frame", "command", "current", "autocontinue", "x", "y", "mission_type")
+_FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
+_ITEM_FIELDS = frozenset(f.name for f in fields(MissionItem))
+_KIND = {MISSION: ("item", MISSION_FILE), FENCE: ("fence item", FENCE_FILE),
+         RALLY: ("rally point", RALLY_FILE)}
+_brief = reprlib.Repr()
+_brief.maxstring = _brief.maxother = 40
+_brief.maxlist = _brief.maxdict = 4
+_brief.maxlevel = 2
 
 
 class StateDirError(ValueError):
     """The state directory cannot be used, or a file in it is damaged; the message says which."""
+
+
+class _DuplicateKeyError(ValueError):
+    pass
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object, refusing a key given twice (json keeps the last without a word)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKeyError(f"the key {_brief.repr(key)} is given twice")
+        out[key] = value
+    return out
+
+
+# A string (to its closing quote, or to the end if it has none: one pass, no backtracking)
+# or a bracket.
+_JSON_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"?|[\[\]{}]', re.DOTALL)
+
+
+def _too_deep(text: str, limit: int) -> bool:
+    """A JSON text's arrays and objects nest deeper than ``limit`` (brackets inside strings
+    skipped; it stops at the first that does)."""
+    depth = 0
+    for m in _JSON_TOKEN.finditer(text):
+        token = m.group()
+        if token in ("[", "{"):
+            depth += 1
+            if depth > limit:
+                return True
+        elif token in ("]", "}"):
+            depth -= 1
+    return False
+
+
+def _parse(path: Path) -> Any:
+    """The JSON document in ``path``; StateDirError (one line) if it cannot be read."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise StateDirError(f"{path}: {size} bytes, more than a state file holds "
+                                f"({MAX_FILE_BYTES} at most); {_FIX}")
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise StateDirError(f"{path}: cannot be read ({exc.strerror or exc}); {_FIX}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise StateDirError(f"{path}: cannot be read (not UTF-8 text: byte {exc.start}); "
+                            f"{_FIX}") from None
+    if _too_deep(text, MAX_NESTING):
+        raise StateDirError(f"{path}: cannot be read (nested more than {MAX_NESTING} deep); "
+                            f"{_FIX}")
+    try:
+        return json.loads(text, object_pairs_hook=_no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise StateDirError(f"{path}: cannot be read (not JSON: {exc.msg} at line {exc.lineno} "
+                            f"column {exc.colno}); {_FIX}") from None
+    except (ValueError, RecursionError) as exc:  # a duplicate key, a 5000-digit number
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise StateDirError(f"{path}: cannot be read ({why}); {_FIX}") from None
+
+
+def _real(value: Any) -> float | None:
+    """``value`` as a float if JSON gave a number a float can hold (NaN and inf included)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        return float(value)
+    except OverflowError:  # an integer past 1e308
+        return None
+
+
+def _whole(value: Any) -> int | None:
+    """``value`` as an int if it is a whole number (5 or 5.0; not true, 5.5, NaN)."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return int(value)
+    return None
+
+
+def _row_problem(row: Any, index: int, mission_type: int) -> str | None:
+    """Why a saved row is not a MissionItem's fields, or None."""
+    if not isinstance(row, dict):
+        return f"is {type(row).__name__}, not an object of the item's fields"
+    missing = sorted(_ITEM_FIELDS - row.keys())
+    if missing:
+        return f"has no {', '.join(missing)}"
+    extra = sorted(str(k) for k in row.keys() - _ITEM_FIELDS)
+    if extra:
+        return f"has the unknown field {_brief.repr(extra[0])}"
+    for name in _INT_FIELDS:
+        if _whole(row[name]) is None:
+            return f"{name} = {_brief.repr(row[name])} is not a whole number"
+    for name in _FLOAT_FIELDS:
+        if _real(row[name]) is None:
+            return f"{name} = {_brief.repr(row[name])} is not a number"
+    if _whole(row["seq"]) != index:
+        return (f"has seq {_brief.repr(row['seq'])}: the items are numbered 0, 1, 2, ... in "
+                "order")
+    if _whole(row["mission_type"]) != mission_type:
+        return f"has mission_type {row['mission_type']}, not {mission_type}"
+    return None
+
+
+def _item(row: dict[str, Any]) -> MissionItem:
+    values: dict[str, Any] = {n: _whole(row[n]) for n in _INT_FIELDS}
+    values.update({n: _real(row[n]) for n in _FLOAT_FIELDS})
+    return MissionItem(**values)  # ValueError for a field out of its range
+
+
+def items_from_rows(path: Path, rows: list[Any], mission_type: int,
+                    commands: Collection[int], max_items: int) -> list[MissionItem]:
+    """A saved list checked as an upload of it would be (module docstring); StateDirError
+    naming the file, the item and why for the first one that is not."""
+    kind, _ = _KIND[mission_type]
+    if len(rows) > max_items:
+        raise StateDirError(f"{path}: {len(rows)} {kind}s, more than the vehicle stores "
+                            f"({max_items}); {_FIX}")
+    allowed = {FENCE: FENCE_COMMANDS, RALLY: RALLY_COMMANDS}.get(mission_type, commands)
+    items: list[MissionItem] = []
+    for i, row in enumerate(rows):
+        why = _row_problem(row, i, mission_type)
+        if why is None:
+            try:
+                item = _item(row)
+            except ValueError as exc:
+                why = str(exc)
+            else:
+                problem = item_problem(item, allowed, DEFAULT_FRAMES, len(rows))
+                if problem is None:
+                    items.append(item)
+                    continue
+                why = f"{command_name(item.command)}: {problem.reason}"
+        raise StateDirError(f"{path}: {kind} {i} {why}; {_FIX}")
+    broken = fence_problem(items) if mission_type == FENCE else None
+    if broken is not None:
+        raise StateDirError(f"{path}: {broken}; {_FIX}")
+    return items
 
 
 def atomic_write_json(path: Path, data: Any) -> None:
@@ -88,21 +273,35 @@ class StateDir:
         path = self.root / name
         if not path.exists():
             return None
-        try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise StateDirError(f"{path}: cannot be read ({exc}); remove it or use --wipe"
-                                ) from None
-        if not isinstance(doc, dict) or doc.get("version") != FORMAT_VERSION or not isinstance(
-                doc.get("data"), kind):
-            raise StateDirError(f"{path}: not a version-{FORMAT_VERSION} state file; remove it "
-                                "or use --wipe")
+        doc = _parse(path)
+        version = doc.get("version") if isinstance(doc, dict) else None
+        if not isinstance(doc, dict) or isinstance(version, bool) or \
+                version != FORMAT_VERSION or not isinstance(doc.get("data"), kind):
+            raise StateDirError(f"{path}: not a version-{FORMAT_VERSION} state file; {_FIX}")
         return doc["data"]
 
-    def load_params(self) -> dict[str, float]:
-        """Saved parameter values ({} when none were saved)."""
+    def load_params(self, skipped: list[str] | None = None) -> dict[str, float]:
+        """Saved parameter values ({} when none were saved). A value that is not a number is
+        left out, with a line for ``skipped``."""
         data = self._load(PARAMS_FILE, dict) or {}
-        return {str(k): float(v) for k, v in data.items()}
+        values: dict[str, float] = {}
+        for name, value in data.items():
+            number = _real(value)
+            if number is None:
+                if skipped is not None:
+                    skipped.append(f"saved parameter {_brief.repr(name)} ignored: "
+                                   f"{_brief.repr(value)} is not a number")
+                continue
+            values[name] = number
+        return values
+
+    def load_items(self, mission_type: int, commands: Collection[int],
+                   max_items: int) -> list[MissionItem]:
+        """The saved mission (MISSION, checked against ``commands``), fence or rally list, each
+        item as an upload would check it; [] when none was saved (module docstring)."""
+        name = _KIND[mission_type][1]
+        rows = self._load(name, list) or []
+        return items_from_rows(self.root / name, rows, mission_type, commands, max_items)
 
     def save_params(self, values: dict[str, float]) -> None:
         """Queue ``values`` (which the caller no longer changes) for ``params.json``."""

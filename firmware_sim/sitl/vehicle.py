@@ -20,7 +20,7 @@ from typing import Any
 from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.autopilot import GUIDED_TIMEOUT_S
 from firmware_sim.autopilot.closed_loop import ClosedLoop
-from firmware_sim.autopilot.mission import UPLOAD_COMMANDS
+from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS, UPLOAD_COMMANDS
 from firmware_sim.autopilot.targets import TargetError, global_int_target, local_ned_target
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
@@ -128,10 +128,6 @@ def _mission_to_dicts(items: tuple[MissionItem, ...]) -> list[dict]:
     return [{k: getattr(it, k) for k in MissionItem.__dataclass_fields__} for it in items]
 
 
-def _mission_from_dicts(rows: list[dict]) -> list[MissionItem]:
-    return [MissionItem(**row) for row in rows]
-
-
 class Sitl:
     """One vehicle (see the module docstring). ``ports``: a datagram port per link in
     ``LINKS``; ``state_dir``: where parameters and the mission are kept (None: nowhere);
@@ -171,21 +167,11 @@ class Sitl:
             config.speedup) and config.speedup > 1.0 else 1.0
         self.param_table = self.loop.params
         self.log: Callable[[str], None] = log or (lambda _line: None)
-        saved_mission: list[MissionItem] = []
-        if self.state_dir is not None:
-            for name, value in self.state_dir.load_params().items():
-                if name in self.param_table and name != "SYSID_THISMAV":
-                    result = self.param_table.set(name, value)
-                    if not result.accepted:
-                        self.log(f"saved parameter ignored: {result.reason}")
-            saved_mission = _mission_from_dicts(self.state_dir.load_mission())
-            saved_fence = _mission_from_dicts(self.state_dir.load_fence())
-            saved_rally = _mission_from_dicts(self.state_dir.load_rally())
-        else:
-            saved_fence, saved_rally = [], []
+        saved_mission, saved_fence, saved_rally = self._restore()
         self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission,
                                      supported_types=(MISSION, FENCE, RALLY),
-                                     fence=saved_fence, rally=saved_rally)
+                                     fence=saved_fence, rally=saved_rally,
+                                     max_items=MISSION_MAX_ITEMS)
         if saved_mission:
             self.autopilot.set_mission(list(saved_mission))
         self.autopilot.set_fence(saved_fence)
@@ -424,6 +410,32 @@ class Sitl:
                 self.log(error)  # the whole line here; a ground station hears that it failed
                 self.broadcast([statustext_message("state dir: a save failed",
                                                    M.MAV_SEVERITY_WARNING)])
+
+    def _restore(self) -> tuple[list[MissionItem], list[MissionItem], list[MissionItem]]:
+        """What the state directory kept: the parameters applied to the table, the mission,
+        fence and rally lists returned. Every list is checked before anything is applied, so
+        a damaged one refuses the start (StateDirError, one line) with nothing half done; a
+        parameter that is no number or that the table refuses is skipped with a line."""
+        sd = self.state_dir
+        if sd is None:
+            return [], [], []
+        mission = sd.load_items(MISSION, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+        fence = sd.load_items(FENCE, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+        rally = sd.load_items(RALLY, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+        skipped: list[str] = []
+        values = sd.load_params(skipped)
+        for line in skipped:
+            self.log(line)
+        for name, value in values.items():
+            if name == "SYSID_THISMAV":
+                continue  # the command line's --sysid wins
+            if name not in self.param_table:
+                self.log(f"saved parameter {name[:40]!r} ignored: no such parameter")
+                continue
+            result = self.param_table.set(name, value)
+            if not result.accepted:
+                self.log(f"saved parameter ignored: {result.reason}")
+        return mission, fence, rally
 
     def _store(self, mission_type: int, items: list[MissionItem]) -> None:
         """A new (or cleared) mission, fence or rally list: to the autopilot and the disk."""
