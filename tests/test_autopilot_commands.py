@@ -145,9 +145,10 @@ def test_arming_needs_a_gps_fix_for_a_mode_that_navigates():
 def test_arming_refuses_a_low_battery_of_the_system_in_use():
     b = Bench().run(2.5)
     lipo = battery.aerial_battery(P)
-    low = battery.discharge(replace(lipo, charge_used_mah=350.0), 0.0, 0.1, 0.15)[1]
+    # 140 mAh left: under BATT_LOW_MAH (150), over BATT_CRT_MAH (120)
+    low = battery.discharge(replace(lipo, charge_used_mah=260.0), 0.0, 0.1, 0.15)[1]
     b.batteries = (low, FULL[1])
-    b.run(2.5)  # BATT_LOW_TIMER
+    b.run(2.5)  # the capacity acts at once; the monitor's readings settle
     ok(b.ap.set_mode(Mode.GUIDED, b.t))
     refused(b.ap.arm(b.t), FAILED, f"PreArm: Battery 1 low ({b.ap.batteries[0].used_v:.2f} V)")
     ok(b.ap.arm(b.t, force=True))

@@ -16,6 +16,7 @@ from firmware_sim.autopilot.modes import Mode
 from firmware_sim.geo import DEFAULT_HOME as HOME
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
+from firmware_sim.vehicle.params import replace as replace_params
 from protocols.base import mavlink
 from protocols.mission import MissionItem
 
@@ -63,9 +64,17 @@ def assert_texts_fit(loop: ClosedLoop) -> None:
 
 # --- ground takeoff, hold, GCS loss -> RTL over land ------------------------------------------
 
+# A takeoff to 5 m, a hold, an RTL up to RTL_ALT (7 m) and back, and a landing from 7 m draw
+# about 330 mAh: more than the 250 the low failsafe (BATT_LOW_MAH 150) leaves on the paper's
+# 400 mAh, where it would land the RTL short of home. This flight is about the GCS failsafe,
+# so it carries a 600 mAh pack (BATT_CAPACITY set to match, as the SITL does).
+BIG_PACK_MAH = 600.0
+
+
 @pytest.fixture(scope="module")
 def ground_flight():
-    loop = ClosedLoop.start()
+    loop = ClosedLoop.start(vehicle=replace_params(P, lipo_capacity_mah=BIG_PACK_MAH),
+                            params={"BATT_CAPACITY": BIG_PACK_MAH})
     ap = loop.ap
     loop.run(2.5)
     rec: dict = {}
@@ -134,7 +143,7 @@ def test_gcs_loss_in_air_returns_home_and_lands_on_land(ground_flight):
     assert rec["landed"] == (ON_GROUND, Medium.GROUND, Mode.RTL, Medium.GROUND)
     # home is where it armed (the estimate's frame), so it lands by the takeoff point
     assert np.linalg.norm(rec["landed_at"]) < 2.0
-    assert rec["consumed_mah"] < 320.0  # before the LiPo's low failsafe
+    assert 250.0 < rec["consumed_mah"] < BIG_PACK_MAH - 150.0  # before the low failsafe
     assert "Landed" in loop.texts()
     assert ev.FailsafeCleared("gcs") in loop.events  # the GCS came back, the mode stays
     assert loop.ap.mode == Mode.RTL

@@ -60,7 +60,11 @@ MAX_FILE_BYTES = 4 * 1024 * 1024
 # deeper file is refused before it can exhaust the stack.
 MAX_NESTING = 32
 _FIX = "remove it or use --wipe"
-_INT_FIELDS = ("seq", "frame", "command", "current", "autocontinue", "x", "y", "mission_type")
+# MISSION_ITEM_INT's integer fields and the ranges their wire types hold.
+_INT_RANGES = {"seq": (0, 0xFFFF), "frame": (0, 0xFF), "command": (0, 0xFFFF),
+               "current": (0, 0xFF), "autocontinue": (0, 0xFF), "x": (-2**31, 2**31 - 1),
+               "y": (-2**31, 2**31 - 1), "mission_type": (0, 0xFF)}
+_INT_FIELDS = tuple(_INT_RANGES)
 _FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
 _ITEM_FIELDS = frozenset(f.name for f in fields(MissionItem))
 _KIND = {MISSION: ("item", MISSION_FILE), FENCE: ("fence item", FENCE_FILE),
@@ -132,9 +136,11 @@ def _parse(path: Path) -> Any:
     except json.JSONDecodeError as exc:
         raise StateDirError(f"{path}: cannot be read (not JSON: {exc.msg} at line {exc.lineno} "
                             f"column {exc.colno}); {_FIX}") from None
-    except (ValueError, RecursionError) as exc:  # a duplicate key, a 5000-digit number
-        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise StateDirError(f"{path}: cannot be read ({why}); {_FIX}") from None
+    except _DuplicateKeyError as exc:
+        raise StateDirError(f"{path}: cannot be read ({exc}); {_FIX}") from None
+    except (ValueError, RecursionError):  # Python's 4300-digit limit on integers
+        raise StateDirError(f"{path}: cannot be read (a number too long to convert); {_FIX}"
+                            ) from None
 
 
 def _real(value: Any) -> float | None:
@@ -168,9 +174,12 @@ def _row_problem(row: Any, index: int, mission_type: int) -> str | None:
     extra = sorted(str(k) for k in row.keys() - _ITEM_FIELDS)
     if extra:
         return f"has the unknown field {_brief.repr(extra[0])}"
-    for name in _INT_FIELDS:
-        if _whole(row[name]) is None:
+    for name, (lo, hi) in _INT_RANGES.items():
+        value = _whole(row[name])
+        if value is None:
             return f"{name} = {_brief.repr(row[name])} is not a whole number"
+        if not lo <= value <= hi:
+            return f"{name} = {_brief.repr(row[name])} is outside {lo}..{hi}"
     for name in _FLOAT_FIELDS:
         if _real(row[name]) is None:
             return f"{name} = {_brief.repr(row[name])} is not a number"
@@ -183,9 +192,10 @@ def _row_problem(row: Any, index: int, mission_type: int) -> str | None:
 
 
 def _item(row: dict[str, Any]) -> MissionItem:
+    """A row ``_row_problem`` passed as the item (floats rounded to float32, as on the wire)."""
     values: dict[str, Any] = {n: _whole(row[n]) for n in _INT_FIELDS}
     values.update({n: _real(row[n]) for n in _FLOAT_FIELDS})
-    return MissionItem(**values)  # ValueError for a field out of its range
+    return MissionItem(**values)
 
 
 def items_from_rows(path: Path, rows: list[Any], mission_type: int,
@@ -201,16 +211,12 @@ def items_from_rows(path: Path, rows: list[Any], mission_type: int,
     for i, row in enumerate(rows):
         why = _row_problem(row, i, mission_type)
         if why is None:
-            try:
-                item = _item(row)
-            except ValueError as exc:
-                why = str(exc)
-            else:
-                problem = item_problem(item, allowed, DEFAULT_FRAMES, len(rows))
-                if problem is None:
-                    items.append(item)
-                    continue
-                why = f"{command_name(item.command)}: {problem.reason}"
+            item = _item(row)
+            problem = item_problem(item, allowed, DEFAULT_FRAMES, len(rows))
+            if problem is None:
+                items.append(item)
+                continue
+            why = f"{command_name(item.command)}: {problem.reason}"
         raise StateDirError(f"{path}: {kind} {i} {why}; {_FIX}")
     broken = fence_problem(items) if mission_type == FENCE else None
     if broken is not None:

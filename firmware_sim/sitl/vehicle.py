@@ -61,7 +61,7 @@ from protocols.mission import (
     MissionServer,
     UploadFailed,
 )
-from protocols.params import ParamServer
+from protocols.params import ParamServer, ParamTable
 
 M = mavlink
 LINKS = ("2g4", "40m", "wired")
@@ -128,6 +128,32 @@ def _mission_to_dicts(items: tuple[MissionItem, ...]) -> list[dict]:
     return [{k: getattr(it, k) for k in MissionItem.__dataclass_fields__} for it in items]
 
 
+def restore_state(sd: StateDir, table: ParamTable, log: Callable[[str], None]
+                  ) -> tuple[list[MissionItem], list[MissionItem], list[MissionItem]]:
+    """What the state directory kept: the saved parameters applied to ``table``, the mission,
+    fence and rally lists returned. Every list is checked (as an upload would be) before
+    anything is applied, so a damaged file refuses the start (StateDirError, one line) with
+    nothing half done; a parameter that is no number, unknown, or refused by the table is
+    skipped with a line to ``log``, as the vehicle has always done with refused values."""
+    mission = sd.load_items(MISSION, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+    fence = sd.load_items(FENCE, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+    rally = sd.load_items(RALLY, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+    skipped: list[str] = []
+    values = sd.load_params(skipped)
+    for line in skipped:
+        log(line)
+    for name, value in values.items():
+        if name == "SYSID_THISMAV":
+            continue  # the command line's --sysid wins
+        if name not in table:
+            log(f"saved parameter {name[:40]!r} ignored: no such parameter")
+            continue
+        result = table.set(name, value)
+        if not result.accepted:
+            log(f"saved parameter ignored: {result.reason}")
+    return mission, fence, rally
+
+
 class Sitl:
     """One vehicle (see the module docstring). ``ports``: a datagram port per link in
     ``LINKS``; ``state_dir``: where parameters and the mission are kept (None: nowhere);
@@ -167,7 +193,9 @@ class Sitl:
             config.speedup) and config.speedup > 1.0 else 1.0
         self.param_table = self.loop.params
         self.log: Callable[[str], None] = log or (lambda _line: None)
-        saved_mission, saved_fence, saved_rally = self._restore()
+        saved_mission, saved_fence, saved_rally = (
+            restore_state(self.state_dir, self.param_table, self.log)
+            if self.state_dir is not None else ([], [], []))
         self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission,
                                      supported_types=(MISSION, FENCE, RALLY),
                                      fence=saved_fence, rally=saved_rally,
@@ -410,32 +438,6 @@ class Sitl:
                 self.log(error)  # the whole line here; a ground station hears that it failed
                 self.broadcast([statustext_message("state dir: a save failed",
                                                    M.MAV_SEVERITY_WARNING)])
-
-    def _restore(self) -> tuple[list[MissionItem], list[MissionItem], list[MissionItem]]:
-        """What the state directory kept: the parameters applied to the table, the mission,
-        fence and rally lists returned. Every list is checked before anything is applied, so
-        a damaged one refuses the start (StateDirError, one line) with nothing half done; a
-        parameter that is no number or that the table refuses is skipped with a line."""
-        sd = self.state_dir
-        if sd is None:
-            return [], [], []
-        mission = sd.load_items(MISSION, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
-        fence = sd.load_items(FENCE, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
-        rally = sd.load_items(RALLY, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
-        skipped: list[str] = []
-        values = sd.load_params(skipped)
-        for line in skipped:
-            self.log(line)
-        for name, value in values.items():
-            if name == "SYSID_THISMAV":
-                continue  # the command line's --sysid wins
-            if name not in self.param_table:
-                self.log(f"saved parameter {name[:40]!r} ignored: no such parameter")
-                continue
-            result = self.param_table.set(name, value)
-            if not result.accepted:
-                self.log(f"saved parameter ignored: {result.reason}")
-        return mission, fence, rally
 
     def _store(self, mission_type: int, items: list[MissionItem]) -> None:
         """A new (or cleared) mission, fence or rally list: to the autopilot and the disk."""
