@@ -50,6 +50,7 @@ from missions.estimate import (
 )
 from missions.fence import ACTION_NAMES, clearance_m, polygon_problem, zone_path, zone_words
 from missions.geometry import WorldView, build_world, sample_segment
+from missions.limits import MISSION_MAX_ITEMS, brief
 from missions.model import (
     AERIAL_ITEMS,
     AQUATIC_ITEMS,
@@ -141,6 +142,8 @@ def check(plan: Plan) -> Report:
     position, would only make them report knock-on nonsense.
     """
     out = _Issues()
+    if not _sizes(plan, out):  # nothing else is worth walking a list the vehicle cannot hold
+        return Report(plan, tuple(out.items), None)
     view = WorldView(build_world(plan))
     _names(plan, out)
     start_ok = _start(plan, view, out)
@@ -165,6 +168,39 @@ def check(plan: Plan) -> Report:
     return Report(plan, tuple(out.items), est)
 
 
+# -- 0. sizes ---------------------------------------------------------------------------------
+
+
+def mission_length(phase: Phase) -> int:
+    """How many MAVLink items ``phase`` uploads as (translate.to_missions): home, one speed
+    item per speed the phase sets, one per plan item."""
+    speeds = sum(v is not None for v in (phase.speeds.speed_m_s, phase.speeds.up_m_s,
+                                         phase.speeds.down_m_s))
+    return 1 + speeds + len(phase.items)
+
+
+def _sizes(plan: Plan, out: _Issues) -> bool:
+    """Every list fits the vehicle's storage (MISSION_MAX_ITEMS); False if one does not."""
+    ok = True
+    for i, phase in enumerate(plan.phases):
+        n = mission_length(phase)
+        if n > MISSION_MAX_ITEMS:
+            ok = False
+            out.error(("phases", i), "items",
+                      f"the phase is {n} MAVLink items (home, its speeds, one per item): the "
+                      f"vehicle stores at most {MISSION_MAX_ITEMS}, so it could not be "
+                      "uploaded; split it into phases")
+    fence = plan.fence
+    zones = 0 if fence is None else sum(len(p.points) for p in fence.polygons) + len(
+        fence.circles)
+    for what, path, n in (("fence", ("fence",), zones), ("rally", ("rally",), len(plan.rally))):
+        if n > MISSION_MAX_ITEMS:
+            ok = False
+            out.error(path, None, f"the {what} list is {n} items: the vehicle stores at most "
+                                  f"{MISSION_MAX_ITEMS}")
+    return ok
+
+
 # -- 1. names ---------------------------------------------------------------------------------
 
 
@@ -176,8 +212,8 @@ def _names(plan: Plan, out: _Issues) -> None:
             if first != k:
                 out.broken = out.broken or key == "name"
                 out.error(("vehicles", k), key,
-                          f"{key} {value!r} is also vehicles[{first}]'s: each vehicle needs its "
-                          "own (phases and the ground station tell vehicles apart by it)")
+                          f"{key} {brief(value)} is also vehicles[{first}]'s: each vehicle needs "
+                          "its own (phases and the ground station tell vehicles apart by it)")
         if not 1 <= v.sysid <= 255:
             out.error(("vehicles", k), "sysid", f"sysid {v.sysid} is not a MAVLink system id "
                                                 "(1..255)")
@@ -189,28 +225,29 @@ def _names(plan: Plan, out: _Issues) -> None:
     for k, a in enumerate(plan.antennas):
         first = antennas.setdefault(a.name, k)
         if first != k:
-            out.error(("antennas", k), "name", f"antenna name {a.name!r} is also "
+            out.error(("antennas", k), "name", f"antenna name {brief(a.name)} is also "
                                                f"antennas[{first}]'s")
         if a.position is not None:
             _position(plan, ("antennas", k), a.position, out)
     phases: dict[str, int] = {}
     names = [v.name for v in plan.vehicles]
+    shown = ", ".join(n if n.isprintable() and len(n) <= 40 else brief(n) for n in names)
     for i, p in enumerate(plan.phases):
         first = phases.setdefault(p.name, i)
         if first != i:
             out.error(("phases", i), "name",
-                      f"phase name {p.name!r} is also phases[{first}]'s: phases are flown and "
+                      f"phase name {brief(p.name)} is also phases[{first}]'s: phases are flown and "
                       "reported by name, so each needs its own")
         if p.vehicle is None and len(plan.vehicles) > 1:
             out.broken = True
             out.error(("phases", i), None,
-                      f"the plan has {len(plan.vehicles)} vehicles ({', '.join(names)}): say "
+                      f"the plan has {len(plan.vehicles)} vehicles ({shown}): say "
                       "which flies this phase (vehicle = \"...\")")
         elif p.vehicle is not None and p.vehicle not in names:
             out.broken = True
             out.error(("phases", i), "vehicle",
-                      f"vehicle {p.vehicle!r} is not one of the plan's vehicles "
-                      f"({', '.join(names) or 'none'})")
+                      f"vehicle {brief(p.vehicle)} is not one of the plan's vehicles "
+                      f"({shown or 'none'})")
         if not p.items:
             out.error(("phases", i), "items", "a phase needs at least one item")
     if not plan.phases:
@@ -408,7 +445,7 @@ def _sequence(plan: Plan, est: PlanEstimate, out: _Issues) -> set[int]:
         phase = plan.phases[p.index]
         before = p.before
         after_what = (f"at the end of phases[{previous[p.vehicle]}] "
-                      f"('{plan.phases[previous[p.vehicle]].name}')"
+                      f"({brief(plan.phases[previous[p.vehicle]].name)})"
                       if p.vehicle in previous else "at the start of the plan")
         if phase.medium is Medium.AQUATIC and before in (State.AIR, State.GROUND):
             if before is State.AIR:

@@ -28,6 +28,18 @@ class Severity(StrEnum):
     WARNING = "warning"
 
 
+_KEY_SHOWN = 40  # characters of a key a path shows
+
+
+def _key_text(key: str) -> str:
+    """A key as a path shows it: as written if short and printable, else quoted and cut (a
+    file's keys are the file author's: a newline in one must not split a problem's line)."""
+    if key and key.isprintable() and len(key) <= _KEY_SHOWN:
+        return key
+    cut = key[:_KEY_SHOWN]
+    return repr(cut) + ("..." if len(key) > _KEY_SHOWN else "")
+
+
 def format_path(path: PathKey) -> str:
     """``("phases", 1, "items", 2)`` as ``phases[1].items[2]``."""
     out = ""
@@ -35,7 +47,8 @@ def format_path(path: PathKey) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += f".{part}" if out else part
+            text = _key_text(part)
+            out += f".{text}" if out else text
     return out
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError
+from missions.limits import MISSION_MAX_ITEMS, too_big
 from missions.model import Medium, Plan
 from missions.qgcplan import dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
 from missions.tomlio import dumps_toml, loads_toml
@@ -49,6 +50,11 @@ def format_of(path: str | Path) -> str:
 
 def _read(path: str | Path) -> str:
     try:
+        # the size first: a plan is never more than MAX_PLAN_BYTES, and a bigger file is
+        # not read into memory to find that out
+        big = too_big(Path(path).stat().st_size, str(path))
+        if big is not None:
+            raise big
         return Path(path).read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise PlanError([Issue(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
@@ -76,6 +82,9 @@ def loads(text: str, fmt: str, *, source: str | None = None, medium: Medium | No
     """``validate`` for text already read: ``fmt`` is "toml", "wpl" or "qgc". ``medium``
     and ``local`` apply to mission files (the phase's medium if it cannot be inferred;
     north/east positions instead of latitude/longitude)."""
+    big = too_big(len(text.encode("utf-8", "surrogatepass")), source)
+    if big is not None:  # (text that did not come from a file: the same limit)
+        raise big
     if fmt == "toml":
         return loads_toml(text, source)
     fence, rally = None, ()
@@ -88,6 +97,10 @@ def loads(text: str, fmt: str, *, source: str | None = None, medium: Medium | No
         locate = _json_locator(source)
     else:
         raise ValueError(f"unknown format {fmt!r}")
+    if len(items) > MISSION_MAX_ITEMS:  # before plan_from_items and check walk them all
+        raise PlanError([Issue(f"the mission has {len(items)} items (home included): the "
+                               f"vehicle stores at most {MISSION_MAX_ITEMS}, so it could not "
+                               "be uploaded", ("items",), source=source)])
     try:
         plan = plan_from_items(items, name=name, medium=medium, local=local)
     except PlanError as exc:

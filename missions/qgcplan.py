@@ -36,6 +36,7 @@ import numpy as np
 
 from firmware_sim.geo import Home, HomeError
 from missions.errors import Issue, PathKey, PlanError
+from missions.limits import brief, json_too_deep, too_big, too_deep
 from missions.model import (
     Fence,
     FenceCircle,
@@ -176,10 +177,19 @@ def loads_qgc_document(text: str, source: str | None = None, *,
     positions as north/east metres from home (rounded as ``translate.local_position``
     does) instead of latitude/longitude. Raises PlanError listing every problem, each located
     by its JSON path."""
+    big = too_big(len(text.encode("utf-8", "surrogatepass")), source)
+    if big is not None:
+        raise big
+    deep = json_too_deep(text)  # json recurses on nesting: refuse a deep file before it does
+    if deep is not None:
+        raise too_deep(deep[0], deep[1], source)
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise PlanError([Issue(f"not valid JSON: {exc.msg}", line=exc.lineno,
+                               source=source)]) from None
+    except (ValueError, RecursionError):  # an integer past Python's 4300 digits
+        raise PlanError([Issue("not readable JSON: a number too long to convert",
                                source=source)]) from None
     problems: list[Issue] = []
 
@@ -189,16 +199,16 @@ def loads_qgc_document(text: str, source: str | None = None, *,
     if not isinstance(doc, dict):
         raise PlanError([Issue("a .plan file is a JSON object", source=source)])
     if doc.get("fileType") != "Plan":
-        bad(("fileType",), f"fileType is {doc.get('fileType')!r}, expected 'Plan' (this is not "
-                           "a QGroundControl plan)")
+        bad(("fileType",), f"fileType is {brief(doc.get('fileType'))}, expected 'Plan' (this is "
+                           "not a QGroundControl plan)")
     if doc.get("version") != 1:
-        bad(("version",), f"version {doc.get('version')!r} is not supported (expected 1)")
+        bad(("version",), f"version {brief(doc.get('version'))} is not supported (expected 1)")
     mission = doc.get("mission")
     if not isinstance(mission, dict):
         bad(("mission",), "missing the 'mission' object")
         raise PlanError(problems)
     if mission.get("version") != 2:
-        bad(("mission", "version"), f"mission.version {mission.get('version')!r} is not "
+        bad(("mission", "version"), f"mission.version {brief(mission.get('version'))} is not "
                                     "supported (expected 2)")
     home = mission.get("plannedHomePosition")
     home_ok = (isinstance(home, list) and len(home) == 3
@@ -206,7 +216,7 @@ def loads_qgc_document(text: str, source: str | None = None, *,
                        and math.isfinite(v) for v in home))
     if not home_ok:
         bad(("mission", "plannedHomePosition"), f"plannedHomePosition must be [lat, lon, alt] "
-                                                f"numbers, got {home!r}")
+                                                f"numbers, got {brief(home)}")
     raw_items = mission.get("items")
     if not isinstance(raw_items, list):
         bad(("mission", "items"), "mission.items must be an array")
@@ -264,7 +274,7 @@ def _latlon(raw: Any, path: PathKey, bad: Any, place: Placer, *,
     if not (isinstance(raw, list) and len(raw) in ((3,) if with_alt else (2, 3))
             and all(_is_num(v) for v in raw)):
         what = "[lat, lon, alt]" if with_alt else "[lat, lon]"
-        bad(path, f"a point must be {what} numbers, got {raw!r}")
+        bad(path, f"a point must be {what} numbers, got {brief(raw)}")
         return None
     lat, lon = float(raw[0]), float(raw[1])
     if not (-90 <= lat <= 90 and -180 <= lon <= 180):
@@ -280,12 +290,13 @@ def _version(obj: dict[str, Any], path: PathKey, bad: Any, want: int, what: str,
     if version == want:
         return True
     if ignored_by_qgc and version in (None, 1):
-        bad((*path, "version"), f"{what} version {version!r} is the old format, which "
+        bad((*path, "version"), f"{what} version {brief(version)} is the old format, which "
                                 "QGroundControl itself ignores: open and save the plan in a "
                                 "current QGroundControl (it is refused here rather than "
                                 "silently dropped)")
     else:
-        bad((*path, "version"), f"{what} version {version!r} is not supported (expected {want})")
+        bad((*path, "version"), f"{what} version {brief(version)} is not supported (expected "
+                                f"{want})")
     return False
 
 
@@ -310,7 +321,7 @@ def _geofence(raw: Any, place: Placer, bad: Any) -> Fence | None:
 def _array(obj: dict[str, Any], key: str, path: PathKey, bad: Any) -> list[Any]:
     value = obj.get(key, [])
     if not isinstance(value, list):
-        bad((*path, key), f"{key} must be an array, got {value!r}")
+        bad((*path, key), f"{key} must be an array, got {brief(value)}")
         return []
     return value
 
@@ -318,7 +329,7 @@ def _array(obj: dict[str, Any], key: str, path: PathKey, bad: Any) -> list[Any]:
 def _inclusion(entry: dict[str, Any], path: PathKey, bad: Any) -> bool | None:
     value = entry.get("inclusion")
     if not isinstance(value, bool):
-        bad((*path, "inclusion"), f"inclusion must be true or false, got {value!r}")
+        bad((*path, "inclusion"), f"inclusion must be true or false, got {brief(value)}")
         return None
     return value
 
@@ -332,7 +343,7 @@ def _fence_polygon(entry: Any, path: PathKey, bad: Any, place: Placer) -> FenceP
     inclusion = _inclusion(entry, path, bad)
     raw = entry.get("polygon")
     if not isinstance(raw, list):
-        bad((*path, "polygon"), f"polygon must be an array of [lat, lon] points, got {raw!r}")
+        bad((*path, "polygon"), f"polygon must be an array of [lat, lon] points, got {brief(raw)}")
         return None
     points = [_latlon(p, (*path, "polygon", v), bad, place) for v, p in enumerate(raw)]
     if inclusion is None or None in points:
@@ -355,12 +366,12 @@ def _fence_circle(entry: Any, path: PathKey, bad: Any, place: Placer) -> FenceCi
     circle = entry.get("circle")
     if not isinstance(circle, dict):
         bad((*path, "circle"), f"circle must be an object with center and radius, got "
-                               f"{circle!r}")
+                               f"{brief(circle)}")
         return None
     center = _latlon(circle.get("center"), (*path, "circle", "center"), bad, place)
     radius = circle.get("radius")
     if not _is_num(radius):
-        bad((*path, "circle", "radius"), f"radius must be a number of metres, got {radius!r}")
+        bad((*path, "circle", "radius"), f"radius must be a number of metres, got {brief(radius)}")
         return None
     if inclusion is None or center is None:
         return None
@@ -392,7 +403,7 @@ def _rally_points(raw: Any, place: Placer, home: Home | None,
             if frame == mav.MAV_FRAME_GLOBAL and home is not None:
                 alt_offset = home.alt_m  # above mean sea level: make it relative to home
             elif frame != mav.MAV_FRAME_GLOBAL_RELATIVE_ALT:
-                bad((*where, "frame"), f"a rally point in frame {frame!r}: only 3 (relative "
+                bad((*where, "frame"), f"a rally point in frame {brief(frame)}: only 3 (relative "
                                        "to home) and 0 (above mean sea level) have a plan "
                                        "equivalent (the vehicle has no terrain database)")
                 continue
@@ -402,6 +413,16 @@ def _rally_points(raw: Any, place: Placer, home: Home | None,
         if point is not None:
             out.append(RallyPoint(point[0], point[1] - alt_offset))
     return tuple(out)
+
+
+def _deg_e7(deg: float) -> int | None:
+    """Degrees as MISSION_ITEM_INT's degE7: NaN (null) as 0, "here"; None if int32 cannot
+    hold it (±214.7°)."""
+    if math.isnan(deg):
+        return 0
+    if not abs(deg) <= 214.0:  # inf included
+        return None
+    return round(deg * 1e7)
 
 
 def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | None:
@@ -414,16 +435,16 @@ def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | N
                   "in QGroundControl, convert it to simple items first")
         return None
     if kind != "SimpleItem":
-        bad(path, f"item type {kind!r} is not 'SimpleItem'")
+        bad(path, f"item type {brief(kind)} is not 'SimpleItem'")
         return None
     ok = True
     for key in ("command", "frame"):
         if not isinstance(raw.get(key), int) or isinstance(raw.get(key), bool):
-            bad((*path, key), f"{key} must be a whole number, got {raw.get(key)!r}")
+            bad((*path, key), f"{key} must be a whole number, got {brief(raw.get(key))}")
             ok = False
     if not isinstance(raw.get("autoContinue"), bool):
         bad((*path, "autoContinue"), f"autoContinue must be true or false, got "
-                                     f"{raw.get('autoContinue')!r}")
+                                     f"{brief(raw.get('autoContinue'))}")
         ok = False
     params = raw.get("params")
     if isinstance(params, list) and len(params) == 4 and isinstance(raw.get("coordinate"),
@@ -431,7 +452,7 @@ def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | N
         params = params + list(raw["coordinate"])  # QGC's older layout
     values = [_number(v) for v in params] if isinstance(params, list) else []
     if len(values) != 7 or any(v is None for v in values):
-        bad((*path, "params"), f"params must be 7 numbers (or null), got {params!r}")
+        bad((*path, "params"), f"params must be 7 numbers (or null), got {brief(params)}")
         return None
     if not ok:
         return None
@@ -448,8 +469,13 @@ def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | N
             bad((*path, "params"), f"latitude {lat:g}, longitude {lon:g} is out of range "
                                    "(-90..90, -180..180 degrees)")
             return None
-    x = round(lat * 1e7) if math.isfinite(lat) else 0
-    y = round(lon * 1e7) if math.isfinite(lon) else 0
+    # degrees to degE7 (NaN: 0, "here"); a command without a position may still carry any
+    # number there, and one past int32 has no MISSION_ITEM_INT form
+    x, y = _deg_e7(lat), _deg_e7(lon)
+    if x is None or y is None:
+        bad((*path, "params"), f"latitude {lat:g}, longitude {lon:g}: no MISSION_ITEM_INT "
+                               "holds them (degrees·1e7 in 32 bits)")
+        return None
     try:
         return MissionItem(seq=seq, frame=frame, command=command,
                            autocontinue=int(raw["autoContinue"]), param1=p[0], param2=p[1],

@@ -29,6 +29,7 @@ from firmware_sim.geo import DEFAULT_HOME, Home, HomeError
 from firmware_sim.world.fluids import FLUIDS
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError, Severity
+from missions.limits import MAX_NESTING, MISSION_MAX_ITEMS, brief, too_big, too_deep
 from missions.model import (
     DEFAULT_AERIAL_MAH,
     DEFAULT_AQUATIC_MAH,
@@ -68,7 +69,7 @@ from missions.model import (
     item_type_name,
     to_latlon,
 )
-from missions.tomlscan import key_lines, line_for
+from missions.tomlscan import line_for, scan
 from missions.units import UNITS, QuantityError, parse_quantity, split_unit_key
 
 __all__ = ["WORLD_PRESETS", "dumps_toml", "loads_toml", "parse_document"]
@@ -112,7 +113,7 @@ class _Table:
         self.known.add(key)
         if key not in self.data:
             if required:
-                self.error(None, f"missing {key!r}" + (f" (one of {_names(choices)})"
+                self.error(None, f"missing {brief(key)}" + (f" (one of {_names(choices)})"
                                                         if choices else ""))
                 return None
             return default
@@ -124,8 +125,8 @@ class _Table:
             return None
         if choices is not None and value not in choices:
             close = difflib.get_close_matches(value, choices, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            self.error(key, f"{key} = {value!r} is not one of {_names(choices)}{hint}")
+            hint = f" (did you mean {brief(close[0])}?)" if close else ""
+            self.error(key, f"{key} = {brief(value)} is not one of {_names(choices)}{hint}")
             return None
         return value
 
@@ -134,7 +135,7 @@ class _Table:
         self.known.add(key)
         if key not in self.data:
             if required:
-                self.error(None, f"missing {key!r}")
+                self.error(None, f"missing {brief(key)}")
             return default
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int):
@@ -171,9 +172,11 @@ class _Table:
             self.error(base, f"{key} and {base} both given: give one")
             return _Missing
         if not (in_key or in_value):
-            foreign = [k for k in self.data if split_unit_key(k)[0] == base]
-            if required and not foreign:  # a foreign unit (alt_ft) is reported by finish
-                self.error(None, f"missing {key!r} ({unit.kind} in {unit.symbol})")
+            # (only a required key looks for a foreign unit: this runs for every absent
+            # quantity of every item, and the scan over the table's keys is what cost)
+            if required and not any(split_unit_key(k)[0] == base for k in self.data):
+                # a foreign unit (alt_ft) is reported by finish
+                self.error(None, f"missing {brief(key)} ({unit.kind} in {unit.symbol})")
                 return _Missing
             return default
         name = key if in_key else base
@@ -248,7 +251,7 @@ class _Table:
         self.known.add(key)
         if key not in self.data:
             if required:
-                self.error(None, f"missing {key!r}")
+                self.error(None, f"missing {brief(key)}")
             return [] if not required else None
         value = self.data[key]
         if not isinstance(value, list):
@@ -277,9 +280,9 @@ class _Table:
                                 f"or {base} = \"<number> <unit>\" to have it converted")
                 continue
             close = difflib.get_close_matches(key, sorted(self.known), n=1, cutoff=0.6)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = f" (did you mean {brief(close[0])}?)" if close else ""
             where = _dotted(self.path, "") or "the top level"
-            self.error(key, f"unknown key {key!r} in {where}{hint}: the format has no such "
+            self.error(key, f"unknown key {brief(key)} in {where}{hint}: the format has no such "
                             "key, and ignoring it could silently change the plan")
 
 
@@ -298,9 +301,9 @@ def _kind(value: object) -> str:
     if isinstance(value, bool):
         return f"the boolean {str(value).lower()}"
     if isinstance(value, int | float):
-        return f"the number {value!r}"
+        return f"the number {brief(value)}"
     if isinstance(value, str):
-        return f"the string {value!r}"
+        return f"the string {brief(value)}"
     if isinstance(value, list):
         return "an array"
     if isinstance(value, dict):
@@ -410,12 +413,12 @@ def _polygon(t: _Table) -> Any:
         if (not isinstance(pair, list) or len(pair) != 2
                 or not all(isinstance(v, int | float) and not isinstance(v, bool)
                            for v in pair)):
-            t.r.error(where, None, f"must be a pair of numbers, got {pair!r}")
+            t.r.error(where, None, f"must be a pair of numbers, got {brief(pair)}")
             ok = False
             continue
         a, b = float(pair[0]), float(pair[1])
         if not (math.isfinite(a) and math.isfinite(b)):
-            t.r.error(where, None, f"{pair!r} is not a pair of finite numbers")
+            t.r.error(where, None, f"{brief(pair)} is not a pair of finite numbers")
             ok = False
             continue
         if key == "water_polygon_deg":
@@ -696,6 +699,16 @@ def _phase(t: _Table, index: int) -> Phase | None:
     up = t.quantity("up", "m_s", lo=0.0, hi=100.0, lo_open=True)
     down = t.quantity("down", "m_s", lo=0.0, hi=100.0, lo_open=True)
     constraints = _constraints(t.subtable("constraints"))
+    raw_items = t.data.get("items")
+    if isinstance(raw_items, list) and len(raw_items) > MISSION_MAX_ITEMS:
+        # refused before reading them: each is a MAVLink item, and the vehicle stores at
+        # most MISSION_MAX_ITEMS (check says the same of a plan built in code)
+        t.known.add("items")
+        t.error("items", f"{len(raw_items)} items: a phase is one MAVLink mission, and the "
+                         f"vehicle stores at most {MISSION_MAX_ITEMS} items (home and the "
+                         "phase's speeds among them)")
+        t.finish()
+        return None
     tables = t.tables("items", required=True)
     items: list[Item] = []
     ok = tables is not None
@@ -777,13 +790,26 @@ def loads_toml(text: str, source: str | None = None) -> Report:
     """Parse and check a TOML plan: its report (the plan, its warnings with file and line,
     the estimate). Raises PlanError with every problem, each located, if there is any
     error."""
+    big = too_big(len(text.encode("utf-8", "surrogatepass")), source)
+    if big is not None:
+        raise big
+    # The scan first: tomllib recurses on nesting, and a note of a thousand nested arrays
+    # would exhaust the stack before it said anything.
+    lines, deep = scan(text, MAX_NESTING)
+    if deep is not None:
+        raise too_deep(deep[0], deep[1], source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = _TOML_LINE.search(str(exc))
         raise PlanError([Issue(f"not valid TOML: {exc}", line=int(m.group(1)) if m else None,
                                source=source)]) from None
-    lines = key_lines(text)
+    except ValueError:  # an integer past Python's 4300 digits (tomllib lets int() raise)
+        raise PlanError([Issue("not readable TOML: a number too long to convert",
+                               source=source)]) from None
+    except RecursionError:  # nesting the scan did not follow (it stops on what it cannot)
+        raise PlanError([Issue(f"arrays and tables nest too deep to read (a plan nests at "
+                               f"most 4; {MAX_NESTING} are allowed)", source=source)]) from None
     plan, issues = parse_document(data)
     report = None
     if plan is not None:

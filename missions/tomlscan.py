@@ -17,15 +17,19 @@ accepted, so it never judges the syntax, only follows it:
 Values themselves are not interpreted (``tomllib`` already has them). If the scan meets
 something it does not follow, it stops and returns what it found: a problem then shows the
 nearest enclosing key's line, or no line, never a wrong one from guessing past the confusion.
+
+``scan(text, max_depth)`` is the same walk with a bound: arrays and inline tables nested
+deeper than ``max_depth`` stop it and say where (the path and line). It runs before
+``tomllib`` does, which recurses on nesting and would exhaust the stack on a deep enough
+document; the scan itself never recurses deeper than the bound.
 """
 
 from __future__ import annotations
 
 import bisect
-import contextlib
 import re
 
-__all__ = ["PathKey", "key_lines", "line_for"]
+__all__ = ["DEFAULT_MAX_DEPTH", "PathKey", "key_lines", "line_for", "scan"]
 
 PathKey = tuple[str | int, ...]
 
@@ -33,13 +37,27 @@ _BARE = re.compile(r"[A-Za-z0-9_-]+")
 _ESCAPE = re.compile(r"\\.", re.DOTALL)
 
 
+DEFAULT_MAX_DEPTH = 64  # key_lines' own bound: far below the interpreter's recursion limit
+
+
 class _ScanStopError(Exception):
     """The scanner met something it does not follow."""
 
 
+class _TooDeepError(Exception):
+    """Arrays and inline tables nest deeper than the scan's bound, at ``path``."""
+
+    def __init__(self, path: PathKey, pos: int) -> None:
+        super().__init__(path)
+        self.path = path
+        self.pos = pos
+
+
 class _Scanner:
-    def __init__(self, text: str) -> None:
+    def __init__(self, text: str, max_depth: int = DEFAULT_MAX_DEPTH) -> None:
         self.s = text
+        self.max_depth = max_depth
+        self.depth = 0
         self.i = 0
         self.n = len(text)
         self.starts = [0] + [m.end() for m in re.finditer(r"\n", text)]
@@ -144,7 +162,14 @@ class _Scanner:
             while self.i < self.n and self.s[self.i] not in ",]}#\n":
                 self.i += 1
 
+    def nest(self, path: PathKey) -> None:
+        """One level deeper (an array or inline table at ``path`` opens)."""
+        self.depth += 1
+        if self.depth > self.max_depth:
+            raise _TooDeepError(path, self.i)
+
     def array(self, path: PathKey) -> None:
+        self.nest(path)
         self.i += 1  # [
         index = 0
         while True:
@@ -152,6 +177,7 @@ class _Scanner:
             c = self.peek()
             if c == "]":
                 self.i += 1
+                self.depth -= 1
                 return
             if c == "":
                 raise _ScanStopError
@@ -165,11 +191,13 @@ class _Scanner:
                 raise _ScanStopError
 
     def inline_table(self, path: PathKey) -> None:
+        self.nest(path)
         self.i += 1  # {
         while True:
             self.skip_ws(newlines=True)
             if self.peek() == "}":
                 self.i += 1
+                self.depth -= 1
                 return
             self.keyval(path)
             self.skip_ws(newlines=True)
@@ -247,12 +275,23 @@ def _unescape(body: str) -> str:
     return _ESCAPE.sub(lambda m: simple.get(m.group(0), m.group(0)), body)
 
 
+def scan(text: str, max_depth: int = DEFAULT_MAX_DEPTH
+         ) -> tuple[dict[PathKey, int], tuple[PathKey, int] | None]:
+    """``key_lines`` and, if arrays and inline tables nest deeper than ``max_depth``, the path
+    and line where they first do (the scan stops there)."""
+    scanner = _Scanner(text, max_depth)
+    try:
+        scanner.document()
+    except (_ScanStopError, IndexError):
+        pass  # on confusion, keep what was found before it
+    except _TooDeepError as exc:
+        return scanner.lines, (exc.path, scanner.line(exc.pos))
+    return scanner.lines, None
+
+
 def key_lines(text: str) -> dict[PathKey, int]:
     """Map each key path of a TOML document to its line (1-based); see the module docstring."""
-    scanner = _Scanner(text)
-    with contextlib.suppress(_ScanStopError, IndexError):
-        scanner.document()  # on confusion, keep what was found before it
-    return scanner.lines
+    return scan(text)[0]
 
 
 def line_for(lines: dict[PathKey, int], path: PathKey) -> int | None:

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 from firmware_sim.geo import Home, HomeError
 from missions.errors import Issue, PathKey, PlanError
@@ -110,8 +111,21 @@ class PhaseMission:
     plan_item: tuple[int | None, ...]
 
     def seq_of(self, item_index: int) -> int:
-        """The mission seq of the phase's item ``item_index``."""
-        return self.plan_item.index(item_index)
+        """The mission seq of the phase's item ``item_index`` (ValueError if none)."""
+        seq = self._seqs.get(item_index)
+        if seq is None:
+            raise ValueError(f"no mission item comes from item {item_index}")
+        return seq
+
+    @cached_property
+    def _seqs(self) -> dict[int, int]:
+        # plan item -> its first seq, built once: a .plan file with an issue on each of its
+        # items looked each one up with tuple.index, quadratic in the mission's length
+        out: dict[int, int] = {}
+        for seq, index in enumerate(self.plan_item):
+            if index is not None:
+                out.setdefault(index, seq)
+        return out
 
 
 def _e7(deg: float) -> int:
@@ -289,7 +303,8 @@ def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Medium 
         if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
             key = {mav.SPEED_TYPE_AIRSPEED: "speed_m_s", mav.SPEED_TYPE_GROUNDSPEED: "speed_m_s",
                    mav.SPEED_TYPE_CLIMB_SPEED: "up_m_s",
-                   mav.SPEED_TYPE_DESCENT_SPEED: "down_m_s"}.get(int(mi.param1))
+                   mav.SPEED_TYPE_DESCENT_SPEED: "down_m_s"}.get(
+                int(mi.param1) if math.isfinite(mi.param1) else None)  # a file's NaN or inf
             if key is None or not (math.isfinite(mi.param2) and mi.param2 > 0):
                 bad(f"{_cmd_name(cmd)} with speed type {mi.param1:g} and speed {mi.param2:g} "
                     "has no plan equivalent (a plan changes a horizontal, climb or descent "

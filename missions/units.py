@@ -14,6 +14,8 @@ import math
 import re
 from dataclasses import dataclass
 
+from missions.limits import brief
+
 __all__ = ["SUFFIX_UNITS", "UNITS", "QuantityError", "Unit", "parse_quantity"]
 
 
@@ -75,7 +77,7 @@ def parse_quantity(value: object, unit: Unit, *, unit_in_key: bool) -> float:
         if isinstance(value, str):
             raise QuantityError(
                 f"expected a number (the key already gives the unit, {unit.symbol}), got the "
-                f"string {value!r}")
+                f"string {brief(value)}")
         if not isinstance(value, int | float):
             raise QuantityError(f"expected a number of {unit.symbol}, got "
                                 f"{type(value).__name__}")
@@ -83,22 +85,22 @@ def parse_quantity(value: object, unit: Unit, *, unit_in_key: bool) -> float:
     else:
         if isinstance(value, int | float):
             raise QuantityError(
-                f"{value!r} has no unit: put the unit in the key (the _{unit.suffix} suffix, "
+                f"{brief(value)} has no unit: put the unit in the key (the _{unit.suffix} suffix, "
                 f"{unit.symbol}) or in the value as a string, e.g. \"{value} {unit.symbol}\"")
         if not isinstance(value, str):
             raise QuantityError(f"expected a string \"number unit\", got "
                                 f"{type(value).__name__}")
         match = _VALUE.match(value)
         if match is None:
-            raise QuantityError(f"cannot read {value!r} as a number and a unit "
+            raise QuantityError(f"cannot read {brief(value)} as a number and a unit "
                                 f"(e.g. \"3 {unit.symbol}\")")
         spelled = match.group(2)
         if spelled is None:
-            raise QuantityError(f"{value!r} has no unit (e.g. \"{match.group(1)} "
+            raise QuantityError(f"{brief(value)} has no unit (e.g. \"{match.group(1)} "
                                 f"{unit.symbol}\")")
         if spelled not in unit.spellings:
             names = ", ".join(unit.spellings)
-            raise QuantityError(f"{spelled!r} is not a unit of {unit.kind} (use one of "
+            raise QuantityError(f"{brief(spelled)} is not a unit of {unit.kind} (use one of "
                                 f"{names})")
         number = float(match.group(1)) * unit.spellings[spelled]
     if not math.isfinite(number):

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from missions.errors import Issue, PlanError
+from missions.limits import brief
 from protocols.base import mavlink as mav
 from protocols.mission import MissionItem
 
@@ -83,8 +84,8 @@ def loads_wpl(text: str, source: str | None = None
         first = lines[0].strip() if lines else ""
         hint = (" (QGC WPL 100 files have a different column order: save as 110)"
                 if first.startswith("QGC WPL") else "")
-        raise PlanError([Issue(f"not a QGC WPL 110 file: the first line is {first!r}, "
-                               f"expected {HEADER!r}{hint}", line=1, source=source)])
+        raise PlanError([Issue(f"not a QGC WPL 110 file: the first line is {brief(first)}, "
+                               f"expected {brief(HEADER)}{hint}", line=1, source=source)])
     items: list[MissionItem] = []
     where: list[int] = []
     for number, raw in enumerate(lines[1:], start=2):
@@ -115,19 +116,21 @@ def _line_problem(fields: list[str], expected_seq: int) -> str | None:
                 f"Z AUTOCONTINUE), got {len(fields)}")
     names = ("INDEX", "CURRENT", "FRAME", "COMMAND")
     for name, text in (*zip(names, fields[:4], strict=True), ("AUTOCONTINUE", fields[11])):
-        if not text.isdigit():
-            return f"{name} {text!r} is not a whole number"
+        if not (text.isascii() and text.isdigit()):  # "²".isdigit(), but int() refuses it
+            return f"{name} {brief(text)} is not a whole number"
+        if len(text) > 10:  # past any field's range (and int() refuses 4300 digits)
+            return f"{name} {brief(text)} is out of range"
     for name, text in zip(("P1", "P2", "P3", "P4", "X", "Y", "Z"), fields[4:11], strict=True):
         try:
             float(text)
         except ValueError:
-            return f"{name} {text!r} is not a number"
+            return f"{name} {brief(text)} is not a number"
     if int(fields[0]) != expected_seq:
         return (f"INDEX {fields[0]} is out of order (expected {expected_seq}): items are "
                 "numbered 0, 1, 2, ... in file order")
     for name, text in (("X (latitude)", fields[8]), ("Y (longitude)", fields[9])):
         if not math.isfinite(float(text)):
-            return f"{name} {text} is not a finite number"
+            return f"{name} {text if len(text) <= 40 else brief(text)} is not a finite number"
     return None
 
 
