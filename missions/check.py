@@ -541,6 +541,8 @@ def _bridge(path: PathKey, leg: Leg, view: WorldView, radius: float, out: _Issue
     if view.bridge_hit(start, radius) is not None:
         return  # already inside: the item that went there was reported
     for seg in leg.segments:
+        if not view.near_bridge(seg.start, seg.end, radius):
+            continue
         hit = view.bridge_hit(sample_segment(seg.start, seg.end, _BRIDGE_STEP_M), radius)
         if hit is not None:
             height = (f"{hit.up_m:.1f} m up" if hit.up_m >= 0 else f"{-hit.up_m:.1f} m deep")

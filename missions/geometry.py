@@ -71,6 +71,24 @@ class WorldView:
         """Depth of the bed below the surface here (negative over land: its height)."""
         return -float(terrain_elevation(float(north_m), float(east_m), self.params))
 
+    def near_bridge(self, start: tuple[float, float, float], end: tuple[float, float, float],
+                    radius_m: float) -> bool:
+        """Whether a segment's bounding box, grown by ``radius_m``, meets the bridge's (deck
+        and piers, from the bed up): if not, no point of it can touch the bridge, and
+        ``bridge_hit`` need not sample it (most legs of a long plan are nowhere near)."""
+        bridge = self.world.bridge
+        if bridge is None:
+            return False
+        norths = [bridge.north_min_m, bridge.north_max_m, *(p.north_m for p in bridge.piers)]
+        easts = [bridge.east_m - bridge.width_m / 2.0, bridge.east_m + bridge.width_m / 2.0,
+                 *(p.east_m for p in bridge.piers)]
+        grow = radius_m + max((p.radius_m for p in bridge.piers), default=0.0)
+        top = bridge.deck_bottom_height_m + bridge.deck_thickness_m + radius_m
+        lo = [min(start[i], end[i]) for i in range(3)]
+        hi = [max(start[i], end[i]) for i in range(3)]
+        return (hi[0] > min(norths) - grow and lo[0] < max(norths) + grow
+                and hi[1] > min(easts) - grow and lo[1] < max(easts) + grow and lo[2] < top)
+
     def bridge_hit(self, points: np.ndarray, radius_m: float) -> BridgeHit | None:
         """The first of ``points`` ((k, 3): north, east, up) at which a sphere of
         ``radius_m`` touches the deck or a pier, or None."""
