@@ -50,6 +50,7 @@ from missions.estimate import (
 )
 from missions.fence import ACTION_NAMES, clearance_m, polygon_problem, zone_path, zone_words
 from missions.geometry import WorldView, build_world, sample_segment
+from missions.limits import MISSION_MAX_ITEMS, brief
 from missions.model import (
     AERIAL_ITEMS,
     AQUATIC_ITEMS,
@@ -141,6 +142,8 @@ def check(plan: Plan) -> Report:
     position, would only make them report knock-on nonsense.
     """
     out = _Issues()
+    if not _sizes(plan, out):  # nothing else is worth walking a list the vehicle cannot hold
+        return Report(plan, tuple(out.items), None)
     view = WorldView(build_world(plan))
     _names(plan, out)
     start_ok = _start(plan, view, out)
@@ -165,6 +168,39 @@ def check(plan: Plan) -> Report:
     return Report(plan, tuple(out.items), est)
 
 
+# -- 0. sizes ---------------------------------------------------------------------------------
+
+
+def mission_length(phase: Phase) -> int:
+    """How many MAVLink items ``phase`` uploads as (translate.to_missions): home, one speed
+    item per speed the phase sets, one per plan item."""
+    speeds = sum(v is not None for v in (phase.speeds.speed_m_s, phase.speeds.up_m_s,
+                                         phase.speeds.down_m_s))
+    return 1 + speeds + len(phase.items)
+
+
+def _sizes(plan: Plan, out: _Issues) -> bool:
+    """Every list fits the vehicle's storage (MISSION_MAX_ITEMS); False if one does not."""
+    ok = True
+    for i, phase in enumerate(plan.phases):
+        n = mission_length(phase)
+        if n > MISSION_MAX_ITEMS:
+            ok = False
+            out.error(("phases", i), "items",
+                      f"the phase is {n} MAVLink items (home, its speeds, one per item): the "
+                      f"vehicle stores at most {MISSION_MAX_ITEMS}, so it could not be "
+                      "uploaded; split it into phases")
+    fence = plan.fence
+    zones = 0 if fence is None else sum(len(p.points) for p in fence.polygons) + len(
+        fence.circles)
+    for what, path, n in (("fence", ("fence",), zones), ("rally", ("rally",), len(plan.rally))):
+        if n > MISSION_MAX_ITEMS:
+            ok = False
+            out.error(path, None, f"the {what} list is {n} items: the vehicle stores at most "
+                                  f"{MISSION_MAX_ITEMS}")
+    return ok
+
+
 # -- 1. names ---------------------------------------------------------------------------------
 
 
@@ -176,8 +212,8 @@ def _names(plan: Plan, out: _Issues) -> None:
             if first != k:
                 out.broken = out.broken or key == "name"
                 out.error(("vehicles", k), key,
-                          f"{key} {value!r} is also vehicles[{first}]'s: each vehicle needs its "
-                          "own (phases and the ground station tell vehicles apart by it)")
+                          f"{key} {brief(value)} is also vehicles[{first}]'s: each vehicle needs "
+                          "its own (phases and the ground station tell vehicles apart by it)")
         if not 1 <= v.sysid <= 255:
             out.error(("vehicles", k), "sysid", f"sysid {v.sysid} is not a MAVLink system id "
                                                 "(1..255)")
@@ -189,28 +225,29 @@ def _names(plan: Plan, out: _Issues) -> None:
     for k, a in enumerate(plan.antennas):
         first = antennas.setdefault(a.name, k)
         if first != k:
-            out.error(("antennas", k), "name", f"antenna name {a.name!r} is also "
+            out.error(("antennas", k), "name", f"antenna name {brief(a.name)} is also "
                                                f"antennas[{first}]'s")
         if a.position is not None:
             _position(plan, ("antennas", k), a.position, out)
     phases: dict[str, int] = {}
     names = [v.name for v in plan.vehicles]
+    shown = ", ".join(n if n.isprintable() and len(n) <= 40 else brief(n) for n in names)
     for i, p in enumerate(plan.phases):
         first = phases.setdefault(p.name, i)
         if first != i:
             out.error(("phases", i), "name",
-                      f"phase name {p.name!r} is also phases[{first}]'s: phases are flown and "
+                      f"phase name {brief(p.name)} is also phases[{first}]'s: phases are flown and "
                       "reported by name, so each needs its own")
         if p.vehicle is None and len(plan.vehicles) > 1:
             out.broken = True
             out.error(("phases", i), None,
-                      f"the plan has {len(plan.vehicles)} vehicles ({', '.join(names)}): say "
+                      f"the plan has {len(plan.vehicles)} vehicles ({shown}): say "
                       "which flies this phase (vehicle = \"...\")")
         elif p.vehicle is not None and p.vehicle not in names:
             out.broken = True
             out.error(("phases", i), "vehicle",
-                      f"vehicle {p.vehicle!r} is not one of the plan's vehicles "
-                      f"({', '.join(names) or 'none'})")
+                      f"vehicle {brief(p.vehicle)} is not one of the plan's vehicles "
+                      f"({shown or 'none'})")
         if not p.items:
             out.error(("phases", i), "items", "a phase needs at least one item")
     if not plan.phases:
@@ -408,7 +445,7 @@ def _sequence(plan: Plan, est: PlanEstimate, out: _Issues) -> set[int]:
         phase = plan.phases[p.index]
         before = p.before
         after_what = (f"at the end of phases[{previous[p.vehicle]}] "
-                      f"('{plan.phases[previous[p.vehicle]].name}')"
+                      f"({brief(plan.phases[previous[p.vehicle]].name)})"
                       if p.vehicle in previous else "at the start of the plan")
         if phase.medium is Medium.AQUATIC and before in (State.AIR, State.GROUND):
             if before is State.AIR:
@@ -504,6 +541,8 @@ def _bridge(path: PathKey, leg: Leg, view: WorldView, radius: float, out: _Issue
     if view.bridge_hit(start, radius) is not None:
         return  # already inside: the item that went there was reported
     for seg in leg.segments:
+        if not view.near_bridge(seg.start, seg.end, radius):
+            continue
         hit = view.bridge_hit(sample_segment(seg.start, seg.end, _BRIDGE_STEP_M), radius)
         if hit is not None:
             height = (f"{hit.up_m:.1f} m up" if hit.up_m >= 0 else f"{-hit.up_m:.1f} m deep")
@@ -525,10 +564,11 @@ def _collision_radius_m() -> float:
 
 def pack_summary(name: str, use: PackUse, reserve_pct: float) -> str:
     """One line on a pack's use: "aerial pack: 26.1 s, 345 mAh of 398 usable (400 mAh)"."""
+    limit = (f"the low failsafe's {use.failsafe_mah:g} mAh" if use.failsafe_binds(reserve_pct)
+             else f"a {reserve_pct:g} % reserve")
     return (f"{name} pack {use.capacity_mah:g} mAh: {_duration(use.time_s)} at "
             f"{use.current_a:.3g} A = {use.used_mah:.0f} mAh of {use.usable_mah:.0f} mAh "
-            f"usable, budget {use.budget_mah(reserve_pct):.0f} mAh with a {reserve_pct:g} % "
-            "reserve")
+            f"usable, budget {use.budget_mah(reserve_pct):.0f} mAh with {limit}")
 
 
 def _duration(seconds: float) -> str:
@@ -539,7 +579,6 @@ def _duration(seconds: float) -> str:
 
 def _batteries(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
     reported: set[tuple[str, str]] = set()
-    model = battery_model()
     for p in est.phases:
         phase = plan.phases[p.index]
         reserve = phase.constraints.over(plan.constraints).reserve_pct or 0.0
@@ -550,17 +589,27 @@ def _batteries(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
             budget = use.budget_mah(reserve)
             if use.used_mah > budget + 1e-9:
                 reported.add((p.vehicle, pack))
-                endurance = (model.aerial_endurance_s if pack == "aerial"
-                             else model.aquatic_endurance_s)
-                scale = use.capacity_mah / (DEFAULT_AERIAL_MAH if pack == "aerial"
-                                            else DEFAULT_AQUATIC_MAH)
                 out.error(("phases", p.index), None,
                           f"battery budget exceeded by the end of this phase: the {pack} pack "
                           f"({use.capacity_mah:g} mAh) would need to give {use.used_mah:.0f} mAh "
                           f"({_duration(use.time_s)} {what} at {use.current_a:.3g} A), more "
-                          f"than its budget of {budget:.0f} mAh ({use.usable_mah:.0f} mAh "
-                          f"usable, about {_duration(endurance * scale)}, less a "
-                          f"{reserve:g} % reserve)")
+                          f"than its budget of {budget:.0f} mAh "
+                          f"({_budget_words(pack, use, reserve)})")
+
+
+def _budget_words(pack: str, use: PackUse, reserve: float) -> str:
+    """Where a budget comes from: the plan's reserve, or the firmware's low failsafe."""
+    model = battery_model()
+    aerial = pack == "aerial"
+    if use.failsafe_binds(reserve):
+        action = "land" if aerial else "surface"
+        seconds = use.budget_mah(reserve) * 3.6 / use.current_a if use.current_a > 0 else 0.0
+        return (f"its {use.capacity_mah:g} mAh less the {use.failsafe_mah:g} mAh the low "
+                f"failsafe keeps to {action}, about {_duration(seconds)}")
+    endurance = model.aerial_endurance_s if aerial else model.aquatic_endurance_s
+    scale = use.capacity_mah / (DEFAULT_AERIAL_MAH if aerial else DEFAULT_AQUATIC_MAH)
+    return (f"{use.usable_mah:.0f} mAh usable, about {_duration(endurance * scale)}, less a "
+            f"{reserve:g} % reserve")
 
 
 # -- 7. warnings ------------------------------------------------------------------------------

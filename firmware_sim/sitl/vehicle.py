@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.autopilot import GUIDED_TIMEOUT_S
 from firmware_sim.autopilot.closed_loop import ClosedLoop
-from firmware_sim.autopilot.mission import UPLOAD_COMMANDS
+from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS, UPLOAD_COMMANDS
 from firmware_sim.autopilot.targets import TargetError, global_int_target, local_ned_target
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
@@ -65,7 +65,7 @@ from protocols.mission import (
     MissionServer,
     UploadFailed,
 )
-from protocols.params import ParamServer
+from protocols.params import ParamServer, ParamTable
 from protocols.signing import UNITS_PER_S, SigningClock, StreamTable, timestamp_from_unix_us
 
 M = mavlink
@@ -80,12 +80,6 @@ COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 # SET_POSITION_TARGET_* by the short name their refusals carry (a STATUSTEXT holds 50 characters)
 TARGET_MESSAGES = {"SET_POSITION_TARGET_GLOBAL_INT": "POS_TARGET_GLOBAL",
                    "SET_POSITION_TARGET_LOCAL_NED": "POS_TARGET_LOCAL"}
-# The most items a mission (or fence, or rally list) may have: a MISSION_COUNT above it is
-# answered NO_SPACE at once. ArduPilot's limit is its storage (15 bytes a command in the
-# board's mission area: several hundred on common boards); 700 is of that order, and far above
-# any plan here, while a count of 65535 from anyone cannot start an upload that holds the
-# mission protocol for its 8 s timeout.
-MISSION_MAX_ITEMS = 700
 # The signing timestamp is saved ahead of itself: the file holds a value the vehicle will not
 # pass before its next save (it saves again halfway), so a restart never reuses a timestamp.
 SIGNING_RESERVE = 60 * UNITS_PER_S
@@ -145,8 +139,30 @@ def _mission_to_dicts(items: tuple[MissionItem, ...]) -> list[dict]:
     return [{k: getattr(it, k) for k in MissionItem.__dataclass_fields__} for it in items]
 
 
-def _mission_from_dicts(rows: list[dict]) -> list[MissionItem]:
-    return [MissionItem(**row) for row in rows]
+def restore_state(sd: StateDir, table: ParamTable, log: Callable[[str], None]
+                  ) -> tuple[list[MissionItem], list[MissionItem], list[MissionItem]]:
+    """What the state directory kept: the saved parameters applied to ``table``, the mission,
+    fence and rally lists returned. Every list is checked (as an upload would be) before
+    anything is applied, so a damaged file refuses the start (StateDirError, one line) with
+    nothing half done; a parameter that is no number, unknown, or refused by the table is
+    skipped with a line to ``log``, as the vehicle has always done with refused values."""
+    mission = sd.load_items(MISSION, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+    fence = sd.load_items(FENCE, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+    rally = sd.load_items(RALLY, UPLOAD_COMMANDS, MISSION_MAX_ITEMS)
+    skipped: list[str] = []
+    values = sd.load_params(skipped)
+    for line in skipped:
+        log(line)
+    for name, value in values.items():
+        if name == "SYSID_THISMAV":
+            continue  # the command line's --sysid wins
+        if name not in table:
+            log(f"saved parameter {name[:40]!r} ignored: no such parameter")
+            continue
+        result = table.set(name, value)
+        if not result.accepted:
+            log(f"saved parameter ignored: {result.reason}")
+    return mission, fence, rally
 
 
 class Sitl:
@@ -188,18 +204,9 @@ class Sitl:
             config.speedup) and config.speedup > 1.0 else 1.0
         self.param_table = self.loop.params
         self.log: Callable[[str], None] = log or (lambda _line: None)
-        saved_mission: list[MissionItem] = []
-        if self.state_dir is not None:
-            for name, value in self.state_dir.load_params().items():
-                if name in self.param_table and name != "SYSID_THISMAV":
-                    result = self.param_table.set(name, value)
-                    if not result.accepted:
-                        self.log(f"saved parameter ignored: {result.reason}")
-            saved_mission = _mission_from_dicts(self.state_dir.load_mission())
-            saved_fence = _mission_from_dicts(self.state_dir.load_fence())
-            saved_rally = _mission_from_dicts(self.state_dir.load_rally())
-        else:
-            saved_fence, saved_rally = [], []
+        saved_mission, saved_fence, saved_rally = (
+            restore_state(self.state_dir, self.param_table, self.log)
+            if self.state_dir is not None else ([], [], []))
         self.mission = MissionServer(config.sysid, 1, UPLOAD_COMMANDS, items=saved_mission,
                                      supported_types=(MISSION, FENCE, RALLY),
                                      fence=saved_fence, rally=saved_rally,
