@@ -71,11 +71,12 @@ class VehicleState:
         return max(0.0, -self.relative_alt_m) if self.medium == 2 else 0.0
 
     def update(self, msg: mavlink.MAVLink_message, now: float, primary: bool = True) -> None:
-        """Take ``msg`` in. ``primary``: it came on the link the station sends on (its best
-        live link). The vehicle's state (mode, position, mission, batteries...) is read from
-        that link only: another, slower link may deliver an older copy seconds late (a queued
-        radio), and taking it would turn the state back. Events (MISSION_ITEM_REACHED,
-        STATUSTEXT) count from every link; the station has already dropped duplicates."""
+        """Take ``msg`` in. ``primary``: it came on a link that carries the vehicle's present
+        (``GroundStation._link_current``). The vehicle's state (mode, position, mission,
+        batteries...) is read from such links only: a slower link may deliver an older copy
+        seconds late (a queued radio), and taking it would turn the state back. Events
+        (MISSION_ITEM_REACHED, STATUSTEXT) count from every link; the station has already
+        dropped duplicates."""
         kind = msg.get_type()
         handler = _HANDLERS.get(kind)
         if handler is not None and (primary or kind in _EVENTS):

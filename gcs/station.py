@@ -60,6 +60,8 @@ HEARTBEAT_INTERVAL_S = 1.0
 TICK_S = 0.05
 DEDUP_WINDOW_S = 0.5
 LINK_ORDER = ("wired", "2g4", "40m")
+# A link whose newest vehicle time is this far behind another's is delivering the past.
+STALE_LINK_MS = 1500
 
 MessageCallback = Callable[[str, mavlink.MAVLink_message], None]
 LinkCallback = Callable[[int, str, bool], None]
@@ -128,6 +130,8 @@ class GroundStation:
         self.links: dict[str, _Link] = {}
         self.vehicles: dict[int, Vehicle] = {}
         self._seen: dict[tuple[Any, ...], tuple[float, str]] = {}
+        # The newest time_boot_ms heard on each (vehicle, link): how current each link is.
+        self._link_boot_ms: dict[int, dict[str, int]] = {}
         self._message_callbacks: list[MessageCallback] = []
         self._link_callbacks: list[LinkCallback] = []
         self._link_up: dict[tuple[int, str], bool] = {}
@@ -302,6 +306,7 @@ class GroundStation:
             if boot_ms is not None and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
                 self.clock.observe(msg.get_srcSystem(), boot_ms / 1e3)
                 now = self.now()
+                self._link_boot_ms.setdefault(msg.get_srcSystem(), {})[name] = int(boot_ms)
             for reply in lk.monitor.observe(msg, now):
                 self._send_on(lk, reply)
             self._update_link_flag(msg.get_srcSystem(), name, True)
@@ -329,9 +334,20 @@ class GroundStation:
                 return
             vehicle = self.vehicles[sysid] = Vehicle(self, sysid)
             self._new_vehicle.set()
-        vehicle.receive(msg, now, primary=self.best_link(sysid) in (name, None))
+        vehicle.receive(msg, now, primary=self._link_current(sysid, name))
         for callback in self._message_callbacks:
             callback(name, msg)
+
+    def _link_current(self, sysid: int, name: str) -> bool:
+        """Whether ``name`` carries the vehicle's present: its newest time_boot_ms is within
+        STALE_LINK_MS of the newest on any link. A radio whose queue holds seconds of old
+        frames is not, and its untimed messages (HEARTBEAT, MISSION_CURRENT...) would turn
+        the vehicle's state back; a link that dies leaves the others current at once."""
+        links = self._link_boot_ms.get(sysid)
+        mine = links.get(name) if links is not None else None
+        if mine is None:
+            return True
+        return max(links.values()) - mine <= STALE_LINK_MS
 
     def _update_link_flag(self, sysid: int, name: str, up: bool) -> None:
         key = (sysid, name)

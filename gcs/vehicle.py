@@ -128,8 +128,8 @@ class Vehicle:
             self.station.send(msg, sysid=self.sysid)
 
     def receive(self, msg: mavlink.MAVLink_message, now: float, primary: bool = True) -> None:
-        """A message from the vehicle; ``primary``: on the station's best live link (the
-        state is read from that one, ``VehicleState.update``)."""
+        """A message from the vehicle; ``primary``: on a link that carries the vehicle's
+        present (the state is read from those, ``VehicleState.update``)."""
         self.state.update(msg, now, primary)
         if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
             # PX4 and MAVSDK's servers send integer parameters byte-wise, ArduPilot C-cast.
