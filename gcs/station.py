@@ -42,6 +42,7 @@ from typing import Any
 from gcs.clock import StationClock
 from gcs.errors import GcsError
 from gcs.link import LinkMonitor, LinkState, best_link
+from gcs.state import REBOOT_BACK_MS
 from gcs.tlog import wall_stamp_us
 from gcs.transport import Transport, make_transport
 from gcs.vehicle import Vehicle
@@ -306,7 +307,7 @@ class GroundStation:
             if boot_ms is not None and msg.get_srcComponent() == M.MAV_COMP_ID_AUTOPILOT1:
                 self.clock.observe(msg.get_srcSystem(), boot_ms / 1e3)
                 now = self.now()
-                self._link_boot_ms.setdefault(msg.get_srcSystem(), {})[name] = int(boot_ms)
+                self._note_link_boot(msg.get_srcSystem(), name, int(boot_ms))
             for reply in lk.monitor.observe(msg, now):
                 self._send_on(lk, reply)
             self._update_link_flag(msg.get_srcSystem(), name, True)
@@ -337,6 +338,12 @@ class GroundStation:
         vehicle.receive(msg, now, primary=self._link_current(sysid, name))
         for callback in self._message_callbacks:
             callback(name, msg)
+
+    def _note_link_boot(self, sysid: int, name: str, boot_ms: int) -> None:
+        links = self._link_boot_ms.setdefault(sysid, {})
+        if links and max(links.values()) - boot_ms > REBOOT_BACK_MS:
+            links.clear()  # the vehicle restarted: the old boot's times mean nothing now
+        links[name] = boot_ms
 
     def _link_current(self, sysid: int, name: str) -> bool:
         """Whether ``name`` carries the vehicle's present: its newest time_boot_ms is within
