@@ -90,8 +90,9 @@ class _VehiclePort:
             got.append(self.others.popleft())
         return got
 
-    def send(self, data: bytes, peers: object = ()) -> None:
-        self.pipe.to_ground(data)  # one ground station at the far end: no peers to choose
+    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
+        if default or self.default_peer in peers:  # type: ignore[operator]
+            self.pipe.to_ground(data)  # one ground station at the far end
 
     def close(self) -> None:
         self.pipe.from_ground.clear()

@@ -55,7 +55,7 @@ class _Port:
         out, self.inbox = self.inbox[:limit], self.inbox[limit:]
         return [(data, self.default_peer) for data in out]
 
-    def send(self, data: bytes, peers: object = ()) -> None:
+    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
         self.sent.append(data)
 
     def close(self) -> None:

@@ -87,7 +87,7 @@ class Port:
         out, self.inbox = self.inbox[:limit], self.inbox[limit:]
         return out
 
-    def send(self, data: bytes, peers: object = ()) -> None:
+    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
         self.sent.append(data)
 
     def close(self) -> None:
@@ -456,12 +456,17 @@ def test_a_flooded_sitl_still_answers_its_ground_station(tmp_path: Path):
             for _ in range(3):
                 conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
                 conn.mav.param_request_list_send(1, 1)
-                conn.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
-                # Up to 3 s for the answer (a loaded CI machine may run the SITL late), and
-                # at least 1 s of the parameter list.
+                # As a ground station does: resend an unanswered command (up to 3 tries, 1 s
+                # apart). A flooded socket may drop a datagram when a loaded machine runs the
+                # SITL late, and then the kernel drops the real station's as well.
                 acks, start = answers["acks"], time.monotonic()
-                while time.monotonic() - start < 3.0 and (
-                        answers["acks"] == acks or time.monotonic() - start < 1.0):
+                tries = 0
+                while (answers["acks"] == acks and time.monotonic() - start < 4.0) or \
+                        time.monotonic() - start < 1.0:
+                    if answers["acks"] == acks and tries < 3 and \
+                            time.monotonic() - start >= tries * 1.0:
+                        conn.mav.command_long_send(1, 1, 31999, tries, 0, 0, 0, 0, 0, 0, 0)
+                        tries += 1
                     msg = conn.recv_match(blocking=True, timeout=0.2)
                     if msg is None:
                         continue
@@ -477,7 +482,7 @@ def test_a_flooded_sitl_still_answers_its_ground_station(tmp_path: Path):
         flood_lines = len(sitl.log_lines) - lines_before
         assert sitl.proc is not None and sitl.proc.poll() is None
         conn.close()
-    assert answers["acks"] >= 2, answers
+    assert answers["acks"] >= 3, answers  # every command answered, at most on a resend
     assert len(answers["params"]) == answers["count"], answers  # the whole list
     # About 4 s of flood: a few lines a second, not one per refusal.
     assert flood_lines < 60, sitl.log_lines[-20:]

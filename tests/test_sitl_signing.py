@@ -171,7 +171,7 @@ class Port:
         out, self.inbox = self.inbox[:limit], self.inbox[limit:]
         return [(d, self.default_peer) if isinstance(d, bytes) else d for d in out]
 
-    def send(self, data: bytes, peers: object = ()) -> None:
+    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
         self.sent.append(data)
 
     def close(self) -> None:

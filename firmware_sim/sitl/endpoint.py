@@ -27,6 +27,7 @@ from protocols.framing import Decoded, decode_datagram, new_parser
 from protocols.signing import SigningClock, StreamTable, Verdict, sign_with
 
 LINK_IDS = {"wired": 0, "2g4": 1, "40m": 2}
+MAX_SENDERS = 1024  # MAVLink senders whose address is remembered, per endpoint (> one poll)
 M = mavlink
 
 
@@ -51,6 +52,10 @@ class MavEndpoint:
         if signing is not None:
             sign_with(self._enc, signing.key, LINK_IDS.get(name, 3))
             self._clock = signing.clock
+        # Where each MAVLink sender (system, component) was last heard from: a reply
+        # addressed to it goes there alone, so a flood of requests from strangers is answered
+        # to the strangers, not to every ground station on the link.
+        self._senders: dict[tuple[int, int], tuple[str, int]] = {}
         self.rejected_frames = 0
         self.refused: Counter[Verdict] = Counter()  # by signing verdict, since the start
 
@@ -85,6 +90,13 @@ class MavEndpoint:
         gcs = any(m.get_msgId() == M.MAVLINK_MSG_ID_HEARTBEAT and m.type == M.MAV_TYPE_GCS
                   for m in msgs)
         self.peers.heard(addr, now, gcs)
+        senders = self._senders
+        for m in msgs:
+            key = (m.get_srcSystem(), m.get_srcComponent())
+            senders.pop(key, None)
+            senders[key] = addr
+        while len(senders) > MAX_SENDERS:
+            senders.pop(next(iter(senders)))  # the longest unheard
 
     def send(self, msgs: list[mavlink.MAVLink_message], now: float) -> None:
         peers = self.peers.addresses
@@ -92,8 +104,23 @@ class MavEndpoint:
             if self._clock is not None:
                 self._enc.signing.timestamp = self._clock.next()
             frame = encode(msg, self._enc)
+            to = self._reply_address(msg) if self._direct else None
             for out in self.seam.downlink(frame, now):
-                self.port.send(out, peers)
+                if to is None:
+                    self.port.send(out, peers)
+                else:
+                    self.port.send(out, (to,), default=False)
+
+    def _reply_address(self, msg: mavlink.MAVLink_message) -> tuple[str, int] | None:
+        """Where a message addressed to one sender goes: where that sender was last heard
+        from; None (every peer) for a broadcast or a sender not heard here. A radio's far end
+        is one ground side, so only direct links route."""
+        to = getattr(msg, "reply_to", None)  # set on a reply that carries no target field
+        if to is None:
+            to = (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0))
+        if not to[0]:
+            return None
+        return self._senders.get(to)
 
     def tick(self, now: float) -> list[mavlink.MAVLink_message]:
         """Deliver what the seam held back; returns uplink messages now due."""

@@ -53,9 +53,10 @@ class DatagramPort(Protocol):
 
     def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]: ...
 
-    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = ()) -> None:
-        """To the default peer and to each of ``peers`` (a port with one far end, such as
-        lockstep's pipe, ignores them)."""
+    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = (),
+             default: bool = True) -> None:
+        """To the default peer (unless ``default`` is False) and to each of ``peers`` (a
+        port with one far end, such as lockstep's pipe, ignores them)."""
         ...
 
     def close(self) -> None: ...
@@ -102,10 +103,12 @@ class UdpEndpoint:
             out.append((data, (addr[0], addr[1])))
         return out
 
-    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = ()) -> None:
-        """Send one datagram to the default peer and to ``peers``; a peer that is not
-        listening is not an error."""
-        for addr in (self.default_peer, *(p for p in peers if p != self.default_peer)):
+    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = (),
+             default: bool = True) -> None:
+        """Send one datagram to the default peer (unless ``default`` is False) and to
+        ``peers``; a peer that is not listening is not an error."""
+        first = (self.default_peer,) if default else ()
+        for addr in (*first, *(p for p in peers if p != self.default_peer or not default)):
             try:
                 self._sock.sendto(data, addr)
                 self.sent_datagrams += 1

@@ -71,6 +71,12 @@ from protocols.signing import UNITS_PER_S, SigningClock, StreamTable, timestamp_
 M = mavlink
 LINKS = ("2g4", "40m", "wired")
 COMMS_DIVIDER = 4  # service the endpoints every 4 physics steps: 100 Hz at 400 Hz
+TEXT_REPEAT_S = 1.0  # the same STATUSTEXT at most once in this much simulated time
+TEXTS_PER_S = 20  # and at most this many STATUSTEXTs a simulated second
+# The wired link streams a parameter list at 13 a service (1,300 a second: ArduCopter's whole
+# list in about a second), so that a flood of PARAM_REQUEST_LIST, which a list being streamed
+# does not restart, costs at most that, not a whole list per request.
+WIRED_PARAMS_PER_TICK = 13
 # A parameter list streamed over a radio may fill its transmit buffer up to this share, leaving
 # the rest for telemetry bursts (the 40 MHz streams peak at 426 of 1024 bytes): SiK-style flow
 # control by the radio's free buffer (RADIO_STATUS.txbuf), as ArduPilot paces bulk transfers.
@@ -236,7 +242,7 @@ class Sitl:
             for link, ep in self.endpoints.items()}
         self.param_servers = {
             link: ParamServer(self.param_table, config.sysid, 1,
-                              max_per_tick=None if link == "wired" else 10)
+                              max_per_tick=WIRED_PARAMS_PER_TICK if link == "wired" else 10)
             for link in self.endpoints}
         self._mission_link = "wired"
         self._outbox: dict[str, list] = {link: [] for link in self.endpoints}
@@ -248,6 +254,8 @@ class Sitl:
         self._refused_told: dict[str, int] = {link: 0 for link in self.endpoints}
         self.internal_errors = 0
         self._text_id = 0  # the last id of a multi-chunk STATUSTEXT
+        self._texts_sent: dict[str, float] = {}  # text -> when it last went out (s)
+        self._text_window = [0.0, 0]  # [start of this second (s), texts sent in it]
 
     # -- signing ---------------------------------------------------------------------------
     def _init_signing(self, wall_epoch_us: int) -> None:
@@ -336,6 +344,25 @@ class Sitl:
             self._outbox[link].extend(msgs)
 
     def statustext(self, severity: int, text: str) -> None:
+        """Log ``text`` and send it on every link, unless the same text went out less than
+        TEXT_REPEAT_S ago: a flood of one bad request (a SET_MODE to no mode, 5,000 a second)
+        must not become a flood of STATUSTEXT on every radio and to every ground station."""
+        now = self.time_s
+        last = self._texts_sent.get(text)
+        if last is not None and now - last < TEXT_REPEAT_S:
+            return
+        # And at most TEXTS_PER_S different texts a second, as ArduPilot's bounded text queue
+        # drops what it cannot send: refusals of varied nonsense must not fill the radios.
+        window = self._text_window
+        if now - window[0] >= 1.0:
+            window[0], window[1] = now, 0
+        if window[1] >= TEXTS_PER_S:
+            return
+        window[1] += 1
+        self._texts_sent.pop(text, None)
+        self._texts_sent[text] = now
+        while len(self._texts_sent) > 256:
+            self._texts_sent.pop(next(iter(self._texts_sent)))
         self.log(text)
         self.broadcast([statustext_message(text, severity)])
 
@@ -409,7 +436,10 @@ class Sitl:
                 self.autopilot.gcs_heartbeat(ep.name, now, msg.get_srcSystem(),
                                              msg.get_srcComponent())
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._outbox[ep.name].extend(self.command_servers[ep.name].receive(msg, now))
+            replies = self.command_servers[ep.name].receive(msg, now)
+            for reply in replies:  # a refusal's reason goes where its COMMAND_ACK goes
+                reply.reply_to = (msg.get_srcSystem(), msg.get_srcComponent())
+            self._outbox[ep.name].extend(replies)
         elif kind.startswith("MISSION_"):
             before, sender = self.mission.uploader, Peer.of(msg)
             for reply in self.mission.receive(msg, now):
