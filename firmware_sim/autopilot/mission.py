@@ -43,6 +43,7 @@ from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import WATER
 from protocols.base import mavlink
 from protocols.mission import DIALECT_COMMANDS, MissionItem
+from protocols.mission import command_name as dialect_command_name
 
 M = mavlink
 NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
@@ -102,12 +103,13 @@ def is_nav(command: int) -> bool:
 
 
 def command_name(command: int) -> str:
+    """The name a STATUSTEXT uses: the dialect's (``protocols.mission.command_name``), NAV_RTL
+    for short, CMD_<n> for a number the dialect does not define."""
     name = SHORT_NAMES.get(command)
     if name is not None:
         return name
-    entry = M.enums["MAV_CMD"].get(command)
-    if entry is not None and not entry.name.endswith("ENUM_END"):
-        return entry.name.removeprefix("MAV_CMD_")
+    if command in DIALECT_COMMANDS:
+        return dialect_command_name(command)
     return f"CMD_{command}"
 
 
