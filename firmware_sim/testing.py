@@ -48,6 +48,32 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+class MemoryPort:
+    """A vehicle endpoint's datagram port in memory (``firmware_sim.sitl.udp.DatagramPort``),
+    for an in-process ``Sitl`` in a test: put datagrams in ``inbox`` (bytes, from
+    ``default_peer``, or ``(bytes, sender)``); what the vehicle sends collects in ``sent``,
+    to whichever peers it was meant for."""
+
+    def __init__(self, name: str, default_peer: tuple[str, int] = ("ground", 0)) -> None:
+        from firmware_sim.sitl.udp import Address
+
+        self.name = name
+        self.default_peer = default_peer
+        self.local_address = Address("memory", 0)
+        self.inbox: list[bytes | tuple[bytes, tuple[str, int]]] = []
+        self.sent: list[bytes] = []
+
+    def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
+        out, self.inbox = self.inbox[:limit], self.inbox[limit:]
+        return [(d, self.default_peer) if isinstance(d, bytes) else d for d in out]
+
+    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
+        self.sent.append(data)
+
+    def close(self) -> None:
+        """Nothing to release: what is in ``inbox`` and ``sent`` stays for the test."""
+
+
 class SitlProcess:
     """``amphib-sitl`` started as ``python -m firmware_sim`` with its own ports and state."""
 

@@ -20,8 +20,8 @@ import math
 
 import pytest
 
-from firmware_sim.sitl.udp import Address
 from firmware_sim.sitl.vehicle import LINKS, Sitl, SitlConfig
+from firmware_sim.testing import MemoryPort
 from protocols.base import Peer, mavlink
 from protocols.command import statustext_of
 from protocols.mission import MissionClient, MissionItem
@@ -38,28 +38,7 @@ POSITION_ONLY = IGNORE_VEL | IGNORE_ACC | IGNORE_YAW | IGNORE_YAW_RATE
 YAW_ONLY = IGNORE_POS | IGNORE_VEL | IGNORE_ACC | IGNORE_YAW_RATE
 
 
-class _Port:
-    """The vehicle's end of an in-memory link: datagrams in from the test, out to it."""
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-        self.default_peer = ("ground", 0)
-        self.inbox: list[bytes] = []
-        self.sent: list[bytes] = []
-
-    @property
-    def local_address(self) -> Address:
-        return Address("memory", 0)
-
-    def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
-        out, self.inbox = self.inbox[:limit], self.inbox[limit:]
-        return [(data, self.default_peer) for data in out]
-
-    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
-        self.sent.append(data)
-
-    def close(self) -> None:
-        pass
+_Port = MemoryPort
 
 
 class Ground:

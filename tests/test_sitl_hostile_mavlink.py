@@ -41,7 +41,7 @@ from firmware_sim.sitl.link_seam import PassThrough
 from firmware_sim.sitl.peers import MAX_PEERS
 from firmware_sim.sitl.udp import Address
 from firmware_sim.sitl.vehicle import LINKS, MISSION_MAX_ITEMS, Sitl, SitlConfig, build_sitl
-from firmware_sim.testing import SitlProcess, free_udp_port
+from firmware_sim.testing import MemoryPort, SitlProcess, free_udp_port
 from gcs.station import GroundStation
 from gcs.transport import MemoryPipe
 from protocols.base import Peer, mavlink
@@ -73,25 +73,9 @@ def mission(n: int) -> list[MissionItem]:
                         z=5.0) for i in range(n)]
 
 
-class Port:
-    """The vehicle's end of an in-memory link; each datagram in carries its sender."""
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-        self.default_peer = GCS
-        self.local_address = Address("memory", 0)
-        self.inbox: list[tuple[bytes, tuple[str, int]]] = []
-        self.sent: list[bytes] = []
-
-    def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
-        out, self.inbox = self.inbox[:limit], self.inbox[limit:]
-        return out
-
-    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
-        self.sent.append(data)
-
-    def close(self) -> None:
-        pass
+def Port(name: str) -> MemoryPort:  # noqa: N802 - a class's stand-in
+    """The vehicle's end of an in-memory link, whose ground station is GCS."""
+    return MemoryPort(name, GCS)
 
 
 class Vehicle:

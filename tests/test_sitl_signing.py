@@ -31,9 +31,8 @@ from pymavlink import mavutil
 
 from firmware_sim.sitl.link_seam import PassThrough
 from firmware_sim.sitl.persistence import StateDir
-from firmware_sim.sitl.udp import Address
 from firmware_sim.sitl.vehicle import LINKS, Sitl, SitlConfig
-from firmware_sim.testing import SitlProcess
+from firmware_sim.testing import MemoryPort, SitlProcess
 from gcs import lockstep
 from gcs.errors import GcsError
 from gcs.station import GroundStation
@@ -157,25 +156,7 @@ def test_keys_are_64_hex_digits_and_a_bad_one_is_one_clear_line(tmp_path):
 
 # -- the vehicle's core, in this process -----------------------------------------------------
 
-class Port:
-    """The vehicle's end of an in-memory link: datagrams in from the test, out to it."""
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-        self.default_peer = ("ground", 0)
-        self.local_address = Address("memory", 0)
-        self.inbox: list[bytes | tuple[bytes, tuple[str, int]]] = []  # (datagram, sender)
-        self.sent: list[bytes] = []
-
-    def receive(self, limit: int = 256) -> list[tuple[bytes, tuple[str, int]]]:
-        out, self.inbox = self.inbox[:limit], self.inbox[limit:]
-        return [(d, self.default_peer) if isinstance(d, bytes) else d for d in out]
-
-    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
-        self.sent.append(data)
-
-    def close(self) -> None:
-        pass
+Port = MemoryPort
 
 
 def signed_vehicle(state_dir: StateDir | None = None, epoch_us: int = EPOCH_US
