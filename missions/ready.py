@@ -18,7 +18,7 @@ from pathlib import Path
 from missions.files import load
 from missions.model import Plan
 
-__all__ = ["PLANS_DIR", "load_ready", "ready_plans"]
+__all__ = ["PLANS_DIR", "load_ready", "ready_plans", "resolve_plan"]
 
 #: The directory of the shipped plans (package data).
 PLANS_DIR = Path(str(resources.files("missions") / "plans"))
@@ -35,3 +35,19 @@ def load_ready(name: str) -> Plan:
     if name not in plans:
         raise KeyError(f"no ready plan {name!r} (there are: {', '.join(plans)})")
     return load(plans[name])
+
+
+def resolve_plan(arg: str | Path) -> Path:
+    """The plan file a command line's PLAN argument names: a path that exists, else a ready
+    plan by name ("smoke", "bridge_inspection", with or without ".toml"), else ``arg`` as a
+    path, so that the loader reports it missing (its message lists the ready plans)."""
+    path = Path(arg)
+    if path.exists():
+        return path
+    text = str(arg)
+    name = text[:-5] if text.endswith(".toml") else text
+    if "/" not in name and "\\" not in name:
+        plans = ready_plans()
+        if name in plans:
+            return plans[name]
+    return path
