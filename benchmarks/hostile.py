@@ -105,10 +105,28 @@ def _flood(addr: tuple[str, int], seconds: float, seed: int) -> int:
     return sent
 
 
+def _command_cache_rate(count: int = 20_000) -> float:
+    from protocols.command import CommandOutcome, CommandServer
+
+    server = CommandServer(1, 1, lambda req: CommandOutcome.denied("no"))
+    frames = []
+    for i in range(count):
+        msg = M.MAVLink_command_long_message(1, 1, 31999, 0, *[0.0] * 7)
+        msg._header.srcSystem, msg._header.srcComponent = i % 250 + 1, i // 250
+        frames.append(msg)
+    start = time.perf_counter()
+    for i, msg in enumerate(frames):
+        server.receive(msg, i * 1e-4)  # all inside the 3 s resend window
+    return count / (time.perf_counter() - start)
+
+
 def run() -> dict[str, dict]:
     from firmware_sim.testing import SitlProcess
 
-    results: dict[str, dict] = {}
+    results: dict[str, dict] = {
+        "hostile_command_cache_commands_per_s": {
+            "value": round(_command_cache_rate(), -2), "unit": "commands/s", "target": None,
+            "peer": None, "senders": 20_000}}
     with tempfile.TemporaryDirectory() as tmp, \
             SitlProcess(Path(tmp) / "state", speedup=1.0, zenoh=False) as sitl:
         gcs = _Commands(sitl.ground_port("wired"))

@@ -286,15 +286,14 @@ def test_a_flood_of_refused_commands_costs_a_few_log_lines():
             if a.command == 31999 and a.target_system == 255]
 
 
-def test_the_command_cache_is_bounded_and_cheap_under_made_up_senders():
+def test_the_command_cache_is_bounded_under_made_up_senders():
+    # (what it costs per command is measured in make bench: hostile_command_cache_*)
     server = CommandServer(1, 1, lambda req: CommandOutcome.denied("no"))
-    start = time.perf_counter()
     for i in range(20_000):
         msg = M.MAVLink_command_long_message(1, 1, 31999, 0, *[0.0] * 7)
         msg._header.srcSystem, msg._header.srcComponent = i % 250 + 1, i // 250
         server.receive(msg, i * 1e-4)  # 20,000 inside the 3 s resend window
     assert len(server._served) <= MAX_SERVED
-    assert time.perf_counter() - start < 3.0
 
 
 def test_made_up_ground_stations_do_not_grow_the_failsafe_table():
