@@ -1,4 +1,4 @@
-"""Run every benchmark, print a summary and write benchmarks/results.json (DESIGN.md §6)."""
+"""Run every benchmark, print a summary and write benchmarks/results.json (docs/design.md)."""
 
 from __future__ import annotations
 

@@ -319,7 +319,7 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
     parser.set_defaults(handler=_cmd_run)
     run = parser.add_argument_group("running the vehicle (no COMMAND)")
     run.add_argument("--instance", type=int, default=0, metavar="I",
-                     help="instance number: shifts every port (DESIGN.md §3); default 0")
+                     help="instance number: shifts every port (docs/design.md, Ports); default 0")
     run.add_argument("--sysid", type=int, default=None, metavar="N",
                      help="MAVLink system id (default 1 + instance)")
     run.add_argument("--speedup", default="1", metavar="X",

@@ -1,4 +1,4 @@
-"""``amphib-gcs``: the ground station's command line (DESIGN.md §6).
+"""``amphib-gcs``: the ground station's command line (docs/gcs.md).
 
     amphib-gcs fly PLAN [--instance I] [--out DIR] [--resume] [--json]
     amphib-gcs fly PLAN --lockstep [--seed N] [--out DIR] [--param NAME=VALUE] [--gps TYPE]
@@ -314,7 +314,7 @@ def _plot_quietly(out: Path) -> None:
 
 
 class _StatePublisher:
-    """Publishes the ground station's view on ``amphib/gcs/<sysid>/state`` (DESIGN.md §5)
+    """Publishes the ground station's view on ``amphib/gcs/<sysid>/state`` (docs/design.md)
     through the SITL's zenoh endpoint; silent if zenoh is not reachable."""
 
     def __init__(self, session: Any) -> None:

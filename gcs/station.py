@@ -70,7 +70,7 @@ LinkCallback = Callable[[int, str, bool], None]
 
 def instance_links(instance: int = 0, links: Iterable[str] = ("2g4", "40m", "wired"),
                    host: str = "127.0.0.1") -> dict[str, str]:
-    """Connection strings for SITL instance ``I``'s ground ports (DESIGN.md §3)."""
+    """Connection strings for SITL instance ``I``'s ground ports (docs/design.md, Ports)."""
     ports = {"2g4": 14550 + 10 * instance, "40m": 14551 + 10 * instance,
              "wired": 14540 + instance}
     out = {}

@@ -21,7 +21,7 @@ model, the geometry from the vehicle's GLOBAL_POSITION_INT (``link_models.relay`
     amphib-link fault ... --band B clear [--kind K] [--direction D] [--id N]
     amphib-link status [--instance I] [--zenoh-connect EP] [--sysid N] [--json]
 
-``fault`` and ``status`` find the SITL on the zenoh simulation plane (DESIGN.md §5): they
+``fault`` and ``status`` find the SITL on the zenoh simulation plane (docs/design.md): they
 connect to instance I's endpoint (tcp/127.0.0.1:(7450 + I)), or to a router with
 ``--zenoh-connect``; a SITL (or router) that wants a login gets ``--zenoh-user`` and
 ``--zenoh-password-file``, and ``--zenoh-config`` adds a zenoh configuration (TLS). A user's

@@ -14,7 +14,7 @@ Geometry: the relay watches the vehicle's datagrams for ``GLOBAL_POSITION_INT`` 
 the project's pymavlink dialect, CRC checked) from the first system that sends one. Home is
 the ``home`` given or else that first position's latitude and longitude; the water surface is
 home's altitude, so ``relative_alt`` < 0 is depth (the ArduSub convention this vehicle follows;
-DESIGN.md §4). North and east come from the local flat earth of ``firmware_sim.geo``; the
+docs/design.md). North and east come from the local flat earth of ``firmware_sim.geo``; the
 attitude from ``ATTITUDE`` (decoded at most every ``attitude_interval_s``) turns the band's
 antenna offset into the antenna's position, as in the SITL. Until the first position the
 channel keeps its default geometry (the vehicle on the slipway at home).

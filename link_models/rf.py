@@ -208,7 +208,7 @@ def water_attenuation_db_per_m(freq_hz: float, conductivity_s_per_m: float,
                                temperature_c: float = 20.0) -> float:
     """Attenuation (dB/m) of a plane wave in water: Debye relaxation plus conductivity.
 
-    DESIGN.md §7. Full lossy-dielectric propagation constant, so it holds from fresh water
+    Full lossy-dielectric propagation constant, so it holds from fresh water
     at HF (low-loss) to sea water at VLF (good conductor) and at microwave frequencies where
     neither approximation does. Takes numpy arrays too.
     """
@@ -319,7 +319,7 @@ def interface_transmission_loss_db(freq_hz: float, relative_permittivity: comple
 @vectorized
 def interface_loss_db(freq_hz: float, conductivity_s_per_m: float,
                       temperature_c: float = 20.0) -> float:
-    """Air→water transmission loss (dB) at normal incidence (DESIGN.md §7).
+    """Air→water transmission loss (dB) at normal incidence.
 
     η = √(μ0/(ε0 ε)), Γ = (η − η0)/(η + η0), loss = −10 log10(1 − |Γ|²). Takes arrays too.
     """
@@ -346,7 +346,7 @@ def lateral_wave_transmission(relative_permittivity: complex) -> float:
 
 @vectorized
 def free_space_path_loss_db(freq_hz: float, distance_m: float) -> float:
-    """Friis free-space loss 20 log10(4πd f/c) (dB) between isotropic antennas (DESIGN.md §7).
+    """Friis free-space loss 20 log10(4πd f/c) (dB) between isotropic antennas.
 
     Valid in the far field; takes arrays too.
     """

@@ -1,4 +1,4 @@
-"""Zenoh sessions for the simulation plane, loopback-only unless told otherwise (DESIGN.md §5).
+"""Zenoh sessions for the simulation plane, loopback-only unless told otherwise (docs/design.md).
 
 zenoh's defaults listen on every interface and scout by multicast, and a session open waits
 for scouting (``scouting/delay``). Every session in this project instead:
@@ -320,7 +320,7 @@ def wait_for_peer(session: zenoh.Session, timeout: float = 2.0) -> bool:
         time.sleep(0.005)
 
 
-# -- the keys of DESIGN.md §5 --------------------------------------------------------------------
+# -- the keys (docs/design.md, Simulation plane) ---------------------------------------------------
 PLANE_BANDS = ("2g4", "40m")
 
 

@@ -1,4 +1,4 @@
-"""``python -m missions``: validate a plan, or convert it between formats (DESIGN.md §6).
+"""``python -m missions``: validate a plan, or convert it between formats (docs/missions.md).
 
     python -m missions validate FILE
     python -m missions convert IN OUT [--phase I] [--medium aerial|aquatic] [--local]

@@ -91,7 +91,7 @@ class StartMedium(StrEnum):
 
 
 class Band(StrEnum):
-    """The vehicle's two radios (DESIGN.md §3)."""
+    """The vehicle's two radios (docs/design.md, Ports)."""
 
     B2G4 = "2g4"  # 2.4 GHz, the aerial link: 80 m in air, lost under water
     B40M = "40m"  # 40 MHz, the aquatic link: penetrates water over a short range

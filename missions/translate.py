@@ -8,7 +8,7 @@ and the aquatic one in AQUA_AUTO and each is uploaded on its own:
 - the phase's speeds come next, one MAV_CMD_DO_CHANGE_SPEED each (speed type 1 ground speed,
   2 climb, 3 descent; under water "climb" is rising and "descent" diving);
 - then the items, in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: z is metres above the water surface,
-  negative under water (DESIGN.md §4).
+  negative under water (docs/design.md).
 
 | plan item | MAVLink item | params, z |
 | --- | --- | --- |
@@ -80,7 +80,7 @@ __all__ = [
 ]
 
 AUTO = 3  # HEARTBEAT.custom_mode of the aerial mission mode (ArduCopter's)
-AQUA_AUTO = 102  # ... and of the aquatic one (DESIGN.md §4)
+AQUA_AUTO = 102  # ... and of the aquatic one (docs/design.md)
 ITEM_FRAME = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 HOME_FRAME = mav.MAV_FRAME_GLOBAL
 CMD_FRAME = mav.MAV_FRAME_MISSION  # commands without a position

@@ -184,7 +184,7 @@ class MissionItem:
 
     ``x``/``y`` are latitude/longitude in degrees·1e7 for global frames (metres·1e4 for local
     ones); ``z`` is altitude in metres in the item's frame (negative under water, per
-    DESIGN.md §4). ``param1..4`` follow the command's MAV_CMD definition. Floats are rounded to
+    docs/design.md). ``param1..4`` follow the command's MAV_CMD definition. Floats are rounded to
     float32 on construction, so an item compares equal to itself after a trip over the wire.
     Equality treats NaN as equal to NaN (a NaN yaw is a value, "keep the current heading").
     """

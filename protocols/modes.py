@@ -1,4 +1,4 @@
-"""The mode and medium numbers both sides of the link agree on (DESIGN.md §4).
+"""The mode and medium numbers both sides of the link agree on (docs/design.md).
 
 Aerial modes keep ArduCopter's custom_mode numbers, so existing ground stations name them;
 aquatic modes use numbers ArduCopter does not use. The vehicle decides what each mode does

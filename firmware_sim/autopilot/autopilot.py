@@ -222,7 +222,7 @@ class Autopilot:
 
     @property
     def landed_state(self) -> int:
-        """MAV_LANDED_STATE (DESIGN.md §4)."""
+        """MAV_LANDED_STATE (docs/design.md, Medium)."""
         air = self.family == AIR and self._armed
         return landed_state(self.medium, air and self.air.taking_off,
                             air and self.air.landing)
@@ -289,7 +289,7 @@ class Autopilot:
     def home_position(self) -> tuple[float, float, float]:
         """RTL home (lat, lon deg, alt AMSL m): where the vehicle was armed (ArduPilot sets
         home at arming); before the first arming, the configured home. Its altitude stays
-        the water-surface datum, so relative altitudes keep their meaning (DESIGN.md §4)."""
+        the water-surface datum, so relative altitudes keep their meaning (docs/design.md)."""
         lat, lon, _ = self.home.ned_to_geodetic(self._home_ne[0], self._home_ne[1], 0.0)
         return lat, lon, self.home.alt_m
 

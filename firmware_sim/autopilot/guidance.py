@@ -28,7 +28,7 @@ at that depth, its hull's top just out of the liquid, on the heave thruster. Hor
 the vehicle turns to the bearing of its target and swims at AQUA_SPEED scaled by
 cos²(heading error) and by distance within 2 m; within 0.5 m it stops and holds its heading
 (it has no sway thruster). Under water the horizontal position is
-dead-reckoned (DESIGN.md §4), so "arrived" is in the estimate's frame.
+dead-reckoned (docs/design.md, Units and frames), so "arrived" is in the estimate's frame.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The vehicle's own idea of where it is (AIR, SURFACE, SUBMERGED, GROUND) and its landed state.
 
 The physics knows the truth (``firmware_sim.vehicle.medium.classify``); the autopilot only has
-its estimate and sensors, so it decides with thresholds and hysteresis (DESIGN.md §4 numbers):
+its estimate and sensors, so it decides with thresholds and hysteresis (docs/design.md, Medium):
 
 - the depth sensor port (at the centre of mass height) reads water (``Estimate.in_water``), held
   for ``WET_DWELL_S`` before it counts (a splash or a sensor flicker is not a medium change);
@@ -13,7 +13,7 @@ its estimate and sensors, so it decides with thresholds and hysteresis (DESIGN.m
 - dry -> GROUND if the land detector (the caller's ``on_ground``) says so and the vertical
   speed is under 0.5 m/s, else AIR.
 
-``landed_state`` (MAV_LANDED_STATE) follows DESIGN.md §4: ON_GROUND while floating or standing on
+``landed_state`` (MAV_LANDED_STATE) follows docs/design.md: ON_GROUND while floating or standing on
 the ground, IN_AIR in flight and under water, TAKEOFF and LANDING while those phases run.
 """
 
@@ -81,7 +81,7 @@ class MediumEstimator:
 
 
 def landed_state(medium: Medium, taking_off: bool, landing: bool) -> int:
-    """MAV_LANDED_STATE for EXTENDED_SYS_STATE (DESIGN.md §4)."""
+    """MAV_LANDED_STATE for EXTENDED_SYS_STATE (docs/design.md, Medium)."""
     if taking_off:
         return LANDED_TAKEOFF
     if landing:

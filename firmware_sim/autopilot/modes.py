@@ -1,4 +1,4 @@
-"""Flight modes (DESIGN.md §4) and the one table of what each needs and which switches are allowed.
+"""Flight modes and the one table of what each needs and which switches are allowed.
 
 Aerial modes keep ArduCopter's custom_mode numbers, so ground stations name them; aquatic modes
 use numbers ArduCopter does not use. Every mode change, from the GCS, a failsafe or the mission,

@@ -7,7 +7,7 @@ RTL_ALT and PILOT_*, centidegrees for ANGLE_MAX, seconds for the timeouts. AQUA_
 metres and m/s.
 
 Batteries: BATT_* is battery 1, the aerial 1S LiPo; BATT2_* battery 2, the aquatic 3-cell
-NiMH (DESIGN.md §4 BATTERY_STATUS ids 0 and 1). Defaults come from ``vehicle.battery``'s
+NiMH (BATTERY_STATUS ids 0 and 1: docs/design.md). Defaults come from ``vehicle.battery``'s
 chemistry thresholds (LiPo 3.6 / 3.3 V, NiMH 3.3 / 3.0 V for the pack).
 
 Why the aerial failsafe looks at the sag-compensated voltage (BATT_FS_VOLTSRC = 1, as

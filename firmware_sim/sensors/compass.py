@@ -1,6 +1,6 @@
 """Three-axis magnetometer, 50 Hz: the earth's field in body axes, plus a hard-iron offset.
 
-The field is horizontal north + vertical down, declination 0 (DESIGN: the compass heading is
+The field is horizontal north + vertical down, declination 0 (by design: the compass heading is
 the true heading). Default strength: the WMM at the default home (Oxford), about 19.6 µT
 horizontal and 45.0 µT down (49 µT total, inclination 66.5°). Defaults:
 

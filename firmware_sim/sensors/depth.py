@@ -10,7 +10,7 @@ pressure at boot; here the datum is the world's surface pressure). Defaults:
 - offset 20 Pa (1σ), the residual after the surface calibration;
 - 25 Hz: a pressure and a temperature conversion at OSR 8192 take 2 × 17 ms.
 
-The pressure goes to MAVLink's SCALED_PRESSURE2 (DESIGN.md §4), the depth to the estimator.
+The pressure goes to MAVLink's SCALED_PRESSURE2 (docs/design.md), the depth to the estimator.
 """
 
 from __future__ import annotations

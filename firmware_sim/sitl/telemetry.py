@@ -1,6 +1,6 @@
 """Telemetry: the MAVLink messages the vehicle streams, built from one snapshot of its state.
 
-Pure functions: a ``Snapshot`` in, pymavlink messages out. Conventions (DESIGN.md §4): the
+Pure functions: a ``Snapshot`` in, pymavlink messages out. Conventions (docs/design.md): the
 vehicle presents as ArduCopter (MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_ARDUPILOTMEGA); altitude is
 negative under water (ArduSub); BATTERY_STATUS id 0 is the aerial LiPo, id 1 the aquatic NiMH,
 and SYS_STATUS reports the one powering the active system; water pressure is SCALED_PRESSURE2.

@@ -93,7 +93,7 @@ SIGNING_RESERVE = 60 * UNITS_PER_S
 
 @dataclass(frozen=True)
 class SitlConfig:
-    """Everything ``amphib-sitl`` is started with (DESIGN.md §3, §6)."""
+    """Everything ``amphib-sitl`` is started with (docs/sitl.md)."""
 
     sysid: int = 1
     instance: int = 0
@@ -115,7 +115,7 @@ class SitlConfig:
     vehicle_params: dict[str, str] = field(default_factory=dict)
     gps: str = "m8"  # the receiver (sensors.gps.GPS_TYPES): "m8" standalone, "rtk"
     rate_hz: float = 400.0
-    # The simulation plane (DESIGN.md §5): on unless zenoh is False; listens on
+    # The simulation plane (docs/design.md): on unless zenoh is False; listens on
     # zenoh_listen (None: tcp/127.0.0.1:(7450 + instance)) and joins zenoh_connect.
     zenoh: bool = True
     zenoh_listen: tuple[str, ...] | None = None
@@ -133,7 +133,7 @@ class SitlConfig:
         return (instance_endpoint(self.instance),)
 
     def ground_address(self, link: str) -> Address:
-        """Where the vehicle sends ``link``'s traffic (DESIGN.md §3 port table)."""
+        """Where the vehicle sends ``link``'s traffic (docs/design.md, Ports)."""
         if link in self.outs:
             return self.outs[link]
         port = {"2g4": 14550 + 10 * self.instance, "40m": 14551 + 10 * self.instance,
@@ -632,7 +632,7 @@ class Sitl:
         return True
 
     def truth(self) -> dict[str, Any]:
-        """The physics' ground truth now (``amphib/<sysid>/truth``, DESIGN.md §5), JSON-ready:
+        """The physics' ground truth now (``amphib/<sysid>/truth``, docs/design.md), JSON-ready:
         not the estimate the telemetry carries."""
         sim = self.sim
         x = sim.state

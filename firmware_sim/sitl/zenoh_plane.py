@@ -1,4 +1,4 @@
-"""The SITL's simulation plane over zenoh (DESIGN.md §5).
+"""The SITL's simulation plane over zenoh (docs/design.md, Simulation plane).
 
 - ``amphib/<sysid>/truth``: ``Sitl.truth()`` (JSON) at ``truth_rate_hz`` of simulated time;
 - ``amphib/<sysid>/link/<band>/state``: ``BandChannel.link_state()`` at ``link_rate_hz``;

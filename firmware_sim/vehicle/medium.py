@@ -1,4 +1,4 @@
-"""Which medium the vehicle is in, from the physics' ground truth (DESIGN.md §4 numbering)."""
+"""Which medium the vehicle is in, from the physics' ground truth (docs/design.md, Medium)."""
 
 from __future__ import annotations
 
