@@ -5,9 +5,17 @@
 """
 
 from gcs.errors import GcsError
-from gcs.sequencer import FlightSummary, Sequencer, SequencerEvent, Timeouts, fly
+from gcs.sequencer import (
+    HOME_TOLERANCE_M,
+    FlightSummary,
+    PreflightError,
+    Sequencer,
+    SequencerEvent,
+    Timeouts,
+    fly,
+)
 from gcs.station import GroundStation, instance_links
 from gcs.vehicle import Vehicle
 
-__all__ = ["FlightSummary", "GcsError", "GroundStation", "Sequencer", "SequencerEvent",
-           "Timeouts", "Vehicle", "fly", "instance_links"]
+__all__ = ["HOME_TOLERANCE_M", "FlightSummary", "GcsError", "GroundStation", "PreflightError",
+           "Sequencer", "SequencerEvent", "Timeouts", "Vehicle", "fly", "instance_links"]

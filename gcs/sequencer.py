@@ -10,6 +10,12 @@ keeps waiting; only the phase's deadline (its estimated time times ``margin`` pl
 ends the wait. Every step has a timeout and retries; a failure takes the abort path (surface if
 in water, then RTL) and the run ends with the reason.
 
+Pre-flight, before anything is sent: the plan validates; the vehicle is where the plan starts
+(its ``[start]`` position, else its home) within ``home_tolerance_m`` (``HOME_TOLERANCE_M``,
+25 m), or with ``resume`` within the plan's reach of its home; the packs are those the plan's
+budget assumed. A refusal raises ``PreflightError`` inside ``run``, which ends the run with a
+summary whose ``refused`` is true and nothing sent to the vehicle.
+
 Every time here is the station's clock (``GroundStation.now``): simulated seconds against a
 SITL at any speedup or in lockstep, wall seconds against a real vehicle. Events are
 ``SequencerEvent`` values: each is logged as one line, handed to ``on_event`` and published on
@@ -27,6 +33,7 @@ import missions
 from gcs.errors import GcsError
 from gcs.station import GroundStation
 from gcs.vehicle import Vehicle, same_mission
+from gcs.whereabouts import describe_offset, distance_m, format_distance
 from missions import Medium, PhaseMission, Plan
 from missions.fence import fence_items, fence_params, rally_items
 from protocols.base import mavlink
@@ -36,6 +43,17 @@ M = mavlink
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 RALLY = mavlink.MAV_MISSION_TYPE_RALLY
 AIR, SURFACE, SUBMERGED, GROUND = 0, 1, 2, 3
+# How far the vehicle may be from where the plan starts. An M8 receiver's error is 2 m CEP
+# (5 m at worst after a cold start), a home read off a map or a phone is good to about 10 m;
+# 25 m allows both, and is still less than the length of a river bank: a vehicle farther off
+# than this would fly its first leg from somewhere the plan's budget and links never saw.
+HOME_TOLERANCE_M = 25.0
+POSITION_WAIT_S = 10.0  # for a first position from the vehicle
+
+
+class PreflightError(GcsError):
+    """The plan does not fit this vehicle as it is (where it is, its packs) or is invalid:
+    refused before anything was sent. The command line exits 2 for it (the input is wrong)."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +118,8 @@ class FlightSummary:
     batteries: dict[str, Any]
     links: dict[str, Any]
     events: int
+    # True when pre-flight refused the flight (PreflightError): nothing was sent.
+    refused: bool = False
     # The station clock the times count: its rate against the event loop at the end ("kind":
     # "station"), or lockstep's simulated time ("kind": "lockstep", its epoch and seed).
     clock: dict[str, Any] = field(default_factory=dict)
@@ -135,8 +155,10 @@ class Sequencer:
 
     def __init__(self, station: GroundStation, vehicle: Vehicle, plan: Plan, *,
                  on_event: EventCallback | None = None, timeouts: Timeouts | None = None,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None,
+                 home_tolerance_m: float = HOME_TOLERANCE_M) -> None:
         self.station, self.vehicle, self.plan = station, vehicle, plan
+        self.home_tolerance_m = home_tolerance_m
         self.timeouts = timeouts or Timeouts()
         self._on_event = on_event
         self._log = log
@@ -384,7 +406,7 @@ class Sequencer:
         for issue in report.warnings:
             self.emit("warning", str(issue))
         if not report.ok:
-            raise GcsError("the plan does not validate: " + "; ".join(str(i) for i in
+            raise PreflightError("the plan does not validate: " + "; ".join(str(i) for i in
                                                                         report.errors))
         assert report.estimate is not None
         self._estimates = {p.index: p.duration_s for p in report.estimate.phases}
@@ -400,10 +422,71 @@ class Sequencer:
                                   ("BATT2_CAPACITY", pv.aquatic_battery_mah, "aquatic")):
             have = await self.vehicle.read_param(param)
             if have + 0.5 < need:
-                raise GcsError(f"the plan's budget assumes a {need:g} mAh {what} pack, but "
+                raise PreflightError(f"the plan's budget assumes a {need:g} mAh {what} pack, but "
                                f"vehicle {self.vehicle.sysid} has {have:g} mAh ({param})")
         self.emit("step", "pre-flight: plan valid, batteries as the plan assumes, links up",
                   links=self._link_summary())
+
+    def _start_point(self) -> tuple[float, float, str]:
+        """(lat, lon, what) of where the plan has the vehicle start."""
+        plan = self.plan
+        if plan.start_position is not None:
+            n, e = missions.model.resolve(plan.home, plan.start_position)
+            if (n, e) != (0.0, 0.0):
+                lat, lon = missions.model.to_latlon(plan.home, plan.start_position)
+                return lat, lon, "the plan's start position"
+        return plan.home.lat_deg, plan.home.lon_deg, "the plan's home"
+
+    def _reach_m(self) -> float:
+        """How far from home the plan's missions go (the farthest positioned item)."""
+        home = self.plan.home
+        reach = 0.0
+        for pm in self._missions:
+            for item in pm.items:
+                if item.x == 0 and item.y == 0:  # a command without a position
+                    continue
+                reach = max(reach, distance_m(home.lat_deg, home.lon_deg, item.lat_deg,
+                                              item.lon_deg))
+        return reach
+
+    async def check_position(self, resume: bool = False) -> None:
+        """The vehicle is where the plan starts, within ``home_tolerance_m``; with ``resume``
+        (it may be anywhere on the plan's way) within the plan's reach of its home plus that.
+        ``PreflightError`` with the distance and the compass direction otherwise."""
+        s = self.vehicle.state
+
+        def located() -> bool:
+            # ArduPilot sends 0, 0 until it has a position.
+            return s.lat_deg is not None and s.lon_deg is not None and \
+                (s.lat_deg, s.lon_deg) != (0.0, 0.0)
+
+        await self._wait(located, POSITION_WAIT_S, "a position from the vehicle")
+        assert s.lat_deg is not None and s.lon_deg is not None
+        home = self.plan.home
+        tol = self.home_tolerance_m
+        if resume:
+            lat, lon, what = home.lat_deg, home.lon_deg, "the plan's home"
+            allowed = self._reach_m() + tol
+        else:
+            lat, lon, what = self._start_point()
+            allowed = tol
+        d, offset = describe_offset(s.lat_deg, s.lon_deg, lat, lon)
+        where = f"{what} ({lat:.6f}, {lon:.6f})"
+        here = f"{s.lat_deg:.6f}, {s.lon_deg:.6f}"
+        if d > allowed:
+            if resume:
+                raise PreflightError(
+                    f"pre-flight: vehicle {self.vehicle.sysid} is at {here}, {offset} of "
+                    f"{where}, but "
+                    f"the plan goes no farther than {format_distance(allowed - tol)} from "
+                    f"it: this is not the vehicle flying this plan")
+            raise PreflightError(
+                f"pre-flight: vehicle {self.vehicle.sysid} is at {here}, {offset} of {where}; "
+                "it must "
+                f"be within {format_distance(tol)} to fly this plan (move the vehicle there, "
+                "or give the plan the vehicle's home)")
+        self.emit("step", f"pre-flight: the vehicle is {offset} of {what}",
+                  distance_m=round(d, 2), allowed_m=round(allowed, 2))
 
     async def send_fence(self) -> None:
         """The plan's geofence and rally points, as a QGroundControl plan upload sends them:
@@ -449,12 +532,18 @@ class Sequencer:
         self._t0 = self.station.now()
         reason: str | None = None
         try:
-            self.preflight()
-            await self._wait(self._any_link_up, self.timeouts.links_s, "a live link")
-            self.emit("start", f"flying plan {self.plan.metadata.name!r}: "
-                      f"{len(self._missions)} phases", links=self._link_summary())
+            try:
+                self.preflight()
+                await self._wait(self._any_link_up, self.timeouts.links_s, "a live link")
+                self.emit("start", f"flying plan {self.plan.metadata.name!r}: "
+                          f"{len(self._missions)} phases", links=self._link_summary())
+                await self.check_position(resume)
+                if not resume:
+                    await self.check_vehicle()
+            except PreflightError as exc:  # nothing sent: nothing to abort
+                self.emit("error", str(exc), refused=True)
+                return self.summary(str(exc), refused=True)
             if not resume:
-                await self.check_vehicle()
                 await self.send_fence()
             first, seq = (await self._resume_point()) if resume else (0, None)
             for pm in self._missions[first:]:
@@ -467,7 +556,7 @@ class Sequencer:
             await self._abort(reason)
         return self.summary(reason)
 
-    def summary(self, reason: str | None) -> FlightSummary:
+    def summary(self, reason: str | None, refused: bool = False) -> FlightSummary:
         s = self.vehicle.state
         return FlightSummary(
             plan=self.plan.metadata.name, sysid=self.vehicle.sysid, ok=reason is None,
@@ -478,16 +567,17 @@ class Sequencer:
                        for i, b in sorted(s.batteries.items())},
             links={n: st.as_dict() for n, st in
                    self.station.link_states(self.vehicle.sysid).items()},
-            events=len(self.events),
+            events=len(self.events), refused=refused,
             clock={"kind": "station", "rate": round(self.station.clock.rate, 3)})
 
 
 async def fly(station: GroundStation, plan: Plan, *, sysid: int | None = None,
               on_event: EventCallback | None = None, resume: bool = False,
               timeouts: Timeouts | None = None,
-              log: Callable[[str], None] | None = None) -> FlightSummary:
+              log: Callable[[str], None] | None = None,
+              home_tolerance_m: float = HOME_TOLERANCE_M) -> FlightSummary:
     """Wait for the vehicle and fly ``plan`` with it (the whole job in one call)."""
     vehicle = await station.wait_vehicle(sysid)
     return await Sequencer(station, vehicle, plan, on_event=on_event, timeouts=timeouts,
-                           log=log).run(resume=resume)
+                           log=log, home_tolerance_m=home_tolerance_m).run(resume=resume)
 
