@@ -4,9 +4,16 @@
     amphib-gcs fly PLAN --lockstep [--seed N] [--out DIR] [--param NAME=VALUE] [--gps TYPE]
     amphib-gcs upload FILE [--phase N]        .toml (one phase), .waypoints or .plan
     amphib-gcs download FILE                  .waypoints or .plan, by extension
+    amphib-gcs params [NAME ...] [--json]     the vehicle's parameters
     amphib-gcs status [--json]
     amphib-gcs check PLAN [--json]            comms-aware prediction, no vehicle needed
     amphib-gcs plot TLOG [TLOG ...] -o out.png
+
+PLAN (and a .toml FILE) may name a ready plan ("smoke", "bridge_inspection"): a path that
+exists is taken first (``missions.ready.resolve_plan``). Every command takes ``--version`` and
+``-v``/``-q`` (``protocols.console``); transfers draw a progress bar on stderr when it is a
+terminal. ``fly --json`` writes one JSON object a line as the flight goes (each event), the
+summary last.
 
 Vehicle commands connect to instance I's ground ports (``--instance``, default 0; ``--links``
 picks which) or to explicit ``--connect LINK=URL`` connection strings (``udpin:HOST:PORT``,
@@ -15,8 +22,11 @@ signs what we send and accepts only signed frames, as ``amphib-sitl --signing-ke
 ``fly --lockstep`` needs no SITL: it flies the
 plan against the vehicle the plan describes, in its world, in this process on simulated time
 (``gcs.lockstep``), as fast as the CPU allows and the same on every run with the same seed.
-A user's mistake or a failed operation is one line on stderr and a non-zero exit: 1 when the
-operation failed, 2 for bad usage.
+A user's mistake or a failed operation is one line on stderr and a non-zero exit
+(``protocols.console``): 1 when the mission or the operation failed (no vehicle heard, a
+transfer that failed, a flight that aborted), 2 for bad usage or input: a plan or file that is
+missing or does not validate, and a plan that pre-flight refuses for this vehicle (it is not
+where the plan starts, its packs are not the plan's) before anything is sent.
 """
 
 from __future__ import annotations
@@ -25,18 +35,27 @@ import argparse
 import asyncio
 import contextlib
 import json
+import logging
 import sys
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from gcs.cli_output import JsonLines, StageBars
 from gcs.errors import GcsError
+from gcs.sequencer import HOME_TOLERANCE_M
 from gcs.station import GroundStation, instance_links
 from gcs.transport import ConnectionStringError, parse_connection
+from protocols.console import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_USAGE,
+    add_standard_options,
+    configure_logging,
+)
 
-EXIT_FAILED = 1
-EXIT_USAGE = 2
+log = logging.getLogger("amphib-gcs")
 
 
 class UsageError(Exception):
@@ -46,6 +65,15 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise UsageError(f"{self.prog}: {message}")
+
+
+def _verbosity_options(p: argparse.ArgumentParser) -> None:
+    """-v/-q after the command too (``amphib-gcs fly -v PLAN``). SUPPRESS: a subcommand that
+    is not given them leaves the main parser's count alone."""
+    p.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                   help="more log output (-v info, -vv debug)")
+    p.add_argument("-q", "--quiet", action="count", default=argparse.SUPPRESS,
+                   help="errors only (-q), no progress bars")
 
 
 def _connection_options(p: argparse.ArgumentParser) -> None:
@@ -85,13 +113,18 @@ def _signing_key(args: argparse.Namespace) -> bytes | None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="amphib-gcs", description="Ground station for the aero-amphibious "
                      "vehicle: fly plans phase by phase over several links.")
+    add_standard_options(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     f = sub.add_parser("fly", help="fly a mission plan to the end")
-    f.add_argument("plan", type=Path)
+    f.add_argument("plan", help="a plan file, or a ready plan's name (smoke, ...)")
     f.add_argument("--out", type=Path, help="write tlogs, a plot and summary.json here")
     f.add_argument("--resume", action="store_true",
                    help="pick up the mission from the vehicle's current state")
-    f.add_argument("--json", action="store_true", help="print the summary as JSON")
+    f.add_argument("--json", action="store_true",
+                   help="JSON lines on stdout: each event as it happens, the summary last")
+    f.add_argument("--home-tolerance", type=float, default=HOME_TOLERANCE_M, metavar="M",
+                   help="how far the vehicle may be from where the plan starts (default "
+                   f"{HOME_TOLERANCE_M:g} m); pre-flight refuses to fly farther off")
     f.add_argument("--zenoh-connect", action="append", default=None, metavar="ENDPOINT",
                    help="publish the ground station's state through this zenoh endpoint "
                    "(default: instance I's, tcp/127.0.0.1:7450+I)")
@@ -119,20 +152,26 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the vehicle's GPS receiver: m8 (default) or rtk (as amphib-sitl)")
     _connection_options(f)
     u = sub.add_parser("upload", help="upload a mission (.waypoints, .plan, or a .toml phase)")
-    u.add_argument("file", type=Path)
+    u.add_argument("file", help="a .waypoints, .plan or .toml file, or a ready plan's name")
     u.add_argument("--phase", type=int, default=0, help="the .toml plan's phase (default 0)")
     _connection_options(u)
     d = sub.add_parser("download", help="download the vehicle's mission to a file")
     d.add_argument("file", type=Path)
     _connection_options(d)
+    pa = sub.add_parser("params", help="fetch the vehicle's parameters")
+    pa.add_argument("names", nargs="*", metavar="NAME", help="only these (default all)")
+    pa.add_argument("--json", action="store_true")
+    _connection_options(pa)
     s = sub.add_parser("status", help="show the vehicle and its links")
     s.add_argument("--json", action="store_true")
     s.add_argument("--listen", type=float, default=2.0, metavar="S",
                    help="seconds of traffic to gather first (default 2)")
     _connection_options(s)
     c = sub.add_parser("check", help="predict a plan: links per leg, dark periods, energy")
-    c.add_argument("plan")
+    c.add_argument("plan", help="a plan file, or a ready plan's name")
     c.add_argument("--json", action="store_true")
+    for p in (f, u, d, pa, s, c):
+        _verbosity_options(p)
     pl = sub.add_parser("plot", help="plot tlogs: altitude/depth, links, modes, track",
                         add_help=False)
     pl.add_argument("rest", nargs=argparse.REMAINDER)
@@ -175,16 +214,26 @@ async def _with_vehicle(args: argparse.Namespace, job: Callable[..., Awaitable[i
         return await job(gs, vehicle)
 
 
-def _load_plan(path: Path) -> Any:
-    import missions
+def _plan_path(arg: str | Path) -> Path:
+    """The file a PLAN argument names: a path, or a ready plan by name; UsageError if none."""
+    from missions.ready import ready_plans, resolve_plan
+    path = resolve_plan(arg)
     if not path.exists():
-        raise GcsError(f"{path}: no such file")
+        raise UsageError(f"amphib-gcs: {arg}: no such file, and no ready plan of that name "
+                         f"(there are: {', '.join(ready_plans())})")
+    return path
+
+
+def _load_plan(arg: str | Path) -> Any:
+    """The plan ``arg`` names, loaded and checked: UsageError (exit 2) if it cannot be."""
+    import missions
+    path = _plan_path(arg)
     try:
         return missions.load(path)
     except missions.PlanError as exc:
-        raise GcsError(str(exc).replace("\n", "; ")) from None
-    except ValueError as exc:
-        raise GcsError(f"{path}: {exc}") from None
+        raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+    except (ValueError, OSError) as exc:
+        raise UsageError(f"amphib-gcs: {path}: {exc}") from None
 
 
 def _fly(args: argparse.Namespace) -> int:
@@ -199,21 +248,30 @@ def _fly(args: argparse.Namespace) -> int:
     plan = _load_plan(args.plan)
     _links(args)  # usage mistakes first, before anything is opened
     _signing_key(args)
+    if not args.home_tolerance >= 0:
+        raise UsageError(f"amphib-gcs: --home-tolerance {args.home_tolerance:g}: must be 0 m "
+                         "or more")
     out: Path | None = args.out
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     publisher = _StatePublisher.maybe(args)
-
-    def progress(line: str) -> None:
-        if not args.json:
-            print(line, flush=True)
+    stream = JsonLines() if args.json else None
+    bars = StageBars()
 
     async def job(gs: GroundStation, vehicle: Any) -> int:
-        seq = Sequencer(gs, vehicle, plan, log=progress,
-                        on_event=None if publisher is None else
-                        (lambda ev: publisher.publish(vehicle, gs, ev)))
-        summary = await seq.run(resume=args.resume)
-        return _report(args, summary, out)
+        def on_event(ev: Any) -> None:
+            if stream is not None:
+                stream.event(ev)
+            if publisher is not None:
+                publisher.publish(vehicle, gs, ev)
+
+        seq = Sequencer(gs, vehicle, plan, log=_progress_lines(args, bars), on_event=on_event,
+                        home_tolerance_m=args.home_tolerance, on_progress=bars)
+        try:
+            summary = await seq.run(resume=args.resume)
+        finally:
+            bars.close()
+        return _report(args, summary, out, stream)
 
     try:
         code = asyncio.run(_with_vehicle(args, job, tlog_dir=out))
@@ -221,19 +279,35 @@ def _fly(args: argparse.Namespace) -> int:
         if publisher is not None:
             publisher.close()
     if out is not None:
-        _plot_quietly(out)
+        _plot_quietly(out, args)
     return code
 
 
-def _report(args: argparse.Namespace, summary: Any, out: Path | None) -> int:
+def _progress_lines(args: argparse.Namespace, bars: StageBars) -> Callable[[str], None] | None:
+    """The sequencer's event lines on stdout, unless --json (JSON lines instead) or -q."""
+    if args.json or args.quiet:
+        return None
+
+    def line(text: str) -> None:
+        bars.close()  # a bar on stderr would be torn by the line on a terminal
+        print(text, flush=True)
+
+    return line
+
+
+def _report(args: argparse.Namespace, summary: Any, out: Path | None,
+            stream: JsonLines | None) -> int:
     data = summary.as_dict()
     if out is not None:
         (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
-    if args.json:
-        print(json.dumps(data, indent=2))
-    else:
+    if stream is not None:
+        stream.summary(data)
+    elif not summary.refused:
         print("\n".join(summary.lines()))
-    return 0 if summary.ok else EXIT_FAILED
+    if summary.refused:  # the plan does not fit this vehicle: the user's input, nothing sent
+        print(f"amphib-gcs: {summary.reason}", file=sys.stderr)
+        return EXIT_USAGE
+    return EXIT_OK if summary.ok else EXIT_FAILED
 
 
 # Options of ``fly`` that lockstep cannot honour: it has no sockets, no SITL to find and no
@@ -274,31 +348,38 @@ def _fly_lockstep(args: argparse.Namespace) -> int:
     out: Path | None = args.out
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-
-    def progress(line: str) -> None:
-        if not args.json:
-            print(line, flush=True)
-
+    stream = JsonLines() if args.json else None
+    bars = StageBars()
     key = _signing_key(args)
     if key is not None:  # both ends sign: the vehicle in this process has the key too
         from dataclasses import replace
         config = replace(config, signing_key=key)
     wall0 = time.perf_counter()
-    summary = lockstep.fly_config(plan, config, out=out, links=names, log=progress,
-                                  heartbeat_interval_s=1.0 / args.heartbeat_hz)
+    try:
+        summary = lockstep.fly_config(plan, config, out=out, links=names,
+                                      log=_progress_lines(args, bars),
+                                      on_event=None if stream is None else stream.event,
+                                      heartbeat_interval_s=1.0 / args.heartbeat_hz,
+                                      on_progress=bars)
+    finally:
+        bars.close()
     wall = time.perf_counter() - wall0
-    code = _report(args, summary, out)
-    if not args.json:
-        print(f"lockstep, seed {seed}: {summary.time_s:.1f} s simulated in {wall:.1f} s of wall "
-              f"time ({summary.time_s / max(wall, 1e-9):.0f}x); tlog stamps are simulated time "
-              f"from {lockstep.LOCKSTEP_EPOCH}")
+    code = _report(args, summary, out, stream)
+    clock = (f"lockstep, seed {seed}: {summary.time_s:.1f} s simulated in {wall:.1f} s of wall "
+             f"time ({summary.time_s / max(wall, 1e-9):.0f}x); tlog stamps are simulated time "
+             f"from {lockstep.LOCKSTEP_EPOCH}")
+    if stream is None and not args.quiet:
+        print(clock)
+    else:
+        log.info("%s", clock)
     if out is not None:
-        _plot_quietly(out)
+        _plot_quietly(out, args)
     return code
 
 
-def _plot_quietly(out: Path) -> None:
-    """The flight's plot beside its tlogs, when the plot extra is installed."""
+def _plot_quietly(out: Path, args: argparse.Namespace) -> None:
+    """The flight's plot beside its tlogs, when the plot extra is installed (its path said
+    on stdout, except with --json, whose stdout is JSON lines only)."""
     try:
         from gcs.plot import PlotError, plot_flight
     except ImportError:
@@ -308,9 +389,13 @@ def _plot_quietly(out: Path) -> None:
         return
     try:
         plot_flight(tlogs, out / "flight.png")
-        print(f"wrote {out / 'flight.png'}")
     except (PlotError, ImportError) as exc:
-        print(f"amphib-gcs: no plot: {exc}", file=sys.stderr)
+        log.warning("no plot: %s", exc)
+        return
+    if args.json or args.quiet:
+        log.info("wrote %s", out / "flight.png")
+    else:
+        print(f"wrote {out / 'flight.png'}")
 
 
 class _StatePublisher:
@@ -339,9 +424,9 @@ class _StatePublisher:
                                    auth=auth)
             wait_for_peer(session, 2.0)  # so the first events are not published to nobody
         except Exception:  # the simulation plane is optional for a ground station
-            print("amphib-gcs: no zenoh router or SITL at "
-                  f"{', '.join(args.zenoh_connect or [f'instance {_instance(args)}'])}: the "
-                  "ground station's state is not published", file=sys.stderr)
+            log.warning("no zenoh router or SITL at %s: the ground station's state is not "
+                        "published",
+                        ", ".join(args.zenoh_connect or [f"instance {_instance(args)}"]))
             return None
         return cls(session)
 
@@ -359,27 +444,41 @@ class _StatePublisher:
 
 def _upload(args: argparse.Namespace) -> int:
     import missions
-    path: Path = args.file
-    if not path.exists():
-        raise GcsError(f"{path}: no such file")
+    arg = str(args.file)
     try:
-        if missions.format_of(path) == "toml":
+        fmt = missions.format_of(Path(arg))
+    except ValueError as exc:
+        if Path(arg).suffix:  # a file of a kind we do not read
+            raise UsageError(f"amphib-gcs: {arg}: no such file" if not Path(arg).exists()
+                             else f"amphib-gcs: {exc}") from None
+        fmt = "toml"  # no extension: a ready plan's name, or a mistake _plan_path says
+    try:
+        if fmt == "toml":
+            path = _plan_path(arg)
             plan = _load_plan(path)
             phases = missions.to_missions(plan)
             if not 0 <= args.phase < len(phases):
-                raise GcsError(f"{path}: no phase {args.phase} (the plan has {len(phases)})")
+                raise UsageError(f"amphib-gcs: {path}: no phase {args.phase} (the plan has "
+                                 f"{len(phases)}: 0..{len(phases) - 1})")
             items = phases[args.phase].items
         else:
+            path = Path(arg)
+            if not path.exists():
+                raise UsageError(f"amphib-gcs: {path}: no such file")
             items = missions.mission_items(path)
     except missions.PlanError as exc:
-        raise GcsError(str(exc).replace("\n", "; ")) from None
-    except ValueError as exc:
-        raise GcsError(f"{path}: {exc}") from None
+        raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+    except (ValueError, OSError) as exc:
+        raise UsageError(f"amphib-gcs: {path}: {exc}") from None
 
     async def job(gs: GroundStation, vehicle: Any) -> int:
-        await vehicle.upload_mission(items)
+        bars = StageBars()
+        try:
+            await vehicle.upload_mission(items, progress=bars)
+        finally:
+            bars.close()
         print(f"uploaded {len(items)} items to vehicle {vehicle.sysid} and verified them")
-        return 0
+        return EXIT_OK
 
     return asyncio.run(_with_vehicle(args, job))
 
@@ -390,16 +489,47 @@ def _download(args: argparse.Namespace) -> int:
     try:
         fmt = missions.format_of(path)
     except ValueError as exc:
-        raise GcsError(str(exc)) from None
+        raise UsageError(f"amphib-gcs: {exc}") from None
     if fmt not in ("wpl", "qgc"):
-        raise GcsError(f"{path}: download writes .waypoints or .plan")
+        raise UsageError(f"amphib-gcs: {path}: download writes .waypoints or .plan")
+    if not path.parent.is_dir():
+        raise UsageError(f"amphib-gcs: {path}: no such directory {path.parent}")
 
     async def job(gs: GroundStation, vehicle: Any) -> int:
-        items = await vehicle.download_mission()
+        bars = StageBars()
+        try:
+            items = await vehicle.download_mission(progress=bars)
+        finally:
+            bars.close()
         text = missions.dumps_wpl(items) if fmt == "wpl" else missions.dumps_qgc_plan(items)
-        path.write_text(text)
+        try:
+            path.write_text(text)
+        except OSError as exc:
+            raise GcsError(f"cannot write {path}: {exc.strerror or exc}") from None
         print(f"downloaded {len(items)} items from vehicle {vehicle.sysid} to {path}")
-        return 0
+        return EXIT_OK
+
+    return asyncio.run(_with_vehicle(args, job))
+
+
+def _params(args: argparse.Namespace) -> int:
+    async def job(gs: GroundStation, vehicle: Any) -> int:
+        bars = StageBars(unit="param")
+        try:
+            values = await vehicle.fetch_params(progress=bars)
+        finally:
+            bars.close()
+        missing = [n for n in args.names if n not in values]
+        if missing:  # the vehicle has no such parameter: the name given is wrong
+            raise UsageError(f"amphib-gcs: params: vehicle {vehicle.sysid} has no parameter "
+                             f"{', '.join(missing)} ({len(values)} parameters)")
+        shown = {n: values[n] for n in args.names} if args.names else dict(sorted(values.items()))
+        if args.json:
+            print(json.dumps(shown, indent=2))
+        else:
+            for name, value in shown.items():
+                print(f"{name:<16} {value:g}")
+        return EXIT_OK
 
     return asyncio.run(_with_vehicle(args, job))
 
@@ -429,7 +559,7 @@ def _status(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     from missions.predict import check_main
-    return check_main(args.plan, args.json)
+    return check_main(str(_plan_path(args.plan)), args.json)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -444,15 +574,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                f"'amphib[plot]'): {exc}") from None
             return plot_main(argv[1:])
         args = parser.parse_args(argv)
+        configure_logging(args)
         if args.command is None:
-            parser.print_help(sys.stderr)
-            return EXIT_USAGE
+            raise UsageError("amphib-gcs: no command given: fly, upload, download, params, "
+                             "status, check or plot (amphib-gcs --help says more)")
         hz = getattr(args, "heartbeat_hz", 1.0)
         if not 0 < hz <= 100:
             raise UsageError(f"amphib-gcs: --heartbeat-hz {hz:g}: must be above 0 and at most "
                              "100")
-        run = {"fly": _fly, "upload": _upload, "download": _download, "status": _status,
-               "check": _check}[args.command]
+        run = {"fly": _fly, "upload": _upload, "download": _download, "params": _params,
+               "status": _status, "check": _check}[args.command]
         return run(args)
     except UsageError as exc:
         print(exc, file=sys.stderr)
@@ -463,3 +594,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("amphib-gcs: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `amphib-gcs params | head`
+        return EXIT_OK

@@ -55,6 +55,7 @@ from gcs.errors import GcsError
 from gcs.sequencer import EventCallback, FlightSummary, Timeouts, fly
 from gcs.station import HEARTBEAT_INTERVAL_S, GroundStation
 from gcs.transport import MemoryPipe
+from gcs.vehicle import ProgressCallback
 from gcs.virtual_time import VirtualTimeLoop, run_virtual
 from link_models.link_faults import LinkFaults
 
@@ -287,13 +288,14 @@ def fly_config(plan: missions.Plan, config: SitlConfig, *, out: Path | str | Non
                log: Callable[[str], None] | None = None,
                vehicle_log: Callable[[str], None] | None = None,
                heartbeat_interval_s: float = HEARTBEAT_INTERVAL_S,
-               timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S
-               ) -> FlightSummary:
-    """Fly ``plan`` in lockstep against the vehicle ``config`` describes."""
+               timeouts: Timeouts | None = None, max_sim_s: float = MAX_SIM_S,
+               on_progress: ProgressCallback | None = None) -> FlightSummary:
+    """Fly ``plan`` in lockstep against the vehicle ``config`` describes (``on_progress``:
+    the uploads', as ``gcs.sequencer.fly`` takes it)."""
 
     async def main(ls: Lockstep) -> FlightSummary:
         summary = await fly(ls.station, plan, sysid=config.sysid, on_event=on_event,
-                            timeouts=timeouts, log=log)
+                            timeouts=timeouts, log=log, on_progress=on_progress)
         summary.clock = {"kind": "lockstep", "epoch": LOCKSTEP_EPOCH, "seed": config.seed}
         return summary
 

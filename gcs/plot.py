@@ -34,16 +34,29 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, NoReturn, TypeVar
 
 import numpy as np
 
 from gcs.tlog import TlogFormatError, read_tlog
 from protocols.base import mavlink as m
+from protocols.console import EXIT_FAILED, EXIT_USAGE
 from protocols.modes import Mode
 
-__all__ = ["LINK_LOSS_S", "MEDIUM_NAMES", "MODE_NAMES", "FlightSeries", "LinkSeries",
-           "PlotError", "Span", "extract_series", "plot_flight", "plot_main", "plot_series"]
+__all__ = [
+    "LINK_LOSS_S",
+    "MEDIUM_NAMES",
+    "MODE_NAMES",
+    "FlightSeries",
+    "LinkSeries",
+    "PlotError",
+    "PlotInputError",
+    "Span",
+    "extract_series",
+    "plot_flight",
+    "plot_main",
+    "plot_series",
+]
 
 MODE_NAMES: dict[int, str] = {int(mode): mode.name for mode in Mode}  # in the enum's order
 MEDIUM_NAMES: dict[int, str] = {0: "AIR", 1: "SURFACE", 2: "SUBMERGED", 3: "GROUND"}
@@ -56,6 +69,10 @@ _EARTH_RADIUS_M = 6_371_000.0
 
 class PlotError(Exception):
     """A user-facing failure (missing file, not a tlog, no data, no matplotlib): one line."""
+
+
+class PlotInputError(PlotError):
+    """A tlog that is missing, unreadable or holds nothing to plot: the user's input."""
 
 
 @dataclass(frozen=True)
@@ -129,15 +146,15 @@ def _named(tlogs: Mapping[str, Path | str] | Iterable[Path | str]) -> dict[str, 
 
 def _read(path: Path) -> list[tuple[float, Any]]:
     if not path.exists():
-        raise PlotError(f"no such file: {path}")
+        raise PlotInputError(f"no such file: {path}")
     if not path.is_file():
-        raise PlotError(f"not a file: {path}")
+        raise PlotInputError(f"not a file: {path}")
     try:
         return [(t, msg) for t, msg in read_tlog(path) if msg.get_type() != "BAD_DATA"]
     except TlogFormatError as exc:
-        raise PlotError(str(exc)) from None
+        raise PlotInputError(str(exc)) from None
     except OSError as exc:
-        raise PlotError(f"cannot read {path}: {exc.strerror or exc}") from None
+        raise PlotInputError(f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 def _is_vehicle_heartbeat(msg: Any) -> bool:
@@ -200,11 +217,11 @@ def extract_series(tlogs: Mapping[str, Path | str] | Iterable[Path | str], *,
     for a missing file, a file that is not a tlog, or tlogs holding no message at all."""
     paths = _named(tlogs)
     if not paths:
-        raise PlotError("no tlog given")
+        raise PlotInputError("no tlog given")
     records = {name: _read(path) for name, path in paths.items()}
     stamps = [t for recs in records.values() for t, _ in recs]
     if not stamps:
-        raise PlotError("no MAVLink messages in " + ", ".join(map(str, paths.values())))
+        raise PlotInputError("no MAVLink messages in " + ", ".join(map(str, paths.values())))
     t0, t_end = min(stamps), max(stamps)
     duration = max(t_end - t0, 1e-3)
     if sysid is None:
@@ -408,10 +425,20 @@ def _draw_track(ax: Any, s: FlightSeries, Patch: Any) -> None:
     ax.legend(handles=handles, loc="upper right", fontsize=8)
 
 
+class _PlotUsageError(Exception):
+    """A command-line mistake: one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
+        raise _PlotUsageError(f"{self.prog}: {message}")
+
+
 def plot_main(argv: Sequence[str] | None = None) -> int:
     """``amphib-gcs plot TLOG [TLOG...] [-o OUT.png]``: 0 when the PNG is written; otherwise one
-    line on stderr and 1 (2 for a usage error)."""
-    parser = argparse.ArgumentParser(
+    line on stderr and 2 for a usage mistake or a tlog that is missing or unreadable, 1 when
+    the plot could not be made or written (``protocols.console``'s codes)."""
+    parser = _Parser(
         prog="amphib-gcs plot",
         description="Draw a flight from its tlogs (one per link, named by file stem: "
                     "2g4.tlog, 40m.tlog, wired.tlog).")
@@ -420,14 +447,20 @@ def plot_main(argv: Sequence[str] | None = None) -> int:
                         help="the PNG to write (default: flight.png beside the first TLOG)")
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # usage errors and --help: argparse has printed them
-        return exc.code if isinstance(exc.code, int) else 2
+    except _PlotUsageError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_USAGE
+    except SystemExit as exc:  # --help: argparse has printed it
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     out = args.output or args.tlogs[0].parent / "flight.png"
     try:
         plot_flight(list(args.tlogs), out)
+    except PlotInputError as exc:
+        print(f"amphib-gcs plot: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except PlotError as exc:
         print(f"amphib-gcs plot: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     except OSError as exc:
         print(f"amphib-gcs plot: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
         return 1

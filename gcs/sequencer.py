@@ -32,7 +32,7 @@ from typing import Any
 import missions
 from gcs.errors import GcsError
 from gcs.station import GroundStation
-from gcs.vehicle import Vehicle, same_mission
+from gcs.vehicle import ProgressCallback, Vehicle, same_mission
 from gcs.whereabouts import describe_offset, distance_m, format_distance
 from missions import Medium, PhaseMission, Plan
 from missions.fence import fence_items, fence_params, rally_items
@@ -156,8 +156,10 @@ class Sequencer:
     def __init__(self, station: GroundStation, vehicle: Vehicle, plan: Plan, *,
                  on_event: EventCallback | None = None, timeouts: Timeouts | None = None,
                  log: Callable[[str], None] | None = None,
-                 home_tolerance_m: float = HOME_TOLERANCE_M) -> None:
+                 home_tolerance_m: float = HOME_TOLERANCE_M,
+                 on_progress: ProgressCallback | None = None) -> None:
         self.station, self.vehicle, self.plan = station, vehicle, plan
+        self._on_progress = on_progress  # the transfers' (gcs.vehicle.ProgressCallback)
         self.home_tolerance_m = home_tolerance_m
         self.timeouts = timeouts or Timeouts()
         self._on_event = on_event
@@ -266,7 +268,7 @@ class Sequencer:
         await self._wait(self._any_link_up, 120.0, "a live link to upload over")
         for attempt in (1, 2):  # upload_mission restarts a transfer itself; this is for
             try:                # a verification that found something else on the vehicle
-                await self.vehicle.upload_mission(pm.items)
+                await self.vehicle.upload_mission(pm.items, progress=self._on_progress)
                 self.emit("step", f"uploaded {len(pm.items)} items and verified them",
                           items=len(pm.items), link=self.station.best_link(self.vehicle.sysid))
                 return
@@ -501,8 +503,10 @@ class Sequencer:
         try:
             for name, value in params.items():
                 await self.vehicle.set_param(name, value)
-            await self.vehicle.upload_mission(fence_items(plan), mission_type=FENCE)
-            await self.vehicle.upload_mission(rally_items(plan), mission_type=RALLY)
+            await self.vehicle.upload_mission(fence_items(plan), mission_type=FENCE,
+                                              progress=self._on_progress)
+            await self.vehicle.upload_mission(rally_items(plan), mission_type=RALLY,
+                                              progress=self._on_progress)
             await self.vehicle.set_param("FENCE_ENABLE", enable)
         except GcsError as exc:
             raise GcsError(f"the plan's fence and rally points: {exc}") from exc
@@ -575,9 +579,12 @@ async def fly(station: GroundStation, plan: Plan, *, sysid: int | None = None,
               on_event: EventCallback | None = None, resume: bool = False,
               timeouts: Timeouts | None = None,
               log: Callable[[str], None] | None = None,
-              home_tolerance_m: float = HOME_TOLERANCE_M) -> FlightSummary:
-    """Wait for the vehicle and fly ``plan`` with it (the whole job in one call)."""
+              home_tolerance_m: float = HOME_TOLERANCE_M,
+              on_progress: ProgressCallback | None = None) -> FlightSummary:
+    """Wait for the vehicle and fly ``plan`` with it (the whole job in one call);
+    ``on_progress`` gets the uploads' progress (``gcs.vehicle.ProgressCallback``)."""
     vehicle = await station.wait_vehicle(sysid)
     return await Sequencer(station, vehicle, plan, on_event=on_event, timeouts=timeouts,
-                           log=log, home_tolerance_m=home_tolerance_m).run(resume=resume)
+                           log=log, home_tolerance_m=home_tolerance_m,
+                           on_progress=on_progress).run(resume=resume)
 

@@ -5,6 +5,14 @@ and the tests use); this module only feeds them messages and time, sends what th
 the vehicle's best live link, and turns their results into awaited values. A refusal or a
 timeout raises ``GcsError`` with the command's name, the MAV_RESULT and the vehicle's
 STATUSTEXT, e.g. ``MAV_CMD_DO_SET_MODE denied: AQUA_AUTO refused: not floating (flying)``.
+
+Long transfers report how far they are: ``upload_mission``, ``download_mission`` and
+``fetch_params`` take an optional ``progress`` callback, a ``ProgressCallback`` called as
+``progress(stage, done, total)`` whenever the count moves: ``stage`` names the transfer
+("mission upload", "mission verify", "mission download", "fence upload", "parameters"),
+``done`` the items (or parameters) sent or received so far, and ``total`` how many there are
+(None until the vehicle has said, as a download learns it from MISSION_COUNT). The last call
+of a transfer that succeeded has ``done == total``.
 """
 
 from __future__ import annotations
@@ -48,6 +56,9 @@ UPLOAD_ATTEMPTS = 3  # whole transfers, when the vehicle gave up waiting on a lo
 BYTEWISE_AUTOPILOTS = frozenset({M.MAV_AUTOPILOT_PX4, M.MAV_AUTOPILOT_GENERIC})
 
 
+#: ``progress(stage, done, total)``: see the module docstring.
+ProgressCallback = Callable[[str, int, int | None], None]
+
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 _LIST_NAMES = {mavlink.MAV_MISSION_TYPE_FENCE: "fence", mavlink.MAV_MISSION_TYPE_RALLY: "rally"}
 
@@ -66,6 +77,27 @@ def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
             elif u != v:
                 return False
     return True
+
+
+class _Tap:
+    """A transfer's progress, read from its protocol core after every message and tick and
+    handed to the callback when it has moved."""
+
+    def __init__(self, stage: str, callback: ProgressCallback,
+                 read: Callable[[], tuple[int, int | None] | None]) -> None:
+        self.stage, self.callback, self.read = stage, callback, read
+        self.last: tuple[int, int | None] | None = None
+
+    def poll(self) -> None:
+        now = self.read()
+        if now is not None and now != self.last:
+            self.last = now
+            self.callback(self.stage, *now)
+
+    def finish(self, done: int) -> None:
+        if self.last != (done, done):
+            self.last = (done, done)
+            self.callback(self.stage, done, done)
 
 
 class VehicleLink(Protocol):
@@ -120,6 +152,7 @@ class Vehicle:
         self._mission_lock = asyncio.Lock()
         self._mission_texts: StatusTextWatch | None = None  # while a transfer runs
         self._listeners: list[Callable[[mavlink.MAVLink_message], None]] = []
+        self._taps: list[_Tap] = []  # progress of the transfers running
 
     # -- plumbing --
 
@@ -168,6 +201,8 @@ class Vehicle:
             self._no_link_reason = f"no live link to vehicle {self.sysid} for {NO_LINK_S:g} s"
 
     def _collect(self) -> None:
+        for tap in list(self._taps):
+            tap.poll()
         for result in self.commands.take_results():
             fut = self._command_waiters.pop(result.command, None)
             if fut is not None and not fut.done():
@@ -256,14 +291,29 @@ class Vehicle:
         self._send(msgs)
         return await fut
 
-    async def fetch_params(self) -> dict[str, float]:
-        """Every parameter (gaps re-requested by index)."""
-        result = await self._param_op(self.params.start_fetch_all(self.station.now()),
-                                      lambda r: isinstance(r, ParamFetchResult))
+    async def fetch_params(self, *, progress: ProgressCallback | None = None
+                           ) -> dict[str, float]:
+        """Every parameter (gaps re-requested by index); ``progress`` as the module says,
+        stage "parameters"."""
+        tap = None if progress is None else _Tap("parameters", progress, self._fetch_count)
+        if tap is not None:
+            self._taps.append(tap)
+        try:
+            result = await self._param_op(self.params.start_fetch_all(self.station.now()),
+                                          lambda r: isinstance(r, ParamFetchResult))
+        finally:
+            if tap is not None:
+                self._taps.remove(tap)
+        if tap is not None and result.ok:
+            assert isinstance(result, ParamFetchResult)
+            tap.finish(len(result.values))
         if not result.ok:
             raise GcsError(f"vehicle {self.sysid}: parameter fetch failed: {result.error}")
         assert isinstance(result, ParamFetchResult)
         return dict(result.values)
+
+    def _fetch_count(self) -> tuple[int, int | None] | None:
+        return self.params.fetch_progress() if self.params.fetching else None
 
     async def read_param(self, name: str) -> float:
         result = await self._param_op(
@@ -286,24 +336,48 @@ class Vehicle:
 
     # -- missions --
 
+    def _transfer_count(self) -> tuple[int, int | None] | None:
+        done, total = self.mission.progress
+        if not self.mission.busy or (done, total) == (0, 0):
+            return None  # not started, or a download that has not had its COUNT yet
+        return done, total
+
     async def _mission_op(self, start: Callable[[float], list[mavlink.MAVLink_message]],
-                          what: str) -> TransferResult:
+                          what: str, progress: ProgressCallback | None = None,
+                          stage: str = "", count: int | None = None) -> TransferResult:
+        """Run one transfer; ``progress`` (with ``stage``) as the module docstring says, its
+        last call at ``count`` items (an upload's) or the items downloaded."""
         async with self._mission_lock:
-            self._no_link_reason = None
-            fut: asyncio.Future[TransferResult] = asyncio.get_running_loop().create_future()
-            self._mission_waiter = fut
-            texts = self._mission_texts = StatusTextWatch()
-            self._send(start(self.station.now()))
+            tap = None if progress is None else _Tap(stage, progress, self._transfer_count)
+            if tap is not None:
+                self._taps.append(tap)
             try:
-                result = await fut
-            except asyncio.CancelledError:
-                # The caller gave up (a timeout around us): end the transfer, so the next
-                # operation can start, and tell the vehicle as the spec asks.
-                self._mission_waiter = None
-                self._send(self.mission.cancel(self.station.now()))
-                raise
+                result = await self._mission_transfer(start, what)
             finally:
-                self._mission_texts = None
+                if tap is not None:
+                    self._taps.remove(tap)
+            if tap is not None:
+                tap.finish(len(result.items) if result.items is not None else count or 0)
+            return result
+
+    async def _mission_transfer(self, start: Callable[[float], list[mavlink.MAVLink_message]],
+                                what: str) -> TransferResult:
+        """The body of ``_mission_op``, under its lock."""
+        self._no_link_reason = None
+        fut: asyncio.Future[TransferResult] = asyncio.get_running_loop().create_future()
+        self._mission_waiter = fut
+        texts = self._mission_texts = StatusTextWatch()
+        self._send(start(self.station.now()))
+        try:
+            result = await fut
+        except asyncio.CancelledError:
+            # The caller gave up (a timeout around us): end the transfer, so the next
+            # operation can start, and tell the vehicle as the spec asks.
+            self._mission_waiter = None
+            self._send(self.mission.cancel(self.station.now()))
+            raise
+        finally:
+            self._mission_texts = None
         if not result.ok:
             why = result.reason or self._no_link_reason or "cancelled"
             said = texts.reason  # the vehicle names the item and why, as ArduPilot does
@@ -313,16 +387,18 @@ class Vehicle:
         return result
 
     async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True,
-                             mission_type: int = MISSION) -> None:
+                             mission_type: int = MISSION,
+                             progress: ProgressCallback | None = None) -> None:
         """Upload; with ``verify``, download it again and check the vehicle holds exactly it.
-        ``mission_type``: the mission, or the fence or rally list (MAV_MISSION_TYPE_*)."""
+        ``mission_type``: the mission, or the fence or rally list (MAV_MISSION_TYPE_*).
+        ``progress``: stages "<list> upload" then "<list> verify" (module docstring)."""
         items = list(items)
         what = _LIST_NAMES.get(mission_type, "mission")
         for attempt in range(1, self.upload_attempts + 1):
             try:
                 await self._mission_op(
                     lambda now: self.mission.start_upload(items, now, mission_type),
-                    f"{what} upload")
+                    f"{what} upload", progress, f"{what} upload", len(items))
                 break
             except GcsError:
                 # A vehicle that gave up waiting (it cancels after its own retries) or our
@@ -334,16 +410,24 @@ class Vehicle:
                         not self.station.any_link_up(self.sysid):
                     raise
         if verify:
-            held = await self.download_mission(mission_type)
+            held = await self._download(mission_type, progress, f"{what} verify")
             if not same_mission(held, items):
                 raise GcsError(f"vehicle {self.sysid}: {what} verification failed: the "
                                f"vehicle holds {len(held)} items that differ from the "
                                f"{len(items)} sent")
 
-    async def download_mission(self, mission_type: int = MISSION) -> list[MissionItem]:
+    async def download_mission(self, mission_type: int = MISSION, *,
+                               progress: ProgressCallback | None = None) -> list[MissionItem]:
+        """The list the vehicle holds; ``progress``: stage "<list> download"."""
+        what = _LIST_NAMES.get(mission_type, "mission")
+        return await self._download(mission_type, progress, f"{what} download")
+
+    async def _download(self, mission_type: int, progress: ProgressCallback | None,
+                        stage: str) -> list[MissionItem]:
         what = _LIST_NAMES.get(mission_type, "mission")
         result = await self._mission_op(
-            lambda now: self.mission.start_download(now, mission_type), f"{what} download")
+            lambda now: self.mission.start_download(now, mission_type), f"{what} download",
+            progress, stage)
         return list(result.items or ())
 
     async def clear_mission(self) -> None:
