@@ -24,9 +24,12 @@ model, the geometry from the vehicle's GLOBAL_POSITION_INT (``link_models.relay`
 ``fault`` and ``status`` find the SITL on the zenoh simulation plane (DESIGN.md §5): they
 connect to instance I's endpoint (tcp/127.0.0.1:(7450 + I)), or to a router with
 ``--zenoh-connect``; a SITL (or router) that wants a login gets ``--zenoh-user`` and
-``--zenoh-password-file``, and ``--zenoh-config`` adds a zenoh configuration (TLS). A user's
-mistake is one line on stderr and exit 2; a SITL that is not there, or refuses, is one line
-and exit 1; never a traceback.
+``--zenoh-password-file``, and ``--zenoh-config`` adds a zenoh configuration (TLS).
+
+Every command takes ``--version`` and ``-v``/``-q`` (the ``logging`` level), and exits as all
+the project's command lines do (``protocols.console``): 0 done, 1 when the operation failed (a
+SITL that is not there, or refuses), 2 for a usage mistake or bad input; an error is one line
+on stderr, never a traceback.
 """
 
 from __future__ import annotations
@@ -39,8 +42,15 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import NoReturn
 
-EXIT_USAGE = 2
-EXIT_PLANE = 1  # no SITL answered, or it refused the request
+from protocols.console import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_USAGE,
+    add_standard_options,
+    configure_logging,
+)
+
+EXIT_PLANE = EXIT_FAILED  # no SITL answered, or it refused the request
 
 
 class UsageError(Exception):
@@ -65,6 +75,7 @@ def _finite(text: str) -> float:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="amphib-link", description="Link-model tools for the aero-amphibious "
                      "vehicle's radios (2.4 GHz and 40 MHz).")
+    add_standard_options(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     b = sub.add_parser("budget", help="compute a link budget, line by line",
                        description="Link budget between the default ground antenna and the "
@@ -97,7 +108,17 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(handler=_cmd_budget)
     _add_relay_parser(sub)
     _add_plane_parsers(sub)
+    for p in sub.choices.values():
+        _verbosity_options(p)
     return parser
+
+
+def _verbosity_options(p: argparse.ArgumentParser) -> None:
+    """-v/-q after the command too; SUPPRESS leaves the main parser's count when not given."""
+    p.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                   help="more log output (-v info, -vv debug)")
+    p.add_argument("-q", "--quiet", action="count", default=argparse.SUPPRESS,
+                   help="errors only")
 
 
 def _budget_inputs(args: argparse.Namespace):
@@ -484,14 +505,12 @@ def _fmt(value: float, unit: str) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    if not args_list:
-        parser.print_usage(sys.stderr)
-        return EXIT_USAGE
     try:
         args = parser.parse_args(args_list)
+        configure_logging(args)
         if getattr(args, "handler", None) is None:
-            parser.print_usage(sys.stderr)
-            return EXIT_USAGE
+            raise UsageError("amphib-link: no command given: budget, relay, fault or status "
+                             "(amphib-link --help says more)")
         return args.handler(args)
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
@@ -499,5 +518,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _PlaneError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_PLANE
+    except KeyboardInterrupt:
+        print("amphib-link: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # `amphib-link budget ... | head`
-        return 0
+        return EXIT_OK
