@@ -155,12 +155,12 @@ def _gcs(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.parametrize(("args", "code", "says"), [
-    (("fly", "no/such/plan.toml", "--no-zenoh"), 1, "no/such/plan.toml: no such file"),
+    (("fly", "no/such/plan.toml", "--no-zenoh"), 2, "no/such/plan.toml: no such file"),
     (("fly", str(SMOKE), "--connect", "2g4=udpout:127.0.0.1"), 2, "expected udpout:HOST:PORT"),
     (("fly", str(SMOKE), "--links", "3g"), 2, "unknown link '3g'"),
     (("fly", str(SMOKE), "--heartbeat-hz", "0"), 2, "--heartbeat-hz 0: must be above 0"),
-    (("upload", "x.kml"), 1, "x.kml: no such file"),
-    (("download", "mission.txt"), 1, "mission.txt"),
+    (("upload", "x.kml"), 2, "x.kml: no such file"),
+    (("download", "mission.txt"), 2, "mission.txt"),
     (("frobnicate",), 2, "invalid choice"),
 ])
 def test_cli_mistakes_are_one_line(args: tuple[str, ...], code: int, says: str) -> None:
@@ -174,7 +174,7 @@ def test_cli_invalid_plan_and_missing_vehicle(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(SMOKE.read_text().replace('alt_m = 1.0', 'alt_m = "high"', 1))
     done = _gcs("fly", str(bad), "--no-zenoh")
-    assert done.returncode == 1 and "bad.toml" in done.stderr and "alt_m" in done.stderr
+    assert done.returncode == 2 and "bad.toml" in done.stderr and "alt_m" in done.stderr
     assert "Traceback" not in done.stderr
     port = free_udp_port()
     done = _gcs("status", "--connect", f"wired=udpin:127.0.0.1:{port}", "--timeout", "1")

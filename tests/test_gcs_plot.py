@@ -169,19 +169,18 @@ def test_plot_main_errors_are_one_line(tmp_path, capsys, monkeypatch):
     text.write_text("not a tlog at all, just words\n")
     empty = tmp_path / "empty.tlog"
     empty.write_bytes(b"")
-    cases = [
-        ([str(tmp_path / "missing.tlog")], "no such file"),
-        ([str(text)], "is not a tlog"),
-        ([str(empty)], "no MAVLink messages"),
-        ([str(tmp_path)], "not a file"),
-        ([str(good), "-o", str(tmp_path / "no-dir" / "x.png")], "cannot write"),
+    cases = [  # the user's input is wrong: 2; the plot could not be written: 1
+        ([str(tmp_path / "missing.tlog")], "no such file", 2),
+        ([str(text)], "is not a tlog", 2),
+        ([str(empty)], "no MAVLink messages", 2),
+        ([str(tmp_path)], "not a file", 2),
+        ([str(good), "-o", str(tmp_path / "no-dir" / "x.png")], "cannot write", 1),
+        ([], "the following arguments are required: TLOG", 2),
     ]
-    for argv, words in cases:
-        assert plot_main(argv) == 1, argv
+    for argv, words, code in cases:
+        assert plot_main(argv) == code, argv
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("amphib-gcs plot: ") and words in err, err
-    assert plot_main([]) == 2  # usage
-    assert "usage: amphib-gcs plot" in capsys.readouterr().err
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # the plot extra not installed
     assert plot_main([str(good), "-o", str(tmp_path / "x.png")]) == 1
