@@ -37,6 +37,7 @@ from gcs.whereabouts import describe_offset, distance_m, format_distance
 from missions import Medium, PhaseMission, Plan
 from missions.fence import fence_items, fence_params, rally_items
 from protocols.base import mavlink
+from protocols.command import statustext_of
 from protocols.modes import Mode
 
 M = mavlink
@@ -58,9 +59,10 @@ class PreflightError(GcsError):
 
 @dataclass(frozen=True)
 class SequencerEvent:
-    """One thing that happened. ``kind``: start, phase, step, item, link, done, abort, error,
-    warning. ``phase`` is the phase index (None outside phases). ``time_s``: station seconds
-    since the run started; ``sim_s``: the vehicle's clock."""
+    """One thing that happened. ``kind``: start, phase, step, item, link, vehicle (a warning
+    or worse the vehicle said: a failsafe, a refusal), done, abort, error, warning. ``phase``
+    is the phase index (None outside phases). ``time_s``: station seconds since the run
+    started; ``sim_s``: the vehicle's clock."""
 
     time_s: float
     sim_s: float | None
@@ -190,6 +192,15 @@ class Sequencer:
         if self._on_event is not None:
             self._on_event(event)
         return event
+
+    def _vehicle_said(self, msg: mavlink.MAVLink_message) -> None:
+        """The vehicle's STATUSTEXTs of WARNING or worse (failsafes, refusals) as events."""
+        if msg.get_type() != "STATUSTEXT" or \
+                msg.get_srcComponent() != M.MAV_COMP_ID_AUTOPILOT1 or \
+                msg.severity > M.MAV_SEVERITY_WARNING:
+            return
+        severity = M.enums["MAV_SEVERITY"][msg.severity].name.removeprefix("MAV_SEVERITY_")
+        self.emit("vehicle", f"vehicle says: {statustext_of(msg)}", severity=severity)
 
     def _link_changed(self, sysid: int, link: str, up: bool) -> None:
         if sysid != self.vehicle.sysid:
@@ -534,6 +545,13 @@ class Sequencer:
 
     async def run(self, *, resume: bool = False) -> FlightSummary:
         self._t0 = self.station.now()
+        self.vehicle.on_message(self._vehicle_said)
+        try:
+            return await self._run(resume)
+        finally:
+            self.vehicle.off_message(self._vehicle_said)
+
+    async def _run(self, resume: bool) -> FlightSummary:
         reason: str | None = None
         try:
             try:

@@ -223,6 +223,11 @@ class Vehicle:
         """Call ``callback(msg)`` for every (deduplicated) message from this vehicle."""
         self._listeners.append(callback)
 
+    def off_message(self, callback: Callable[[mavlink.MAVLink_message], None]) -> None:
+        """Stop calling ``callback`` (given to ``on_message``); no error if it was not."""
+        if callback in self._listeners:
+            self._listeners.remove(callback)
+
     # -- commands --
 
     async def command(self, command: int, params: Sequence[float] = (), *,
