@@ -142,3 +142,18 @@ def test_quiet_fly_prints_the_summary_only(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("plan 'smoke' on vehicle 1: completed")
     assert " s step " not in done.stdout and done.stderr == ""
+
+
+def test_a_plan_that_does_not_fit_the_vehicle_is_refused_with_2(tmp_path: Path) -> None:
+    # The vehicle's aerial pack is smaller than the one the plan's budget assumed: pre-flight
+    # refuses before anything is sent; the summary says so, and the one line on stderr.
+    out = tmp_path / "out"
+    done = _gcs("fly", "smoke", "--lockstep", "--param", "lipo_capacity_mah=300", "--out",
+                str(out), cwd=tmp_path)
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "assumes a 400 mAh aerial pack" in lines[0], done.stderr
+    assert "has 300 mAh (BATT_CAPACITY)" in lines[0] and "Traceback" not in done.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["refused"] and not summary["ok"] and summary["phases"] == []
+    assert "uploaded" not in done.stdout
