@@ -72,12 +72,24 @@ def configure_logging(args: argparse.Namespace, stream: TextIO | None = None) ->
     root = logging.getLogger()
     for handler in [h for h in root.handlers if getattr(h, "_amphib", False)]:
         root.removeHandler(handler)
-    handler = logging.StreamHandler(stream or sys.stderr)
+    handler = logging.StreamHandler(stream or _CurrentStderr())
     handler.setFormatter(logging.Formatter("%(name)s: %(levelname)s: %(message)s"))
     handler._amphib = True  # type: ignore[attr-defined]  # ours, so a second call replaces it
     root.addHandler(handler)
     root.setLevel(level)
     return level
+
+
+class _CurrentStderr:
+    """Whatever ``sys.stderr`` is when a record is written, not when ``main`` began: a
+    ``main`` called in-process (a test's capture, a notebook) must not leave the root logger
+    writing to a stream that has since been replaced or closed."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
 
 
 class Progress:

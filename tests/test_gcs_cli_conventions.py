@@ -157,3 +157,25 @@ def test_a_plan_that_does_not_fit_the_vehicle_is_refused_with_2(tmp_path: Path) 
     summary = json.loads((out / "summary.json").read_text())
     assert summary["refused"] and not summary["ok"] and summary["phases"] == []
     assert "uploaded" not in done.stdout
+
+
+def test_main_in_process_logs_to_the_stderr_of_the_moment(capsys: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    import io
+    import logging
+
+    from gcs.cli import main
+
+    real = sys.stderr
+    first = io.StringIO()
+    sys.stderr = first
+    try:
+        assert main(["-v", "check", "nope"]) == 2  # configures logging while stderr is `first`
+        later = io.StringIO()
+        sys.stderr = later
+        first.close()  # gone, as a finished test's capture is
+        logging.getLogger("amphib-gcs").warning("after main")
+    finally:
+        sys.stderr = real
+    assert later.getvalue() == "amphib-gcs: WARNING: after main\n"
+    logging.getLogger().setLevel(logging.WARNING)
