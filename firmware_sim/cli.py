@@ -1,12 +1,15 @@
 """``amphib-sitl``: the simulated vehicle's command line.
 
+    amphib-sitl [--instance I] [--home LAT,LON,ALT,HDG] [--water TYPE|none] [--world PLAN] ...
     amphib-sitl model-report [--json] [--param NAME=VALUE ...]
-    amphib-sitl control-report [--json] [--param NAME=VALUE ...]
+    amphib-sitl control-report [--json] [--param NAME=VALUE ...] [--water TYPE]
     amphib-sitl demo [--param NAME=VALUE ...] [--water TYPE]
 
-Running the vehicle itself (``amphib-sitl [--instance I] ...``) arrives with the flight
-controller; until then it says so and exits 2. A user's mistake is one line on stderr and exit
-2, never a traceback.
+With no COMMAND it runs the vehicle until SIGINT/SIGTERM (or ``--duration``). The conventions
+of ``protocols.console``: exit 0 on success, 1 when the run failed, 2 for a mistake in the
+command line or its input (a bad option, a plan that does not load, a port or an instance
+already taken), always as one line per mistake on stderr, never a traceback, and nothing
+opened; ``--version``; ``-v``/``-q`` (docs/sitl.md, "Command line").
 """
 
 from __future__ import annotations
@@ -20,14 +23,16 @@ from typing import TYPE_CHECKING, NoReturn
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
 from firmware_sim.world.fluids import FLUIDS, UnknownFluidError, fluid
-from firmware_sim.world.world import World
+from firmware_sim.world.world import World, dry_land
+from protocols.console import EXIT_USAGE, add_standard_options, configure_logging
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.vehicle import SitlConfig
     from link_models.budget import GroundAntenna
     from missions.model import Plan
 
-EXIT_USAGE = 2
+#: ``--water none``: no water anywhere (dry land), for the running vehicle only.
+NO_WATER = "none"
 
 
 class UsageError(Exception):
@@ -137,17 +142,19 @@ def plan_antennas(plan: Plan) -> dict[str, tuple[GroundAntenna, ...]]:
     return out
 
 
-def _plan_world(path: str, water: str | None):
-    """(world, home, antennas, None) from a plan file's [world], [home] and [[antennas]], or
-    (None, None, {}, why)."""
+def _plan_world(arg: str, water: str | None):
+    """(world, home, antennas, None) from a plan's [world], [home] and [[antennas]] (a file,
+    or a ready plan by name: ``missions.ready.resolve_plan``), or (None, None, {}, why)."""
     from dataclasses import replace
-    from pathlib import Path
 
     import missions
     from missions.geometry import build_world
+    from missions.ready import ready_plans, resolve_plan
 
-    if not Path(path).is_file():
-        return None, None, {}, "no such file"
+    path = resolve_plan(arg)
+    if not path.is_file():
+        why = "is a directory" if path.is_dir() else "no such file"
+        return None, None, {}, f"{why}, nor a ready plan ({', '.join(ready_plans())})"
     try:
         plan = missions.load(path)
     except missions.PlanError as exc:
@@ -203,10 +210,14 @@ def _run_config(args: argparse.Namespace):
         elif args.home is None and plan_home is not None:
             home = plan_home
     water = args.water or (world.fluid.name if world is not None else "fresh")
+    if water.strip().lower() == NO_WATER:
+        # Dry land, whatever the plan or the default river would have put near home: the
+        # vehicle lands on the ground, and refuses the water modes (not floating).
+        world, water = dry_land(), "fresh"
     try:
         fluid(water)
     except UnknownFluidError as exc:
-        problems.append(f"--water: {exc}")
+        problems.append(f"--water: {exc}, or none for no water")
     for option, endpoints in (("--zenoh-listen", args.zenoh_listen),
                               ("--zenoh-connect", args.zenoh_connect)):
         for endpoint in endpoints:
@@ -292,14 +303,19 @@ def _zenoh_auth(args: argparse.Namespace):
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from firmware_sim.sitl import run
+    from firmware_sim.sitl.claims import ClaimTakenError
     from firmware_sim.sitl.persistence import StateDirError
-    from firmware_sim.sitl.udp import PortInUseError
+    from firmware_sim.sitl.udp import BindError
     from link_models.zenoh_session import PlaneConfigError
 
     config = _run_config(args)
     try:
         return run.run(config, duration_s=args.duration)
-    except PortInUseError as exc:
+    except ClaimTakenError as exc:
+        raise UsageError([f"instance {config.instance} is busy: another SITL already sends "
+                          f"as sysid {exc.sysid} to {exc.ground} ({exc.link}); start this one "
+                          "with another --instance (or --sysid)"]) from None
+    except BindError as exc:
         raise UsageError([f"{exc.strerror}"]) from None
     except (StateDirError, PlaneConfigError) as exc:
         raise UsageError([str(exc)]) from None
@@ -309,7 +325,8 @@ class _RaisingParser(argparse.ArgumentParser):
     """A parser whose mistakes raise ``UsageError`` rather than exit (for a library call)."""
 
     def error(self, message: str) -> NoReturn:
-        raise UsageError([message])
+        command = self.prog.removeprefix("amphib-sitl").strip()  # a subcommand's parser
+        raise UsageError([f"{command}: {message}" if command else message])
 
 
 def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.ArgumentParser
@@ -317,9 +334,10 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
     parser = parser_class(
         prog="amphib-sitl", description="Simulated aero-amphibious vehicle (SITL).")
     parser.set_defaults(handler=_cmd_run)
+    add_standard_options(parser)
     run = parser.add_argument_group("running the vehicle (no COMMAND)")
     run.add_argument("--instance", type=int, default=0, metavar="I",
-                     help="instance number: shifts every port (DESIGN.md §3); default 0")
+                     help="instance number: shifts every port (docs/sitl.md); default 0")
     run.add_argument("--sysid", type=int, default=None, metavar="N",
                      help="MAVLink system id (default 1 + instance)")
     run.add_argument("--speedup", default="1", metavar="X",
@@ -328,11 +346,13 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
                      help="home: degrees, degrees, metres AMSL of the water, heading degrees")
     run.add_argument("--water", default=None, metavar="TYPE",
                      help="fluid preset: fresh, brackish, sea, oil (default fresh, or the "
-                     "--world plan's)")
+                     "--world plan's); none: dry land, no water at all")
     run.add_argument("--world", default=None, metavar="PLAN",
                      help="fly in the world a mission plan describes (its water region, "
                      "depth, fluid, bridge) and from its home, unless --home/--water say, "
-                     "with its ground antennas ([[antennas]]) on the radio links")
+                     "with its ground antennas ([[antennas]]) on the radio links: a plan "
+                     "file or a ready plan's name (smoke, bridge_inspection, ...). Default: "
+                     "the river by the default home, where it is on the map (docs/sitl.md)")
     run.add_argument("--gps", default="m8", metavar="TYPE",
                      help="the GPS receiver: m8 (u-blox M8 standalone, 2 m CEP; default) or "
                      "rtk (RTK fixed, 2 cm, fix_type 6): docs/sitl.md")
@@ -385,6 +405,12 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
 
     def add(name: str, handler, help_: str, water: bool = False) -> argparse.ArgumentParser:
         cmd = sub.add_parser(name, help=help_, description=help_)
+        # -v/-q after the command too; SUPPRESS so that a subcommand's default does not
+        # overwrite what was given before it.
+        cmd.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                         help="more log output")
+        cmd.add_argument("-q", "--quiet", action="count", default=argparse.SUPPRESS,
+                         help="less log output")
         cmd.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                          help="override a vehicle parameter, with a unit if you like "
                               "(mass_kg=500g); repeatable")
@@ -432,9 +458,13 @@ def _join_negative_home(argv: Sequence[str]) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(_join_negative_home(sys.argv[1:] if argv is None else argv))
+    from firmware_sim.sitl.console import configure_sitl_log
+
     try:
+        args = build_parser(_RaisingParser).parse_args(
+            _join_negative_home(sys.argv[1:] if argv is None else argv))
+        configure_logging(args)
+        configure_sitl_log(args)
         return int(args.handler(args))
     except UsageError as exc:
         for line in exc.lines:

@@ -14,7 +14,7 @@ from firmware_sim.testing import SitlProcess
 
 
 def test_pacer_sleeps_to_the_speedup_and_reports_a_lag_once():
-    pacer = Pacer(speedup=10.0, wall_start=100.0, report_every_s=5.0)
+    pacer = Pacer(speedup=10.0, wall_start=100.0, window_s=3.0)
     assert pacer.wait_s(sim_time_s=10.0, wall_now=100.5) == pytest.approx(0.5)
     assert pacer.check(sim_time_s=10.0, wall_now=100.5) is None  # on time
     lag = pacer.check(sim_time_s=10.0, wall_now=103.0)  # 3 s wall = 30 s sim due, 10 done

@@ -7,22 +7,20 @@ from __future__ import annotations
 
 import math
 import signal
-import sys
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from firmware_sim.sitl import console
 from firmware_sim.sitl.pacing import Pacer
 from firmware_sim.sitl.udp import PortInUseError
 from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
+from firmware_sim.world import site
 from protocols.base import mavlink
+from protocols.command import statustext_message
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.zenoh_plane import ZenohPlane
-
-
-def _log(line: str) -> None:
-    print(f"amphib-sitl: {line}", file=sys.stderr, flush=True)
 
 
 def describe(sitl: Sitl) -> str:
@@ -35,7 +33,8 @@ def describe(sitl: Sitl) -> str:
     return f"sysid {sitl.config.sysid}, speedup {speed}: " + ", ".join(parts)
 
 
-def open_plane(sitl: Sitl, log: Callable[[str], None]) -> ZenohPlane | None:
+def open_plane(sitl: Sitl, log: Callable[[str], None],
+               warn: Callable[[str], None] | None = None) -> ZenohPlane | None:
     """The zenoh simulation plane, or None when it is off. A listen endpoint given with
     ``--zenoh-listen`` that is taken is an error (``PortInUseError``); the default instance
     endpoint taken (another SITL on the same instance) is a warning and no plane."""
@@ -54,7 +53,7 @@ def open_plane(sitl: Sitl, log: Callable[[str], None]) -> ZenohPlane | None:
         reason = "in use" if "in use" in str(exc) else str(exc).split(" at /")[0]
         if config.zenoh_listen is not None:
             raise PortInUseError(98, f"zenoh: cannot listen on {where}: {reason}") from None
-        log(f"zenoh: cannot listen on {where} ({reason}; another SITL on instance "
+        (warn or log)(f"zenoh: cannot listen on {where} ({reason}; another SITL on instance "
             f"{config.instance}?): simulation plane off; use --instance or --zenoh-listen")
         return None
     log(f"zenoh: listening on {', '.join(listen)}"
@@ -74,8 +73,10 @@ def _access(config: SitlConfig) -> str:
 
 
 def run(config: SitlConfig, duration_s: float | None = None,
-        log: Callable[[str], None] = _log) -> int:
-    """Run until SIGINT/SIGTERM or ``duration_s`` of simulated time; returns the exit code."""
+        log: Callable[[str], None] = console.info,
+        warn: Callable[[str], None] = console.warning) -> int:
+    """Run until SIGINT/SIGTERM or ``duration_s`` of simulated time; returns the exit code.
+    ``log`` takes the running log's lines, ``warn`` its warnings (``console``: stderr)."""
     sitl = build_sitl(config, wall_epoch_us=time.time_ns() // 1000, log=log)
     stop = False
 
@@ -83,16 +84,18 @@ def run(config: SitlConfig, duration_s: float | None = None,
         nonlocal stop
         stop = True
 
-    plane_lines: list[str] = []  # logged after the endpoints line, which comes first
+    later: list[tuple[Callable[[str], None], str]] = []  # after the endpoints line
     try:
-        plane = open_plane(sitl, plane_lines.append)
+        plane = open_plane(sitl, lambda line: later.append((log, line)),
+                           lambda line: later.append((warn, line)))
     except BaseException:
         sitl.close()
         raise
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    log(describe(sitl))
-    for line in plane_lines:
-        log(line)
+    log(describe(sitl))  # first: firmware_sim.testing and users read the ports from it
+    log(site.describe(sitl.world, config.home))
+    for say, line in later:
+        say(line)
     pacer = Pacer(config.speedup, time.monotonic())
     try:
         while not stop and (duration_s is None or sitl.time_s < duration_s):
@@ -103,9 +106,9 @@ def run(config: SitlConfig, duration_s: float | None = None,
                 plane.service(sitl.time_s)
             lag = pacer.check(sitl.time_s, time.monotonic())
             if lag is not None:
-                sitl.statustext(mavlink.MAV_SEVERITY_WARNING,
-                                f"SITL slow: {lag.achieved_speedup:.1f}x of "
-                                f"{config.speedup:g}x")
+                text = lag.message(config.speedup)
+                warn(text)
+                sitl.broadcast([statustext_message(text, mavlink.MAV_SEVERITY_WARNING)])
             wait = pacer.wait_s(sitl.time_s, time.monotonic())
             if wait > 0.0:
                 time.sleep(wait)

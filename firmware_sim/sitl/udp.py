@@ -14,7 +14,11 @@ from dataclasses import dataclass
 from typing import Protocol
 
 
-class PortInUseError(OSError):
+class BindError(OSError):
+    """The local address asked for cannot be bound; ``strerror`` says which and why."""
+
+
+class PortInUseError(BindError):
     """The local address asked for is taken."""
 
 
@@ -77,7 +81,7 @@ class UdpEndpoint:
             self._sock.close()
             if exc.errno == errno.EADDRINUSE:
                 raise PortInUseError(exc.errno, f"{name}: {bind} is already in use") from None
-            raise
+            raise BindError(exc.errno, f"{name}: cannot bind {bind}: {exc.strerror}") from None
         self._sock.setblocking(False)
         self.sent_datagrams = 0
         self.received_datagrams = 0

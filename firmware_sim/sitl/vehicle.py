@@ -26,6 +26,7 @@ from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
 from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.sitl import commands, ftp, telemetry
+from firmware_sim.sitl.claims import Claims
 from firmware_sim.sitl.endpoint import MavEndpoint
 from firmware_sim.sitl.link_seam import LinkSeam
 from firmware_sim.sitl.peers import HOLD_BEATS
@@ -37,7 +38,7 @@ from firmware_sim.vehicle.dynamics import D_HULL_DEPTH
 from firmware_sim.vehicle.medium import Medium
 from firmware_sim.vehicle.params import VehicleParams, build_params
 from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat, rotate
-from firmware_sim.world.fluids import fluid
+from firmware_sim.world.site import default_world
 from firmware_sim.world.world import World
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
@@ -100,7 +101,7 @@ class SitlConfig:
     speedup: float = 1.0
     home: Home = DEFAULT_HOME
     water: str = "fresh"
-    world: World | None = None  # None: the default river world with ``water``
+    world: World | None = None  # None: world.site.default_world(home, water)
     # Each band's ground antenna(s), NED m from home and height above the water (a mission
     # plan's [[antennas]] with --world): several act as a diversity receiver, the best at
     # each moment serving (link_models.channel). A band missing: one antenna at home, 2 m up.
@@ -186,11 +187,13 @@ class Sitl:
         self.time_s = 0.0
         self._epoch_us = wall_epoch_us
         self._steps = 0
+        # No plan's world: the default river where it is on the map (dry land far from it).
         self.world = config.world if config.world is not None else \
-            World(fluid=fluid(config.water))
+            default_world(config.home, config.water)
         self.params: VehicleParams = build_params(config.vehicle_params)
         self.home = config.home
         self.state_dir = state_dir
+        self.claims: Claims | None = None  # held by build_sitl's vehicle, released by close
 
         initial = {"SYSID_THISMAV": float(config.sysid),
                    # The battery monitors start out knowing the packs actually fitted (as a
@@ -740,22 +743,35 @@ class Sitl:
             self.state_dir.close()
             for error in self.state_dir.take_errors():
                 self.log(error)
+        if self.claims is not None:
+            self.claims.release()
+            self.claims = None
 
 
 def build_sitl(config: SitlConfig, *, seams: dict[str, LinkSeam] | None = None,
                wall_epoch_us: int = 0, log: Callable[[str], None] | None = None) -> Sitl:
     """A ``Sitl`` with its I/O opened: the state directory (``config.state_dir``) and one UDP
     socket per link, bound to ``config.binds`` (default an ephemeral port on 127.0.0.1) and
-    sending to ``config.ground_address`` (PortInUseError, StateDirError: nothing left open)."""
-    state_dir = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir else None
+    sending to ``config.ground_address``, once it holds its claims on those (``claims``).
+    ClaimTakenError, PortInUseError, StateDirError: nothing left open."""
+    # The claims come first: a second SITL as the same vehicle to the same ground station
+    # (the same --instance) stops here, before its state directory is opened (or wiped).
+    claims = Claims.take(config.sysid, ((link, config.ground_address(link)) for link in LINKS))
     ports: dict[str, UdpEndpoint] = {}
+    state_dir = None
     try:
+        state_dir = StateDir(config.state_dir, wipe=config.wipe) if config.state_dir else None
         for link in LINKS:
             ports[link] = UdpEndpoint(link, config.ground_address(link),
                                       config.binds.get(link, Address("127.0.0.1", 0)))
-        return Sitl(config, ports, seams=seams, state_dir=state_dir,
+        sitl = Sitl(config, ports, seams=seams, state_dir=state_dir,
                     wall_epoch_us=wall_epoch_us, log=log)
     except BaseException:
         for port in ports.values():
             port.close()
+        if state_dir is not None:
+            state_dir.close()
+        claims.release()
         raise
+    sitl.claims = claims
+    return sitl

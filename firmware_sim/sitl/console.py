@@ -1,0 +1,73 @@
+"""The running SITL's log on stderr: ``amphib-sitl: <line>``, through ``logging``.
+
+A running SITL's log is its output, as ArduPilot's SITL console is: the line naming its
+endpoints (which ``firmware_sim.testing`` and users read the vehicle's ports from), the
+vehicle's events and refusals, the simulation plane's state. So the ``amphib-sitl`` logger
+shows INFO by default, one step more than ``protocols.console``'s WARNING for the other
+loggers: ``-q`` leaves warnings and errors (a slow simulation, a plane that could not
+listen), ``-qq`` errors only, ``-v`` adds the DEBUG diagnostics (where the world is, what
+was claimed). Every line keeps the ``amphib-sitl: `` prefix and no level name, so a log
+read by a script before reads the same now.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from typing import TextIO
+
+from protocols.console import log_level
+
+LOGGER = "amphib-sitl"
+log = logging.getLogger(LOGGER)
+
+
+class _Handler(logging.StreamHandler):
+    """stderr looked up at each line (a test's capture, a redirected stream)."""
+
+    def __init__(self, stream: TextIO | None) -> None:
+        super().__init__(stream)
+        self._fixed = stream
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self._fixed is None:
+            self.setStream(sys.stderr)
+        super().emit(record)
+
+
+def configure_sitl_log(args: argparse.Namespace, stream: TextIO | None = None) -> int:
+    """The ``amphib-sitl`` logger's level from ``-v``/``-q`` (INFO by default) and its one
+    handler; returns the level."""
+    level = log_level(1 + (getattr(args, "verbose", 0) or 0), getattr(args, "quiet", 0) or 0)
+    for handler in list(log.handlers):
+        log.removeHandler(handler)
+    handler = _Handler(stream)
+    handler.setFormatter(logging.Formatter(f"{LOGGER}: %(message)s"))
+    log.addHandler(handler)
+    log.propagate = False  # its own format, not the root's "name: LEVEL: message"
+    log.setLevel(level)
+    return level
+
+
+def info(line: str) -> None:
+    """A line of the running log (``Sitl``'s ``log`` callable)."""
+    _ensure()
+    log.info(line)
+
+
+def warning(line: str) -> None:
+    _ensure()
+    log.warning(line)
+
+
+def debug(line: str) -> None:
+    _ensure()
+    log.debug(line)
+
+
+def _ensure() -> None:
+    """``run`` called from a program that never configured us (``python -c``, a test)
+    logs as ``amphib-sitl`` always has: INFO and up on stderr."""
+    if not log.handlers:
+        configure_sitl_log(argparse.Namespace())
