@@ -51,7 +51,7 @@ class Pacer:
         self.speedup = speedup
         self._wall0 = wall_start
         self._sim0 = 0.0
-        self._window_s = window_s
+        self.window_s = window_s
         self._tolerance_s = tolerance_s
         self._window_wall = wall_start
         self._window_sim = 0.0
@@ -73,7 +73,7 @@ class Pacer:
         if math.isinf(self.speedup):
             return None
         span_wall = wall_now - self._window_wall
-        if span_wall < self._window_s:
+        if span_wall < self.window_s:
             return None
         achieved = (sim_time_s - self._window_sim) / span_wall
         self._window_wall, self._window_sim = wall_now, sim_time_s

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from firmware_sim.sitl import console
-from firmware_sim.sitl.pacing import Pacer
+from firmware_sim.sitl.pacing import SLOW_FRACTION, Pacer
 from firmware_sim.sitl.udp import PortInUseError
 from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
 from firmware_sim.world import site
@@ -94,9 +94,15 @@ def run(config: SitlConfig, duration_s: float | None = None,
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     log(describe(sitl))  # first: firmware_sim.testing and users read the ports from it
     log(site.describe(sitl.world, config.home))
+    console.debug(f"claimed: sysid {config.sysid} to " + ", ".join(
+        f"{link} {config.ground_address(link)}" for link in sitl.endpoints))
+    console.debug("state dir: " + (str(config.state_dir) if config.state_dir else "none"))
     for say, line in later:
         say(line)
     pacer = Pacer(config.speedup, time.monotonic())
+    if math.isfinite(config.speedup):
+        console.debug(f"pacing at {config.speedup:g}x: slow below {SLOW_FRACTION:.0%} of it "
+                      f"over {pacer.window_s:g} s of wall time")
     try:
         while not stop and (duration_s is None or sitl.time_s < duration_s):
             sitl.observe_wall_clock(time.time_ns() // 1000)  # the signing timestamp's floor
