@@ -40,7 +40,9 @@ def test_a_port_already_in_use_is_one_clear_line():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(("127.0.0.1", 0))
         port = taken.getsockname()[1]
-        out = run_cli("--bind", f"wired=127.0.0.1:{port}", "--duration", "1")
+        out = run_cli("--bind", f"wired=127.0.0.1:{port}", "--duration", "1",
+                      *(a for link in ("2g4", "40m", "wired")
+                        for a in ("--out", f"{link}=127.0.0.1:{free_udp_port()}")))
     assert out.returncode == 2
     assert out.stderr.strip() == f"amphib-sitl: error: wired: 127.0.0.1:{port} is already in use"
 

@@ -29,6 +29,7 @@ from firmware_sim.sitl.persistence import (
     items_from_rows,
 )
 from firmware_sim.sitl.vehicle import _mission_to_dicts, restore_state
+from firmware_sim.testing import free_udp_port
 from protocols.base import mavlink
 from protocols.mission import FENCE, MISSION, RALLY, MissionItem, fence_problem, item_problem
 from protocols.params import ParamTable
@@ -352,13 +353,18 @@ def test_unreadable_documents(good: Path, name: str) -> None:
 
 # -- through amphib-sitl -------------------------------------------------------------------------
 
+# Ground ports of this file's own (nobody listens; the vehicle only sends there): two SITLs as
+# the same vehicle to the same ground ports refuse to start, and other tests run beside these.
+_OWN_PORTS = [a for link in ("2g4", "40m", "wired")
+              for a in ("--out", f"{link}=127.0.0.1:{free_udp_port()}")]
+
 
 def test_amphib_sitl_says_one_line_and_exits_2(good: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     rows = _rows(good, MISSION_FILE)
     rows[2]["z"] = math.nan
     _rewrite(good, MISSION_FILE, rows)
-    code = cli.main(["--state-dir", str(good), "--no-zenoh", "--speedup", "max",
+    code = cli.main(["--state-dir", str(good), *_OWN_PORTS, "--no-zenoh", "--speedup", "max",
                      "--duration", "0.05"])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
@@ -369,7 +375,7 @@ def test_amphib_sitl_says_one_line_and_exits_2(good: Path,
 def test_amphib_sitl_starts_past_a_bad_parameter_and_says_so(
         good: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _rewrite(good, PARAMS_FILE, {**PARAMS, "RTL_ALT": "high"})
-    code = cli.main(["--state-dir", str(good), "--no-zenoh", "--speedup", "max",
+    code = cli.main(["--state-dir", str(good), *_OWN_PORTS, "--no-zenoh", "--speedup", "max",
                      "--duration", "0.05"])
     err = capsys.readouterr().err
     assert code == 0 and "Traceback" not in err

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 
+from firmware_sim.autopilot.modes import Mode
 from firmware_sim.cli import UsageError, config_from_argv
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sitl.vehicle import SitlConfig
@@ -95,9 +96,11 @@ def test_world_takes_a_ready_plan_by_name() -> None:
 
 # -- flown ---------------------------------------------------------------------------------------
 
-def _fly_out_and(end: str, config: SitlConfig) -> tuple[str, list[str]]:
+def _fly_out_and(end: str, config: SitlConfig, water_mode: bool = False
+                 ) -> tuple[str, list[str]]:
     """Take off to 5 m, fly to OUT_NE, then RTL or LAND there; the medium the vehicle ends in
-    (the physics' truth) and the vehicle's log."""
+    (the physics' truth) and the vehicle's log. ``water_mode``: then ask for AQUA_GUIDED,
+    which must be refused on the ground."""
     lines: list[str] = []
 
     async def main(ls: lockstep.Lockstep) -> str:
@@ -122,6 +125,11 @@ def _fly_out_and(end: str, config: SitlConfig) -> tuple[str, list[str]]:
         await v.wait_for(lambda s: s.landed_state == M.MAV_LANDED_STATE_ON_GROUND, 60.0,
                          "the landing")
         await ls.station.sleep(2.0)
+        if water_mode:
+            result = await v.command(M.MAV_CMD_DO_SET_MODE, (
+                M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(Mode.AQUA_GUIDED)), check=False)
+            assert result.result == M.MAV_RESULT_DENIED, result
+            await ls.station.sleep(1.0)
         return str(ls.sitl.truth()["medium_name"])
 
     medium = lockstep.run(main, config, vehicle_log=LOGGER or lines.append, max_sim_s=200.0)
@@ -148,3 +156,14 @@ def test_the_same_flight_at_the_default_home_lands_in_the_river() -> None:
     medium, log = _fly_out_and("land", SitlConfig(vehicle_params=PACKS["land"], seed=2))
     assert medium == "surface", log
     assert "Splashdown: floating" in log, log
+
+
+def test_with_water_none_a_landing_mid_river_is_on_the_ground_and_no_water_mode_is_had() -> None:
+    # At the default home, where the river is, --water none takes it away: the same landing
+    # ends on the ground, and the aquatic modes are refused (not floating), so no dive.
+    config = config_from_argv(["--water", "none", "--no-zenoh", "--seed", "2", "--param",
+                               "lipo_capacity_mah=2000"])
+    medium, log = _fly_out_and("land", config, water_mode=True)
+    assert medium == "ground", log
+    assert "Landed" in log and not [ln for ln in log if "Splashdown" in ln], log
+    assert any("AQUA_GUIDED refused: not floating (on ground)" in ln for ln in log), log
