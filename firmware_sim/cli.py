@@ -9,7 +9,7 @@ With no COMMAND it runs the vehicle until SIGINT/SIGTERM (or ``--duration``). Th
 of ``protocols.console``: exit 0 on success, 1 when the run failed, 2 for a mistake in the
 command line or its input (a bad option, a plan that does not load, a port or an instance
 already taken), always as one line per mistake on stderr, never a traceback, and nothing
-opened; ``--version``; ``-v``/``-q`` (docs/sitl.md, "Command line").
+opened; ``--version``; ``-v``/``-q`` (docs/sitl.md, "Log and exit codes").
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, NoReturn
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
 from firmware_sim.world.fluids import FLUIDS, UnknownFluidError, fluid
 from firmware_sim.world.world import World, dry_land
-from protocols.console import EXIT_USAGE, add_standard_options, configure_logging
+from protocols.console import EXIT_FAILED, EXIT_USAGE, add_standard_options, configure_logging
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.vehicle import SitlConfig
@@ -319,6 +319,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError([f"{exc.strerror}"]) from None
     except (StateDirError, PlaneConfigError) as exc:
         raise UsageError([str(exc)]) from None
+    except OSError as exc:  # the machine refused something mid-run: the run failed
+        print(f"amphib-sitl: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 class _RaisingParser(argparse.ArgumentParser):

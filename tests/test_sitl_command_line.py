@@ -90,9 +90,9 @@ def test_a_bad_input_as_a_process_is_one_line_and_exit_2() -> None:
         assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
 
 
-def test_quiet_runs_silent_and_verbose_adds_the_diagnostics() -> None:
+def test_quiet_runs_silent_and_very_verbose_adds_the_diagnostics() -> None:
     args = [*_own_ports(), "--no-zenoh", "--speedup", "max", "--duration", "0.2"]
-    normal, quiet, verbose = _sitl(*args), _sitl("-q", *args), _sitl(*args, "-v")
+    normal, quiet, verbose = _sitl(*args), _sitl("-q", *args), _sitl(*args, "-vv")
     assert normal.returncode == quiet.returncode == verbose.returncode == EXIT_OK
     lines = normal.stderr.splitlines()
     assert lines[0].startswith("amphib-sitl: sysid 1, speedup max: 2g4 127.0.0.1:")

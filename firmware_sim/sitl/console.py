@@ -1,13 +1,13 @@
 """The running SITL's log on stderr: ``amphib-sitl: <line>``, through ``logging``.
 
 A running SITL's log is its output, as ArduPilot's SITL console is: the line naming its
-endpoints (which ``firmware_sim.testing`` and users read the vehicle's ports from), the
-vehicle's events and refusals, the simulation plane's state. So the ``amphib-sitl`` logger
-shows INFO by default, one step more than ``protocols.console``'s WARNING for the other
-loggers: ``-q`` leaves warnings and errors (a slow simulation, a plane that could not
-listen), ``-qq`` errors only, ``-v`` adds the DEBUG diagnostics (where the world is, what
-was claimed). Every line keeps the ``amphib-sitl: `` prefix and no level name, so a log
-read by a script before reads the same now.
+endpoints (which ``firmware_sim.testing`` and users read the vehicle's ports from), the world,
+the vehicle's events and refusals, the simulation plane's state. So the ``amphib-sitl`` logger
+shows INFO even where ``protocols.console`` leaves the other loggers at WARNING; otherwise it
+follows ``-v``/``-q`` as they do: ``-vv`` adds the DEBUG diagnostics (what was claimed, the
+state directory, the pacing window), ``-q`` leaves errors only, ``-qq`` nothing but critical
+failures. Every line keeps the ``amphib-sitl: `` prefix and no level name, so a script that
+read the log before reads the same now.
 """
 
 from __future__ import annotations
@@ -37,9 +37,12 @@ class _Handler(logging.StreamHandler):
 
 
 def configure_sitl_log(args: argparse.Namespace, stream: TextIO | None = None) -> int:
-    """The ``amphib-sitl`` logger's level from ``-v``/``-q`` (INFO by default) and its one
-    handler; returns the level."""
-    level = log_level(1 + (getattr(args, "verbose", 0) or 0), getattr(args, "quiet", 0) or 0)
+    """The ``amphib-sitl`` logger's level from ``-v``/``-q`` (the module docstring) and its
+    one handler; returns the level."""
+    verbose, quiet = getattr(args, "verbose", 0) or 0, getattr(args, "quiet", 0) or 0
+    level = log_level(verbose, quiet)
+    if not quiet:
+        level = min(level, logging.INFO)
     for handler in list(log.handlers):
         log.removeHandler(handler)
     handler = _Handler(stream)
