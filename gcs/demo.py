@@ -3,6 +3,9 @@
 The ground station holds only the two radio links (2g4 and 40m), so everything it sees has
 passed through the link models: the 2.4 GHz link goes dark when the vehicle dives and the
 40 MHz link carries it under water. Tlogs, the plot and summary.json land in ``--out``.
+The SITL is fitted with the packs the plan's budget assumes (the bridge plan's 600 mAh LiPo,
+``--param lipo_capacity_mah=600``), as a user fits them: the default 400 mAh pack is too small
+for it, and the ground station's pre-flight refuses a vehicle whose packs are not the plan's.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import missions
 from gcs.errors import GcsError
 from gcs.sequencer import fly
 from gcs.station import GroundStation
+from missions.ready import resolve_plan
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -31,14 +35,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="the SITL's speedup (default 10); the ground station follows its clock")
     p.add_argument("--out", type=Path, default=Path("demo-out"))
     args = p.parse_args(argv)
-    plan = missions.load(args.plan) if Path(args.plan).exists() else \
-        missions.load_ready(args.plan)
+    plan = missions.load(resolve_plan(args.plan))
+    packs: tuple[str, ...] = ()
+    if plan.vehicles:
+        v = plan.vehicles[0]
+        packs = ("--param", f"lipo_capacity_mah={v.aerial_battery_mah:g}",
+                 "--param", f"nimh_capacity_mah={v.aquatic_battery_mah:g}")
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     print(f"starting a SITL at {args.speedup:g}x and flying {plan.metadata.name!r} over the "
           f"2g4 and 40m radios", flush=True)
     with tempfile.TemporaryDirectory() as state, \
-            SitlProcess(Path(state), speedup=args.speedup) as sitl:
+            SitlProcess(Path(state), speedup=args.speedup, extra_args=packs) as sitl:
         links = {n: f"udpin:127.0.0.1:{sitl.ground_port(n)}" for n in ("2g4", "40m")}
 
         async def run() -> object:
