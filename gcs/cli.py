@@ -571,7 +571,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 from gcs.plot import plot_main
             except ImportError as exc:
                 raise GcsError(f"plot needs the plot extra (pip install "
-                               f"'amphib[plot]'): {exc}") from None
+                               f"'amphib-sitl[plot]'): {exc}") from None
             return plot_main(argv[1:])
         args = parser.parse_args(argv)
         configure_logging(args)

@@ -100,7 +100,9 @@ def test_model_report_json_from_the_installed_command():
 
 
 @pytest.mark.parametrize("module", ["gcs", "link_models"])
-def test_tools_without_a_command_print_usage_and_exit_2(module):
+def test_tools_without_a_command_say_so_in_one_line_and_exit_2(module):
     out = subprocess.run([sys.executable, "-m", module], capture_output=True, text=True,
                          timeout=60)
-    assert out.returncode == 2 and out.stderr.startswith("usage: amphib-")
+    assert out.returncode == 2 and out.stderr.startswith("amphib-")
+    assert "no command given" in out.stderr and "--help" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1

@@ -215,7 +215,7 @@ def test_an_observer_reads_the_plane_but_may_not_touch_faults(sitl: SitlProcess)
 
 def test_the_ground_station_publishes_its_state_with_a_login(sitl: SitlProcess,
                                                              secrets: Path,
-                                                             capsys: pytest.CaptureFixture
+                                                             caplog: pytest.LogCaptureFixture
                                                              ) -> None:
     from gcs.cli import _StatePublisher
 
@@ -226,7 +226,7 @@ def test_the_ground_station_publishes_its_state_with_a_login(sitl: SitlProcess,
                                   else str(secrets / f"{user}.pw"))
 
     assert _StatePublisher.maybe(args(None)) is None  # no login: not published, said why
-    assert "not published" in capsys.readouterr().err
+    assert "not published" in caplog.text  # a logging warning (stderr from the command line)
     operator, _ = _open(sitl, login("op"))
     got = threading.Event()
     sub = operator.declare_subscriber(gcs_state_key(sitl.sysid), lambda _s: got.set())
