@@ -34,12 +34,27 @@ from missions.fence import (
     rally_from_items,
     rally_items,
 )
-from missions.files import convert, format_of, load, loads, mission_items, save, validate
+from missions.files import (
+    Conversion,
+    WriteError,
+    convert,
+    convert_file,
+    format_of,
+    load,
+    loads,
+    mission_items,
+    read,
+    reads,
+    save,
+    sniff,
+    validate,
+)
 from missions.model import (
     NE,
     Antenna,
     Band,
     ChangeSpeed,
+    Command,
     Constraints,
     Delay,
     Dive,
@@ -48,6 +63,7 @@ from missions.model import (
     FenceCircle,
     FencePolygon,
     Item,
+    Jump,
     Land,
     LatLon,
     Loiter,
@@ -67,7 +83,7 @@ from missions.model import (
     World,
 )
 from missions.qgcplan import QgcPlanFile, dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
-from missions.ready import load_ready, ready_plans
+from missions.ready import load_ready, ready_plans, resolve_plan
 from missions.tomlio import dumps_toml, loads_toml
 from missions.translate import (
     AQUA_AUTO,
@@ -78,7 +94,13 @@ from missions.translate import (
     plan_from_items,
     to_missions,
 )
-from missions.wpl import dumps_wpl, loads_wpl
+from missions.vehicles import (
+    VehicleOptions,
+    add_vehicle_options,
+    load_vehicle_file,
+    vehicle_options,
+)
+from missions.wpl import WplFile, dumps_wpl, loads_wpl, read_wpl
 
 __all__ = [
     "AQUA_AUTO",
@@ -88,7 +110,9 @@ __all__ = [
     "Antenna",
     "Band",
     "ChangeSpeed",
+    "Command",
     "Constraints",
+    "Conversion",
     "Delay",
     "Dive",
     "Fence",
@@ -97,6 +121,7 @@ __all__ = [
     "FencePolygon",
     "Issue",
     "Item",
+    "Jump",
     "Land",
     "LatLon",
     "Loiter",
@@ -118,11 +143,16 @@ __all__ = [
     "Surface",
     "Takeoff",
     "Vehicle",
+    "VehicleOptions",
     "Waypoint",
     "World",
+    "WplFile",
+    "WriteError",
+    "add_vehicle_options",
     "battery_model",
     "check",
     "convert",
+    "convert_file",
     "dumps_qgc_plan",
     "dumps_toml",
     "dumps_wpl",
@@ -133,6 +163,7 @@ __all__ = [
     "format_of",
     "load",
     "load_ready",
+    "load_vehicle_file",
     "loads",
     "loads_qgc_document",
     "loads_qgc_plan",
@@ -144,8 +175,14 @@ __all__ = [
     "plan_from_items",
     "rally_from_items",
     "rally_items",
+    "read",
+    "read_wpl",
+    "reads",
     "ready_plans",
+    "resolve_plan",
     "save",
+    "sniff",
     "to_missions",
     "validate",
+    "vehicle_options",
 ]

@@ -39,6 +39,7 @@ import numpy as np
 
 from missions.errors import Issue, PathKey, Severity
 from missions.estimate import (
+    MAX_STEPS,
     Leg,
     PackUse,
     PlanEstimate,
@@ -58,9 +59,11 @@ from missions.model import (
     DEFAULT_AQUATIC_MAH,
     MAX_OFFSET_M,
     ChangeSpeed,
+    Command,
     Dive,
     Fence,
     Item,
+    Jump,
     Land,
     LatLon,
     Loiter,
@@ -144,16 +147,24 @@ def check(plan: Plan) -> Report:
     out = _Issues()
     if not _sizes(plan, out):  # nothing else is worth walking a list the vehicle cannot hold
         return Report(plan, tuple(out.items), None)
+    given = plan
+    # the rules read what each kept MAVLink command does (missions.commands.planning_item)
+    plan = planning_plan(given)
     view = WorldView(build_world(plan))
     _names(plan, out)
     start_ok = _start(plan, view, out)
+    raw = _command_rules(given, plan, out)
     for i, phase in enumerate(plan.phases):
-        _phase_values(plan, i, phase, out)
+        _phase_values(plan, i, phase, out, raw)
     _fence_rules(plan, out)
     if out.broken:
         _buoyancy(plan, view, out)
-        return Report(plan, tuple(out.items), None)
+        return Report(given, tuple(out.items), None)
     est = estimate(plan, view)
+    for i in sorted(est.overflow):
+        out.error(("phases", i), None,
+                  f"the phase's jumps repeat more than {MAX_STEPS} items: the estimate stops "
+                  "there, and a mission that long cannot be flown on the vehicle's packs")
     bad_starts = _sequence(plan, est, out)
     if not start_ok:
         bad_starts |= {min(i for i, p in enumerate(est.phases) if p.vehicle == v)
@@ -165,7 +176,7 @@ def check(plan: Plan) -> Report:
     _link(plan, est, out)
     _endings(plan, est, out)
     _buoyancy(plan, view, out)
-    return Report(plan, tuple(out.items), est)
+    return Report(given, tuple(out.items), est)
 
 
 # -- 0. sizes ---------------------------------------------------------------------------------
@@ -320,7 +331,8 @@ def _pos_key(position: Position) -> str:
 # -- 2, 3. items and values -------------------------------------------------------------------
 
 
-def _phase_values(plan: Plan, i: int, phase: Phase, out: _Issues) -> None:
+def _phase_values(plan: Plan, i: int, phase: Phase, out: _Issues,
+                  raw: frozenset[tuple[int, int]] = frozenset()) -> None:
     constraints = phase.constraints.over(plan.constraints)
     vehicle = plan.vehicle_for(phase)
     lim = limits_for(phase.medium)
@@ -371,7 +383,7 @@ def _phase_values(plan: Plan, i: int, phase: Phase, out: _Issues) -> None:
             value = getattr(item, key, None)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 out.error(path, key, f"{key} = {value:g} must be a time of 0 s or more")
-        if isinstance(item, ChangeSpeed):
+        if isinstance(item, ChangeSpeed) and (i, j) not in raw:
             given = [k for k in ("speed_m_s", "up_m_s", "down_m_s")
                      if getattr(item, k) is not None]
             if len(given) != 1:
@@ -422,6 +434,109 @@ def _depth(path: PathKey, depth: float, vehicle_max: float | None,
     elif constraint is not None and depth > constraint:
         out.error(path, "depth_m", f"depth {_g(depth)} m is beyond the {_g(constraint)} m "
                                    "max_depth_m constraint")
+
+
+# -- 3b. kept MAVLink commands and jumps ------------------------------------------------------
+
+
+def planning_plan(plan: Plan) -> Plan:
+    """``plan`` with each kept Command (and DO_JUMP by seq) as the item it acts as."""
+    from dataclasses import replace
+
+    from missions.commands import planning_item
+
+    if not any(isinstance(it, Command) for p in plan.phases for it in p.items):
+        return plan
+    phases = []
+    for phase in plan.phases:
+        offset = mission_length(phase) - len(phase.items)
+        items = tuple(planning_item(it, phase.medium, plan.home, offset, len(phase.items))
+                      for it in phase.items)
+        phases.append(replace(phase, items=items))
+    return replace(plan, phases=tuple(phases))
+
+
+def _command_rules(given: Plan, plan: Plan, out: _Issues) -> frozenset[tuple[int, int]]:
+    """What the vehicle does with each kept Command and each jump: refused at upload (the
+    vehicle's own ``item_problem``), skipped in flight, a jump to no item or forever. Returns
+    the (phase, item) of the speed changes that came from Commands (their ranges are
+    checked here, with what the firmware does with them)."""
+    from firmware_sim.autopilot.mission import (
+        NAV_COMMANDS,
+        SUPPORTED_COMMANDS,
+        UPLOAD_COMMANDS,
+        is_nav,
+    )
+    from missions.commands import command_item, describe
+    from protocols.base import mavlink as mav
+    from protocols.mission import DEFAULT_FRAMES, item_problem
+
+    raw: set[tuple[int, int]] = set()
+    for i, (phase, seen) in enumerate(zip(given.phases, plan.phases, strict=True)):
+        count = mission_length(phase)
+        offset = count - len(phase.items)
+        n = len(phase.items)
+        lim = limits_for(phase.medium)
+        for j, (item, acts) in enumerate(zip(phase.items, seen.items, strict=True)):
+            path = _ip(i, j)
+            if isinstance(acts, Jump):
+                if not 0 <= acts.to_item < n or acts.to_item == j:
+                    out.error(path, "to_item", f"a jump to items[{acts.to_item}]: the phase's "
+                                               f"items are 0..{n - 1}, and a jump cannot go to "
+                                               "itself; the vehicle stops the mission here")
+                elif acts.repeat < -1:
+                    out.error(path, "repeat", f"repeat = {acts.repeat}: a jump repeats 0 or more "
+                                              "times, or -1 for ever")
+                elif acts.repeat == -1:
+                    out.error(path, "repeat",
+                              "this jump repeats forever: the mission never ends, so the vehicle "
+                              "flies until a battery failsafe, and no budget can be checked; "
+                              "give a number of repeats")
+                if not isinstance(item, Command):
+                    continue
+            if not isinstance(item, Command):
+                continue
+            name = describe(item.command)
+            problem = item_problem(command_item(item, offset + j), UPLOAD_COMMANDS,
+                                   DEFAULT_FRAMES, count)
+            if problem is not None:
+                out.error(path, None, f"{name}: {problem.reason}: the vehicle refuses this item "
+                                      "at upload")
+                continue
+            c, p1 = item.command, item.params[0]
+            if is_nav(c) and c not in NAV_COMMANDS:
+                out.error(path, None, f"{name}: the vehicle does not fly this navigation "
+                                      "command (it skips it in flight), so the mission would "
+                                      "not go as written")
+            elif not is_nav(c) and c not in SUPPORTED_COMMANDS:
+                out.warn(path, None, f"{name}: the vehicle does not run this command: it skips "
+                                     "it in flight, with a message")
+            elif c == mav.MAV_CMD_NAV_LOITER_UNLIM:
+                out.warn(path, None, f"{name} holds there until the ground station moves the "
+                                     "mission on: the estimate counts no time for it")
+            elif c == mav.MAV_CMD_NAV_DELAY and p1 < 0:
+                out.error(path, None, f"{name} until a time of day: the vehicle cannot wait for "
+                                      "one, so it stops the mission here (give param1, a delay "
+                                      "in seconds)")
+            elif c == mav.MAV_CMD_DO_JUMP and not isinstance(acts, Jump):
+                out.error(path, None, f"{name} to seq {p1:g}: no item of this phase (its items "
+                                      f"are seq {offset}..{offset + n - 1}): the vehicle stops "
+                                      "the mission here")
+            elif isinstance(acts, ChangeSpeed):
+                raw.add((i, j))
+                for key, (lo, hi), param in (("speed_m_s", lim.speed_range, lim.params[0]),
+                                             ("up_m_s", lim.up_range, lim.params[1]),
+                                             ("down_m_s", lim.down_range, lim.params[2])):
+                    value = getattr(acts, key)
+                    if value is None or lo <= value <= hi:
+                        continue
+                    what = (f"the firmware caps it to {_g(hi)} m/s" if value > hi else
+                            "the firmware refuses it and keeps the speed it had")
+                    out.error(path, None, f"{name}: {_g(value)} m/s is outside the vehicle's "
+                                          f"{phase.medium.value} range {_g(lo)}..{_g(hi)} m/s "
+                                          f"({param}): {what}, so the mission would not be "
+                                          "flown as timed")
+    return frozenset(raw)
 
 
 # -- 4. medium sequence -----------------------------------------------------------------------
@@ -594,7 +709,9 @@ def _batteries(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
                           f"({use.capacity_mah:g} mAh) would need to give {use.used_mah:.0f} mAh "
                           f"({_duration(use.time_s)} {what} at {use.current_a:.3g} A), more "
                           f"than its budget of {budget:.0f} mAh "
-                          f"({_budget_words(pack, use, reserve)})")
+                          f"({_budget_words(pack, use, reserve)}); for a bigger pack give "
+                          f"[vehicle] {pack}_battery_mah in a plan, or --{pack}-mah or "
+                          "--vehicle FILE on the command line")
 
 
 def _budget_words(pack: str, use: PackUse, reserve: float) -> str:

@@ -91,12 +91,17 @@ class PlanError(ValueError):
     any warnings); ``str()`` is one line per problem."""
 
     def __init__(self, issues: Iterable[Issue]) -> None:
-        # errors first, then warnings; each in file order (problems without a line last)
-        ordered = sorted(issues, key=lambda i: (not i.is_error, i.line is None, i.line or 0))
+        ordered = self.ordered(issues)
         if not any(i.is_error for i in ordered):
             raise ValueError("PlanError needs at least one error")
         self.issues: tuple[Issue, ...] = tuple(ordered)
         super().__init__(self._text())
+
+    @staticmethod
+    def ordered(issues: Iterable[Issue]) -> tuple[Issue, ...]:
+        """Errors first, then warnings; each in file order (problems without a line last)."""
+        return tuple(sorted(issues, key=lambda i: (not i.is_error, i.line is None,
+                                                   i.line or 0)))
 
     @property
     def errors(self) -> tuple[Issue, ...]:

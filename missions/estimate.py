@@ -63,8 +63,11 @@ from typing import NamedTuple
 from missions.geometry import WorldView, build_world
 from missions.model import (
     ChangeSpeed,
+    Command,
     Delay,
     Dive,
+    Item,
+    Jump,
     Land,
     Loiter,
     Medium,
@@ -429,6 +432,8 @@ class PlanEstimate:
     """Every phase's estimate, in plan order; times run per vehicle from its plan start."""
 
     phases: tuple[PhaseEstimate, ...]
+    #: phases whose jumps repeat more than MAX_STEPS items: the walk stopped there
+    overflow: frozenset[int] = frozenset()
 
     def totals(self) -> dict[str, tuple[PackUse, PackUse]]:
         """Per vehicle name: the (aerial, aquatic) pack use at the end of the plan."""
@@ -480,6 +485,7 @@ class _Walker:
         n, e = (0.0, 0.0) if plan.start_position is None else resolve(plan.home,
                                                                        plan.start_position)
         heading = math.radians(plan.home.heading_deg)
+        self.overflow: set[int] = set()
         self.vehicles: dict[str, _Vehicle] = {
             v.name: _Vehicle(v, state, Point(n, e, 0.0), heading_rad=heading)
             for v in plan.vehicles}
@@ -511,9 +517,7 @@ class _Walker:
             v.state, v.pos = State.FLOATING, Point(v.pos.north_m, v.pos.east_m, 0.0)
         if phase.medium is Medium.AERIAL and v.state is State.SUBMERGED:
             v.state, v.pos = State.FLOATING, Point(v.pos.north_m, v.pos.east_m, 0.0)
-        legs = []
-        for j, item in enumerate(phase.items):
-            legs.append(self.item(index, j, phase.medium, item, v, speeds))
+        legs = self._run(index, phase, v, speeds)
         if phase.medium is Medium.AQUATIC and legs:
             legs[-1] = self._float_up(legs[-1], v)
         return PhaseEstimate(
@@ -522,6 +526,66 @@ class _Walker:
             after=v.state, start=start, end=v.pos,
             aerial=self._pack(v, True), aquatic=self._pack(v, False),
         )
+
+    def _run(self, index: int, phase: Phase, v: _Vehicle,
+             speeds: dict[str, float]) -> list[Leg]:
+        """Fly the phase's items in the executor's order: one leg per item, its first time
+        through; the laps a jump repeats are added to the leg of the innermost jump whose
+        loop they are (so a jump's leg is its repeats). DO_JUMP counters are kept as the
+        executor keeps them (reset when a jump is used up); a jump that repeats forever is
+        followed no time (check says so), and a jump to no item ends the phase there, as it
+        stops the mission. Items a forward jump skips take no time."""
+        from missions.commands import planning_item
+
+        offset = 1 + sum(x is not None for x in (phase.speeds.speed_m_s, phase.speeds.up_m_s,
+                                                 phase.speeds.down_m_s))
+        n = len(phase.items)
+        items = [planning_item(it, phase.medium, self.plan.home, offset, n)
+                 for it in phase.items]
+        legs: dict[int, Leg] = {}
+        extra: dict[int, list[Leg]] = {}  # the repeats each jump's leg gathers
+        left: dict[int, int] = {}
+        loops: list[int] = []  # the jumps whose loops are being flown, innermost last
+        j = steps = 0
+        while j < n:
+            steps += 1
+            if steps > MAX_STEPS:
+                self.overflow.add(index)
+                break
+            item = items[j]
+            if isinstance(item, Jump):
+                if j not in legs:
+                    legs[j] = self.item(index, j, phase.medium, item, v, speeds)
+                target = item.to_item
+                if not 0 <= target < n or target == j:
+                    break  # the executor stops the mission here
+                count = left.get(j, item.repeat)
+                if count > 0:
+                    left[j] = count - 1
+                    if j in loops:
+                        del loops[loops.index(j) + 1:]
+                    else:
+                        loops.append(j)
+                    j = target
+                    continue
+                left.pop(j, None)
+                if j in loops:
+                    del loops[loops.index(j):]
+                j += 1
+                continue
+            leg = self.item(index, j, phase.medium, item, v, speeds)
+            if j not in legs:
+                legs[j] = leg
+            else:
+                extra.setdefault(loops[-1] if loops else j, []).append(leg)
+            j += 1
+        for k in range(n):  # never reached: no time, where the vehicle ended
+            if k not in legs:
+                legs[k] = Leg(phase=index, item=k, kind=_kind(items[k]), vehicle=v.spec.name,
+                              start_time_s=v.time_s, duration_s=0.0, segments=(),
+                              aerial_mah=0.0, aquatic_mah=0.0, before=v.state, after=v.state,
+                              start=v.pos, end=v.pos)
+        return [_joined(legs[k], extra.get(k, [])) for k in range(n)]
 
     def _float_up(self, leg: Leg, v: _Vehicle) -> Leg:
         """After a phase's last item surfaces the vehicle, it floats up on its buoyancy from
@@ -638,10 +702,13 @@ class _Walker:
 
         match item:
             case ChangeSpeed():
-                for key in ("speed", "up", "down"):
+                lim = limits_for(medium)
+                for key, (lo, hi) in (("speed", lim.speed_range), ("up", lim.up_range),
+                                      ("down", lim.down_range)):
                     value = getattr(item, f"{key}_m_s")
-                    if value is not None and value > 0:
-                        speeds[key] = value
+                    # as the firmware takes it: capped at the top, refused below the bottom
+                    if value is not None and math.isfinite(value) and value >= lo:
+                        speeds[key] = min(value, hi)
             case Delay():
                 hold(item.time_s, v.state is State.AIR)
             case Takeoff() if aerial:
@@ -694,7 +761,7 @@ class _Walker:
         v.aqua_mah += aqua_mah
         m = self.model
         return Leg(
-            phase=pi, item=ij, kind=item_type_name(item),  # type: ignore[arg-type]
+            phase=pi, item=ij, kind=_kind(item),  # type: ignore[arg-type]
             vehicle=v.spec.name, start_time_s=t0, duration_s=duration, segments=tuple(segs),
             aerial_mah=air * m.aerial_current_a / 3.6,
             aquatic_mah=aqua_mah,
@@ -718,9 +785,33 @@ class _Walker:
         v.pos = Point(a.north_m, a.east_m, 0.0)
 
 
+def _kind(item: Item) -> str:
+    if isinstance(item, Command):
+        from missions.commands import command_text
+
+        return str(command_text(item.command))
+    return item_type_name(item)
+
+
+def _joined(leg: Leg, more: list[Leg]) -> Leg:
+    """``leg`` with other runs' segments, time and charge added (a jump's repeats)."""
+    if not more:
+        return leg
+    return replace(leg, duration_s=leg.duration_s + sum(m.duration_s for m in more),
+                   segments=(*leg.segments, *(s for m in more for s in m.segments)),
+                   aerial_mah=leg.aerial_mah + sum(m.aerial_mah for m in more),
+                   aquatic_mah=leg.aquatic_mah + sum(m.aquatic_mah for m in more),
+                   after=more[-1].after, end=more[-1].end)
+
+
+#: How many items a phase's jumps may have the estimate walk (a 700-item phase repeated
+#: 28 times): beyond it the estimate stops, and check says the jumps repeat too much.
+MAX_STEPS = 20_000
+
+
 def estimate(plan: Plan, view: WorldView | None = None) -> PlanEstimate:
     """Time, path and battery use of every phase (see the module docstring for the model).
     Phases naming a vehicle the plan lacks are left out."""
     walker = _Walker(plan, view or WorldView(build_world(plan)))
     phases = [walker.phase(i, p) for i, p in enumerate(plan.phases)]
-    return PlanEstimate(tuple(p for p in phases if p is not None))
+    return PlanEstimate(tuple(p for p in phases if p is not None), frozenset(walker.overflow))

@@ -22,6 +22,7 @@ rules and messages).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 from typing import ClassVar
@@ -43,6 +44,7 @@ __all__ = [
     "Antenna",
     "Band",
     "ChangeSpeed",
+    "Command",
     "Constraints",
     "Delay",
     "Dive",
@@ -51,6 +53,7 @@ __all__ = [
     "FenceCircle",
     "FencePolygon",
     "Item",
+    "Jump",
     "Land",
     "LatLon",
     "Loiter",
@@ -237,10 +240,61 @@ class Delay:
     note: str = ""
 
 
-Item = Takeoff | Waypoint | Loiter | Land | Dive | Surface | ReturnToLaunch | ChangeSpeed | Delay
+@dataclass(frozen=True, kw_only=True)
+class Jump:
+    """DO_JUMP: go back (or on) to the phase's item ``to_item`` (its index in the phase's
+    items, so the target stays right however the MAVLink items are numbered), ``repeat``
+    more times (-1: forever). ``frame`` is the MAVLink frame the item is written in (it
+    means nothing to a jump; kept so that a file's item comes back as it was)."""
+
+    TYPE: ClassVar[str] = "jump"
+    to_item: int
+    repeat: int
+    frame: int = 2  # MAV_FRAME_MISSION
+    note: str = ""
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Command:
+    """Any MAVLink mission command, kept exactly as the file had it: the command number,
+    the frame (the in-memory one: relative altitude as MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
+    ``params`` 1-4, ``x`` and ``y`` as MISSION_ITEM_INT holds them (degE7 in global frames)
+    and ``z``. Items that the typed classes above say exactly become those; everything else a
+    mission file holds (a takeoff at "here", a waypoint with an acceptance radius, a spline
+    waypoint, a servo, a camera trigger) is a Command, so a file converts without loss. The
+    checks and the estimate read what it does (``missions.commands.planning_item``)."""
+
+    TYPE: ClassVar[str] = "command"
+    command: int
+    frame: int
+    params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    autocontinue: int = 1
+    note: str = ""
+
+    def _key(self) -> tuple[object, ...]:
+        # NaN is a value here ("unused", "keep the heading"): equal to itself
+        def k(v: float) -> object:
+            return "nan" if isinstance(v, float) and math.isnan(v) else v
+        return (self.command, self.frame, tuple(k(v) for v in self.params), self.x, self.y,
+                k(self.z), self.autocontinue, self.note)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Command):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+
+Item = (Takeoff | Waypoint | Loiter | Land | Dive | Surface | ReturnToLaunch | ChangeSpeed
+        | Delay | Jump | Command)
 
 ITEM_CLASSES: tuple[type, ...] = (Takeoff, Waypoint, Loiter, Land, Dive, Surface,
-                                  ReturnToLaunch, ChangeSpeed, Delay)
+                                  ReturnToLaunch, ChangeSpeed, Delay, Jump, Command)
 
 #: Item types that only make sense in one medium (the others go anywhere).
 AERIAL_ITEMS: frozenset[type] = frozenset({Takeoff, Land, ReturnToLaunch})

@@ -56,6 +56,7 @@ from missions.estimate import Leg, PlanEstimate, Point, Segment, State, estimate
 from missions.fence import FenceApproach, approach, summary_lines
 from missions.geometry import WorldView, build_world
 from missions.model import Medium, Plan, resolve
+from missions.vehicles import VehicleOptions
 
 __all__ = [
     "DEFAULT_STEP_M",
@@ -658,16 +659,18 @@ def format_table(pred: Prediction, *, with_warnings: bool = True) -> str:
 # -- the command-line edge --------------------------------------------------------------------
 
 
-def check_main(path: str, as_json: bool = False) -> int:
+def check_main(path: str, as_json: bool = False, vehicle: VehicleOptions | None = None) -> int:
     """``amphib-gcs check PLAN [--json]``: load and check the plan in ``path`` (any format
     ``missions.load`` reads), predict its links and print the table (or the JSON) on stdout;
     exit status 0. A file that cannot be read or a plan that is not valid prints one line per
     problem on stderr (``FILE:LINE: WHERE: what is wrong and why``) and returns 2; the plan's
-    warnings go to stderr with the table, or into the JSON."""
+    warnings go to stderr with the table, or into the JSON. ``vehicle``: the packs a command
+    line states (``missions.vehicles.vehicle_options``: --aerial-mah, --aquatic-mah,
+    --vehicle)."""
     from missions.files import validate
 
     try:
-        report = validate(path)
+        report = validate(path, vehicle=vehicle)
     except PlanError as exc:
         for issue in exc.issues:
             print(issue, file=sys.stderr)

@@ -29,12 +29,13 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from firmware_sim.geo import Home, HomeError
+from missions.commands import xy_scale
 from missions.errors import Issue, PathKey, PlanError
 from missions.limits import brief, json_too_deep, too_big, too_deep
 from missions.model import (
@@ -115,7 +116,8 @@ def dumps_qgc_plan(items: Sequence[MissionItem], *, cruise_speed_m_s: float = 3.
             "doJumpId": it.seq,
             "frame": file_frame(it.frame),
             "params": [_json_num(it.param1), _json_num(it.param2), _json_num(it.param3),
-                       _json_num(it.param4), it.x / 1e7, it.y / 1e7, _json_num(it.z)],
+                       _json_num(it.param4), it.x / xy_scale(it.frame),
+                       it.y / xy_scale(it.frame), _json_num(it.z)],
             "type": "SimpleItem",
         }
         if it.command in _POSITIONAL:
@@ -198,6 +200,10 @@ def loads_qgc_document(text: str, source: str | None = None, *,
 
     if not isinstance(doc, dict):
         raise PlanError([Issue("a .plan file is a JSON object", source=source)])
+    if doc.get("fileType") == "Mission":
+        raise PlanError([Issue("a QGroundControl 3 .mission file (fileType 'Mission'), the "
+                               "format before .plan: open it in QGroundControl and save it as a "
+                               ".plan", ("fileType",), source=source)])
     if doc.get("fileType") != "Plan":
         bad(("fileType",), f"fileType is {brief(doc.get('fileType'))}, expected 'Plan' (this is "
                            "not a QGroundControl plan)")
@@ -231,11 +237,34 @@ def loads_qgc_document(text: str, source: str | None = None, *,
             items.append(MissionItem(seq=0, frame=mav.MAV_FRAME_GLOBAL,
                                      command=mav.MAV_CMD_NAV_WAYPOINT, x=round(home[0] * 1e7),
                                      y=round(home[1] * 1e7), z=float(home[2])))
+    jump_ids: dict[int, int] = {}  # doJumpId -> seq
+    ids_complete = True
+    jumps: list[tuple[int, PathKey]] = []
     for k, raw in enumerate(raw_items):
         path: PathKey = ("mission", "items", k)
         item = _simple_item(raw, len(items), path, bad)
         if item is not None:
+            jump_id = raw.get("doJumpId")
+            if isinstance(jump_id, int) and not isinstance(jump_id, bool):
+                jump_ids.setdefault(jump_id, item.seq)
+            else:
+                ids_complete = False
+            if item.command == mav.MAV_CMD_DO_JUMP:
+                jumps.append((len(items), path))
             items.append(item)
+    if ids_complete and home_ok:
+        # QGroundControl's DO_JUMP names its target by doJumpId, and loading makes that the
+        # target's seq (MissionController); a file without doJumpIds gives seqs already
+        for at, path in jumps:
+            item = items[at]
+            target = item.param1
+            seq = jump_ids.get(int(target)) if math.isfinite(target) and \
+                target == int(target) else None
+            if seq is None:
+                bad((*path, "params"), f"this DO_JUMP goes to doJumpId {target:g}, which no item "
+                                       "has (QGroundControl refuses the file too)")
+                continue
+            items[at] = replace(item, param1=float(seq))
     plan_home = None
     if items:
         try:
@@ -307,6 +336,9 @@ def _geofence(raw: Any, place: Placer, bad: Any) -> Fence | None:
     if not isinstance(raw, dict):
         bad(path, "geoFence must be a JSON object")
         return None
+    if raw.get("version") in (None, 1) and not any(raw.get(k) for k in (
+            "polygon", "polygons", "circles", "circle")):
+        return None  # an old, empty geoFence: nothing to drop
     if not _version(raw, path, bad, GEOFENCE_VERSION, "geoFence", ignored_by_qgc=True):
         return None
     polygons = [p for k, entry in enumerate(_array(raw, "polygons", path, bad))
@@ -387,6 +419,8 @@ def _rally_points(raw: Any, place: Placer, home: Home | None,
         bad(path, "rallyPoints must be a JSON object")
         return ()
     version = raw.get("version")
+    if version in (None, 1) and not raw.get("points"):
+        return ()  # an old, empty rallyPoints: nothing to drop
     if version != 3 and not _version(raw, path, bad, RALLY_VERSION, "rallyPoints",
                                      ignored_by_qgc=True):
         return ()
@@ -415,14 +449,14 @@ def _rally_points(raw: Any, place: Placer, home: Home | None,
     return tuple(out)
 
 
-def _deg_e7(deg: float) -> int | None:
-    """Degrees as MISSION_ITEM_INT's degE7: NaN (null) as 0, "here"; None if int32 cannot
-    hold it (±214.7°)."""
+def _deg_e7(deg: float, scale: float = 1e7) -> int | None:
+    """Degrees as MISSION_ITEM_INT's degE7 (metres·1e4 in a local frame): NaN (null) as 0,
+    "here"; None if int32 cannot hold it (±214.7°)."""
     if math.isnan(deg):
         return 0
-    if not abs(deg) <= 214.0:  # inf included
+    if not abs(deg * scale) <= 2_140_000_000:  # inf included
         return None
-    return round(deg * 1e7)
+    return round(deg * scale)
 
 
 def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | None:
@@ -457,6 +491,9 @@ def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | N
     if not ok:
         return None
     p = [float(v) for v in values if v is not None]
+    if any(math.isinf(v) for v in p):
+        bad((*path, "params"), f"params must be finite numbers or null, got {brief(params)}")
+        return None
     frame = memory_frame(raw["frame"])
     command = raw["command"]
     lat, lon = p[4], p[5]
@@ -471,7 +508,7 @@ def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | N
             return None
     # degrees to degE7 (NaN: 0, "here"); a command without a position may still carry any
     # number there, and one past int32 has no MISSION_ITEM_INT form
-    x, y = _deg_e7(lat), _deg_e7(lon)
+    x, y = _deg_e7(lat, xy_scale(frame)), _deg_e7(lon, xy_scale(frame))
     if x is None or y is None:
         bad((*path, "params"), f"latitude {lat:g}, longitude {lon:g}: no MISSION_ITEM_INT "
                                "holds them (degrees·1e7 in 32 bits)")

@@ -42,6 +42,7 @@ from missions.model import (
     Antenna,
     Band,
     ChangeSpeed,
+    Command,
     Constraints,
     Delay,
     Dive,
@@ -49,6 +50,7 @@ from missions.model import (
     FenceCircle,
     FencePolygon,
     Item,
+    Jump,
     Land,
     LatLon,
     Loiter,
@@ -339,21 +341,55 @@ def _metadata(t: _Table | None) -> Metadata | None:
     return meta if name else None
 
 
-def _vehicle(t: _Table, index: int) -> Vehicle | None:
+def _vehicle_values(t: _Table, index: int, defaults: bool = True) -> tuple[Any, ...]:
     name = t.text("name", default="vehicle" if index == 0 else f"vehicle{index + 1}")
-    sysid = t.integer("sysid", 1, 255, default=1 + index,
+    if not defaults and "name" not in t.data:
+        name = None
+    sysid = t.integer("sysid", 1, 255, default=1 + index if defaults else None,
                       why="a MAVLink system id; 0 is broadcast")
-    depth = t.quantity("max_depth", "m", default=DEFAULT_MAX_DEPTH_M, lo=0.0, hi=100.0,
-                       lo_open=True, why="AQUA_DEPTH_MAX accepts up to 100 m")
-    aerial = t.quantity("aerial_battery", "mah", default=DEFAULT_AERIAL_MAH, lo=0.0,
-                        hi=100_000.0, lo_open=True)
-    aquatic = t.quantity("aquatic_battery", "mah", default=DEFAULT_AQUATIC_MAH, lo=0.0,
-                         hi=100_000.0, lo_open=True)
+    depth = t.quantity("max_depth", "m", default=DEFAULT_MAX_DEPTH_M if defaults else None,
+                       lo=0.0, hi=100.0, lo_open=True, why="AQUA_DEPTH_MAX accepts up to 100 m")
+    aerial = t.quantity("aerial_battery", "mah", default=DEFAULT_AERIAL_MAH if defaults
+                        else None, lo=0.0, hi=100_000.0, lo_open=True)
+    aquatic = t.quantity("aquatic_battery", "mah", default=DEFAULT_AQUATIC_MAH if defaults
+                         else None, lo=0.0, hi=100_000.0, lo_open=True)
     t.finish()
-    values = (name, sysid, depth, aerial, aquatic)
+    return name, sysid, depth, aerial, aquatic
+
+
+def _vehicle(t: _Table, index: int) -> Vehicle | None:
+    values = _vehicle_values(t, index)
     if any(v is None or v is _Missing for v in values):
         return None
-    return Vehicle(name, sysid, depth, aerial, aquatic)  # type: ignore[arg-type]
+    return Vehicle(*values)
+
+
+def loads_vehicle(text: str, source: str | None = None) -> dict[str, Any]:
+    """The keys a vehicle file's ``[vehicle]`` table gives (``missions.vehicles``), read as
+    a plan's are (units, ranges, unknown keys); PlanError listing every problem, each
+    located by line."""
+    lines, deep = scan(text, MAX_NESTING)
+    if deep is not None:
+        raise too_deep(deep[0], deep[1], source)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        m = _TOML_LINE.search(str(exc))
+        raise PlanError([Issue(f"not valid TOML: {exc}", line=int(m.group(1)) if m else None,
+                               source=source)]) from None
+    except (ValueError, RecursionError):
+        raise PlanError([Issue("not readable TOML", source=source)]) from None
+    r = _Reader()
+    top = _Table(r, data, ())
+    table = top.subtable("vehicle", required=True)
+    top.finish()
+    values: tuple[Any, ...] = (None,) * 5
+    if table is not None:
+        values = _vehicle_values(table, 0, defaults=False)
+    if any(i.is_error for i in r.issues) or _Missing in values:
+        raise PlanError([_locate(i, lines, source, False) for i in r.issues])
+    keys = ("name", "sysid", "max_depth_m", "aerial_battery_mah", "aquatic_battery_mah")
+    return dict(zip(keys, values, strict=True))
 
 
 def _home(t: _Table | None) -> Home | None:
@@ -663,6 +699,99 @@ def _item_delay(t: _Table) -> Any:
     return _Missing if time_s is _Missing else Delay(time_s=time_s)
 
 
+_MISSION_FRAME = 2  # MAV_FRAME_MISSION
+
+
+def _frame(t: _Table, default: int) -> Any:
+    from missions.commands import frame_choices, frame_number
+
+    t.known.add("frame")
+    if "frame" not in t.data:
+        return default
+    raw = t.data["frame"]
+    number = frame_number(raw)
+    if number is None:
+        close = (difflib.get_close_matches(raw.upper(), frame_choices(), n=1)
+                 if isinstance(raw, str) else [])
+        hint = f" (did you mean {brief(close[0])}?)" if close else ""
+        t.error("frame", f"frame = {brief(raw)} is not a MAV_FRAME: give its name "
+                         f"(\"GLOBAL_RELATIVE_ALT\", \"GLOBAL\", \"MISSION\") or number{hint}")
+        return _Missing
+    return number
+
+
+def _item_jump(t: _Table) -> Any:
+    to = t.integer("to_item", 0, MISSION_MAX_ITEMS - 1, required=True,
+                   why="the index of an item of this phase, from 0")
+    repeat = t.integer("repeat", -1, 0x7FFF, required=True,
+                       why="how many more times: 0 or more, or -1 for ever")
+    frame = _frame(t, _MISSION_FRAME)
+    if None in (to, repeat) or frame is _Missing:
+        return _Missing
+    return Jump(to_item=to, repeat=repeat, frame=frame)
+
+
+def _item_command(t: _Table) -> Any:
+    from missions.commands import command_choices, command_number, xy_scale
+
+    t.known.update(("command", "params", "autocontinue"))
+    if "command" not in t.data:
+        t.error(None, "missing 'command' (a MAV_CMD name such as \"DO_SET_SERVO\", or its "
+                      "number)")
+        return _Missing
+    raw = t.data["command"]
+    command = command_number(raw)
+    if command is None:
+        close = (difflib.get_close_matches(raw.strip().upper().removeprefix("MAV_CMD_"),
+                                           command_choices(), n=1)
+                 if isinstance(raw, str) else [])
+        hint = f" (did you mean {brief(close[0])}?)" if close else ""
+        t.error("command", f"command = {brief(raw)} is not a MAV_CMD: give its name "
+                           f"(\"DO_SET_SERVO\") or its number, 0..65535{hint}")
+        return _Missing
+    positional = 16 <= command <= 95  # a navigation command: x, y, z are a position
+    frame = _frame(t, mav_frame_relative() if positional else _MISSION_FRAME)
+    auto = t.data.get("autocontinue", True)
+    if isinstance(auto, bool):
+        auto = int(auto)
+    elif not (isinstance(auto, int) and 0 <= auto <= 255):
+        t.error("autocontinue", f"autocontinue must be true or false, got {_kind(auto)}")
+        auto = None
+    params = t.data.get("params")
+    if params is None:
+        t.error(None, "missing 'params': the item's 7 numbers [p1, p2, p3, p4, x, y, z], x and "
+                      "y in degrees (metres in a local frame), nan where the command leaves one "
+                      "empty")
+        return _Missing
+    if not (isinstance(params, list) and len(params) == 7 and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in params)):
+        t.error("params", f"params must be 7 numbers [p1, p2, p3, p4, x, y, z], got "
+                          f"{brief(params)}")
+        return _Missing
+    values = [float(v) for v in params]
+    if any(math.isinf(v) for v in values):
+        t.error("params", "params must be finite numbers or nan (the command's \"empty\")")
+        return _Missing
+    if frame is _Missing or auto is None:
+        return _Missing
+    scale = xy_scale(frame)
+    xy = [0 if math.isnan(v) else round(v * scale) for v in values[4:6]]
+    if any(not -(2**31) <= v < 2**31 for v in xy):
+        t.error("params", f"x and y ({_g(values[4])}, {_g(values[5])}) do not fit the item "
+                          "(degrees·1e7 in 32 bits: at most ±214.7°)")
+        return _Missing
+    return Command(command=command, frame=frame, params=tuple(values[:4]),  # type: ignore
+                   x=xy[0], y=xy[1], z=values[6], autocontinue=auto)
+
+
+def mav_frame_relative() -> int:
+    from missions.commands import frame_number
+
+    number = frame_number("GLOBAL_RELATIVE_ALT")
+    assert number is not None
+    return number
+
+
 _ITEM_READERS: dict[str, Callable[[_Table], Any]] = {
     "takeoff": _item_takeoff,
     "waypoint": _item_waypoint,
@@ -674,6 +803,8 @@ _ITEM_READERS: dict[str, Callable[[_Table], Any]] = {
     "rtl": _item_rtl,
     "speed": _item_speed,
     "delay": _item_delay,
+    "jump": _item_jump,
+    "command": _item_command,
 }
 
 
@@ -786,10 +917,13 @@ def parse_document(data: Mapping[str, Any]) -> tuple[Plan | None, list[Issue]]:
 _TOML_LINE = re.compile(r"at line (\d+)")
 
 
-def loads_toml(text: str, source: str | None = None) -> Report:
+def loads_toml(text: str, source: str | None = None, *,
+               adjust: Callable[[Plan], Plan] | None = None, strict: bool = True) -> Report:
     """Parse and check a TOML plan: its report (the plan, its warnings with file and line,
     the estimate). Raises PlanError with every problem, each located, if there is any
-    error."""
+    error. ``adjust`` changes the plan read before it is checked (the packs given on a
+    command line); ``strict=False`` raises only for problems of the file's form, and leaves
+    the planning rules' errors in the report (``convert``)."""
     big = too_big(len(text.encode("utf-8", "surrogatepass")), source)
     if big is not None:
         raise big
@@ -813,11 +947,13 @@ def loads_toml(text: str, source: str | None = None) -> Report:
     plan, issues = parse_document(data)
     report = None
     if plan is not None:
+        if adjust is not None:
+            plan = adjust(plan)
         report = check(plan)
         issues = issues + list(report.issues)
     single = "vehicle" in data
     located = [_locate(i, lines, source, single) for i in issues]
-    if plan is None or report is None or any(i.is_error for i in located):
+    if plan is None or report is None or (strict and any(i.is_error for i in located)):
         raise PlanError(located)
     return Report(plan, tuple(located), report.estimate)
 
@@ -864,6 +1000,8 @@ def _toml_num(value: float) -> str:
 
 
 def _toml_val(value: object) -> str:
+    if isinstance(value, _Raw):
+        return str(value)
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -916,9 +1054,50 @@ def _item_fields(item: Item) -> list[tuple[str, object]]:
             f.append(("time_s", item.time_s))
         case ReturnToLaunch():
             pass
+        case Jump():
+            f += [("to_item", item.to_item), ("repeat", item.repeat)]
+            if item.frame != _MISSION_FRAME:
+                f.append(("frame", _frame_out(item.frame)))
+        case Command():
+            f += _command_fields(item)
     if item.note:
         f.append(("note", item.note))
     return [(k, v) for k, v in f if v is not None]
+
+
+class _Raw(str):
+    """Text written into the TOML as it is (a number already formatted)."""
+
+
+def _frame_out(frame: int) -> object:
+    from missions.commands import frame_text
+
+    return frame_text(frame)
+
+
+def _f32_text(value: float) -> _Raw:
+    """The shortest decimal that reads back as the same float32 (nan as TOML's nan)."""
+    import numpy as np
+
+    if math.isnan(value):
+        return _Raw("nan")
+    text = np.format_float_positional(np.float32(value), unique=True, trim="-")
+    if not any(c in text for c in ".e"):
+        text += ".0"
+    return _Raw(text)
+
+
+def _command_fields(item: Command) -> list[tuple[str, object]]:
+    from missions.commands import command_text, xy_scale
+
+    scale = xy_scale(item.frame)
+    params = [*(_f32_text(v) for v in item.params), _Raw(repr(item.x / scale)),
+              _Raw(repr(item.y / scale)), _f32_text(item.z)]
+    f: list[tuple[str, object]] = [("command", command_text(item.command)),
+                                   ("frame", _frame_out(item.frame)), ("params", params)]
+    if item.autocontinue != 1:
+        f.append(("autocontinue", False if item.autocontinue == 0 else item.autocontinue))
+    return f
 
 
 def _inline(fields: Sequence[tuple[str, object]]) -> str:

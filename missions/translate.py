@@ -36,20 +36,23 @@ back without a position. ``to_items(phase_from_items(items))`` gives the items b
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
 
 from firmware_sim.geo import Home, HomeError
+from missions.commands import command_from_item, command_item
 from missions.errors import Issue, PathKey, PlanError
 from missions.estimate import Point, estimate
 from missions.geometry import WorldView, build_world
 from missions.model import (
     NE,
     ChangeSpeed,
+    Command,
     Delay,
     Dive,
     Item,
+    Jump,
     Land,
     LatLon,
     Loiter,
@@ -160,9 +163,10 @@ def to_missions(plan: Plan) -> tuple[PhaseMission, ...]:
             if value is not None:
                 items.append(_speed_item(len(items), key, value))
                 sources.append(None)
+        offset = len(items)  # the seq of the phase's first item, for the jumps' targets
         for j, (item, leg) in enumerate(zip(phase.items, legs, strict=True)):
             for mi in _item_to_mavlink(plan.home, phase.medium, item, leg.start, leg.end,
-                                       len(items)):
+                                       len(items), offset):
                 items.append(mi)
                 sources.append(j)
         out.append(PhaseMission(
@@ -173,7 +177,7 @@ def to_missions(plan: Plan) -> tuple[PhaseMission, ...]:
 
 
 def _item_to_mavlink(home: Home, medium: Medium, item: Item, start: Point, end: Point,
-                     seq: int) -> list[MissionItem]:
+                     seq: int, offset: int = 1) -> list[MissionItem]:
     def at(point: Point, command: int, z: float, **params: float) -> MissionItem:
         lat, lon, _ = home.ned_to_geodetic(point.north_m, point.east_m, 0.0)
         return MissionItem(seq=seq, frame=ITEM_FRAME, command=command, x=_e7(lat),
@@ -209,20 +213,28 @@ def _item_to_mavlink(home: Home, medium: Medium, item: Item, start: Point, end: 
         case Delay():
             return [MissionItem(seq=seq, frame=CMD_FRAME, command=mav.MAV_CMD_NAV_DELAY,
                                 param1=item.time_s, param2=-1.0, param3=-1.0, param4=-1.0)]
+        case Jump():
+            return [MissionItem(seq=seq, frame=item.frame, command=mav.MAV_CMD_DO_JUMP,
+                                param1=offset + item.to_item, param2=item.repeat)]
+        case Command():
+            return [command_item(item, seq)]
     raise TypeError(f"not a plan item: {item!r}")
 
 
 # -- back -------------------------------------------------------------------------------------
 
 _NAV_POSITIONAL = {mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_TAKEOFF,
-                   mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LAND}
+                   mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LAND,
+                   mav.MAV_CMD_NAV_SPLINE_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TURNS,
+                   mav.MAV_CMD_NAV_LOITER_UNLIM}
+_TYPED_POSITIONAL = {mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_TAKEOFF,
+                     mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LAND}
 _AERIAL_ONLY = {mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND,
-                mav.MAV_CMD_NAV_RETURN_TO_LAUNCH}
-
-
-def _cmd_name(command: int) -> str:
-    entry = mav.enums["MAV_CMD"].get(command)
-    return f"{entry.name} ({command})" if entry is not None else f"command {command}"
+                mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_VTOL_TAKEOFF,
+                mav.MAV_CMD_NAV_VTOL_LAND}
+_SPEED_ORDER = ("speed_m_s", "up_m_s", "down_m_s")
+_SPEED_KEY = {mav.SPEED_TYPE_GROUNDSPEED: "speed_m_s", mav.SPEED_TYPE_CLIMB_SPEED: "up_m_s",
+              mav.SPEED_TYPE_DESCENT_SPEED: "down_m_s"}
 
 
 def home_from_item(item: MissionItem, where: PathKey = ("items", 0)) -> Home:
@@ -234,13 +246,39 @@ def home_from_item(item: MissionItem, where: PathKey = ("items", 0)) -> Home:
         raise PlanError([Issue(f"item 0 is not a usable home: {exc}", where)]) from None
 
 
-def infer_medium(items: Sequence[MissionItem]) -> Medium:
-    """Aquatic if a navigation item goes below the surface and none is aerial-only."""
+def infer_medium(items: Sequence[MissionItem], home: Home | None = None) -> Medium:
+    """Aquatic if a navigation item goes below the surface and none goes above it (an
+    ArduSub mission's takeoff to a depth and its closing NAV_LAND do not make it aerial;
+    a takeoff to a height, or an RTL, does)."""
     body = items[1:]
-    deep = any(i.command in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME)
-               and i.frame in (*_RELATIVE, *_ABSOLUTE) and i.z < 0 for i in body)
-    aerial = any(i.command in _AERIAL_ONLY for i in body)
+    base = home.alt_m if home is not None else items[0].z if items and \
+        items[0].frame in _ABSOLUTE else 0.0
+
+    def up(i: MissionItem) -> float:
+        return i.z - base if i.frame in _ABSOLUTE else i.z
+
+    located = [i for i in body if i.command in _NAV_POSITIONAL - {mav.MAV_CMD_NAV_LAND}
+               and i.frame in (*_RELATIVE, *_ABSOLUTE) and math.isfinite(i.z)]
+    deep = any(up(i) < 0 for i in located)
+    aerial = any(up(i) > 0 for i in located) or any(
+        i.command in _AERIAL_ONLY - {mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF}
+        for i in body)
     return Medium.AQUATIC if deep and not aerial else Medium.AERIAL
+
+
+def _canonical_speed(mi: MissionItem) -> str | None:
+    """The speed key of a DO_CHANGE_SPEED written as to_missions writes one, else None."""
+    if not (mi.command == mav.MAV_CMD_DO_CHANGE_SPEED and mi.frame == CMD_FRAME
+            and mi.param3 == -1.0 and mi.param4 == 0.0 and mi.x == 0 and mi.y == 0
+            and mi.z == 0.0 and mi.autocontinue == 1 and math.isfinite(mi.param2)
+            and mi.param2 > 0 and math.isfinite(mi.param1)):
+        return None
+    return _SPEED_KEY.get(int(mi.param1)) if mi.param1 == int(mi.param1) else None
+
+
+def _jump_targets(items: Sequence[MissionItem]) -> set[int]:
+    return {int(m.param1) for m in items[1:] if m.command == mav.MAV_CMD_DO_JUMP
+            and math.isfinite(m.param1) and m.param1 == int(m.param1)}
 
 
 def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Medium | None = None,
@@ -252,15 +290,17 @@ def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Medium 
     which still gives the same degE7 back) instead of latitude/longitude. ``paths`` locate
     each item in its file for messages (default ``items[seq]``).
 
-    Raises PlanError listing every item that has no plan equivalent.
+    Each item becomes the typed plan item that says it, where there is one, and otherwise a
+    ``Command`` holding the item as it is; a DO_JUMP becomes a ``Jump`` to the item its
+    target seq names. ``plan_from_items`` and ``phases_from_missions`` then keep a typed item
+    only where translating it back gives the file's item exactly.
     """
     if not items:
         raise PlanError([Issue("the mission is empty: it needs at least item 0, home",
                                ("items",))])
-    where = list(paths) if paths is not None else [("items", k) for k in range(len(items))]
-    home = home or home_from_item(items[0], where[0])
-    medium = medium or infer_medium(items)
-    problems: list[Issue] = []
+    home = home or home_from_item(items[0], (paths or [("items", 0)])[0])
+    medium = medium or infer_medium(items, home)
+    targets = _jump_targets(items)
     out: list[Item] = []
     speeds: dict[str, float] = {}
     leading = True
@@ -268,6 +308,8 @@ def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Medium 
     nav = [k for k in range(1, len(items))
            if items[k].command not in (mav.MAV_CMD_DO_CHANGE_SPEED,)]
     last_nav = nav[-1] if nav else None
+    # seq -> the index of the phase item it becomes (leading speeds become none)
+    index_of: dict[int, int] = {}
 
     def position(mi: MissionItem) -> Position | None:
         if mi.x == 0 and mi.y == 0:
@@ -276,93 +318,121 @@ def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Medium 
 
     for k in range(1, len(items)):
         mi = items[k]
-        path = where[k]
-
-        def bad(message: str, _path: PathKey = path) -> None:
-            problems.append(Issue(message, _path))
-
         cmd = mi.command
-        if cmd in _NAV_POSITIONAL:
-            if mi.frame in _ABSOLUTE:
-                z = mi.z - home.alt_m  # absolute altitude: relative to home's surface
-            elif mi.frame in _RELATIVE:
-                z = mi.z
-            else:
-                frame = mav.enums["MAV_FRAME"].get(mi.frame)
-                bad(f"{_cmd_name(cmd)} in frame {frame.name if frame else mi.frame}: only "
-                    "global frames with relative or absolute altitude are supported (the "
-                    "vehicle has no terrain database, and local frames have no place here)")
-                continue
-            if not (math.isfinite(mi.z) and abs(mi.x) <= 90 * 10**7
-                    and abs(mi.y) <= 180 * 10**7):
-                bad(f"{_cmd_name(cmd)} has an unusable position ({mi.lat_deg:g}, "
-                    f"{mi.lon_deg:g}, z = {mi.z})")
-                continue
-        else:
-            z = mi.z
-        if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
-            key = {mav.SPEED_TYPE_AIRSPEED: "speed_m_s", mav.SPEED_TYPE_GROUNDSPEED: "speed_m_s",
-                   mav.SPEED_TYPE_CLIMB_SPEED: "up_m_s",
-                   mav.SPEED_TYPE_DESCENT_SPEED: "down_m_s"}.get(
-                int(mi.param1) if math.isfinite(mi.param1) else None)  # a file's NaN or inf
-            if key is None or not (math.isfinite(mi.param2) and mi.param2 > 0):
-                bad(f"{_cmd_name(cmd)} with speed type {mi.param1:g} and speed {mi.param2:g} "
-                    "has no plan equivalent (a plan changes a horizontal, climb or descent "
-                    "speed to a positive value)")
-                continue
-            # leading speeds become the phase's, if in the order to_missions writes them
-            order = ("speed_m_s", "up_m_s", "down_m_s")
-            if leading and all(order.index(key) > order.index(k) for k in speeds):
-                speeds[key] = mi.param2
-            else:
-                leading = False
-                out.append(ChangeSpeed(**{key: mi.param2}))
+        key = _canonical_speed(mi)
+        if leading and key is not None and k not in targets and all(
+                _SPEED_ORDER.index(key) > _SPEED_ORDER.index(q) for q in speeds):
+            speeds[key] = mi.param2  # leading speeds become the phase's, in to_missions' order
             continue
         leading = False
-        here = (mi.x, mi.y)
-        if cmd == mav.MAV_CMD_NAV_TAKEOFF:
-            out.append(Takeoff(alt_m=z))
-        elif cmd == mav.MAV_CMD_NAV_WAYPOINT:
-            if medium is Medium.AERIAL:
-                out.append(Waypoint(position=_req(position(mi), mi), alt_m=z,
-                                    hold_s=mi.param1))
-            elif z == 0.0 and k == last_nav and mi.param1 == 0:
-                out.append(Surface(position=position(mi)))
-            elif z < 0 and here == pos and mi.param1 == 0:
-                out.append(Dive(depth_m=0.0 - z, position=position(mi)))
-            elif z > 0:
-                bad(f"{_cmd_name(cmd)} at {z:g} m above the surface in an aquatic mission: "
-                    "aquatic waypoints are at the surface (0) or below it (negative)")
-                continue
-            else:
-                out.append(Waypoint(position=_req(position(mi), mi), depth_m=0.0 - z,
-                                    hold_s=mi.param1))
-        elif cmd == mav.MAV_CMD_NAV_LOITER_TIME:
-            vertical = {"alt_m": z} if medium is Medium.AERIAL else {"depth_m": 0.0 - z}
-            out.append(Loiter(time_s=mi.param1, position=position(mi), **vertical))
-        elif cmd == mav.MAV_CMD_NAV_LAND:
-            out.append(Land(position=position(mi)))
-        elif cmd == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            out.append(ReturnToLaunch())
-        elif cmd == mav.MAV_CMD_NAV_DELAY:
-            if not (math.isfinite(mi.param1) and mi.param1 >= 0):
-                bad(f"{_cmd_name(cmd)} until a time of day (param1 = {mi.param1:g}) has no "
-                    "plan equivalent: give a delay in seconds")
-                continue
-            out.append(Delay(time_s=mi.param1))
-        else:
-            bad(f"{_cmd_name(cmd)} has no plan equivalent: the plan format (and this vehicle) "
-                "flies takeoff, waypoint, loiter, land, RTL, delay and speed changes"
-                + ("; unroll the jump into explicit items" if cmd == mav.MAV_CMD_DO_JUMP
-                   else ""))
-            continue
-        if cmd in _NAV_POSITIONAL and here != (0, 0):
-            pos = here
-    if problems:
-        raise PlanError(problems)
+        index_of[k] = len(out)
+        typed = _typed(mi, medium, home, position, pos, k == last_nav)
+        out.append(typed if typed is not None else command_from_item(mi))
+        if cmd in _NAV_POSITIONAL and (mi.x, mi.y) != (0, 0):
+            pos = (mi.x, mi.y)
+    for j, item in enumerate(out):  # DO_JUMP: the target seq as the item it names
+        if isinstance(item, Command) and item.command == mav.MAV_CMD_DO_JUMP:
+            jump = _jump(item, index_of, j)
+            if jump is not None:
+                out[j] = jump
     return Phase(name=name, medium=medium, items=tuple(out),
                  speeds=Speeds(speeds.get("speed_m_s"), speeds.get("up_m_s"),
                                speeds.get("down_m_s")))
+
+
+def _jump(item: Command, index_of: dict[int, int], own: int) -> Jump | None:
+    """A DO_JUMP item as a Jump, if it is one as to_missions writes it and its target seq
+    is an item of the phase other than itself (else the Command stays, and check says why)."""
+    p1, p2, p3, p4 = item.params
+    if not (p3 == 0.0 and p4 == 0.0 and item.x == 0 and item.y == 0 and item.z == 0.0
+            and item.autocontinue == 1 and math.isfinite(p1) and math.isfinite(p2)
+            and p2 == int(p2) and -1 <= p2 <= 0x7FFF):
+        return None
+    target = index_of.get(int(p1)) if p1 == int(p1) else None
+    if target is None or target == own:
+        return None
+    return Jump(to_item=target, repeat=int(p2), frame=item.frame)
+
+
+def _typed(mi: MissionItem, medium: Medium, home: Home,
+           position: Callable[[MissionItem], Position | None], pos: tuple[int, int] | None,
+           last: bool) -> Item | None:
+    """The typed plan item for one mission item, or None if none says it (a Command then)."""
+    cmd = mi.command
+    if mi.autocontinue != 1:
+        return None
+    if cmd in _TYPED_POSITIONAL:
+        if mi.frame not in _RELATIVE or not (math.isfinite(mi.z) and abs(mi.x) <= 90 * 10**7
+                                             and abs(mi.y) <= 180 * 10**7):
+            return None
+        if not (mi.param2 == 0.0 and mi.param3 == 0.0 and mi.param4 == 0.0
+                and math.isfinite(mi.param1) and mi.param1 >= 0):
+            return None
+    z, here = mi.z, (mi.x, mi.y)
+    if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
+        key = _canonical_speed(mi)
+        return None if key is None else ChangeSpeed(**{key: mi.param2})
+    if cmd == mav.MAV_CMD_NAV_TAKEOFF:
+        return Takeoff(alt_m=z) if mi.param1 == 0.0 else None
+    if cmd == mav.MAV_CMD_NAV_WAYPOINT:
+        if position(mi) is None:
+            return None  # "here": a Command keeps the 0, 0
+        if medium is Medium.AERIAL:
+            return Waypoint(position=position(mi), alt_m=z, hold_s=mi.param1)
+        if z == 0.0 and last and mi.param1 == 0:
+            return Surface(position=position(mi))
+        if z < 0 and here == pos and mi.param1 == 0:
+            return Dive(depth_m=0.0 - z, position=position(mi))
+        if z > 0:
+            return None
+        return Waypoint(position=position(mi), depth_m=0.0 - z, hold_s=mi.param1)
+    if cmd == mav.MAV_CMD_NAV_LOITER_TIME:
+        if medium is Medium.AQUATIC and z > 0:
+            return None
+        vertical = {"alt_m": z} if medium is Medium.AERIAL else {"depth_m": 0.0 - z}
+        return Loiter(time_s=mi.param1, position=position(mi), **vertical)
+    if cmd == mav.MAV_CMD_NAV_LAND:
+        return Land(position=position(mi)) if z == 0.0 and mi.param1 == 0.0 else None
+    if cmd == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        return ReturnToLaunch()
+    if cmd == mav.MAV_CMD_NAV_DELAY:
+        if math.isfinite(mi.param1) and mi.param1 >= 0:
+            return Delay(time_s=mi.param1)
+        return None
+    return None  # DO_JUMP (made a Jump once every item is placed) and the rest
+
+
+def _same(a: MissionItem, b: MissionItem) -> bool:
+    """The same item, whatever its seq and current flag."""
+    return replace(a, seq=b.seq, current=b.current) == b
+
+
+def keep_exact(plan: Plan, missions: Sequence[Sequence[MissionItem]]) -> Plan:
+    """``plan`` (made from ``missions``, one per phase) with every typed item that does not
+    translate back to its mission item exactly replaced by a ``Command`` holding that item,
+    so that ``to_missions`` gives ``missions`` back (item 0, home, aside)."""
+    for _ in range(3):  # a Command means what its typed item meant: one pass settles it
+        try:
+            written = to_missions(plan)
+        except ValueError:
+            return plan
+        changed = False
+        phases = []
+        for phase, mission, original in zip(plan.phases, written, missions, strict=True):
+            items = list(phase.items)
+            for j, item in enumerate(items):
+                if isinstance(item, Command):
+                    continue
+                seq = mission.seq_of(j)
+                if seq >= len(original) or not _same(mission.items[seq], original[seq]):
+                    items[j] = command_from_item(original[seq]) if seq < len(original) \
+                        else item
+                    changed = changed or items[j] is not item
+            phases.append(replace(phase, items=tuple(items)))
+        plan = replace(plan, phases=tuple(phases))
+        if not changed:
+            break
+    return plan
 
 
 def local_position(home: Home, x: int, y: int) -> NE:
@@ -381,19 +451,15 @@ def local_position(home: Home, x: int, y: int) -> NE:
     return NE(float(north), float(east))
 
 
-def _req(position: Position | None, mi: MissionItem) -> Position:
-    # a waypoint at 0, 0 is taken literally: it has no "here" meaning
-    return position if position is not None else LatLon(0.0, 0.0)
-
-
 def plan_from_items(items: Sequence[MissionItem], *, name: str = "imported",
                     medium: Medium | None = None, local: bool = False,
                     paths: Sequence[PathKey] | None = None) -> Plan:
-    """A one-phase plan from one mission (as read from a .waypoints or .plan file), in the
-    default world, not checked. Home is item 0. The vehicle starts where the mission begins
-    (a single mission says nothing of how it got there): an aquatic mission afloat at its
-    first position, an aerial one at its takeoff's position, on the water if that is over
-    water, else on the ground (at home if the takeoff gives no position)."""
+    """A one-phase plan from one mission (as read from a mission file), in the default world,
+    not checked; ``to_missions`` gives the items back exactly (``keep_exact``). Home is item
+    0. The vehicle starts where the mission begins (a single mission says nothing of how it
+    got there): an aquatic mission afloat at its first position, an aerial one at its
+    takeoff's position, on the water if that is over water, else on the ground (at home if
+    the takeoff gives no position)."""
     if not items:
         raise PlanError([Issue("the mission is empty: it needs at least item 0, home",
                                ("items",))])
@@ -417,13 +483,15 @@ def plan_from_items(items: Sequence[MissionItem], *, name: str = "imported",
         start = StartMedium.GROUND
         if first is not None and first.command != mav.MAV_CMD_NAV_TAKEOFF:
             start_pos = None  # an aerial mission without a takeoff: the vehicle is airborne
+    if phase.medium is Medium.AQUATIC and start_xy is None:
+        start = StartMedium.FLOATING  # afloat at home
     plan = Plan(metadata=Metadata(name=name), phases=(phase,), home=home, start=start,
                 start_position=start_pos)
     if start is StartMedium.GROUND and phase.medium is Medium.AERIAL:
         n, e = (0.0, 0.0) if start_pos is None else resolve(home, start_pos)
         if WorldView(build_world(plan)).over_water(n, e):
             plan = replace(plan, start=StartMedium.FLOATING)
-    return plan
+    return keep_exact(plan, [items])
 
 
 def phases_from_missions(plan: Plan, missions: Sequence[Sequence[MissionItem]], *,
@@ -447,4 +515,4 @@ def phases_from_missions(plan: Plan, missions: Sequence[Sequence[MissionItem]], 
                       and (m.x, m.y) != (0, 0)]
         if positional:
             last[key] = (positional[-1].x, positional[-1].y)
-    return replace(plan, phases=tuple(phases))
+    return keep_exact(replace(plan, phases=tuple(phases)), missions)

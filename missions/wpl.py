@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from missions.errors import Issue, PlanError
+from missions.errors import Issue, PlanError, Severity
 from missions.limits import brief
 from protocols.base import mavlink as mav
 from protocols.mission import MissionItem
 
-__all__ = ["HEADER", "dumps_wpl", "loads_wpl"]
+__all__ = ["HEADER", "WplFile", "dumps_wpl", "loads_wpl", "read_wpl"]
 
 HEADER = "QGC WPL 110"
 
@@ -74,11 +75,35 @@ def dumps_wpl(items: Sequence[MissionItem]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@dataclass(frozen=True)
+class WplFile:
+    """A QGC WPL 110 file read: its items (seq 0 = home, numbered in file order), the line
+    each came from, and the warnings reading it gave (CRLF line ends, items numbered out of
+    sequence: each said once)."""
+
+    items: tuple[MissionItem, ...]
+    lines: tuple[int, ...]
+    warnings: tuple[Issue, ...] = ()
+
+
 def loads_wpl(text: str, source: str | None = None
               ) -> tuple[tuple[MissionItem, ...], tuple[int, ...]]:
     """The items of a QGC WPL 110 file and the line each came from (so later messages about
     an item can point at its line). Raises PlanError listing every bad line."""
+    read = read_wpl(text, source)
+    return read.items, read.lines
+
+
+def read_wpl(text: str, source: str | None = None) -> WplFile:
+    """``loads_wpl`` with the warnings. Read as pymavlink's ``MAVWPLoader`` reads (so as
+    MAVProxy and ArduPilot's autotest load missions): the INDEX column is not trusted, the
+    items are numbered in file order (a gap or a repeat in it is one warning, not a problem per
+    line), a DO_JUMP's target is left as the seq it says; a Mission Planner home of command 0
+    is a NAV_WAYPOINT. Raises PlanError listing every line that cannot be read, one problem
+    per line."""
     problems: list[Issue] = []
+    warnings: list[Issue] = []
+    text = text.removeprefix("\ufeff")
     lines = text.splitlines()
     if not lines or lines[0].strip() != HEADER:
         first = lines[0].strip() if lines else ""
@@ -86,18 +111,24 @@ def loads_wpl(text: str, source: str | None = None
                 if first.startswith("QGC WPL") else "")
         raise PlanError([Issue(f"not a QGC WPL 110 file: the first line is {brief(first)}, "
                                f"expected {brief(HEADER)}{hint}", line=1, source=source)])
+    if "\r\n" in text:
+        warnings.append(Issue("the file has Windows (CRLF) line ends: read as usual (files "
+                              "written here end lines with LF)", line=1, source=source,
+                              severity=Severity.WARNING))
     items: list[MissionItem] = []
     where: list[int] = []
+    index: list[int] = []
     for number, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
         if not line or line.startswith("#"):
             continue
         fields = line.split()
-        bad = _line_problem(fields, len(items))
+        bad = _line_problem(fields)
         if bad is None:
             try:
-                items.append(_item(fields))
+                items.append(_item(fields, len(items)))
                 where.append(number)
+                index.append(int(fields[0]))
                 continue
             except (ValueError, OverflowError) as exc:
                 bad = str(exc)
@@ -107,10 +138,40 @@ def loads_wpl(text: str, source: str | None = None
     if not items:
         raise PlanError([Issue("the file has no items: a mission needs at least item 0, home",
                                line=1, source=source)])
-    return tuple(items), tuple(where)
+    warnings += _numbering(index, where, items, source)
+    return WplFile(tuple(items), tuple(where), tuple(warnings))
 
 
-def _line_problem(fields: list[str], expected_seq: int) -> str | None:
+def _numbering(index: Sequence[int], where: Sequence[int], items: Sequence[MissionItem],
+               source: str | None) -> list[Issue]:
+    """One warning if the INDEX column is not 0, 1, 2, ... in file order, and one for each
+    DO_JUMP whose target the renumbering moved onto another item."""
+    off = [k for k, value in enumerate(index) if value != k]
+    if not off:
+        return []
+    k = off[0]
+    more = "" if len(off) == 1 else f"; {len(off) - 1} more lines are off"
+    out = [Issue(f"the items are not numbered 0, 1, 2, ... in file order (INDEX {index[k]} "
+                 f"where {k} was next{more}): they are numbered in file order, as MAVProxy "
+                 "and ArduPilot's tools read them", line=where[k], source=source,
+                 severity=Severity.WARNING)]
+    if len(set(index)) != len(index):
+        return out
+    for seq, item in enumerate(items):
+        target = item.param1
+        if item.command != mav.MAV_CMD_DO_JUMP or not (
+                math.isfinite(target) and target == int(target)):
+            continue
+        t = int(target)
+        if t in index and index.index(t) != t:
+            out.append(Issue(f"this DO_JUMP goes to seq {t}, as MAVProxy would upload it, but "
+                             f"the item the file numbers {t} is seq {index.index(t)} now: "
+                             "check that it jumps where it should", ("items", seq),
+                             line=where[seq], source=source, severity=Severity.WARNING))
+    return out
+
+
+def _line_problem(fields: list[str]) -> str | None:
     if len(fields) != 12:
         return (f"expected 12 tab-separated fields (INDEX CURRENT FRAME COMMAND P1 P2 P3 P4 X Y "
                 f"Z AUTOCONTINUE), got {len(fields)}")
@@ -122,19 +183,18 @@ def _line_problem(fields: list[str], expected_seq: int) -> str | None:
             return f"{name} {brief(text)} is out of range"
     for name, text in zip(("P1", "P2", "P3", "P4", "X", "Y", "Z"), fields[4:11], strict=True):
         try:
-            float(text)
+            value = float(text)
         except ValueError:
             return f"{name} {brief(text)} is not a number"
-    if int(fields[0]) != expected_seq:
-        return (f"INDEX {fields[0]} is out of order (expected {expected_seq}): items are "
-                "numbered 0, 1, 2, ... in file order")
+        if math.isinf(value):
+            return f"{name} {brief(text)} is not a finite number (nan may mark one unused)"
     for name, text in (("X (latitude)", fields[8]), ("Y (longitude)", fields[9])):
         if not math.isfinite(float(text)):
             return f"{name} {text if len(text) <= 40 else brief(text)} is not a finite number"
     return None
 
 
-def _item(fields: list[str]) -> MissionItem:
+def _item(fields: list[str], seq: int) -> MissionItem:
     frame = int(fields[2])
     scale = 1e4 if frame in _LOCAL else 1e7
     x, y = float(fields[8]), float(fields[9])
@@ -144,8 +204,11 @@ def _item(fields: list[str]) -> MissionItem:
         if positional:
             raise ValueError(f"latitude {x:g}, longitude {y:g} is out of range (-90..90, "
                              "-180..180 degrees)")
+    command = int(fields[3])
+    if seq == 0 and command == 0:
+        command = mav.MAV_CMD_NAV_WAYPOINT  # Mission Planner's home item (as MAVWPLoader)
     return MissionItem(
-        seq=int(fields[0]), current=int(fields[1]), frame=memory_frame(frame),
-        command=int(fields[3]), param1=float(fields[4]), param2=float(fields[5]),
+        seq=seq, current=int(fields[1]), frame=memory_frame(frame),
+        command=command, param1=float(fields[4]), param2=float(fields[5]),
         param3=float(fields[6]), param4=float(fields[7]), x=round(x * scale),
         y=round(y * scale), z=float(fields[10]), autocontinue=int(fields[11]))

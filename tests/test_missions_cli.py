@@ -98,7 +98,8 @@ def test_convert_problems(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert main(["convert", str(src), str(tmp_path / "out.kml")]) == 2
     _, err = capsys.readouterr()
     assert err.strip() == (f"{tmp_path / 'out.kml'}: unknown file type '.kml': the format is "
-                           "chosen by the extension, one of .toml, .waypoints, .plan")
+                           "chosen by the extension, one of .toml, .waypoints, .txt, .mission, "
+                           ".plan")
     assert main(["convert", str(tmp_path / "none.waypoints"), str(tmp_path / "x.toml")]) == 2
     assert "cannot read the file" in capsys.readouterr().err
     assert main(["convert", str(src), str(tmp_path / "x.toml"), "--phase", "1"]) == 2

@@ -133,8 +133,8 @@ def test_wpl_reader_accepts_what_mavwploader_accepts() -> None:
      "f:2: Z 'fifty' is not a number"),
     ("QGC WPL 110\n0\t0\t0\tx\t0\t0\t0\t0\t51.7\t-1.2\t56\t1\n",
      "f:2: COMMAND 'x' is not a whole number"),
-    ("QGC WPL 110\n1\t0\t0\t16\t0\t0\t0\t0\t51.7\t-1.2\t56\t1\n",
-     "f:2: INDEX 1 is out of order (expected 0)"),
+    ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t51.7\t-1.2\tinf\t1\n",
+     "f:2: Z 'inf' is not a finite number (nan may mark one unused)"),
     ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\tnan\t-1.2\t56\t1\n",
      "f:2: X (latitude) nan is not a finite number"),
     ("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t95.0\t-1.2\t56\t1\n",
@@ -203,7 +203,10 @@ def _doc(**mission: object) -> str:
     ("{", "f:1: not valid JSON: Expecting property name enclosed in double quotes"),
     ("[]", "f: a .plan file is a JSON object"),
     (json.dumps({"fileType": "Mission", "version": 1, "mission": {}}),
-     "f: fileType: fileType is 'Mission', expected 'Plan'"),
+     "f: fileType: a QGroundControl 3 .mission file (fileType 'Mission'), the format before "
+     ".plan: open it in QGroundControl and save it as a .plan"),
+    (json.dumps({**json.loads(_doc()), "geoFence": {"version": 1, "polygon": [[1, 2]]}}),
+     "f: geoFence.version: geoFence version 1 is the old format"),
     (_doc(version=3), "f: mission.version: mission.version 3 is not supported (expected 2)"),
     (_doc(plannedHomePosition=[51.7]), "f: mission.plannedHomePosition: plannedHomePosition "
                                        "must be [lat, lon, alt] numbers, got [51.7]"),
@@ -268,11 +271,16 @@ def test_save_picks_one_phase_and_refuses_invalid_plans(tmp_path: Path) -> None:
 
 def test_unknown_extension_and_unreadable_files(tmp_path: Path) -> None:
     with pytest.raises(PlanError) as info:
-        format_of("plan.txt")
-    assert str(info.value) == ("plan.txt: unknown file type '.txt': the format is chosen by "
-                               "the extension, one of .toml, .waypoints, .plan")
-    with pytest.raises(PlanError, match="cannot read the file: No such file or directory"):
+        format_of("plan.kml")
+    assert str(info.value) == ("plan.kml: unknown file type '.kml': the format is chosen by "
+                               "the extension, one of .toml, .waypoints, .txt, .mission, .plan")
+    assert [format_of(f"m{ext}") for ext in (".txt", ".mission", ".waypoints", ".TXT")] == [
+        "wpl"] * 4
+    with pytest.raises(PlanError) as info:
         load(tmp_path / "missing.toml")
+    assert str(info.value) == (f"{tmp_path / 'missing.toml'}: cannot read the file: there is "
+                               "no such file (a ready plan may be named instead: "
+                               "blackbox_search, bridge_inspection, pipeline_inspection, smoke)")
     binary = tmp_path / "b.toml"
     binary.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(PlanError, match="not UTF-8 text"):
@@ -290,12 +298,14 @@ def test_mission_file_problems_point_at_their_lines() -> None:
     assert [str(i) for i in info.value.errors] == [
         "d.waypoints:4: items[2]: depth 3.5 m is beyond the vehicle's 3 m limit (its "
         "max_depth_m: deeper, the firmware's AQUA_DEPTH_MAX failsafe surfaces it)"]
+    # a jump to itself: the vehicle stops the mission there
     jump = text.replace("2\t0\t3\t16\t0\t0\t0\t0\t51.7464\t-1.2585\t-3.5\t1",
-                        "2\t0\t2\t177\t1\t2\t0\t0\t0\t0\t0\t1")
+                        "2\t0\t2\t177\t2\t2\t0\t0\t0\t0\t0\t1")
     with pytest.raises(PlanError) as info:
         loads(jump, "wpl", source="d.waypoints")
-    assert str(info.value).startswith("d.waypoints:4: items[2]: MAV_CMD_DO_JUMP (177) has no "
-                                      "plan equivalent")
+    assert [str(i) for i in info.value.errors] == [
+        "d.waypoints:4: items[2]: a jump to items[1]: the phase's items are 0..2, and a jump "
+        "cannot go to itself; the vehicle stops the mission here"]
     plan_json = dumps_qgc_plan(mission_items_from_text(text))
     with pytest.raises(PlanError) as info:
         loads(plan_json, "qgc", source="d.plan")

@@ -354,7 +354,7 @@ def test_check_main_unknown_extension(capsys, tmp_path):
     path.write_text("hello", encoding="utf-8")
     assert check_main(str(path), False) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "unknown file type '.txt'" in err
+    assert err.count("\n") == 1 and "not a mission file: a .txt mission is QGC WPL 110" in err
 
 
 def test_dark_period_where():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from missions import (
@@ -9,8 +11,10 @@ from missions import (
     AUTO,
     NE,
     ChangeSpeed,
+    Command,
     Delay,
     Dive,
+    Jump,
     Land,
     LatLon,
     Loiter,
@@ -24,13 +28,16 @@ from missions import (
     StartMedium,
     Surface,
     Takeoff,
+    Vehicle,
     Waypoint,
+    check,
     load_ready,
     phase_from_items,
     phases_from_missions,
     plan_from_items,
     to_missions,
 )
+from missions.commands import planning_item
 from missions.translate import local_position
 from protocols.base import mavlink as mav
 from protocols.mission import MissionItem, validate_item
@@ -151,26 +158,35 @@ def _item(seq: int, command: int, z: float = 0.0, frame: int = REL, x: int = 517
 HOME = _item(0, mav.MAV_CMD_NAV_WAYPOINT, 56.0, frame=mav.MAV_FRAME_GLOBAL)
 
 
-def test_foreign_missions_import() -> None:
-    # Mission Planner style: relative frame 3 is fine, an absolute altitude is made relative,
-    # lat/lon 0,0 means "here"
+def test_foreign_missions_import_exactly() -> None:
+    # Mission Planner style: "here" (lat/lon 0, 0) items, an absolute altitude: no typed item
+    # says them exactly, so each is kept as a Command, and the rules read what it does
     items = [
         HOME,
         _item(1, mav.MAV_CMD_NAV_TAKEOFF, 5.0, x=0, y=0),
         _item(2, mav.MAV_CMD_NAV_WAYPOINT, 60.0, frame=mav.MAV_FRAME_GLOBAL, x=517464000),
         _item(3, mav.MAV_CMD_NAV_LOITER_TIME, 0.0, x=0, y=0, param1=5.0),
-        _item(4, mav.MAV_CMD_NAV_LAND, 0.0, x=0, y=0),
+        _item(4, mav.MAV_CMD_NAV_WAYPOINT, 4.0, x=517464100),  # a typed waypoint
+        _item(5, mav.MAV_CMD_NAV_LAND, 0.0, x=0, y=0),
     ]
     plan = plan_from_items(items, name="imported")
     phase = plan.phases[0]
     assert phase.medium is Medium.AERIAL
-    assert phase.items == (
+    assert [type(i).__name__ for i in phase.items] == ["Command", "Command", "Command",
+                                                       "Waypoint", "Command"]
+    assert phase.items[0] == Command(command=mav.MAV_CMD_NAV_TAKEOFF, frame=REL, z=5.0)
+    assert [planning_item(i, phase.medium, plan.home) for i in phase.items] == [
         Takeoff(alt_m=5.0),
         Waypoint(position=LatLon(51.7464, -1.2585), alt_m=4.0),
-        Loiter(time_s=5.0, alt_m=0.0),
+        Loiter(time_s=5.0),  # altitude 0: at the current height, as the executor loiters
+        Waypoint(position=LatLon(51.74641, -1.2585), alt_m=4.0),
         Land(),
-    )
+    ]
     assert plan.start is StartMedium.GROUND and plan.start_position is None
+    (mission,) = to_missions(plan)
+    assert [replace(i, current=0) for i in mission.items[1:]] == list(items[1:])
+    report = check(replace(plan, vehicles=(Vehicle(aerial_battery_mah=1000.0),)))
+    assert report.ok, report.issues
 
 
 def test_aquatic_missions_start_afloat_where_they_begin() -> None:
@@ -185,44 +201,61 @@ def test_aquatic_missions_start_afloat_where_they_begin() -> None:
     assert plan.phases[0].items[-1] == Surface(position=LatLon(51.74641, -1.2585))
 
 
-def test_items_without_a_plan_equivalent_are_all_listed() -> None:
+def test_every_command_converts_and_check_says_what_the_vehicle_does_with_it() -> None:
     items = [
         HOME,
-        _item(1, mav.MAV_CMD_DO_JUMP, param1=1.0, param2=3.0),
-        _item(2, mav.MAV_CMD_NAV_WAYPOINT, 5.0, frame=mav.MAV_FRAME_GLOBAL_TERRAIN_ALT),
-        _item(3, mav.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=-1.0),
-        _item(4, mav.MAV_CMD_NAV_DELAY, param1=-1.0, param2=12.0),
-        _item(5, mav.MAV_CMD_DO_SET_SERVO, param1=9.0),
+        _item(1, mav.MAV_CMD_NAV_TAKEOFF, 5.0, x=0, y=0),
+        _item(2, mav.MAV_CMD_DO_JUMP, frame=mav.MAV_FRAME_MISSION, x=0, y=0, param1=1.0,
+              param2=3.0),
+        _item(3, mav.MAV_CMD_NAV_WAYPOINT, 5.0, frame=mav.MAV_FRAME_GLOBAL_TERRAIN_ALT),
+        _item(4, mav.MAV_CMD_DO_CHANGE_SPEED, x=0, y=0, param1=1.0, param2=-1.0),
+        _item(5, mav.MAV_CMD_NAV_DELAY, x=0, y=0, param1=-1.0, param2=12.0),
+        _item(6, mav.MAV_CMD_DO_SET_SERVO, x=0, y=0, param1=9.0, param2=1500.0),
+        _item(7, mav.MAV_CMD_DO_GRIPPER, x=0, y=0, param1=1.0),
+        _item(8, mav.MAV_CMD_NAV_VTOL_TAKEOFF, 5.0, x=0, y=0),
+        _item(9, mav.MAV_CMD_DO_JUMP, x=0, y=0, param1=40.0, param2=1.0),
+        _item(10, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, x=0, y=0),
     ]
-    with pytest.raises(PlanError) as info:
-        phase_from_items(items, name="x", medium=Medium.AERIAL)
-    found = [str(i) for i in info.value.issues]
+    plan = plan_from_items(items)
+    phase = plan.phases[0]
+    assert phase.items[1] == Jump(to_item=0, repeat=3)  # seq 1 is the phase's item 0
+    assert isinstance(phase.items[8], Command)  # a jump to no item stays as it is
+    (mission,) = to_missions(plan)
+    assert [replace(i, current=0) for i in mission.items[1:]] == list(items[1:])
+    found = [str(i) for i in check(plan).issues if "battery" not in i.message
+             and "2.4 GHz" not in i.message]
     assert found == [
-        "items[1]: MAV_CMD_DO_JUMP (177) has no plan equivalent: the plan format (and this "
-        "vehicle) flies takeoff, waypoint, loiter, land, RTL, delay and speed changes; unroll "
-        "the jump into explicit items",
-        "items[2]: MAV_CMD_NAV_WAYPOINT (16) in frame MAV_FRAME_GLOBAL_TERRAIN_ALT: only "
-        "global frames with relative or absolute altitude are supported (the vehicle has no "
-        "terrain database, and local frames have no place here)",
-        "items[3]: MAV_CMD_DO_CHANGE_SPEED (178) with speed type 1 and speed -1 has no plan "
-        "equivalent (a plan changes a horizontal, climb or descent speed to a positive value)",
-        "items[4]: MAV_CMD_NAV_DELAY (93) until a time of day (param1 = -1) has no plan "
-        "equivalent: give a delay in seconds",
-        "items[5]: MAV_CMD_DO_SET_SERVO (183) has no plan equivalent: the plan format (and "
-        "this vehicle) flies takeoff, waypoint, loiter, land, RTL, delay and speed changes",
+        "phases[0].items[2]: NAV_WAYPOINT (16): frame GLOBAL_TERRAIN_ALT unsupported: the "
+        "vehicle refuses this item at upload",
+        "phases[0].items[4]: NAV_DELAY (93) until a time of day: the vehicle cannot wait for "
+        "one, so it stops the mission here (give param1, a delay in seconds)",
+        "phases[0].items[6]: warning: DO_GRIPPER (211): the vehicle does not run this "
+        "command: it skips it in flight, with a message",
+        "phases[0].items[7]: NAV_VTOL_TAKEOFF (84): the vehicle does not fly this navigation "
+        "command (it skips it in flight), so the mission would not go as written",
+        "phases[0].items[8]: DO_JUMP (177): jump target 40 is not an item of 0..10: the "
+        "vehicle refuses this item at upload",
     ]
+    # what MAVLink cannot hold at all stays a problem of the file: an aquatic waypoint above
+    # the surface is kept, and check says so
     above = [HOME, _item(1, mav.MAV_CMD_NAV_WAYPOINT, -1.0), _item(2, mav.MAV_CMD_NAV_WAYPOINT,
                                                                   2.0)]
-    with pytest.raises(PlanError, match="at 2 m above the surface in an aquatic mission"):
-        phase_from_items(above, name="x", medium=Medium.AQUATIC)
+    phase = phase_from_items(above, name="x", medium=Medium.AQUATIC)
+    assert isinstance(phase.items[1], Command)
     with pytest.raises(PlanError, match="the mission is empty"):
         plan_from_items([])
 
 
+def _speed(seq: int, kind: float, value: float, **kw: object) -> MissionItem:
+    fields = dict(frame=mav.MAV_FRAME_MISSION, x=0, y=0, param1=kind, param2=value,
+                  param3=-1.0)
+    fields.update(kw)  # type: ignore[arg-type]
+    return _item(seq, mav.MAV_CMD_DO_CHANGE_SPEED, **fields)  # type: ignore[arg-type]
+
+
 def test_leading_speeds_become_the_phase_speeds_only_in_order() -> None:
     speed = mav.MAV_CMD_DO_CHANGE_SPEED
-    items = [HOME, _item(1, speed, param1=2.0, param2=1.0), _item(2, speed, param1=1.0,
-                                                                  param2=2.0),
+    items = [HOME, _speed(1, 2.0, 1.0), _speed(2, 1.0, 2.0),
              _item(3, mav.MAV_CMD_NAV_TAKEOFF, 2.0)]
     phase = phase_from_items(items, name="x")
     # climb then horizontal: the horizontal one cannot go before it, so it stays an item
@@ -231,6 +264,21 @@ def test_leading_speeds_become_the_phase_speeds_only_in_order() -> None:
     (mission,) = to_missions(_plan(phase))
     assert [(i.command, i.param1, i.param2) for i in mission.items[1:4]] == [
         (speed, 2.0, 1.0), (speed, 1.0, 2.0), (mav.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0)]  # kept
+    # not as to_missions writes them (an airspeed, a throttle, another frame): kept as they
+    # are, as Commands
+    for odd in (_speed(1, 0.0, 2.0), _speed(1, 1.0, 2.0, param3=0.0),
+                _speed(1, 1.0, 2.0, frame=REL)):
+        plan = plan_from_items([HOME, odd, _item(2, mav.MAV_CMD_NAV_TAKEOFF, 2.0, x=0, y=0)])
+        assert plan.phases[0].speeds == Speeds()
+        assert isinstance(plan.phases[0].items[0], Command)
+        assert replace(to_missions(plan)[0].items[1], current=0) == odd
+    # a jump's target is never absorbed into the phase's speeds
+    looped = plan_from_items([HOME, _speed(1, 1.0, 2.0),
+                              _item(2, mav.MAV_CMD_NAV_TAKEOFF, 2.0, x=0, y=0),
+                              _item(3, mav.MAV_CMD_DO_JUMP, frame=mav.MAV_FRAME_MISSION, x=0,
+                                    y=0, param1=1.0, param2=1.0)])
+    assert looped.phases[0].speeds == Speeds()
+    assert looped.phases[0].items[2] == Jump(to_item=0, repeat=1)
 
 
 def test_a_phase_naming_a_missing_vehicle_cannot_be_translated() -> None:
