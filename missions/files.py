@@ -119,7 +119,8 @@ def _read(path: str | Path) -> str:
         if big is not None:
             raise big
         # as bytes: the line ends are kept as the file has them (a CRLF file is said once)
-        return Path(path).read_bytes().decode("utf-8")
+        # (and a byte-order mark, which Windows editors write, dropped)
+        return Path(path).read_bytes().decode("utf-8").removeprefix("\ufeff")
     except UnicodeDecodeError as exc:
         raise PlanError([Issue(f"cannot read the file: not UTF-8 text ({exc.reason} at byte "
                                f"{exc.start})", source=source)]) from None
@@ -193,6 +194,7 @@ def reads(text: str, fmt: str, *, source: str | None = None, medium: Medium | No
     elif fmt == "qgc":
         doc = loads_qgc_document(text, source, local=local)
         items, fence, rally = doc.items, doc.fence, doc.rally
+        said += doc.warnings
         locate = _json_locator(source)
     else:
         raise ValueError(f"unknown format {fmt!r}")

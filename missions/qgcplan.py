@@ -36,7 +36,7 @@ import numpy as np
 
 from firmware_sim.geo import Home, HomeError
 from missions.commands import xy_scale
-from missions.errors import Issue, PathKey, PlanError
+from missions.errors import Issue, PathKey, PlanError, Severity
 from missions.limits import brief, json_too_deep, too_big, too_deep
 from missions.model import (
     Fence,
@@ -164,6 +164,7 @@ class QgcPlanFile:
     items: tuple[MissionItem, ...]
     fence: Fence | None
     rally: tuple[RallyPoint, ...]
+    warnings: tuple[Issue, ...] = ()
 
 
 def loads_qgc_plan(text: str, source: str | None = None) -> tuple[MissionItem, ...]:
@@ -237,6 +238,7 @@ def loads_qgc_document(text: str, source: str | None = None, *,
             items.append(MissionItem(seq=0, frame=mav.MAV_FRAME_GLOBAL,
                                      command=mav.MAV_CMD_NAV_WAYPOINT, x=round(home[0] * 1e7),
                                      y=round(home[1] * 1e7), z=float(home[2])))
+    warnings: list[Issue] = []
     jump_ids: dict[int, int] = {}  # doJumpId -> seq
     ids_complete = True
     jumps: list[tuple[int, PathKey]] = []
@@ -258,11 +260,13 @@ def loads_qgc_document(text: str, source: str | None = None, *,
         for at, path in jumps:
             item = items[at]
             target = item.param1
-            seq = jump_ids.get(int(target)) if math.isfinite(target) and \
-                target == int(target) else None
+            whole = math.isfinite(target) and target == int(target)
+            seq = 0 if whole and target == 0 else jump_ids.get(int(target)) if whole else None
             if seq is None:
-                bad((*path, "params"), f"this DO_JUMP goes to doJumpId {target:g}, which no item "
-                                       "has (QGroundControl refuses the file too)")
+                warnings.append(Issue(f"this DO_JUMP goes to doJumpId {target:g}, which no "
+                                      "item has (QGroundControl refuses the file): kept as the "
+                                      f"seq {target:g}", (*path, "params"), source=source,
+                                      severity=Severity.WARNING))
                 continue
             items[at] = replace(item, param1=float(seq))
     plan_home = None
@@ -276,7 +280,7 @@ def loads_qgc_document(text: str, source: str | None = None, *,
     rally = _rally_points(doc.get("rallyPoints"), place, plan_home, bad)
     if problems:
         raise PlanError(problems)
-    return QgcPlanFile(tuple(items), fence, rally)
+    return QgcPlanFile(tuple(items), fence, rally, tuple(warnings))
 
 
 Placer = Callable[[float, float], Position]
@@ -497,7 +501,7 @@ def _simple_item(raw: Any, seq: int, path: PathKey, bad: Any) -> MissionItem | N
     frame = memory_frame(raw["frame"])
     command = raw["command"]
     lat, lon = p[4], p[5]
-    if command in _POSITIONAL:
+    if command in _POSITIONAL and xy_scale(frame) == 1e7:  # (a local frame's are metres)
         if not (math.isfinite(lat) and math.isfinite(lon)):
             bad((*path, "params"), f"latitude {lat}, longitude {lon}: a position must be "
                                    "finite numbers")

@@ -842,10 +842,7 @@ def _phase(t: _Table, index: int) -> Phase | None:
         return None
     tables = t.tables("items", required=True)
     items: list[Item] = []
-    ok = tables is not None
-    if tables is not None and not tables:
-        t.error("items", "a phase needs at least one item")
-        ok = False
+    ok = tables is not None  # (no items at all: check's rule, so a converted file reads back)
     for it in tables or []:
         item = _item(it)
         if item is None:

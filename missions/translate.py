@@ -46,6 +46,7 @@ from missions.errors import Issue, PathKey, PlanError
 from missions.estimate import Point, estimate
 from missions.geometry import WorldView, build_world
 from missions.model import (
+    MAX_OFFSET_M,
     NE,
     ChangeSpeed,
     Command,
@@ -266,12 +267,16 @@ def infer_medium(items: Sequence[MissionItem], home: Home | None = None) -> Medi
     return Medium.AQUATIC if deep and not aerial else Medium.AERIAL
 
 
+_MAX_HEIGHT_M = 10_000.0  # the TOML form's altitude range (depths go to 11 000 m)
+_MAX_TIME_S = 86_400.0  # ... and its times'
+
+
 def _canonical_speed(mi: MissionItem) -> str | None:
     """The speed key of a DO_CHANGE_SPEED written as to_missions writes one, else None."""
     if not (mi.command == mav.MAV_CMD_DO_CHANGE_SPEED and mi.frame == CMD_FRAME
             and mi.param3 == -1.0 and mi.param4 == 0.0 and mi.x == 0 and mi.y == 0
             and mi.z == 0.0 and mi.autocontinue == 1 and math.isfinite(mi.param2)
-            and mi.param2 > 0 and math.isfinite(mi.param1)):
+            and 0 < mi.param2 <= 100.0 and math.isfinite(mi.param1)):
         return None
     return _SPEED_KEY.get(int(mi.param1)) if mi.param1 == int(mi.param1) else None
 
@@ -369,6 +374,15 @@ def _typed(mi: MissionItem, medium: Medium, home: Home,
                 and math.isfinite(mi.param1) and mi.param1 >= 0):
             return None
     z, here = mi.z, (mi.x, mi.y)
+    # only values the TOML form takes back (a plan's altitudes, depths, times and offsets
+    # have ranges): a file's other values stay in a Command
+    if cmd in _TYPED_POSITIONAL or cmd == mav.MAV_CMD_NAV_DELAY:
+        up = z if medium is Medium.AERIAL or cmd in _AERIAL_ONLY else 0.0 - z
+        if not (0.0 <= up <= _MAX_HEIGHT_M and mi.param1 <= _MAX_TIME_S):
+            return None
+        where = position(mi)
+        if isinstance(where, NE) and max(abs(where.north_m), abs(where.east_m)) > MAX_OFFSET_M:
+            return None
     if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
         key = _canonical_speed(mi)
         return None if key is None else ChangeSpeed(**{key: mi.param2})
