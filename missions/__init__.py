@@ -5,10 +5,12 @@ where the vehicle starts, the world (water type and region), the ground antennas
 constraints and ordered phases, each aerial or aquatic, each one MAVLink mission. The format
 and its rules are documented in docs/missions.md.
 
-- ``load(path)`` / ``validate(path)``: read a .toml, .waypoints (QGC WPL 110) or .plan
-  (QGroundControl) file into a valid plan (``validate`` also returns warnings and the time and
-  battery estimate), or raise one ``PlanError`` listing every problem, each located by file
-  and line or by phase and item.
+- ``load(path)`` / ``validate(path)``: read a TOML plan, a QGC WPL 110 file (.waypoints,
+  .txt, .mission) or a QGroundControl .plan (the format by the file's content) into a valid
+  plan (``validate`` also returns warnings and the time and battery estimate), or raise one
+  ``PlanError`` listing every problem, each located by file and line or by phase and item;
+  ``read(path)`` reports the planning rules' errors instead of raising them. ``vehicle=``
+  states the packs (``missions.vehicles``).
 - ``check(plan)``: the same rules for a plan built in code, returning a ``Report``.
 - ``estimate(plan)``: the path, timing and battery use of each phase and item.
 - ``to_missions(plan)``: each phase as the MAVLink items (``protocols.mission.MissionItem``,
@@ -17,7 +19,8 @@ and its rules are documented in docs/missions.md.
 - ``fence_items(plan)`` / ``rally_items(plan)`` / ``fence_params(plan)``: the plan's geofence
   and rally points as ArduPilot's FENCE and RALLY item lists and FENCE_* parameters;
   ``fence_from_items`` / ``rally_from_items`` go back (``missions.fence``).
-- ``save(plan, path)`` / ``convert(src, dst)`` / ``dumps_toml``: writing.
+- ``save(plan, path)`` / ``convert(src, dst)`` / ``convert_file`` / ``dumps_toml``: writing;
+  convert writes whatever it can translate, the planning problems as ``Conversion.issues``.
 - ``ready_plans()`` / ``load_ready(name)``: the paper's applications, shipped in
   ``missions/plans/``.
 

@@ -22,6 +22,8 @@ and the aquatic one in AQUA_AUTO and each is uploaded on its own:
 | rtl | NAV_RETURN_TO_LAUNCH | all 0 |
 | speed | DO_CHANGE_SPEED | p1 = type, p2 = m/s, p3 = -1 (throttle unchanged) |
 | delay | NAV_DELAY | p1 = time_s, p2..p4 = -1 (no time of day) |
+| jump | DO_JUMP in its frame | p1 = the seq of item to_item, p2 = repeat |
+| command | the MAVLink item as it is | (a file's item no typed item says) |
 
 Positions the plan leaves implicit ("here") are written out: the vehicle's position from
 ``missions.estimate``, so every item is explicit and any executor flies it the same way.
@@ -31,6 +33,11 @@ inspect as loiter; a depth waypoint straight below the previous position as dive
 depth-0 waypoint ending an aquatic mission as surface; leading speed items as the phase's
 speeds. Items at latitude and longitude 0, 0 mean "here" (ArduPilot's convention), so come
 back without a position. ``to_items(phase_from_items(items))`` gives the items back exactly.
+
+From a mission file (``plan_from_items``, ``phases_from_missions``) every item is kept: an
+item becomes a typed one only where translating that back gives the item exactly
+(``keep_exact``), a DO_JUMP to an item of the phase a ``Jump``, and the rest ``Command``s,
+so any file converts to a plan and back without loss.
 """
 
 from __future__ import annotations
@@ -417,8 +424,13 @@ def _typed(mi: MissionItem, medium: Medium, home: Home,
 
 
 def _same(a: MissionItem, b: MissionItem) -> bool:
-    """The same item, whatever its seq and current flag."""
-    return replace(a, seq=b.seq, current=b.current) == b
+    """The same item, whatever its seq and current flag (NaN equal to NaN, as in
+    MissionItem's own equality)."""
+    def key(i: MissionItem) -> tuple[object, ...]:
+        return (i.frame, i.command, i.autocontinue, i.x, i.y, i.mission_type,
+                *(("nan" if math.isnan(v) else v)
+                  for v in (i.param1, i.param2, i.param3, i.param4, i.z)))
+    return key(a) == key(b)
 
 
 def keep_exact(plan: Plan, missions: Sequence[Sequence[MissionItem]]) -> Plan:

@@ -9,9 +9,10 @@ MISSION_ITEM_INT. One file holds one mission, so one phase.
 Writing: x and y with 8 decimals (so degE7 comes back exactly), parameters and z in the
 shortest form that gives the same float32 back; relative-altitude items in
 MAV_FRAME_GLOBAL_RELATIVE_ALT (3), the frame MAVProxy and QGroundControl write in files.
-Reading: what MAVWPLoader reads (any whitespace between fields, ``#`` comment lines, blank
-lines), frame 3 back to the in-memory MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (6), and every bad
-line reported with its line number.
+Reading: what MAVWPLoader reads, as it reads it (any whitespace between fields, ``#`` comment
+lines, blank lines, CRLF; the items numbered in file order whatever the INDEX column says, a
+gap in it one warning), frame 3 back to the in-memory MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (6),
+and every bad line reported with its line number, one problem per line.
 """
 
 from __future__ import annotations
