@@ -5,10 +5,12 @@ where the vehicle starts, the world (water type and region), the ground antennas
 constraints and ordered phases, each aerial or aquatic, each one MAVLink mission. The format
 and its rules are documented in docs/missions.md.
 
-- ``load(path)`` / ``validate(path)``: read a .toml, .waypoints (QGC WPL 110) or .plan
-  (QGroundControl) file into a valid plan (``validate`` also returns warnings and the time and
-  battery estimate), or raise one ``PlanError`` listing every problem, each located by file
-  and line or by phase and item.
+- ``load(path)`` / ``validate(path)``: read a TOML plan, a QGC WPL 110 file (.waypoints,
+  .txt, .mission) or a QGroundControl .plan (the format by the file's content) into a valid
+  plan (``validate`` also returns warnings and the time and battery estimate), or raise one
+  ``PlanError`` listing every problem, each located by file and line or by phase and item;
+  ``read(path)`` reports the planning rules' errors instead of raising them. ``vehicle=``
+  states the packs (``missions.vehicles``).
 - ``check(plan)``: the same rules for a plan built in code, returning a ``Report``.
 - ``estimate(plan)``: the path, timing and battery use of each phase and item.
 - ``to_missions(plan)``: each phase as the MAVLink items (``protocols.mission.MissionItem``,
@@ -17,7 +19,8 @@ and its rules are documented in docs/missions.md.
 - ``fence_items(plan)`` / ``rally_items(plan)`` / ``fence_params(plan)``: the plan's geofence
   and rally points as ArduPilot's FENCE and RALLY item lists and FENCE_* parameters;
   ``fence_from_items`` / ``rally_from_items`` go back (``missions.fence``).
-- ``save(plan, path)`` / ``convert(src, dst)`` / ``dumps_toml``: writing.
+- ``save(plan, path)`` / ``convert(src, dst)`` / ``convert_file`` / ``dumps_toml``: writing;
+  convert writes whatever it can translate, the planning problems as ``Conversion.issues``.
 - ``ready_plans()`` / ``load_ready(name)``: the paper's applications, shipped in
   ``missions/plans/``.
 
@@ -34,12 +37,27 @@ from missions.fence import (
     rally_from_items,
     rally_items,
 )
-from missions.files import convert, format_of, load, loads, mission_items, save, validate
+from missions.files import (
+    Conversion,
+    WriteError,
+    convert,
+    convert_file,
+    format_of,
+    load,
+    loads,
+    mission_items,
+    read,
+    reads,
+    save,
+    sniff,
+    validate,
+)
 from missions.model import (
     NE,
     Antenna,
     Band,
     ChangeSpeed,
+    Command,
     Constraints,
     Delay,
     Dive,
@@ -48,6 +66,7 @@ from missions.model import (
     FenceCircle,
     FencePolygon,
     Item,
+    Jump,
     Land,
     LatLon,
     Loiter,
@@ -67,7 +86,7 @@ from missions.model import (
     World,
 )
 from missions.qgcplan import QgcPlanFile, dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
-from missions.ready import load_ready, ready_plans
+from missions.ready import load_ready, ready_plans, resolve_plan
 from missions.tomlio import dumps_toml, loads_toml
 from missions.translate import (
     AQUA_AUTO,
@@ -78,7 +97,13 @@ from missions.translate import (
     plan_from_items,
     to_missions,
 )
-from missions.wpl import dumps_wpl, loads_wpl
+from missions.vehicles import (
+    VehicleOptions,
+    add_vehicle_options,
+    load_vehicle_file,
+    vehicle_options,
+)
+from missions.wpl import WplFile, dumps_wpl, loads_wpl, read_wpl
 
 __all__ = [
     "AQUA_AUTO",
@@ -88,7 +113,9 @@ __all__ = [
     "Antenna",
     "Band",
     "ChangeSpeed",
+    "Command",
     "Constraints",
+    "Conversion",
     "Delay",
     "Dive",
     "Fence",
@@ -97,6 +124,7 @@ __all__ = [
     "FencePolygon",
     "Issue",
     "Item",
+    "Jump",
     "Land",
     "LatLon",
     "Loiter",
@@ -118,11 +146,16 @@ __all__ = [
     "Surface",
     "Takeoff",
     "Vehicle",
+    "VehicleOptions",
     "Waypoint",
     "World",
+    "WplFile",
+    "WriteError",
+    "add_vehicle_options",
     "battery_model",
     "check",
     "convert",
+    "convert_file",
     "dumps_qgc_plan",
     "dumps_toml",
     "dumps_wpl",
@@ -133,6 +166,7 @@ __all__ = [
     "format_of",
     "load",
     "load_ready",
+    "load_vehicle_file",
     "loads",
     "loads_qgc_document",
     "loads_qgc_plan",
@@ -144,8 +178,14 @@ __all__ = [
     "plan_from_items",
     "rally_from_items",
     "rally_items",
+    "read",
+    "read_wpl",
+    "reads",
     "ready_plans",
+    "resolve_plan",
     "save",
+    "sniff",
     "to_missions",
     "validate",
+    "vehicle_options",
 ]
