@@ -156,7 +156,9 @@ def _plan_world(arg: str, water: str | None):
         why = "is a directory" if path.is_dir() else "no such file"
         return None, None, {}, f"{why}, nor a ready plan ({', '.join(ready_plans())})"
     try:
-        plan = missions.load(path)
+        # read, not checked as a flight: a world is wanted from the file, and a mission over
+        # its battery budget still names a place (its planning problems are the GCS's)
+        plan = missions.read(path).plan
     except missions.PlanError as exc:
         return None, None, {}, str(exc).splitlines()[0]
     except ValueError as exc:

@@ -2,8 +2,8 @@
 
     amphib-gcs fly PLAN [--instance I] [--out DIR] [--resume] [--json]
     amphib-gcs fly PLAN --lockstep [--seed N] [--out DIR] [--param NAME=VALUE] [--gps TYPE]
-    amphib-gcs upload FILE [--phase N]        .toml (one phase), .waypoints or .plan
-    amphib-gcs download FILE                  .waypoints or .plan, by extension
+    amphib-gcs upload FILE [--phase N]        .toml (one phase), WPL (.waypoints, .txt) or .plan
+    amphib-gcs download FILE                  WPL (.waypoints, .txt, .mission) or .plan
     amphib-gcs params [NAME ...] [--json]     the vehicle's parameters
     amphib-gcs status [--json]
     amphib-gcs check PLAN [--json]            comms-aware prediction, no vehicle needed
@@ -151,8 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
     lock.add_argument("--gps", default=None, metavar="TYPE",
                       help="the vehicle's GPS receiver: m8 (default) or rtk (as amphib-sitl)")
     _connection_options(f)
-    u = sub.add_parser("upload", help="upload a mission (.waypoints, .plan, or a .toml phase)")
-    u.add_argument("file", help="a .waypoints, .plan or .toml file, or a ready plan's name")
+    u = sub.add_parser("upload",
+                       help="upload a mission (WPL .waypoints/.txt, .plan, or a .toml phase)")
+    u.add_argument("file", help="a WPL (.waypoints, .txt, .mission), .plan or .toml file (read "
+                   "by its content), or a ready plan's name")
     u.add_argument("--phase", type=int, default=0, help="the .toml plan's phase (default 0)")
     _connection_options(u)
     d = sub.add_parser("download", help="download the vehicle's mission to a file")
@@ -170,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="predict a plan: links per leg, dark periods, energy")
     c.add_argument("plan", help="a plan file, or a ready plan's name")
     c.add_argument("--json", action="store_true")
+    from missions.vehicles import add_vehicle_options
+    add_vehicle_options(c)  # the packs for a third-party mission (it says nothing of them)
     for p in (f, u, d, pa, s, c):
         _verbosity_options(p)
     pl = sub.add_parser("plot", help="plot tlogs: altitude/depth, links, modes, track",
@@ -446,8 +450,13 @@ def _upload(args: argparse.Namespace) -> int:
     import missions
     arg = str(args.file)
     try:
-        fmt = missions.format_of(Path(arg))
+        # a file there is read by its content (a TOML plan named .txt is still a plan);
+        # otherwise the name decides, and a ready plan's name is a .toml
+        fmt = missions.file_format(arg) if Path(arg).is_file() else missions.format_of(
+            Path(arg))
     except ValueError as exc:
+        if Path(arg).is_file():  # there, but unreadable or no format's
+            raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
         if Path(arg).suffix:  # a file of a kind we do not read
             raise UsageError(f"amphib-gcs: {arg}: no such file" if not Path(arg).exists()
                              else f"amphib-gcs: {exc}") from None
@@ -491,7 +500,8 @@ def _download(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(f"amphib-gcs: {exc}") from None
     if fmt not in ("wpl", "qgc"):
-        raise UsageError(f"amphib-gcs: {path}: download writes .waypoints or .plan")
+        raise UsageError(f"amphib-gcs: {path}: download writes WPL (.waypoints, .txt, "
+                         ".mission) or .plan")
     if not path.parent.is_dir():
         raise UsageError(f"amphib-gcs: {path}: no such directory {path.parent}")
 
@@ -558,8 +568,13 @@ def _status(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from missions import PlanError, vehicle_options
     from missions.predict import check_main
-    return check_main(str(_plan_path(args.plan)), args.json)
+    try:
+        vehicle = vehicle_options(args)
+    except PlanError as exc:
+        raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+    return check_main(str(_plan_path(args.plan)), args.json, vehicle=vehicle)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -45,8 +45,8 @@ from missions.vehicles import VehicleOptions
 from missions.wpl import dumps_wpl, read_wpl
 from protocols.mission import MissionItem
 
-__all__ = ["FORMATS", "Conversion", "WriteError", "convert", "convert_file", "format_of",
-           "load", "loads", "read", "reads", "save", "sniff", "validate"]
+__all__ = ["FORMATS", "Conversion", "WriteError", "convert", "convert_file", "file_format",
+           "format_of", "load", "loads", "read", "reads", "save", "sniff", "validate"]
 
 FORMATS = {".toml": "toml", ".waypoints": "wpl", ".txt": "wpl", ".mission": "wpl",
            ".plan": "qgc"}
@@ -377,6 +377,12 @@ def convert(source: str | Path, target: str | Path, *, phase: int | None = None,
     """``convert_file``'s files written (its planning problems dropped)."""
     return convert_file(source, target, phase=phase, medium=medium, local=local,
                         vehicle=vehicle).written
+
+
+def file_format(path: str | Path) -> str:
+    """The format of the file at ``path`` by its content ("toml", "wpl" or "qgc"), as ``read``
+    decides it; PlanError if it cannot be read or is no format's."""
+    return sniff(_read(path), path)[0]
 
 
 def mission_items(path: str | Path) -> tuple[MissionItem, ...]:

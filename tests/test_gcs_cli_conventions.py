@@ -49,7 +49,7 @@ MISTAKES = [
     (("upload", "x.kml"), 2, "x.kml: no such file"),
     (("upload", "{bad}"), 2, "alt_m"),
     (("upload", "smoke", "--phase", "7"), 2, "no phase 7 (the plan has 3: 0..2)"),
-    (("download", "mission.txt"), 2, "unknown file type '.txt'"),
+    (("download", "mission.kml"), 2, "unknown file type '.kml'"),
     (("download", "{tmp}/no/such/dir/m.waypoints"), 2, "no such directory"),
     (("params", "--timeout", "x"), 2, "argument --timeout: invalid float value: 'x'"),
     (("status", "--listen", "x"), 2, "argument --listen: invalid float value: 'x'"),

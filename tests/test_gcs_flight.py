@@ -160,7 +160,7 @@ def _gcs(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
     (("fly", str(SMOKE), "--links", "3g"), 2, "unknown link '3g'"),
     (("fly", str(SMOKE), "--heartbeat-hz", "0"), 2, "--heartbeat-hz 0: must be above 0"),
     (("upload", "x.kml"), 2, "x.kml: no such file"),
-    (("download", "mission.txt"), 2, "mission.txt"),
+    (("download", "mission.kml"), 2, "mission.kml"),
     (("frobnicate",), 2, "invalid choice"),
 ])
 def test_cli_mistakes_are_one_line(args: tuple[str, ...], code: int, says: str) -> None:
