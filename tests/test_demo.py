@@ -15,7 +15,10 @@ import pytest
 @pytest.mark.timeout(240)
 def test_make_demo_flies_the_bridge_plan_to_the_end(tmp_path: Path):
     out = tmp_path / "demo-out"
-    done = subprocess.run([sys.executable, "-m", "gcs.demo", "--out", str(out)],
+    # at 20x rather than the default 10x: the same flight (the ground station runs on the
+    # vehicle's clock), in half the wall time where the machine keeps up
+    done = subprocess.run([sys.executable, "-m", "gcs.demo", "--out", str(out), "--speedup",
+                           "20"],
                           capture_output=True, text=True, timeout=220)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
