@@ -532,7 +532,9 @@ def _command_rules(given: Plan, plan: Plan, out: _Issues) -> frozenset[tuple[int
                         continue
                     what = (f"the firmware caps it to {_g(hi)} m/s" if value > hi else
                             "the firmware refuses it and keeps the speed it had")
-                    out.error(path, None, f"{name}: {_g(value)} m/s is outside the vehicle's "
+                    # a warning: the vehicle flies the mission all the same (as ArduPilot caps
+                    # a DO_CHANGE_SPEED to what the frame can do), only not as timed
+                    out.warn(path, None, f"{name}: {_g(value)} m/s is outside the vehicle's "
                                           f"{phase.medium.value} range {_g(lo)}..{_g(hi)} m/s "
                                           f"({param}): {what}, so the mission would not be "
                                           "flown as timed")

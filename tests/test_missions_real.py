@@ -116,3 +116,13 @@ def test_what_the_files_are_read_as() -> None:
     jump = read(DATA / "plane_takeoff_pitch_jump.txt", vehicle=PACK)
     loops = [leg for leg in jump.estimate.phases[0].legs if leg.kind == "jump"]
     assert len(loops) == 1 and loops[0].duration_s > 1000  # twice round the 2 km box
+
+
+def test_a_speed_the_firmware_caps_is_a_warning_not_a_refusal() -> None:
+    # ArduPilot's autotest asks for 4-16 m/s; the vehicle flies the mission at its 3 m/s
+    # WPNAV_SPEED cap, so validate says so and passes it (with a pack big enough for it)
+    path = DATA / "copter_change_speed.txt"
+    report = read(path, vehicle=VehicleOptions(all_aerial_mah=10_000.0))
+    assert report.ok, report.errors
+    capped = [w for w in report.warnings if "the firmware caps it to 3 m/s" in w.message]
+    assert len(capped) == 4 and all(w.line is not None for w in capped)
