@@ -68,6 +68,9 @@ def _world(args: argparse.Namespace) -> World:
     try:
         return World(fluid=fluid(args.water))
     except UnknownFluidError as exc:
+        if str(args.water).strip().lower() == NO_WATER:  # the vehicle's option, not ours
+            raise UsageError([f"--water none: {args.command}'s scenarios are in water; "
+                              "none (dry land) is for running the vehicle"]) from None
         raise UsageError([str(exc)]) from None
 
 

@@ -64,7 +64,7 @@ BAD = [
     (["model-report", "--json=yes"], "model-report: argument --json: ignored explicit argument"),
     (["control-report", "--water", "lava"], "unknown water type 'lava'"),
     (["control-report", "--param", "nope=1"], "parameter nope: unknown name"),
-    (["demo", "--water", "none"], "unknown water type 'none'"),
+    (["demo", "--water", "none"], "demo's scenarios are in water"),
     (["demo", "--param", "mass_kg=heavy"], "mass_kg"),
 ]
 
