@@ -150,6 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="override a vehicle parameter (as amphib-sitl --param); repeatable")
     lock.add_argument("--gps", default=None, metavar="TYPE",
                       help="the vehicle's GPS receiver: m8 (default) or rtk (as amphib-sitl)")
+    from missions.vehicles import add_vehicle_options
+    add_vehicle_options(f)  # a third-party mission's packs (as the vehicle has them fitted)
     _connection_options(f)
     u = sub.add_parser("upload",
                        help="upload a mission (WPL .waypoints/.txt, .plan, or a .toml phase)")
@@ -172,7 +174,6 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="predict a plan: links per leg, dark periods, energy")
     c.add_argument("plan", help="a plan file, or a ready plan's name")
     c.add_argument("--json", action="store_true")
-    from missions.vehicles import add_vehicle_options
     add_vehicle_options(c)  # the packs for a third-party mission (it says nothing of them)
     for p in (f, u, d, pa, s, c):
         _verbosity_options(p)
@@ -228,14 +229,26 @@ def _plan_path(arg: str | Path) -> Path:
     return path
 
 
-def _load_plan(arg: str | Path) -> Any:
-    """The plan ``arg`` names, loaded and checked: UsageError (exit 2) if it cannot be."""
+def _plan_problems(exc: Any) -> UsageError:
+    """A PlanError as the command line says it: one line per problem, each naming its file
+    and line (``FILE:LINE: WHERE: what``), as ``check`` and ``python -m missions`` print them;
+    never a cascade joined into one line."""
+    issues = getattr(exc, "issues", None)
+    if not issues:
+        return UsageError(f"amphib-gcs: {exc}")
+    return UsageError("\n".join(str(issue) for issue in issues))
+
+
+def _load_plan(arg: str | Path, args: argparse.Namespace | None = None) -> Any:
+    """The plan ``arg`` names, loaded and checked: UsageError (exit 2) if it cannot be.
+    ``args``: a command line's --aerial-mah, --aquatic-mah, --vehicle, if it has them."""
     import missions
     path = _plan_path(arg)
     try:
-        return missions.load(path)
+        vehicle = missions.vehicle_options(args) if args is not None else None
+        return missions.load(path, vehicle=vehicle)
     except missions.PlanError as exc:
-        raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+        raise _plan_problems(exc) from None
     except (ValueError, OSError) as exc:
         raise UsageError(f"amphib-gcs: {path}: {exc}") from None
 
@@ -249,7 +262,7 @@ def _fly(args: argparse.Namespace) -> int:
             raise UsageError(f"amphib-gcs: {option} applies to --lockstep (a SITL you started "
                              "has its own amphib-sitl options)")
     from gcs.sequencer import Sequencer
-    plan = _load_plan(args.plan)
+    plan = _load_plan(args.plan, args)
     _links(args)  # usage mistakes first, before anything is opened
     _signing_key(args)
     if not args.home_tolerance >= 0:
@@ -343,7 +356,7 @@ def _fly_lockstep(args: argparse.Namespace) -> int:
                              "lipo_capacity_mah=3000")
         params[name.strip()] = value.strip()
     try:
-        plan = _load_plan(args.plan)
+        plan = _load_plan(args.plan, args)
         seed = 0 if args.seed is None else args.seed
         config = lockstep.config_for_plan(plan, seed=seed, sysid=args.sysid, params=params,
                                           gps=(args.gps or "m8").strip().lower())
@@ -456,7 +469,7 @@ def _upload(args: argparse.Namespace) -> int:
             Path(arg))
     except ValueError as exc:
         if Path(arg).is_file():  # there, but unreadable or no format's
-            raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+            raise _plan_problems(exc) from None
         if Path(arg).suffix:  # a file of a kind we do not read
             raise UsageError(f"amphib-gcs: {arg}: no such file" if not Path(arg).exists()
                              else f"amphib-gcs: {exc}") from None
@@ -476,7 +489,7 @@ def _upload(args: argparse.Namespace) -> int:
                 raise UsageError(f"amphib-gcs: {path}: no such file")
             items = missions.mission_items(path)
     except missions.PlanError as exc:
-        raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+        raise _plan_problems(exc) from None
     except (ValueError, OSError) as exc:
         raise UsageError(f"amphib-gcs: {path}: {exc}") from None
 
@@ -573,7 +586,7 @@ def _check(args: argparse.Namespace) -> int:
     try:
         vehicle = vehicle_options(args)
     except PlanError as exc:
-        raise UsageError("amphib-gcs: " + str(exc).replace("\n", "; ")) from None
+        raise _plan_problems(exc) from None
     return check_main(str(_plan_path(args.plan)), args.json, vehicle=vehicle)
 
 

@@ -43,3 +43,17 @@ def test_a_plan_named_txt_is_read_as_the_plan_it_is(tmp_path: Path,
 def test_a_mission_over_its_budget_is_still_a_world():
     world, home, _antennas, why = _plan_world(str(LOITER), None)
     assert why is None and world is not None and home is not None
+
+
+HOP = REAL / "mission_planner_hop_crlf.waypoints"  # Mission Planner style: CRLF, 37 s of flight
+
+
+def test_fly_a_third_party_mission_with_its_pack_stated(capsys: pytest.CaptureFixture[str]):
+    assert main(["fly", str(HOP), "--lockstep", "--no-zenoh", "-q"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    # each problem on its own line, located, the warning apart: not one joined line
+    assert len(err) == 2
+    assert err[0].startswith(f"{HOP}: phases[0]: battery budget exceeded")
+    assert err[1].startswith(f"{HOP}:1: warning: the file has Windows (CRLF) line ends")
+    assert main(["fly", str(HOP), "--lockstep", "--no-zenoh", "-q", "--aerial-mah", "1500"]) == 0
+    assert "completed" in capsys.readouterr().out
