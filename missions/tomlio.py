@@ -364,21 +364,33 @@ def _vehicle(t: _Table, index: int) -> Vehicle | None:
     return Vehicle(*values)
 
 
-def loads_vehicle(text: str, source: str | None = None) -> dict[str, Any]:
-    """The keys a vehicle file's ``[vehicle]`` table gives (``missions.vehicles``), read as
-    a plan's are (units, ranges, unknown keys); PlanError listing every problem, each
-    located by line."""
+def _parse(text: str, source: str | None) -> tuple[Any, dict[str, Any]]:
+    """``(scanned lines, the TOML document)``; PlanError, located where it can be, if the
+    text is not TOML a plan or a vehicle file can be read from."""
+    # The scan first: tomllib recurses on nesting, and a note of a thousand nested arrays
+    # would exhaust the stack before it said anything.
     lines, deep = scan(text, MAX_NESTING)
     if deep is not None:
         raise too_deep(deep[0], deep[1], source)
     try:
-        data = tomllib.loads(text)
+        return lines, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = _TOML_LINE.search(str(exc))
         raise PlanError([Issue(f"not valid TOML: {exc}", line=int(m.group(1)) if m else None,
                                source=source)]) from None
-    except (ValueError, RecursionError):
-        raise PlanError([Issue("not readable TOML", source=source)]) from None
+    except ValueError:  # an integer past Python's 4300 digits (tomllib lets int() raise)
+        raise PlanError([Issue("not readable TOML: a number too long to convert",
+                               source=source)]) from None
+    except RecursionError:  # nesting the scan did not follow (it stops on what it cannot)
+        raise PlanError([Issue(f"arrays and tables nest too deep to read (a plan nests at "
+                               f"most 4; {MAX_NESTING} are allowed)", source=source)]) from None
+
+
+def loads_vehicle(text: str, source: str | None = None) -> dict[str, Any]:
+    """The keys a vehicle file's ``[vehicle]`` table gives (``missions.vehicles``), read as
+    a plan's are (units, ranges, unknown keys); PlanError listing every problem, each
+    located by line."""
+    lines, data = _parse(text, source)
     r = _Reader()
     top = _Table(r, data, ())
     table = top.subtable("vehicle", required=True)
@@ -924,23 +936,7 @@ def loads_toml(text: str, source: str | None = None, *,
     big = too_big(len(text.encode("utf-8", "surrogatepass")), source)
     if big is not None:
         raise big
-    # The scan first: tomllib recurses on nesting, and a note of a thousand nested arrays
-    # would exhaust the stack before it said anything.
-    lines, deep = scan(text, MAX_NESTING)
-    if deep is not None:
-        raise too_deep(deep[0], deep[1], source)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        m = _TOML_LINE.search(str(exc))
-        raise PlanError([Issue(f"not valid TOML: {exc}", line=int(m.group(1)) if m else None,
-                               source=source)]) from None
-    except ValueError:  # an integer past Python's 4300 digits (tomllib lets int() raise)
-        raise PlanError([Issue("not readable TOML: a number too long to convert",
-                               source=source)]) from None
-    except RecursionError:  # nesting the scan did not follow (it stops on what it cannot)
-        raise PlanError([Issue(f"arrays and tables nest too deep to read (a plan nests at "
-                               f"most 4; {MAX_NESTING} are allowed)", source=source)]) from None
+    lines, data = _parse(text, source)
     plan, issues = parse_document(data)
     report = None
     if plan is not None:
