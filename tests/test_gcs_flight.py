@@ -138,7 +138,7 @@ def test_a_sitl_at_10x_is_flown_with_no_extra_option(tmp_path: Path) -> None:
         for name, url in sitl.links(*RADIOS).items():
             args += ["--connect", f"{name}={url}"]
         done = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT)
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)  # after the SITL stopped: all its log
     assert done.returncode == 0, done.stdout + done.stderr + "\nSITL:\n" + "\n".join(log)
     assert "item 2 of 3" in done.stdout and "completed" in done.stdout
     assert "2g4 lost (expected under water)" in done.stdout

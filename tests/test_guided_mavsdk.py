@@ -25,7 +25,7 @@ def test_mavsdk_goto_location_in_amsl_reaches_the_altitude_asked(tmp_path):
                                  f"udpin://127.0.0.1:{sitl.ground_port('wired')}"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         stdout, stderr = proc.communicate(timeout=150)
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)  # after the SITL stopped: all its log
     assert proc.returncode == 0, stdout[-2000:] + stderr[-2000:] + "\n".join(log[-10:])
     lines = [ln for ln in stdout.splitlines() if not ln.startswith("\x1b")]
     assert lines[:3] == ["connected", "took off", "reached the point"], stdout[-2000:]

@@ -39,7 +39,7 @@ def test_pymavlink_script_flies_its_mission(tmp_path):
         out = subprocess.run([sys.executable, str(ROOT / "examples" / "pymavlink_mission.py"),
                               f"udpin:127.0.0.1:{sitl.ground_port('wired')}"],
                              capture_output=True, text=True, timeout=280)
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)  # after the SITL stopped: its whole log (testing.SitlProcess)
     assert out.returncode == 0, out.stdout + out.stderr
     for step in ("took off", "reached the point", "uploaded 10 items", "reached item 9",
                  "landed"):
@@ -61,7 +61,7 @@ def test_mavsdk_flies_takeoff_goto_mission_land_over_2g4_at_10x(tmp_path):
     with SitlProcess(tmp_path / "state", speedup=speedup, extra_args=BIG_PACK) as sitl:
         proc = _mavsdk(f"udpin://127.0.0.1:{sitl.ground_port('2g4')}")
         stdout, stderr = proc.communicate(timeout=280)
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)
     assert proc.returncode == 0, stdout[-2000:] + stderr[-2000:] + "\n".join(log[-10:])
     lines = [ln for ln in stdout.splitlines() if not ln.startswith("\x1b")]
     assert lines == ["connected", "armed", "took off", "reached the point",
@@ -244,7 +244,7 @@ def test_mavproxy_names_the_mode_loads_a_wpl_mission_and_flies_it_at_5x(tmp_path
         landed = watch.recv_match(type="EXTENDED_SYS_STATE", blocking=True, timeout=60,
                                   condition="EXTENDED_SYS_STATE.landed_state==1")
         assert landed is not None
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)
     assert not [ln for ln in log if "Failsafe GCS" in ln], log
 
 
@@ -268,7 +268,9 @@ def test_mavproxy_gone_silent_fires_the_failsafe_at_10x(tmp_path):
         said = watch.until(_failsafe, 60, "the GCS failsafe")
         fired_at = watch.boot_s
         watch.until(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == RTL, 30, "RTL")
-        log = list(sitl.log_lines)
+    # Read after the SITL has stopped (its log is then all in): the log line written with the
+    # STATUSTEXT just received may still be on its way through the pipe.
+    log = list(sitl.log_lines)
     assert "RTL" in said.text
     failsafes = [ln for ln in log if "Failsafe GCS" in ln]
     assert len(failsafes) == 1, log  # only once MAVProxy fell silent
@@ -325,7 +327,7 @@ def test_mavproxy_loads_a_fence_and_a_breach_brings_the_vehicle_home_at_10x(tmp_
                                 condition="EXTENDED_SYS_STATE.landed_state==1") is not None
         back = watch.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=10)
         out.wait_for("fence OK", 30)
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)
     n = (back.lat / 1e7 - home_lat) * 111_111.0
     e = (back.lon / 1e7 - home_lon) * 111_111.0 * math.cos(math.radians(home_lat))
     assert math.hypot(n, e) < 3.0, (n, e)  # landed at home, inside the fence

@@ -155,7 +155,7 @@ def test_pymavlink_uploads_the_autotest_style_mission_and_it_is_flown_to_the_end
             flight.fly_to_the_end()
         finally:
             conn.close()
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)  # after the SITL stopped: all its log
     _check(flight)
     assert any("servo 9 = 1900 us" in line for line in log)
 
@@ -263,7 +263,7 @@ def test_mavsdk_imports_a_qgc_plan_with_fence_and_rally_and_flies_it_to_the_end(
             [sys.executable, str(ROOT / "tests" / "interop" / "mavsdk_qgc_plan.py"),
              f"udpin://127.0.0.1:{sitl.ground_port('wired')}", str(plan)],
             capture_output=True, text=True, timeout=220)
-        log = list(sitl.log_lines)
+    log = list(sitl.log_lines)  # after the SITL stopped: all its log
     state = StateDir(tmp_path / "state")  # what the vehicle kept (after it stopped)
     try:
         held = {"mission": len(state.load_mission()), "fence": len(state.load_fence()),
