@@ -40,3 +40,18 @@ lint: $(TEST_STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# The campaign report's browser test (tests/test_campaign_report.py) opens report.html in
+# headless Chromium from the system packages: installed here as root, or with sudo; where
+# neither can, make stops with one line saying so (the test is never skipped).
+.PHONY: chromium
+$(TEST_STAMP): | chromium
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; elif command -v sudo >/dev/null 2>&1; then SUDO=sudo; \
+	  else echo "make: the browser test needs chromium: as root, run apt-get install chromium" >&2; \
+	    exit 1; fi; \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq chromium >/dev/null; } && \
+	  command -v chromium >/dev/null 2>&1 || \
+	  { echo "make: could not install chromium (apt-get install chromium) for the browser test" >&2; \
+	    exit 1; }

@@ -250,7 +250,7 @@ def _outcome_against(best: Separation, mission: Sequence[TrialRecord]) -> bytes:
                     # a fixed jitter from the trial index, so coincident points show and the
                     # page is the same every time
                     ys.append(y + (zlib.crc32(str(r.trial).encode()) % 1000 / 1000 - 0.5) * 0.3)
-            ax.scatter(xs, ys, s=14, color=colour, label=outcome, alpha=0.8)
+            ax.scatter(xs, ys, s=16, color=colour, label=outcome)
         ax.set_yticks([0.0, 1.0], ["success", "failure"])
         ax.set_ylim(-0.5, 1.5)
         ax.set_xlabel(best.condition)

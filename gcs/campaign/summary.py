@@ -208,8 +208,8 @@ class CampaignSummary:
                 f"{100 * hi:.1f} %")
 
     def counts_text(self) -> str:
-        return (f"{self.trials} trials: {self.successes} succeeded, {self.failures} failed, "
-                f"{self.infrastructure} infrastructure errors (not in the rate)")
+        return (f"{self.trials} trials: {self.successes} succeeded, {self.failures} failed; "
+                f"infrastructure errors: {self.infrastructure} (not in the rate)")
 
     def lines(self) -> list[str]:
         """The summary as a plain-text table, at most 80 columns wide."""
