@@ -26,7 +26,7 @@ from matplotlib.image import imread
 import missions
 from gcs import lockstep
 from gcs.campaign.record import TrialRecord
-from gcs.campaign.report import FAIL_COLOUR, OK_COLOUR, write_report
+from gcs.campaign.report import FAIL_COLOUR, OK_COLOUR, render_report, write_report
 from gcs.campaign.summary import CampaignSummary, nominal_from_plan, summarize
 from gcs.sequencer import FlightSummary
 
@@ -229,3 +229,35 @@ def test_the_screenshot_has_the_plots_in_their_places(report: tuple[CampaignSumm
     # the text above the first plot is not a plot: none of the successes' colour there
     top = round(layout["plots"]["plot-time"]["rect"][1])
     assert share_of(OK_COLOUR, pixels[:top]) == 0.0
+
+
+# -- pages without a browser: the cases with nothing to plot ----------------------------------
+
+
+def plain(trial: int, outcome: str, fluid: str) -> TrialRecord:
+    return TrialRecord(plan="smoke", campaign_seed=1, trial=trial, conditions={"fluid": fluid},
+                       faults=[], outcome=outcome,  # type: ignore[arg-type]
+                       reason=None if outcome == "success" else f"phase 1 took {trial}.5 s",
+                       sim_s=30.0 + trial, energy_margin_mah={"aerial": 150.0 + trial})
+
+
+def test_a_page_with_nothing_to_separate_or_nothing_flown() -> None:
+    records = [plain(i, "success", "fresh") for i in range(3)]
+    page = render_report(summarize(records, None), records)
+    assert "nothing separates: all 3 mission trials succeeded" in page
+    assert 'id="plot-separation"' not in page and 'id="plot-time"' in page
+    assert "No failures." in page
+    records = [plain(0, "infrastructure", "fresh")]
+    page = render_report(summarize(records, None), records)
+    assert "success rate: no mission trials" in page and "<img" not in page
+
+
+def test_a_categorical_condition_plotted_by_value() -> None:
+    records = [plain(i, "failure" if i % 2 else "success", "sea" if i % 2 else "fresh")
+               for i in range(6)]
+    summary = summarize(records, None)
+    assert summary.separation[0].condition == "fluid"
+    page = render_report(summary, records)
+    assert re.search(r'<figure id="plot-separation"><img src="data:image/png;base64,', page)
+    assert "failed: sea 3 of 3, fresh 0 of 3" in page
+    assert render_report(summary, list(reversed(records))) == page  # the same bytes each time
