@@ -8,6 +8,8 @@
     amphib-gcs status [--json]
     amphib-gcs check PLAN [--json]            comms-aware prediction, no vehicle needed
     amphib-gcs plot TLOG [TLOG ...] -o out.png
+    amphib-gcs campaign PLAN --trials N --out DIR [--seed S] [--vary KEY=SPEC]... [--resume]
+    amphib-gcs campaign --replay DIR --trial I [--out TLOGDIR]   (gcs.campaign.command)
 
 PLAN (and a .toml FILE) may name a ready plan ("smoke", "bridge_inspection"): a path that
 exists is taken first (``missions.ready.resolve_plan``). Every command takes ``--version`` and
@@ -177,6 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_vehicle_options(c)  # the packs for a third-party mission (it says nothing of them)
     for p in (f, u, d, pa, s, c):
         _verbosity_options(p)
+    from gcs.campaign.command import add_campaign_parser
+    _verbosity_options(add_campaign_parser(sub))
     pl = sub.add_parser("plot", help="plot tlogs: altitude/depth, links, modes, track",
                         add_help=False)
     pl.add_argument("rest", nargs=argparse.REMAINDER)
@@ -590,6 +594,11 @@ def _check(args: argparse.Namespace) -> int:
     return check_main(str(_plan_path(args.plan)), args.json, vehicle=vehicle)
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    from gcs.campaign.command import campaign_main
+    return campaign_main(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -605,13 +614,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         configure_logging(args)
         if args.command is None:
             raise UsageError("amphib-gcs: no command given: fly, upload, download, params, "
-                             "status, check or plot (amphib-gcs --help says more)")
+                             "status, check, campaign or plot (amphib-gcs --help says more)")
         hz = getattr(args, "heartbeat_hz", 1.0)
         if not 0 < hz <= 100:
             raise UsageError(f"amphib-gcs: --heartbeat-hz {hz:g}: must be above 0 and at most "
                              "100")
         run = {"fly": _fly, "upload": _upload, "download": _download, "params": _params,
-               "status": _status, "check": _check}[args.command]
+               "status": _status, "check": _check, "campaign": _campaign}[args.command]
         return run(args)
     except UsageError as exc:
         print(exc, file=sys.stderr)
