@@ -1,0 +1,117 @@
+"""Campaign core: the --vary grammar and draw, real lockstep trials on the local engine (two
+workers against one), a worker killed for real, and the replay of a trial's tlogs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gcs.campaign.conditions import draw, parse_vary
+from gcs.campaign.errors import CampaignUsageError
+from gcs.campaign.local import LocalEngine
+from gcs.campaign.record import TrialRecord
+from gcs.campaign.runner import replay, run_campaign, tlog_dir
+from gcs.campaign.trial import DIE_ON_TRIAL_ENV, TrialTask
+
+VARY = ["current_speed_m_s=0:0.3", "current_dir_deg=0:360", "aerial_pack=0.95:1.05",
+        "mass=0.98:1.02", "faults_per_min=0:2", "fault_s=0.5:2"]
+TRIALS = 3
+
+
+@pytest.fixture(scope="module")
+def two_workers(tmp_path_factory: pytest.TempPathFactory) -> list[TrialRecord]:
+    out = tmp_path_factory.mktemp("c2") / "campaign"
+    result = run_campaign("smoke", trials=TRIALS, seed=7, vary=VARY, workers=2, out=out,
+                          tlogs=True)
+    assert result.ran == TRIALS
+    return result.records
+
+
+def test_parse_vary_errors_are_one_line() -> None:
+    for bad, words in [("bogus=1", "unknown key"), ("mass=1.1:0.9", "above its high end"),
+                       ("mass=x:1", "not a number"), ("fluid=lava", "unknown fluid"),
+                       ("faults_per_min=-1:1", "must be >="), ("mass=0:1", "must be >"),
+                       ("mass", "KEY=LO:HI"), ("current_speed_m_s=nan:1", "finite")]:
+        with pytest.raises(CampaignUsageError, match=words) as info:
+            parse_vary([bad])
+        assert "\n" not in str(info.value)
+    with pytest.raises(CampaignUsageError, match="given twice"):
+        parse_vary(["mass=1", "mass=0.9:1"])
+
+
+def test_draw_is_a_function_of_seed_and_trial() -> None:
+    spec = parse_vary([*VARY, "fluid=fresh,sea"])
+    a = [draw(spec, 7, i, duration_s=300.0) for i in range(20)]
+    assert a == [draw(spec, 7, i, duration_s=300.0) for i in range(20)]
+    b = [draw(spec, 8, i, duration_s=300.0) for i in range(20)]
+    assert all(x != y for x, y in zip(a, b, strict=True))
+    assert len({c.sitl_seed for c in a}) == 20
+    assert {c.fluid for c in a} == {"fresh", "sea"}
+    assert all(0.0 <= (c.current_speed_m_s or 0.0) <= 0.3 for c in a)
+    assert sum(len(c.faults) for c in a) > 0  # 0-2 a minute over 5 minutes, 20 trials
+    for c in a:
+        for f in c.faults:
+            assert f["band"] in ("2g4", "40m") and f["kind"] in ("blackout", "degrade")
+            assert 0.0 <= f["start_s"] < 300.0 and 0.5 <= f["duration_s"] <= 2.0
+            assert (f["kind"] == "degrade") == ("extra_loss_db" in f)
+    # Varying one more key leaves the others' values as they were.
+    fewer = parse_vary(VARY[:2])
+    assert [(c.sitl_seed, c.current_speed_m_s) for c in a] == \
+        [(c.sitl_seed, c.current_speed_m_s) for c in (draw(fewer, 7, i) for i in range(20))]
+    nominal = draw(parse_vary([]), 7, 0, duration_s=300.0)
+    assert (nominal.current_ned_m_s(), nominal.fluid, nominal.faults) == (None, None, ())
+    assert nominal.aerial_pack_factor == nominal.mass_factor == 1.0
+
+
+def test_two_workers_match_one(two_workers: list[TrialRecord], tmp_path: Path) -> None:
+    one = run_campaign("smoke", trials=TRIALS, seed=7, vary=VARY, workers=1,
+                       out=tmp_path / "c1").records
+    assert [r.deterministic_part() for r in one] == [r.deterministic_part() for r in two_workers]
+    assert [r.trial for r in one] == list(range(TRIALS))
+    assert all(r.outcome == "success" for r in one), [r.reason for r in one]
+    assert len({r.conditions["sitl_seed"] for r in one}) == TRIALS
+    for r in one:  # every figure filled from the flight
+        assert r.sim_s and all(s is not None and s > 0 for s in r.phase_sim_s)
+        assert set(r.energy_used_mah) == set(r.energy_margin_mah) == {"aerial", "aquatic"}
+        assert all(v is not None for v in r.min_link_margin_db.values())
+        assert set(r.dark_s) == {"2g4", "40m"} and r.attempt == 1 and r.wall_s > 0
+
+
+def test_a_dead_worker_loses_only_its_trial(two_workers: list[TrialRecord],
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    spec = parse_vary(VARY)
+    import missions
+    plan = str(missions.resolve_plan("smoke").resolve())
+    tasks = [TrialTask(plan, 7, i, spec) for i in range(2)]
+    monkeypatch.setenv(DIE_ON_TRIAL_ENV, "1")  # the worker of trial 1 dies, first time only
+    got: list[TrialRecord] = []
+    LocalEngine(workers=2).run(tasks, got.append)
+    by_trial = {r.trial: r for r in got}
+    assert sorted(by_trial) == [0, 1] and len(got) == 2
+    assert by_trial[1].attempt == 2 and by_trial[0].attempt == 1
+    for i in range(2):
+        assert by_trial[i].deterministic_part() == two_workers[i].deterministic_part()
+    monkeypatch.setenv(DIE_ON_TRIAL_ENV, "0:always")  # dies on both attempts
+    twice: list[TrialRecord] = []
+    LocalEngine(workers=1).run(tasks[:1], twice.append)
+    assert len(twice) == 1 and twice[0].outcome == "infrastructure"
+    assert "died on each of 2 attempts" in (twice[0].reason or "")
+    assert twice[0].conditions == two_workers[0].conditions
+
+
+def test_replay_gives_the_campaigns_tlog_bytes(two_workers: list[TrialRecord],
+                                               tmp_path_factory: pytest.TempPathFactory,
+                                               tmp_path: Path) -> None:
+    record = two_workers[2]
+    base = tmp_path_factory.getbasetemp()
+    campaign = next(base.glob("c2*/campaign"))
+    again = replay(campaign, 2, tmp_path / "replay")
+    assert again.deterministic_part() == record.deterministic_part()
+    kept = sorted(p.name for p in tlog_dir(campaign, 2).iterdir())
+    assert kept == sorted(p.name for p in (tmp_path / "replay").iterdir()) and kept
+    for name in kept:
+        assert (tlog_dir(campaign, 2) / name).read_bytes() == \
+            (tmp_path / "replay" / name).read_bytes()
+    with pytest.raises(CampaignUsageError, match="trials 0 to 2"):
+        replay(campaign, 3, tmp_path / "other")
