@@ -7,9 +7,9 @@ The grammar: ``--vary KEY=VALUES``, repeatable, each key at most once. VALUES is
 =================== ======================================================================
 current_speed_m_s   the water current's speed, m/s (>= 0); default: the plan world's (none)
 current_dir_deg     the direction the current flows towards, degrees from north; default 0
-fluid               the water: fresh, brackish, sea (a plan whose world is water: river or
-                    open_water, with a water fluid); a plan in oil or on dry land cannot vary
-                    it. Default: the plan's own
+fluid               the water: fresh, brackish, sea, for a plan whose world has water (the
+                    river or open_water preset, or a water_polygon) of a water fluid; a plan
+                    in oil or on dry land without water cannot vary it. Default: the plan's
 aerial_pack         the aerial pack fitted, as a factor of the plan's declared capacity (> 0);
                     the vehicle's BATT_CAPACITY stays the label (a pack at 0.9 of its label)
 aquatic_pack        the same for the aquatic pack (BATT2_CAPACITY stays the label)
@@ -150,22 +150,23 @@ def _range(spec: str, key: str, values: str) -> Range:
     return Range(lo, hi)
 
 
-def allowed_fluids(world_preset: str, fluid: str) -> tuple[str, ...]:
-    """The fluids a plan's trials may fly in: any water fluid when the plan's world is water
-    (a river or open water whose fluid is a water), else none but its own (varying is
-    refused)."""
-    if world_preset == "dry_land" or fluid not in WATER_FLUIDS:
+def allowed_fluids(has_water: bool, fluid: str) -> tuple[str, ...]:
+    """The fluids a plan's trials may fly in: any water (fresh, brackish, sea) when the
+    plan's world has water (a river or open water preset, or a water region of its own) and
+    its fluid is a water; none otherwise (dry land has nothing to vary, an oil pipe is not a
+    river)."""
+    if not has_water or fluid not in WATER_FLUIDS:
         return ()
     return WATER_FLUIDS
 
 
-def check_plan(spec: VarySpec, plan_name: str, world_preset: str, fluid: str) -> None:
+def check_plan(spec: VarySpec, plan_name: str, has_water: bool, fluid: str) -> None:
     """``CampaignUsageError`` when the spec asks for what this plan cannot have."""
     choice = spec.get("fluid")
     if isinstance(choice, Choice):
-        allowed = allowed_fluids(world_preset, fluid)
+        allowed = allowed_fluids(has_water, fluid)
         if not allowed:
-            why = "dry land" if world_preset == "dry_land" else f"{fluid}, not water"
+            why = "dry land, no water" if not has_water else f"{fluid}, not water"
             raise CampaignUsageError(f"--vary fluid: plan {plan_name!r} cannot vary its fluid "
                                      f"(its world is {why})")
         bad = [f for f in choice.options if f not in allowed]

@@ -112,7 +112,9 @@ def run_campaign(plan: str | Path, *, trials: int, out: str | Path, seed: int = 
         raise CampaignUsageError(f"--seed {seed}: must be an integer >= 0")
     spec = vary if isinstance(vary, VarySpec) else parse_vary(vary)
     path, loaded = load_plan(plan)
-    check_plan(spec, loaded.metadata.name, loaded.world.preset, loaded.world.fluid)
+    world = loaded.world
+    check_plan(spec, loaded.metadata.name,
+               world.preset != "dry_land" or world.water_polygon is not None, world.fluid)
     directory = Path(out)
     meta = CampaignMeta(str(path), plan_sha256(path), loaded.metadata.name, seed, trials,
                         tuple(spec.as_texts()))
@@ -123,8 +125,8 @@ def run_campaign(plan: str | Path, *, trials: int, out: str | Path, seed: int = 
         old = read_meta(directory)
         changes = old.differences(meta)
         if changes:
-            raise CampaignUsageError(f"--resume {directory}: this campaign asks for another "
-                                     f"{', '.join(changes)}")
+            raise CampaignUsageError(f"--resume {directory}: not the same campaign: "
+                                     f"{'; '.join(changes)}")
         for r in read_records(directory):
             done.setdefault(r.trial, r)
     elif directory.exists() and any(directory.iterdir()):
