@@ -131,22 +131,21 @@ def _campaign(args: argparse.Namespace) -> int:
 
 
 def summary_lines(records: list[TrialRecord], plan_path: Path, directory: Path) -> list[str]:
-    """The summary table (``gcs.campaign.summary``) and the report written beside the
-    records (``gcs.campaign.report``); a bare count when those modules are not there yet."""
+    """The summary table (``gcs.campaign.summary``, against ``missions.predict``'s nominal)
+    and the report written beside the records (``gcs.campaign.report``, ``report.html``); a
+    bare count while those modules are not merged yet (the ImportError fallback goes then)."""
     try:
-        from gcs.campaign.summary import summarize
+        from gcs.campaign.summary import nominal_from_plan, summarize
     except ImportError:  # until the report helper's modules are merged
         return _bare_lines(records)
     import missions
-    nominal = missions.predict(missions.load(plan_path))
-    summary = summarize(records, nominal)
+    summary = summarize(records, nominal_from_plan(missions.load(plan_path)))
     lines = list(summary.lines())
     try:
         from gcs.campaign.report import write_report
     except ImportError:  # until merged
         return lines
-    report = directory / "report.html"
-    write_report(summary, records, report)
+    report = write_report(summary, records, directory / "report.html")
     return [*lines, f"report: {report}"]
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import signal
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -40,7 +41,9 @@ def default_workers() -> int:
 
 
 def _worker(conn: Connection) -> None:
-    """A worker's life: take a task, answer its record, until told to stop (None)."""
+    """A worker's life: take a task, answer its record, until told to stop (None). Ctrl-C
+    is the parent's to handle (it stops the pool): a worker ignores it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
         try:
             task = conn.recv()
