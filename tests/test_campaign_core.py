@@ -112,3 +112,26 @@ def test_replay_gives_the_campaigns_tlog_bytes(two_workers: list[TrialRecord],
             (tmp_path / "replay" / name).read_bytes()
     with pytest.raises(CampaignUsageError, match="trials 0 to 2"):
         replay(campaign, 3, tmp_path / "other")
+
+
+def test_store_keeps_whole_lines_only(tmp_path: Path) -> None:
+    from gcs.campaign.store import RECORDS_FILE, RecordWriter, read_records
+    a = TrialRecord(plan="p", campaign_seed=1, trial=0, conditions={}, faults=[],
+                    outcome="success", sim_s=1.5)
+    b = TrialRecord(plan="p", campaign_seed=1, trial=1, conditions={}, faults=[],
+                    outcome="failure", reason="why")
+    with RecordWriter(tmp_path) as w:
+        w.write(a)
+    with (tmp_path / RECORDS_FILE).open("a") as f:
+        f.write(b.to_json())  # whole JSON, but the kill came before its newline
+    assert read_records(tmp_path) == [a]
+    with RecordWriter(tmp_path) as w:  # cuts the unfinished line off, then appends
+        w.write(b)
+    assert read_records(tmp_path) == [a, b]
+    assert (tmp_path / RECORDS_FILE).read_text().count("\n") == 2
+
+
+def test_a_spec_round_trips_through_its_texts() -> None:
+    spec = parse_vary(["mass=0.123456789:1.000000001", "fluid=sea,fresh", "faults_per_min=1"])
+    assert parse_vary(spec.as_texts()) == spec
+    assert draw(parse_vary(spec.as_texts()), 3, 5) == draw(spec, 3, 5)

@@ -75,6 +75,9 @@ def campaign_main(args: argparse.Namespace) -> int:
     except CampaignError as exc:
         print(f"amphib-gcs campaign: {exc}", file=sys.stderr)
         return EXIT_FAILED
+    except OSError as exc:  # the campaign's own directory or processes, not a trial
+        print(f"amphib-gcs campaign: {exc}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 def _replay(args: argparse.Namespace) -> int:

@@ -70,7 +70,9 @@ class Range:
     hi: float
 
     def text(self) -> str:
-        return f"{self.lo:g}" if self.lo == self.hi else f"{self.lo:g}:{self.hi:g}"
+        """``repr`` of the bounds: the shortest text that parses back to the same floats, so
+        a replay or a resume re-reads exactly the spec the campaign drew from."""
+        return repr(self.lo) if self.lo == self.hi else f"{self.lo!r}:{self.hi!r}"
 
 
 @dataclass(frozen=True)

@@ -83,12 +83,14 @@ def read_meta(directory: Path) -> CampaignMeta:
 
 
 def read_records(directory: Path) -> list[TrialRecord]:
-    """The records in ``directory``; a last line a kill cut short is dropped. A damaged line
-    elsewhere is an error (something else wrote there)."""
+    """The records in ``directory``, each a line ended by its newline: what follows the last
+    newline is a write a kill interrupted, dropped even when it parses (``RecordWriter``
+    cuts it off, so a resume flies that trial again). A damaged line elsewhere is an error
+    (something else wrote there)."""
     path = directory / RECORDS_FILE
     if not path.exists():
         return []
-    lines = path.read_bytes().split(b"\n")
+    *lines, _partial = path.read_bytes().split(b"\n")
     records = []
     for i, raw in enumerate(lines):
         if not raw.strip():
@@ -96,8 +98,6 @@ def read_records(directory: Path) -> list[TrialRecord]:
         try:
             records.append(TrialRecord.from_json(raw.decode()))
         except (ValueError, TypeError, UnicodeDecodeError):
-            if i == len(lines) - 1:  # no newline after it: the write a kill interrupted
-                break
             raise CampaignError(f"{path}: line {i + 1} is not a trial record") from None
     return records
 
