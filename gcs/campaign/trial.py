@@ -12,10 +12,13 @@ A pack at a factor below 1 is "a pack at 90 % of its label": the vehicle's BATT_
 pre-flight checks, while the pack the physics drains is the smaller one.
 
 The minimum link margin per band is sampled from the vehicle's own band channels
-(``BandChannel.budget``, the budget the channel delivers frames by, active degradations
+(``BandChannel.link_state()``, the budget the channel delivers frames by, active degradations
 included) once a second of simulated time, both directions, the worse taken: the cheapest
-source that is the truth, not what the ground station infers. A blackout does not lower the
-margin (it cuts the link whatever the budget): dark periods count it.
+source that is the truth, not what the ground station infers from RADIO_STATUS. Only while
+the band's antenna is out of the water: under water a radio is dark by design, hundreds of
+dB below its sensitivity, which says no more than the dark periods do (None: never out of
+the water). A blackout does not lower the margin (it cuts the link whatever the budget):
+the dark periods count it.
 
 Anything our code raises becomes an ``infrastructure`` record with the exception's first
 line; a trial never raises.
@@ -186,16 +189,21 @@ def _fly(task: TrialTask) -> TrialRecord:
 
 
 async def _sample_margins(ls: Any, margins: dict[str, float | None]) -> None:
+    """Once a second of simulated time: each band's margin from its channel's published
+    link state (the worse direction), while its antenna is out of the water."""
     from link_models.channel import DIRECTIONS
     while True:
         for band in _BANDS:
             channel = ls.sitl.channels.get(band)
             if channel is None:
                 continue
-            worst = min(channel.budget(d).margin_db for d in DIRECTIONS)
+            state = channel.link_state()
+            if state["geometry"]["in_water"]:
+                continue
+            worst = min(float(state[d]["margin_db"]) for d in DIRECTIONS)
             if math.isfinite(worst):
                 low = margins[band]
-                margins[band] = round(worst, 2) if low is None else min(low, round(worst, 2))
+                margins[band] = worst if low is None else min(low, worst)
         await asyncio.sleep(_MARGIN_PERIOD_S)
 
 
