@@ -12,7 +12,7 @@ from gcs.campaign.errors import CampaignUsageError
 from gcs.campaign.local import LocalEngine
 from gcs.campaign.record import TrialRecord
 from gcs.campaign.runner import replay, run_campaign, tlog_dir
-from gcs.campaign.trial import DIE_ON_TRIAL_ENV, TrialTask
+from gcs.campaign.trial import DIE_ON_TRIAL_ENV, TrialTask, run_trial
 
 VARY = ["current_speed_m_s=0:0.3", "current_dir_deg=0:360", "aerial_pack=0.95:1.05",
         "mass=0.98:1.02", "faults_per_min=0:2", "fault_s=0.5:2"]
@@ -135,3 +135,11 @@ def test_a_spec_round_trips_through_its_texts() -> None:
     spec = parse_vary(["mass=0.123456789:1.000000001", "fluid=sea,fresh", "faults_per_min=1"])
     assert parse_vary(spec.as_texts()) == spec
     assert draw(parse_vary(spec.as_texts()), 3, 5) == draw(spec, 3, 5)
+
+
+def test_a_trial_that_raises_is_an_infrastructure_record(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[metadata]\nname = 'x'\n")  # not a plan: our code raises inside
+    record = run_trial(TrialTask(str(broken), 1, 0, parse_vary([])))
+    assert record.outcome == "infrastructure" and record.trial == 0
+    assert record.reason and "\n" not in record.reason
