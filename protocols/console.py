@@ -120,6 +120,11 @@ class Progress:
         if self._bar is not None:
             self._bar.update(n)
 
+    def set_postfix(self, **counts: object) -> None:
+        """Figures shown after the bar ("completed=12, failed=1"), on a terminal only."""
+        if self._bar is not None:
+            self._bar.set_postfix(counts, refresh=False)
+
     def set_to(self, done: int) -> None:
         """Move the bar to ``done`` (a protocol reports how far it is, not increments)."""
         if self._bar is not None and done > self._bar.n:

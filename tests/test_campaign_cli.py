@@ -102,3 +102,11 @@ def test_a_pack_too_small_fails_every_trial(tmp_path: Path,
         assert "left AUTO for LAND" in (r.reason or ""), r.reason
         assert r.failed_phase_name is not None and r.failed_phase_name.startswith("hop")
         assert r.energy_used_mah["aerial"] > 0.0
+    # The summary as printed, summary.json and report.html beside the records.
+    assert "success rate 0.0 % (0 of 2), 95 % Wilson interval 0.0 % to 65.8 %" in printed
+    assert "left AUTO for LAND" in printed  # the failures by reason
+    assert f"report: {out / 'report.html'}" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["trials"] == 2 and summary["successes"] == 0, summary
+    html = (out / "report.html").read_text()
+    assert "0.0 %" in html and "<img" in html and "http://" not in html

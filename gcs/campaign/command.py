@@ -12,6 +12,7 @@ Exit 0 when the campaign ran (whatever its success rate), 2 for a usage mistake 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -114,10 +115,8 @@ def _campaign(args: argparse.Namespace) -> int:
     def record(r: TrialRecord) -> None:
         counts["ok" if r.ok else "infra" if r.outcome == "infrastructure" else "failed"] += 1
         if bar is not None:
-            tqdm_bar = getattr(bar, "_bar", None)  # the tqdm bar, on a terminal only
-            if tqdm_bar is not None:
-                tqdm_bar.set_postfix(completed=counts["ok"], failed=counts["failed"],
-                                     infra=counts["infra"], refresh=False)
+            bar.set_postfix(completed=counts["ok"], failed=counts["failed"],
+                            infra=counts["infra"])
             bar.update(1)
 
     try:
@@ -136,27 +135,16 @@ def _campaign(args: argparse.Namespace) -> int:
 def summary_lines(records: list[TrialRecord], plan_path: Path, directory: Path) -> list[str]:
     """The summary table (``gcs.campaign.summary``, against ``missions.predict``'s nominal)
     and the report written beside the records (``gcs.campaign.report``, ``report.html``); a
-    bare count while those modules are not merged yet (the ImportError fallback goes then)."""
-    try:
-        from gcs.campaign.summary import nominal_from_plan, summarize
-    except ImportError:  # until the report helper's modules are merged
-        return _bare_lines(records)
+    ``summary.json`` beside them."""
     import missions
+    from gcs.campaign.report import write_report
+    from gcs.campaign.summary import nominal_from_plan, summarize
+
     summary = summarize(records, nominal_from_plan(missions.load(plan_path)))
     lines = list(summary.lines())
-    try:
-        from gcs.campaign.report import write_report
-    except ImportError:  # until merged
-        return lines
+    (directory / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
     report = write_report(summary, records, directory / "report.html")
     return [*lines, f"report: {report}"]
-
-
-def _bare_lines(records: list[TrialRecord]) -> list[str]:
-    n = len(records)
-    ok = sum(r.ok for r in records)
-    infra = sum(r.outcome == "infrastructure" for r in records)
-    return [f"{n} trials: {ok} succeeded, {n - ok - infra} failed, {infra} infrastructure"]
 
 
 def _outcome(r: TrialRecord) -> str:
