@@ -236,10 +236,12 @@ class RayEngine:
                                 f"{_first_line(exc)}") from None
         except ex.RayTaskError as exc:
             cause = exc.cause if isinstance(getattr(exc, "cause", None), BaseException) else exc
-            if isinstance(cause, ImportError):
-                raise CampaignError(f"the Ray workers cannot import the project ({cause}): "
-                                    "install it on every node or give a runtime_env "
-                                    "(docs/campaigns.md)") from None
+            # A worker without the project: Ray says "failed to import" (its RuntimeError)
+            # or the ImportError itself. Every task would fail alike: stop, one line.
+            if isinstance(cause, ImportError) or "failed to import" in str(cause):
+                raise CampaignError("the Ray workers cannot import this project: install it "
+                                    "on every node or give a runtime_env (docs/campaigns.md, "
+                                    "On a cluster)") from None
             # run_trial never raises: this is the task's own machinery failing.
             return infrastructure_record(task, f"Ray task failed: {type(cause).__name__}: "
                                          f"{_first_line(cause)}")
