@@ -130,7 +130,7 @@ def test_ray_gives_the_local_engines_records_bit_for_bit(
 
     def seen(record: TrialRecord) -> None:
         if not sockets:  # while the driver is connected and the workers are alive
-            sockets.extend(_listening(_tree(head.process.pid) | {os.getpid()}))
+            sockets.extend(_listening(_tree(head.process.pid)))
 
     engine = RayEngine(address=head.address,
                        runtime_env={"env_vars": {DIE_ON_TRIAL_ENV: str(DIES_ONCE)}})
@@ -148,7 +148,8 @@ def test_ray_gives_the_local_engines_records_bit_for_bit(
     stored = [TrialRecord.from_json(line) for line in
               (tmp_path / "ray" / "records.jsonl").read_text().splitlines()]
     assert sorted(r.trial for r in stored) == list(range(TRIALS))
-    # Everything the head, its workers and this driver listen on is loopback.
+    # Everything the head's processes (its GCS, raylet, agents, workers) listen on is
+    # loopback. (Not this driver's process: other test files' sockets may share it.)
     assert sockets and any("gcs_server" in who for _, who in sockets), sockets
     assert all(re.match(r"(\[::ffff:)?127\.", where) for where, _ in sockets), sockets
 

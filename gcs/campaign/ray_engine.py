@@ -5,8 +5,9 @@ flight (default: every CPU of the cluster), each one Ray task running
 ``gcs.campaign.trial.run_trial``, and calls ``on_record`` as each finishes (``ray.wait``).
 
 - ``address``: ``"auto"`` (default) is the cluster that ``ray start`` started on this
-  machine (or ``RAY_ADDRESS``); ``"HOST:PORT"`` a head's address; ``None`` starts a Ray of
-  its own on this machine for this run, on 127.0.0.1 only, and stops it after.
+  machine (or ``RAY_ADDRESS``); ``"HOST:PORT"`` a head's address; ``None`` (the command
+  line without ``--address``) is that same cluster when one answers, else a Ray of the
+  engine's own on this machine for this run, on 127.0.0.1 only, stopped after.
 - A worker that dies (killed, ``os._exit``, out of memory, its node lost) loses only its
   trial, which is submitted again with ``attempt=2``; a second death gives the trial an
   ``infrastructure`` record. The retry is ours (``max_retries=0``), not Ray's: Ray does not
@@ -86,6 +87,20 @@ def _auto_address() -> str | None:
     return None
 
 
+def _answers(address: str | None) -> bool:
+    """Whether something accepts a TCP connection at ``HOST:PORT`` (quickly)."""
+    if not address or address.startswith("ray://"):
+        return False
+    host, port = _split(address)
+    if port is None:
+        return False
+    try:
+        with socket.create_connection((host, port), timeout=1.0):
+            return True
+    except OSError:
+        return False
+
+
 def _remote_trial(task: TrialTask, plan_text: bytes) -> TrialRecord:
     """What a Ray worker runs: the plan written where this node can read it when the
     driver's path is not there (another machine), then the trial."""
@@ -110,6 +125,8 @@ class RayEngine:
                  runtime_env: Mapping[str, Any] | None = None) -> None:
         if workers is not None and workers < 1:
             raise CampaignUsageError(f"--workers {workers}: must be at least 1")
+        if address is None and _answers(_auto_address()):
+            address = "auto"  # a cluster runs here: use it rather than start another
         self.address = address
         self.workers = workers
         self.runtime_env = dict(runtime_env or {})
