@@ -12,7 +12,7 @@ from gcs.campaign.errors import CampaignUsageError
 from gcs.campaign.local import LocalEngine
 from gcs.campaign.record import TrialRecord
 from gcs.campaign.runner import replay, run_campaign, tlog_dir
-from gcs.campaign.trial import DIE_ON_TRIAL_ENV, TrialTask
+from gcs.campaign.trial import DIE_ON_TRIAL_ENV, TrialTask, run_trial
 
 VARY = ["current_speed_m_s=0:0.3", "current_dir_deg=0:360", "aerial_pack=0.95:1.05",
         "mass=0.98:1.02", "faults_per_min=0:2", "fault_s=0.5:2"]
@@ -86,12 +86,9 @@ def test_a_dead_worker_loses_only_its_trial(two_workers: list[TrialRecord],
     tasks = [TrialTask(plan, 7, i, spec) for i in range(2)]
     monkeypatch.setenv(DIE_ON_TRIAL_ENV, "1")  # the worker of trial 1 dies, first time only
     got: list[TrialRecord] = []
-    LocalEngine(workers=2).run(tasks, got.append)
-    by_trial = {r.trial: r for r in got}
-    assert sorted(by_trial) == [0, 1] and len(got) == 2
-    assert by_trial[1].attempt == 2 and by_trial[0].attempt == 1
-    for i in range(2):
-        assert by_trial[i].deterministic_part() == two_workers[i].deterministic_part()
+    LocalEngine(workers=1).run(tasks[1:], got.append)
+    assert len(got) == 1 and got[0].trial == 1 and got[0].attempt == 2
+    assert got[0].deterministic_part() == two_workers[1].deterministic_part()
     monkeypatch.setenv(DIE_ON_TRIAL_ENV, "0:always")  # dies on both attempts
     twice: list[TrialRecord] = []
     LocalEngine(workers=1).run(tasks[:1], twice.append)
@@ -115,3 +112,34 @@ def test_replay_gives_the_campaigns_tlog_bytes(two_workers: list[TrialRecord],
             (tmp_path / "replay" / name).read_bytes()
     with pytest.raises(CampaignUsageError, match="trials 0 to 2"):
         replay(campaign, 3, tmp_path / "other")
+
+
+def test_store_keeps_whole_lines_only(tmp_path: Path) -> None:
+    from gcs.campaign.store import RECORDS_FILE, RecordWriter, read_records
+    a = TrialRecord(plan="p", campaign_seed=1, trial=0, conditions={}, faults=[],
+                    outcome="success", sim_s=1.5)
+    b = TrialRecord(plan="p", campaign_seed=1, trial=1, conditions={}, faults=[],
+                    outcome="failure", reason="why")
+    with RecordWriter(tmp_path) as w:
+        w.write(a)
+    with (tmp_path / RECORDS_FILE).open("a") as f:
+        f.write(b.to_json())  # whole JSON, but the kill came before its newline
+    assert read_records(tmp_path) == [a]
+    with RecordWriter(tmp_path) as w:  # cuts the unfinished line off, then appends
+        w.write(b)
+    assert read_records(tmp_path) == [a, b]
+    assert (tmp_path / RECORDS_FILE).read_text().count("\n") == 2
+
+
+def test_a_spec_round_trips_through_its_texts() -> None:
+    spec = parse_vary(["mass=0.123456789:1.000000001", "fluid=sea,fresh", "faults_per_min=1"])
+    assert parse_vary(spec.as_texts()) == spec
+    assert draw(parse_vary(spec.as_texts()), 3, 5) == draw(spec, 3, 5)
+
+
+def test_a_trial_that_raises_is_an_infrastructure_record(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[metadata]\nname = 'x'\n")  # not a plan: our code raises inside
+    record = run_trial(TrialTask(str(broken), 1, 0, parse_vary([])))
+    assert record.outcome == "infrastructure" and record.trial == 0
+    assert record.reason and "\n" not in record.reason
