@@ -15,7 +15,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
-__all__ = ["OUTCOMES", "Outcome", "TrialRecord"]
+__all__ = ["OUTCOMES", "Outcome", "TrialRecord", "json_ready"]
 
 Outcome = Literal["success", "failure", "infrastructure"]
 #: success: every phase of the plan succeeded; failure: the mission failed (the vehicle, its
@@ -59,7 +59,7 @@ class TrialRecord:
 
     def to_json(self) -> str:
         """One line of JSON (no NaN or infinity: they become null)."""
-        return json.dumps(_finite(self.as_dict()), sort_keys=True, separators=(",", ":"))
+        return json.dumps(json_ready(self.as_dict()), sort_keys=True, separators=(",", ":"))
 
     @classmethod
     def from_json(cls, line: str) -> TrialRecord:
@@ -71,7 +71,7 @@ class TrialRecord:
 
     def deterministic_part(self) -> dict[str, Any]:
         """The record without what depends on the machine (``wall_s``, ``attempt``)."""
-        d = _finite(self.as_dict())
+        d = json_ready(self.as_dict())
         del d["wall_s"], d["attempt"]
         return d
 
@@ -80,11 +80,13 @@ class TrialRecord:
         return self.outcome == "success"
 
 
-def _finite(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
+    """``value`` with every NaN or infinity (which JSON has not) made None, through dicts and
+    lists."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
+        return {k: json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
+        return [json_ready(v) for v in value]
     return value

@@ -33,7 +33,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from gcs.campaign.record import TrialRecord
+from gcs.campaign.record import TrialRecord, json_ready
 
 __all__ = [
     "CampaignSummary",
@@ -252,7 +252,7 @@ class CampaignSummary:
             del dist["values"]
         d["mission_trials"] = self.mission_trials
         d["rate_text"] = self.rate_text()
-        return _finite(d)
+        return json_ready(d)
 
 
 def _clip(s: str) -> str:
@@ -273,16 +273,6 @@ def _num(v: float | None) -> str:
     if v is None or not math.isfinite(v):
         return "-"
     return f"{v:.0f}" if abs(v) >= 10000 else f"{v:.1f}"
-
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
 
 
 # -- counting ---------------------------------------------------------------------------------
