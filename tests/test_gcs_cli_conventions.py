@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from firmware_sim.testing import free_udp_port
+from gcs.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
@@ -66,7 +67,10 @@ MISTAKES = [
 @pytest.mark.parametrize(("args", "code", "says"), MISTAKES,
                          ids=[" ".join(a) or "(none)" for a, _c, _s in MISTAKES])
 def test_every_command_says_a_mistake_in_one_line_with_the_right_code(
-        tmp_path: Path, args: tuple[str, ...], code: int, says: str) -> None:
+        tmp_path: Path, args: tuple[str, ...], code: int, says: str,
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    # In this process (main(argv), as the entry point calls it): a process per case cost a
+    # second of imports each; test_the_entry_point_is_the_same_main runs the real one.
     argv: list[str] = []
     for a in args:
         if a == "*nobody":
@@ -74,13 +78,22 @@ def test_every_command_says_a_mistake_in_one_line_with_the_right_code(
         else:
             argv.append(a.replace("{bad}", str(_bad_plan(tmp_path))).replace("{tmp}",
                                                                               str(tmp_path)))
-    done = _gcs(*argv, cwd=tmp_path)
-    assert done.returncode == code, (done.returncode, done.stdout, done.stderr)
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and says in lines[0], done.stderr
-    assert "Traceback" not in done.stderr
+    monkeypatch.chdir(tmp_path)
+    returned = main(argv)
+    out, err = capsys.readouterr()
+    assert returned == code, (returned, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], err
+    assert "Traceback" not in err
     # Ours name the program; a plan's problems name the file and line (FILE:LINE: ...).
     assert lines[0].startswith(("amphib-gcs", str(tmp_path))), lines[0]
+
+
+def test_the_entry_point_is_the_same_main(tmp_path: Path) -> None:
+    # a mistake through the real command (python -m gcs), as a user's shell sees it
+    done = _gcs("fly", "no/such/plan.toml", cwd=tmp_path)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done
+    assert done.stderr.startswith("amphib-gcs: no/such/plan.toml: no such file"), done.stderr
 
 
 def test_version_and_help() -> None:
