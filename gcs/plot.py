@@ -463,6 +463,6 @@ def plot_main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
     except OSError as exc:
         print(f"amphib-gcs plot: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     print(f"amphib-gcs plot: wrote {out}")
     return 0

@@ -19,8 +19,17 @@ import sys
 from importlib import metadata
 from typing import Any, TextIO
 
-__all__ = ["EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "Progress", "add_standard_options",
-           "configure_logging", "progress", "version"]
+__all__ = [
+    "EXIT_FAILED",
+    "EXIT_OK",
+    "EXIT_USAGE",
+    "CurrentStderr",
+    "Progress",
+    "add_standard_options",
+    "configure_logging",
+    "progress",
+    "version",
+]
 
 EXIT_OK = 0
 EXIT_FAILED = 1  # the mission or the operation failed
@@ -72,7 +81,7 @@ def configure_logging(args: argparse.Namespace, stream: TextIO | None = None) ->
     root = logging.getLogger()
     for handler in [h for h in root.handlers if getattr(h, "_amphib", False)]:
         root.removeHandler(handler)
-    handler = logging.StreamHandler(stream or _CurrentStderr())
+    handler = logging.StreamHandler(stream or CurrentStderr())
     handler.setFormatter(logging.Formatter("%(name)s: %(levelname)s: %(message)s"))
     handler._amphib = True  # type: ignore[attr-defined]  # ours, so a second call replaces it
     root.addHandler(handler)
@@ -80,7 +89,7 @@ def configure_logging(args: argparse.Namespace, stream: TextIO | None = None) ->
     return level
 
 
-class _CurrentStderr:
+class CurrentStderr:
     """Whatever ``sys.stderr`` is when a record is written, not when ``main`` began: a
     ``main`` called in-process (a test's capture, a notebook) must not leave the root logger
     writing to a stream that has since been replaced or closed."""

@@ -14,26 +14,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from typing import TextIO
 
-from protocols.console import log_level
+from protocols.console import CurrentStderr, log_level
 
 LOGGER = "amphib-sitl"
 log = logging.getLogger(LOGGER)
-
-
-class _Handler(logging.StreamHandler):
-    """stderr looked up at each line (a test's capture, a redirected stream)."""
-
-    def __init__(self, stream: TextIO | None) -> None:
-        super().__init__(stream)
-        self._fixed = stream
-
-    def emit(self, record: logging.LogRecord) -> None:
-        if self._fixed is None:
-            self.setStream(sys.stderr)
-        super().emit(record)
 
 
 def configure_sitl_log(args: argparse.Namespace, stream: TextIO | None = None) -> int:
@@ -45,7 +31,7 @@ def configure_sitl_log(args: argparse.Namespace, stream: TextIO | None = None) -
         level = min(level, logging.INFO)
     for handler in list(log.handlers):
         log.removeHandler(handler)
-    handler = _Handler(stream)
+    handler = logging.StreamHandler(stream or CurrentStderr())  # stderr of each line's moment
     handler.setFormatter(logging.Formatter(f"{LOGGER}: %(message)s"))
     log.addHandler(handler)
     log.propagate = False  # its own format, not the root's "name: LEVEL: message"

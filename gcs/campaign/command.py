@@ -73,10 +73,7 @@ def campaign_main(args: argparse.Namespace) -> int:
     except CampaignUsageError as exc:
         print(f"amphib-gcs campaign: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except CampaignError as exc:
-        print(f"amphib-gcs campaign: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except OSError as exc:  # the campaign's own directory or processes, not a trial
+    except (CampaignError, OSError) as exc:  # OSError: its own directory or processes
         print(f"amphib-gcs campaign: {exc}", file=sys.stderr)
         return EXIT_FAILED
 
