@@ -6,7 +6,10 @@
   seconds of a trial. The trials draw conditions (current, packs, mass, radio faults).
 - ``campaign_two_workers_speedup``: the same smoke trials on the local engine with 2 worker
   processes against 1, the wall time of the whole ``run`` (workers started inside it), 1
-  over 2 (target 1.8x on a 2-core machine).
+  over 2 (target 1.8x on a 2-core machine). Beside it, ``machine_two_process_speedup``:
+  what this machine gives two processes of plain Python arithmetic against one process
+  doing both (no I/O, no memory traffic, the median of 3), the ceiling any two workers
+  here can reach; ``of_machine_pct`` is the campaign's speedup over that ceiling.
 - ``campaign_ray_overhead_pct``: the same trials on the ray engine against the local engine,
   both with 2 workers, each whole ``run`` timed (workers started inside it); the Ray
   cluster itself (a head on 127.0.0.1 started by ``ray.init``) is up before, as it is
@@ -34,6 +37,35 @@ SEED = 3
 SMOKE_TRIALS = 4  # timed in process, after one warm-up
 BRIDGE_TRIALS = 2
 ENGINE_TRIALS = 10  # per engine run: 5 rounds of 2 workers
+
+
+CALIBRATION_LOOPS = 12_000_000  # about 1.5 s of one core here
+
+
+def _arithmetic(n: int) -> int:
+    """Plain Python work for the machine's two-process ceiling (no I/O, no allocation)."""
+    total = 0
+    for i in range(n):
+        total += i * i % 7
+    return total
+
+
+def _two_process_speedup(repeats: int = 3) -> float:
+    """One process doing the work twice over two processes doing it once each, spawned
+    as the local engine's workers are: the median of ``repeats``."""
+    import multiprocessing
+    ctx = multiprocessing.get_context("spawn")
+    ratios = []
+    with ctx.Pool(2) as pool:
+        pool.map(_arithmetic, [1000, 1000])  # both started before timing
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            pool.apply(_arithmetic, (2 * CALIBRATION_LOOPS,))
+            one = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            pool.map(_arithmetic, [CALIBRATION_LOOPS] * 2, chunksize=1)
+            ratios.append(one / (time.perf_counter() - t0))
+    return statistics.median(ratios)
 
 
 def _tasks(plan: str, n: int, first: int = 0) -> list[Any]:
@@ -93,6 +125,7 @@ def run() -> dict[str, dict]:
     local_two, local_records = _timed_run(LocalEngine(workers=2), tasks)
     ray_two, ray_records = _timed_run_on_ray(tasks)
     speedup = one / local_two
+    ceiling = _two_process_speedup()
     # Ray's overhead: its engine share less the local engine's, both as a fraction of the
     # trials' own seconds in that run; the trials' wall time itself moves with the load on
     # the machine from run to run (the raw wall ratio is kept as wall_ratio_pct).
@@ -108,6 +141,8 @@ def run() -> dict[str, dict]:
             "value": round(speedup, 2), "unit": "x", "target": 1.8, "peer": None,
             "trials": ENGINE_TRIALS, "one_worker_s": round(one, 2),
             "two_workers_s": round(local_two, 2), "cores": os.cpu_count(),
+            "machine_two_process_speedup": round(ceiling, 2),
+            "of_machine_pct": round(100.0 * speedup / ceiling),
             # The trials' own wall seconds, added up: more with 2 workers when the cores
             # slow each other (shared caches, memory, other work on the machine).
             "one_worker_trial_s_sum": _trial_s(one_records),

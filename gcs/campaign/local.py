@@ -8,6 +8,10 @@ fresh worker and gives it that trial again (``attempt=2``); if that one dies too
 gets an ``infrastructure`` record saying so. Workers are started with "spawn" (a fresh
 interpreter, nothing inherited from a parent that may hold threads or a compiled kernel's
 state), once, and live for the whole campaign, so the import cost is paid once per worker.
+
+Each worker's numerical libraries run on one thread (``ONE_THREAD``): a worker is one
+core's worth of work, and OpenBLAS's own threads, spinning between the small products a
+flight makes, took a third of a core each from the worker beside it.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import multiprocessing
 import os
 import signal
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -30,6 +34,9 @@ from gcs.campaign.trial import TrialTask, infrastructure_record, run_trial
 __all__ = ["LocalEngine", "default_workers"]
 
 MAX_ATTEMPTS = 2
+# In a worker's environment before it imports numpy (read once, when the library loads).
+ONE_THREAD = {name: "1" for name in (
+    "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
 
 
 def default_workers() -> int:
@@ -54,6 +61,18 @@ def _worker(conn: Connection) -> None:
         conn.send(run_trial(task))
 
 
+@contextlib.contextmanager
+def _environment(values: dict[str, str]) -> Iterator[None]:
+    """``values`` in ``os.environ`` for the block, where the user has not set them."""
+    added = {k: v for k, v in values.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
 @dataclass
 class _Worker:
     process: Any  # multiprocessing.process.BaseProcess
@@ -74,7 +93,8 @@ class LocalEngine:
         parent, child = self._ctx.Pipe()
         process = self._ctx.Process(target=_worker, args=(child,), daemon=True,
                                     name="amphib-campaign-worker")
-        process.start()
+        with _environment(ONE_THREAD):
+            process.start()  # a spawned child takes this process's environment as it is now
         child.close()
         return _Worker(process, parent)
 

@@ -1,8 +1,11 @@
 """The ``ray`` engine: a campaign's trials as Ray tasks on a Ray cluster (the ``cluster`` extra).
 
-``RayEngine(address, workers).run(tasks, on_record)`` keeps at most ``workers`` trials in
-flight (default: every CPU of the cluster), each one Ray task running
+``RayEngine(address, workers).run(tasks, on_record)`` runs at most ``workers`` trials at
+once (default: every CPU of the cluster), each one Ray task running
 ``gcs.campaign.trial.run_trial``, and calls ``on_record`` as each finishes (``ray.wait``).
+When the workers are all the cluster's CPUs, twice that many are submitted, so a worker
+that finishes a trial starts the next one queued beside it at once rather than after a
+round trip to the driver.
 
 - ``address``: ``"auto"`` (default) is the cluster that ``ray start`` started on this
   machine (or ``RAY_ADDRESS``); ``"HOST:PORT"`` a head's address; ``None`` (the command
@@ -198,10 +201,14 @@ class RayEngine:
                                 f"{_first_line(exc)}") from None
         return True
 
-    def _concurrency(self) -> int:
-        if self.workers is not None:
+    def _in_flight(self) -> int:
+        """How many tasks to keep submitted. When the workers are the cluster's every CPU,
+        twice that: each task takes one CPU, so Ray runs ``workers`` of them and queues the
+        rest beside them. Fewer workers than CPUs: exactly that many, or Ray would run more."""
+        cpus = max(1, int(self._ray.cluster_resources().get("CPU", 1)))
+        if self.workers is not None and self.workers < cpus:
             return self.workers
-        return max(1, int(self._ray.cluster_resources().get("CPU", 1)))
+        return 2 * cpus
 
     def run(self, tasks: Sequence[TrialTask], on_record: RecordCallback) -> None:
         if not tasks:
@@ -213,7 +220,7 @@ class RayEngine:
             remote = ray.remote(max_retries=0, retry_exceptions=False, num_cpus=1)(
                 _remote_trial)
             plans = {p: ray.put(Path(p).read_bytes()) for p in {t.plan_path for t in tasks}}
-            limit = self._concurrency()
+            limit = self._in_flight()
             pending: deque[TrialTask] = deque(tasks)
             while pending or inflight:
                 # Bounded: a campaign of 10,000 trials is not 10,000 tasks in Ray at once.
