@@ -28,9 +28,10 @@ demo: $(STAMP)
 
 # One worker per core, each test file on one worker (its module fixtures built once): the
 # suite is CPU-bound now that the ground station's flights run in lockstep.
+# OpenBLAS on one thread: its spinning workers would take CPU from the other test worker.
 test: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q -n auto --dist loadfile
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n auto --dist loadfile
 
 bench: $(TEST_STAMP)
 	$(PY) -m benchmarks
