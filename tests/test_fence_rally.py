@@ -70,8 +70,10 @@ def test_the_zones_inclusion_exclusion_altitude_depth_and_the_home_circle():
     assert b(0.0, 0.0, alt=0.0, depth=2.5) == {"depth"}
     far = fence.Limits(types=fence.TYPE_CIRCLE, radius_m=50.0)
     assert fence.breaches(zones, far, 60.0, 0.0, 5.0, 0.0, (0.0, 0.0)) == {"circle"}
-    assert fence.inside_margin(zones, limits, 0.0, -5.0, 2.0, (0.0, 0.0))
-    assert not fence.inside_margin(zones, limits, 0.0, -9.0, 2.0, (0.0, 0.0))  # 1 m from edge
+    # Arming, as ArduPilot's: refused for a breach, not for standing within FENCE_MARGIN.
+    assert fence.arming_allowed(zones, limits, 0.0, -9.0, (0.0, 0.0))  # 1 m inside the edge
+    assert not fence.arming_allowed(zones, limits, 0.0, -11.0, (0.0, 0.0))  # 1 m outside
+    assert not fence.arming_allowed(zones, limits, 5.5, 5.0, (0.0, 0.0))  # in the exclusion
 
 
 # -- breaches in flight ------------------------------------------------------------------------
@@ -171,6 +173,16 @@ def test_arming_outside_the_fence_is_refused_and_do_fence_enable_switches_it():
     assert refused.result != ACCEPTED and refused.reason == "PreArm: vehicle outside fence"
     ap.fence_enable(0)
     assert ap.fence_status == (True, False, False)
+    ok(ap.arm(loop.now))
+
+
+def test_arming_inside_the_fence_but_within_its_margin_is_allowed_as_ardupilot_does():
+    # Home 10 m from every edge of the square, FENCE_MARGIN 15: within the margin, not out.
+    loop = ClosedLoop.start(params={"FENCE_ENABLE": 1, "FENCE_MARGIN": 15.0})
+    ap = loop.ap
+    ap.set_fence(_square(10.0))
+    loop.run(2.5)
+    ok(ap.set_mode(Mode.GUIDED, loop.now))
     ok(ap.arm(loop.now))
 
 

@@ -51,7 +51,7 @@ class ArmingContext:
     has_mission: bool
     throttle: float  # pilot throttle 0..1
     arming_check: bool
-    fence_ok: bool = True  # inside every enabled horizontal fence, by FENCE_MARGIN
+    fence_ok: bool = True  # breaching no enabled horizontal fence (fence.arming_allowed)
 
 
 def prearm_failure(c: ArmingContext) -> str | None:

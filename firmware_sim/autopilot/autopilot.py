@@ -1032,8 +1032,8 @@ class Autopilot:
         if not self.fence_enabled or est is None:
             return True
         n, e, _ = est.position_ned_m
-        return fence.inside_margin(self._fence_zones, self._fence_limits(), n, e,
-                                   self._p["FENCE_MARGIN"], self._home_ne)
+        return fence.arming_allowed(self._fence_zones, self._fence_limits(), n, e,
+                                    self._home_ne)
 
     def arm(self, now: float, force: bool = False) -> CommandOutcome:
         if self._armed:

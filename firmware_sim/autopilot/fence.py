@@ -36,6 +36,7 @@ ACTION_BRAKE = 4
 ACTION_SMART_RTL_OR_LAND = 5
 
 NE = tuple[float, float]
+HORIZONTAL = frozenset({"circle", "zone"})  # the breaches that a position alone makes
 
 
 @dataclass(frozen=True)
@@ -130,36 +131,12 @@ def breaches(zones: Zones, limits: Limits, n: float, e: float, alt_m: float, dep
     return frozenset(out)
 
 
-def inside_margin(zones: Zones, limits: Limits, n: float, e: float, margin_m: float,
-                  home_ne: NE) -> bool:
-    """True when (``n``, ``e``) is at least ``margin_m`` inside every horizontal fence: the
-    pre-arm check (ArduPilot refuses to arm outside the fence)."""
-    if limits.types & TYPE_CIRCLE and limits.radius_m > 0.0 and \
-            math.hypot(n - home_ne[0], e - home_ne[1]) > limits.radius_m - margin_m:
-        return False
-    if not limits.types & TYPE_ZONES:
-        return True
-    for z in zones.zones:
-        d = _distance_to_edge(z, n, e)
-        inside = z.contains(n, e)
-        if inside != z.inclusion or d < margin_m:
-            return False
-    return True
-
-
-def _distance_to_edge(z: Zone, n: float, e: float) -> float:
-    if not z.vertices:
-        return abs(math.hypot(n - z.centre[0], e - z.centre[1]) - z.radius_m)
-    best = math.inf
-    v = z.vertices
-    for i in range(len(v)):
-        (n1, e1), (n2, e2) = v[i], v[(i + 1) % len(v)]
-        dn, de = n2 - n1, e2 - e1
-        length2 = dn * dn + de * de
-        t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((n - n1) * dn + (e - e1) * de)
-                                                  / length2))
-        best = min(best, math.hypot(n - (n1 + t * dn), e - (e1 + t * de)))
-    return best
+def arming_allowed(zones: Zones, limits: Limits, n: float, e: float, home_ne: NE) -> bool:
+    """The pre-arm check: False while (``n``, ``e``) breaches a horizontal fence (the circle
+    or a zone). As ArduPilot's (AC_Fence::pre_arm_check refuses "vehicle outside fence" for a
+    breach): outside the fence, not within FENCE_MARGIN of its edge. With a margin, a vehicle
+    whose GPS fix lands a metre or two off (an M8's 2 m CEP) could not arm on its own home."""
+    return not breaches(zones, limits, n, e, 0.0, 0.0, home_ne) & HORIZONTAL
 
 
 def air_action(action: int, has_brake: bool) -> str | None:

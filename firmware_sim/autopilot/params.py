@@ -191,7 +191,8 @@ def autopilot_param_specs() -> list[ParamSpec]:
         ParamSpec("FENCE_RADIUS", 300.0, REAL, 30.0, 10000.0,
                   "Radius of the circle fence round home", "m"),
         ParamSpec("FENCE_MARGIN", 2.0, REAL, 0.0, 100.0,
-                  "Arming needs the vehicle at least this far inside every horizontal fence",
+                  "How far inside the fence a mission keeps (ArduPilot's); arming is refused "
+                  "only outside it",
                   "m"),
         ParamSpec("FENCE_DEPTH_MAX", 3.0, REAL, 0.0, 100.0,
                   "Maximum depth of the depth fence (FENCE_TYPE bit 16); 0 disables it", "m"),
