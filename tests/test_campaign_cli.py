@@ -3,6 +3,7 @@ with every trial exactly once, and a pack too small for the plan fails every tri
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -110,3 +111,44 @@ def test_a_pack_too_small_fails_every_trial(tmp_path: Path,
     assert summary["trials"] == 2 and summary["successes"] == 0, summary
     html = (out / "report.html").read_text()
     assert "0.0 %" in html and "<img" in html and "http://" not in html
+
+
+def test_a_worker_whose_campaign_was_killed_ends_its_trial_quietly(tmp_path: Path) -> None:
+    # `kill PID` of the campaign alone: its worker flies on to the end of the trial it
+    # holds, finds no one to answer, and ends without a traceback.
+    out, err = tmp_path / "c", tmp_path / "stderr.txt"
+    argv = ["campaign", "smoke", "--trials", "3", "--workers", "1", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    with err.open("wb") as stderr:
+        proc = subprocess.Popen([sys.executable, "-m", "gcs", *argv], env=env, cwd=ROOT,
+                                stdout=subprocess.DEVNULL, stderr=stderr,
+                                start_new_session=True)
+    try:
+        children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+        deadline = time.monotonic() + 120.0  # bounds on a hung child, not speed checks
+        records = out / RECORDS_FILE
+        while time.monotonic() < deadline and proc.poll() is None and not (
+                records.exists() and records.read_bytes().count(b"\n") >= 1):
+            time.sleep(0.1)  # one trial recorded: the worker is given the next at once
+        time.sleep(1.0)  # and is flying it (a trial flies for seconds), not between two
+        workers = [int(p) for p in children.read_text().split()  # not its resource tracker
+                   if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()]
+        assert len(workers) == 1 and proc.poll() is None
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        while time.monotonic() < deadline and _running(workers[0]):
+            time.sleep(0.1)
+        assert not _running(workers[0]), "the orphaned worker never ended"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert "Traceback" not in err.read_text(), err.read_text()
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is alive (an ended one not yet reaped by its new parent is not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"

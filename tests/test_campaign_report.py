@@ -17,6 +17,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,10 +26,12 @@ from matplotlib.image import imread
 
 import missions
 from gcs import lockstep
+from gcs.campaign.command import summary_lines
 from gcs.campaign.record import TrialRecord
 from gcs.campaign.report import FAIL_COLOUR, OK_COLOUR, render_report, write_report
 from gcs.campaign.summary import CampaignSummary, nominal_from_plan, summarize
 from gcs.sequencer import FlightSummary
+from missions.ready import ready_plans
 
 PLOTS = ("plot-time", "plot-energy", "plot-dark", "plot-separation")
 WIDTH = 1000
@@ -261,3 +264,20 @@ def test_a_categorical_condition_plotted_by_value() -> None:
     assert re.search(r'<figure id="plot-separation"><img src="data:image/png;base64,', page)
     assert "failed: sea 3 of 3, fresh 0 of 3" in page
     assert render_report(summary, list(reversed(records))) == page  # the same bytes each time
+
+
+def test_without_matplotlib_the_page_keeps_its_numbers_and_says_the_plots_are_left_out(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    # pip install -e . without the plot extra: matplotlib cannot be imported.
+    for name in ("matplotlib", "matplotlib.figure"):
+        monkeypatch.setitem(sys.modules, name, None)
+    records = [plain(i, "failure" if i % 2 else "success", "sea" if i % 2 else "fresh")
+               for i in range(6)]
+    page = render_report(summarize(records, None), records)
+    assert "<img" not in page and "failed: sea 3 of 3, fresh 0 of 3" in page
+    for plot_id in ("plot-time", "plot-separation"):
+        assert re.search(rf'<p class="note" id="{plot_id}">[^<]*the plots are left out: they '
+                         r"need matplotlib, the plot extra", page)
+    lines = summary_lines(records, ready_plans()["smoke"], tmp_path)
+    assert lines[-1] == (f"report: {tmp_path / 'report.html'} (the plots are left out: they "
+                         "need matplotlib, the plot extra (pip install -e '.[plot]'))")

@@ -134,14 +134,15 @@ def summary_lines(records: list[TrialRecord], plan_path: Path, directory: Path) 
     and the report written beside the records (``gcs.campaign.report``, ``report.html``); a
     ``summary.json`` beside them."""
     import missions
-    from gcs.campaign.report import write_report
+    from gcs.campaign.report import PLOTS_MISSING, plots_available, write_report
     from gcs.campaign.summary import nominal_from_plan, summarize
 
     summary = summarize(records, nominal_from_plan(missions.load(plan_path)))
     lines = list(summary.lines())
     (directory / "summary.json").write_text(json.dumps(summary.as_dict(), indent=2) + "\n")
     report = write_report(summary, records, directory / "report.html")
-    return [*lines, f"report: {report}"]
+    note = "" if plots_available() else f" ({PLOTS_MISSING})"
+    return [*lines, f"report: {report}{note}"]
 
 
 def _outcome(r: TrialRecord) -> str:

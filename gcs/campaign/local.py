@@ -48,8 +48,9 @@ def default_workers() -> int:
 
 
 def _worker(conn: Connection) -> None:
-    """A worker's life: take a task, answer its record, until told to stop (None). Ctrl-C
-    is the parent's to handle (it stops the pool): a worker ignores it."""
+    """A worker's life: take a task, answer its record, until told to stop (None) or the
+    campaign's process is gone. Ctrl-C is the parent's to handle (it stops the pool): a
+    worker ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
         try:
@@ -58,7 +59,11 @@ def _worker(conn: Connection) -> None:
             return
         if task is None:
             return
-        conn.send(run_trial(task))
+        record = run_trial(task)
+        try:
+            conn.send(record)
+        except OSError:  # the campaign was killed while this trial flew: nobody to tell
+            return
 
 
 @contextlib.contextmanager

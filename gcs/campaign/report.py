@@ -5,7 +5,8 @@ Self-contained: the styles are in the page, each plot is a PNG in a ``data:`` UR
 no script and no link, image, font or style sheet from anywhere else, so the page reads the
 same offline, from a mail attachment or an archive, and fetches nothing. Plots are drawn with
 matplotlib's object API (``matplotlib.figure.Figure``, no pyplot: no global state, no GUI
-backend), the ``plot`` extra.
+backend), the ``plot`` extra. Without it the page is the same but for the plots, each
+replaced by a line saying so (``PLOTS_MISSING``): the numbers never depend on matplotlib.
 
 The plots: histograms of the total time, of each pack's energy margin and of each band's dark
 time, successes and failures stacked, with the nominal prediction as a dashed line; and the
@@ -19,14 +20,17 @@ import html
 import io
 import math
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from gcs.campaign.record import TrialRecord
 from gcs.campaign.summary import CampaignSummary, Distribution, Separation
 
-__all__ = ["render_report", "write_report"]
+__all__ = ["PLOTS_MISSING", "plots_available", "render_report", "write_report"]
+
+PLOTS_MISSING = ("the plots are left out: they need matplotlib, the plot extra "
+                 "(pip install -e '.[plot]')")
 
 OK_COLOUR = "#2a7ab0"  # successes
 FAIL_COLOUR = "#d0452f"  # failures
@@ -44,6 +48,15 @@ figure { margin: 1rem 0; } figcaption { color: #444; font-size: .9rem; }
 img { max-width: 100%; height: auto; display: block; }
 .note { color: #444; }
 """
+
+
+def plots_available() -> bool:
+    """Whether matplotlib (the ``plot`` extra) can be imported here."""
+    try:
+        import matplotlib.figure  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def write_report(summary: CampaignSummary, records: Sequence[TrialRecord],
@@ -131,7 +144,7 @@ def _distribution_section(s: CampaignSummary, mission: Sequence[TrialRecord]) ->
                [d for d in s.distributions if d.key.startswith("dark_s.")])]
     for plot_id, title, dists in groups:
         if dists:
-            out.append(_figure(plot_id, _histograms(dists, mission), title
+            out.append(_figure(plot_id, lambda d=dists: _histograms(d, mission), title
                                + ": successes and failures stacked, the nominal dashed."))
     return out
 
@@ -148,12 +161,17 @@ def _separation_section(s: CampaignSummary, mission: Sequence[TrialRecord]) -> l
                       [(x.condition, f"{x.score:.2f}", f"{x.auc:.2f}", x.detail)
                        for x in s.separation], {1, 2}, "separation"))
     best = s.separation[0]
-    out.append(_figure("plot-separation", _outcome_against(best, mission),
+    out.append(_figure("plot-separation", lambda: _outcome_against(best, mission),
                        f"Outcome against {best.condition}, the most separating condition."))
     return out
 
 
-def _figure(plot_id: str, png: bytes, caption: str) -> str:
+def _figure(plot_id: str, draw: Callable[[], bytes], caption: str) -> str:
+    """The plot ``draw`` makes, inline; without matplotlib a note in its place."""
+    if not plots_available():
+        return (f'<p class="note" id="{plot_id}">{html.escape(caption)} ({PLOTS_MISSING}.)'
+                "</p>")
+    png = draw()
     w, h = _png_size(png)
     data = base64.b64encode(png).decode("ascii")
     return (f'<figure id="{plot_id}"><img src="data:image/png;base64,{data}" width="{w}" '
