@@ -4,7 +4,7 @@
         summary = await fly(gs, missions.load_ready("smoke"), on_event=print)
 """
 
-from gcs.errors import GcsError
+from gcs.errors import GcsError, NoLinkError, ProtocolError, RefusedError, TimedOutError
 from gcs.sequencer import (
     HOME_TOLERANCE_M,
     FlightSummary,
@@ -17,5 +17,6 @@ from gcs.sequencer import (
 from gcs.station import GroundStation, instance_links
 from gcs.vehicle import Vehicle
 
-__all__ = ["HOME_TOLERANCE_M", "FlightSummary", "GcsError", "GroundStation", "PreflightError",
-           "Sequencer", "SequencerEvent", "Timeouts", "Vehicle", "fly", "instance_links"]
+__all__ = ["HOME_TOLERANCE_M", "FlightSummary", "GcsError", "GroundStation", "NoLinkError",
+           "PreflightError", "ProtocolError", "RefusedError", "Sequencer", "SequencerEvent",
+           "TimedOutError", "Timeouts", "Vehicle", "fly", "instance_links"]

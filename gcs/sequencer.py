@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import missions
-from gcs.errors import GcsError
+from gcs.errors import GcsError, RefusedError, TimedOutError, from_protocol
 from gcs.station import GroundStation
 from gcs.vehicle import ProgressCallback, Vehicle, same_mission
 from gcs.whereabouts import describe_offset, distance_m, format_distance
@@ -55,6 +55,14 @@ POSITION_WAIT_S = 10.0  # for a first position from the vehicle
 class PreflightError(GcsError):
     """The plan does not fit this vehicle as it is (where it is, its packs) or is invalid:
     refused before anything was sent. The command line exits 2 for it (the input is wrong)."""
+
+
+def _like(last: GcsError | None, message: str) -> GcsError:
+    """``message`` as an error of the same kind as ``last`` (the final try's), so a mode
+    switch the vehicle kept refusing is still a refusal."""
+    if isinstance(last, RefusedError):
+        return RefusedError(message, last.vehicle_says)
+    return type(last)(message) if last is not None else GcsError(message)
 
 
 @dataclass(frozen=True)
@@ -235,7 +243,7 @@ class Sequencer:
                 each()
             if self.station.now() > deadline:
                 s = self.vehicle.state
-                raise GcsError(f"timed out after {timeout_s:.0f} s waiting for "
+                raise TimedOutError(f"timed out after {timeout_s:.0f} s waiting for "
                                f"{what} (mode {s.mode_name}, medium {s.medium_name})")
             await self.station.sleep(0.05)
 
@@ -258,7 +266,7 @@ class Sequencer:
                 last = exc
                 self.emit("warning", f"mode {mode.name}, try {attempt}: {exc}")
                 await self.station.sleep(self.timeouts.mode_retry_s)
-        raise GcsError(f"could not switch to {mode.name}: {last}")
+        raise _like(last, f"could not switch to {mode.name}: {last}")
 
     async def _arm(self) -> None:
         """Arm, waiting out pre-arm checks that are not yet passed (the estimator settling,
@@ -272,7 +280,8 @@ class Sequencer:
                 return
             if result.result != M.MAV_RESULT_TEMPORARILY_REJECTED or \
                     self.station.now() > deadline:
-                raise GcsError(result.error or "arming failed")
+                raise from_protocol(result.error or "arming failed", result.reason,
+                                    vehicle_says=result.statustext)
             await self.station.sleep(1.0)
 
     async def _upload(self, pm: PhaseMission) -> None:

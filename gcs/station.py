@@ -40,7 +40,7 @@ from types import TracebackType
 from typing import Any
 
 from gcs.clock import StationClock
-from gcs.errors import GcsError
+from gcs.errors import GcsError, NoLinkError
 from gcs.link import LinkMonitor, LinkState, best_link
 from gcs.state import REBOOT_BACK_MS
 from gcs.tlog import wall_stamp_us
@@ -219,7 +219,7 @@ class GroundStation:
             if left <= 1e-9:  # not 0: a float remainder would spin a virtual-time loop
                 who = "any vehicle" if sysid is None else f"vehicle {sysid}"
                 where = ", ".join(f"{n} {lk.url}" for n, lk in self.links.items())
-                raise GcsError(f"no heartbeat from {who} within {timeout_s:g} s on {where}")
+                raise NoLinkError(f"no heartbeat from {who} within {timeout_s:g} s on {where}")
             self._new_vehicle.clear()
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(self._new_vehicle.wait(),

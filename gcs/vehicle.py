@@ -22,7 +22,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
-from gcs.errors import GcsError
+from gcs.errors import GcsError, ProtocolError, TimedOutError, from_protocol
 from gcs.state import VehicleState
 from protocols.base import Peer, mavlink
 from protocols.command import CommandClient, CommandResult, StatusTextWatch
@@ -243,7 +243,8 @@ class Vehicle:
                                        frame=frame))
         result = await fut
         if check and not result.ok:
-            raise GcsError(result.error or f"{result.command_name} failed")
+            raise from_protocol(result.error or f"{result.command_name} failed", result.reason,
+                                vehicle_says=result.statustext)
         return result
 
     async def arm(self, force: bool = False) -> None:
@@ -282,9 +283,9 @@ class Vehicle:
         deadline = self.station.now() + timeout_s
         while not predicate(self.state):
             if self.station.now() >= deadline:
-                raise GcsError(f"vehicle {self.sysid}: timed out after {timeout_s:g} s waiting "
-                               f"for {what} (mode {self.state.mode_name}, medium "
-                               f"{self.state.medium_name})")
+                raise TimedOutError(f"vehicle {self.sysid}: timed out after {timeout_s:g} s "
+                                    f"waiting for {what} (mode {self.state.mode_name}, medium "
+                                    f"{self.state.medium_name})")
             await self.station.sleep(0.02)
 
     # -- parameters --
@@ -313,7 +314,8 @@ class Vehicle:
             assert isinstance(result, ParamFetchResult)
             tap.finish(len(result.values))
         if not result.ok:
-            raise GcsError(f"vehicle {self.sysid}: parameter fetch failed: {result.error}")
+            raise from_protocol(f"vehicle {self.sysid}: parameter fetch failed: {result.error}",
+                                result.reason)
         assert isinstance(result, ParamFetchResult)
         return dict(result.values)
 
@@ -325,7 +327,8 @@ class Vehicle:
             self.params.start_read(name, self.station.now()),
             lambda r: isinstance(r, ParamReadResult) and r.request == name)
         if not result.ok:
-            raise GcsError(f"vehicle {self.sysid}: reading {name} failed: {result.error}")
+            raise from_protocol(f"vehicle {self.sysid}: reading {name} failed: {result.error}",
+                                result.reason)
         assert isinstance(result, ParamReadResult) and result.value is not None
         return result.value
 
@@ -335,7 +338,8 @@ class Vehicle:
             self.params.start_set(name, value, self.station.now()),
             lambda r: isinstance(r, ParamWriteResult) and r.name == name)
         if not result.ok:
-            raise GcsError(f"vehicle {self.sysid}: setting {name} failed: {result.error}")
+            raise from_protocol(f"vehicle {self.sysid}: setting {name} failed: {result.error}",
+                                result.reason, vehicle_says=getattr(result, "statustext", None))
         assert isinstance(result, ParamWriteResult) and result.value is not None
         return result.value
 
@@ -388,7 +392,9 @@ class Vehicle:
             said = texts.reason  # the vehicle names the item and why, as ArduPilot does
             if said and result.reason is not None and said not in str(why):
                 why = f"{why} ({said})"
-            raise GcsError(f"vehicle {self.sysid}: {what} failed: {why}")
+            raise from_protocol(f"vehicle {self.sysid}: {what} failed: {why}", result.reason,
+                                vehicle_says=said,
+                                no_link=result.reason is None and self._no_link_reason is not None)
         return result
 
     async def upload_mission(self, items: Sequence[MissionItem], *, verify: bool = True,
@@ -417,7 +423,7 @@ class Vehicle:
         if verify:
             held = await self._download(mission_type, progress, f"{what} verify")
             if not same_mission(held, items):
-                raise GcsError(f"vehicle {self.sysid}: {what} verification failed: the "
+                raise ProtocolError(f"vehicle {self.sysid}: {what} verification failed: the "
                                f"vehicle holds {len(held)} items that differ from the "
                                f"{len(items)} sent")
 

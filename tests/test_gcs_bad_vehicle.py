@@ -23,7 +23,7 @@ from collections.abc import AsyncIterator, Callable
 
 import pytest
 
-from gcs.errors import GcsError
+from gcs.errors import GcsError, ProtocolError, RefusedError, TimedOutError
 from gcs.station import GroundStation
 from gcs.transport import MemoryPipe
 from gcs.vehicle import Vehicle
@@ -107,16 +107,18 @@ async def bad_vehicle(script: Script, ack_s: float | None = None
                 await beat
 
 
-async def expect_error(call: Callable[[], object], within_s: float) -> str:
-    """Await ``call()``: it must raise GcsError, with a one-line message, within ``within_s``
-    (the protocol's own bound, in virtual seconds); NO_HANG_S more than that would be a
-    hang."""
+async def expect_error(call: Callable[[], object], within_s: float,
+                       kind: type[GcsError]) -> str:
+    """Await ``call()``: it must raise the GcsError ``kind`` (a refusal, a time-out, a
+    protocol error: ``gcs.errors``), with a one-line message, within ``within_s`` (the
+    protocol's own bound, in virtual seconds); NO_HANG_S more than that would be a hang."""
     loop = asyncio.get_running_loop()
     t0 = loop.time()
     with pytest.raises(GcsError) as info:
         await asyncio.wait_for(call(), NO_HANG_S)  # type: ignore[arg-type]
     elapsed = loop.time() - t0
     message = str(info.value)
+    assert type(info.value) is kind, f"{type(info.value).__name__}, not {kind.__name__}: {message}"
     assert message and "\n" not in message
     assert elapsed < within_s, f"took {elapsed:.1f} s: {message}"
     return message
@@ -145,7 +147,7 @@ def test_download_items_with_wrong_sequence_numbers_time_out_cleanly() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, fake):
-            message = await expect_error(vehicle.download_mission, 6.0)
+            message = await expect_error(vehicle.download_mission, 6.0, TimedOutError)
             assert message.startswith("vehicle 1: mission download failed: timed out waiting "
                                       "for MISSION_ITEM_INT "), message
             # It asked for the gaps again, and then told the vehicle it gave up.
@@ -169,7 +171,7 @@ def test_a_mission_count_that_changes_mid_download_is_an_error_not_a_mixed_missi
 
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, _):
-            message = await expect_error(vehicle.download_mission, 2.0)
+            message = await expect_error(vehicle.download_mission, 2.0, ProtocolError)
             assert message == ("vehicle 1: mission download failed: vehicle changed its mission "
                                "count mid-download (5, then 8); download again"), message
     run_virtual(main)
@@ -185,7 +187,7 @@ def test_download_items_for_another_mission_type_are_not_taken() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, _):
-            message = await expect_error(vehicle.download_mission, 6.0)
+            message = await expect_error(vehicle.download_mission, 6.0, TimedOutError)
             assert message.startswith("vehicle 1: mission download failed: timed out waiting "
                                       "for MISSION_ITEM_INT 0 after 5 retries"), message
     run_virtual(main)
@@ -199,7 +201,7 @@ def test_a_count_for_another_mission_type_is_not_taken() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script, ack_s=0.4) as (vehicle, fake):
-            message = await expect_error(vehicle.download_mission, 5.0)
+            message = await expect_error(vehicle.download_mission, 5.0, TimedOutError)
             assert message == ("vehicle 1: mission download failed: timed out waiting for "
                                "MISSION_COUNT after 5 retries"), message
             assert len(fake.of_kind("MISSION_REQUEST_LIST")) == 6  # the first and 5 resends
@@ -220,7 +222,8 @@ def test_a_vehicle_asking_for_item_zero_forever_does_not_keep_the_upload_alive()
 
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, fake):
-            message = await expect_error(lambda: vehicle.upload_mission(mission(4)), 5.0)
+            message = await expect_error(lambda: vehicle.upload_mission(mission(4)), 5.0,
+                                         ProtocolError)
             assert message.startswith("vehicle 1: mission upload failed: vehicle asked 25 times "
                                       "for items already sent (item 0, after item 0)"), message
             await asyncio.sleep(0.2)  # the cancel is a datagram still on its way to the fake
@@ -236,7 +239,8 @@ def test_requests_for_items_that_do_not_exist_time_out_cleanly() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script, ack_s=0.4) as (vehicle, fake):
-            message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 5.0)
+            message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 5.0,
+                                         TimedOutError)
             assert message == ("vehicle 1: mission upload failed: timed out waiting for "
                                "MISSION_REQUEST after 5 retries"), message
             assert not fake.of_kind("MISSION_ITEM_INT")  # nothing was invented for seq 10
@@ -260,7 +264,8 @@ def test_an_upload_acked_for_another_mission_type_is_not_done() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script, ack_s=0.4) as (vehicle, _):
-            message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 5.0)
+            message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 5.0,
+                                         TimedOutError)
             assert message == ("vehicle 1: mission upload failed: timed out waiting for "
                                "MISSION_ACK after 5 retries"), message
     run_virtual(main)
@@ -276,7 +281,8 @@ def test_an_upload_refused_mid_transfer_says_why_at_once() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, _):
-            message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 2.0)
+            message = await expect_error(lambda: vehicle.upload_mission(mission(3)), 2.0,
+                                         RefusedError)
             assert message == ("vehicle 1: mission upload failed: vehicle refused the upload: "
                                "MAV_MISSION_NO_SPACE"), message
     run_virtual(main)
@@ -290,7 +296,7 @@ def test_a_set_current_answered_with_another_item_times_out_cleanly() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script, ack_s=0.4) as (vehicle, _):
-            message = await expect_error(lambda: vehicle.set_current(2), 5.0)
+            message = await expect_error(lambda: vehicle.set_current(2), 5.0, TimedOutError)
             assert message == ("vehicle 1: mission set current failed: timed out waiting for "
                                "MISSION_CURRENT after 5 retries"), message
     run_virtual(main)
@@ -309,7 +315,7 @@ def test_command_acks_for_another_command_do_not_answer_ours() -> None:
 
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, fake):
-            message = await expect_error(vehicle.arm, 10.0)
+            message = await expect_error(vehicle.arm, 10.0, TimedOutError)
             assert message.startswith("MAV_CMD_COMPONENT_ARM_DISARM: no COMMAND_ACK after 4 "
                                       "attempts over "), message
             sent = fake.of_kind("COMMAND_LONG")
@@ -328,7 +334,7 @@ def test_a_command_ack_for_another_ground_station_is_not_ours() -> None:
     async def main() -> None:
         async with bad_vehicle(script) as (vehicle, _):
             message = await expect_error(
-                lambda: vehicle.command(M.MAV_CMD_DO_SET_HOME, (1,)), 10.0)
+                lambda: vehicle.command(M.MAV_CMD_DO_SET_HOME, (1,)), 10.0, TimedOutError)
             assert message.startswith("MAV_CMD_DO_SET_HOME: no COMMAND_ACK after 4 attempts"), \
                 message
     run_virtual(main)
