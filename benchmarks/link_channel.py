@@ -17,7 +17,7 @@ import numpy as np
 
 from link_models.budget import LinkGeometry, link_budget, path_loss
 from link_models.channel import BandChannel
-from link_models.faults import Fault
+from link_models.faults import make_fault
 from link_models.media import medium
 
 TARGET_US = 20.0
@@ -73,8 +73,8 @@ def run() -> dict[str, dict]:
     }
     faulty = BandChannel("2g4", np.random.default_rng(1),
                          geometry=LinkGeometry.at(60.0, height_m=5.0))
-    for f in (Fault("corrupt", probability=0.1), Fault("duplicate", probability=0.1),
-              Fault("reorder", probability=0.1), Fault("degrade", extra_loss_db=1.0)):
+    for f in (make_fault("corrupt", probability=0.1), make_fault("duplicate", probability=0.1),
+              make_fault("reorder", probability=0.1), make_fault("degrade", extra_loss_db=1.0)):
         faulty.add_fault(f)
     cases["link_decision_us_2g4_with_faults"] = (faulty, False)
     results: dict[str, dict] = {}

@@ -362,7 +362,7 @@ def _open_plane(args: argparse.Namespace, command: str):
 
 def _fault_body(args: argparse.Namespace) -> dict:
     from link_models.bands import band
-    from link_models.faults import MAX_LEAD_S, Fault, FaultError
+    from link_models.faults import MAX_LEAD_S, FaultError, fault_from_dict
 
     if args.kind == "clear":
         given = [o for o, field, _m, _h in _MAGNITUDE_OPTIONS if getattr(args, field) is not None]
@@ -394,7 +394,7 @@ def _fault_body(args: argparse.Namespace) -> dict:
     if args.after is not None and not 0.0 <= args.after <= MAX_LEAD_S:
         raise UsageError(f"amphib-link fault: --after must be within 0..{MAX_LEAD_S:g} s")
     try:
-        fault = Fault.from_dict(fields)  # the SITL checks again; say what is wrong first
+        fault = fault_from_dict(fields)  # the SITL checks again; say what is wrong first
         fault.check_band(band(args.band))
     except FaultError as exc:
         raise UsageError(f"amphib-link fault: {exc}") from None

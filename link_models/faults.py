@@ -1,8 +1,12 @@
 """Faults as data: what to break on a link, which way, from when and for how long.
 
-A ``Fault`` is a frozen, validated value; ``FaultSet`` holds a channel's faults and folds the
-active ones into the ``Effects`` the packet channel applies. Times are simulated seconds.
-Bad input raises ``FaultError`` with the reason, before anything is changed.
+A ``Fault`` is one of six frozen, validated dataclasses, one per kind (``Blackout``,
+``Degrade``, ``Corrupt``, ``Duplicate``, ``Reorder``, ``Bandwidth``: a tagged union, its
+tag ``kind`` the name on the wire); ``make_fault(kind, ...)`` and ``fault_from_dict`` build
+one from a name and values, as the command line and the zenoh plane give them. ``FaultSet``
+holds a channel's faults and folds the active ones into the ``Effects`` the packet channel
+applies. Times are simulated seconds. Bad input raises ``FaultError`` with the reason,
+before anything is changed.
 
 Kinds and their magnitudes (defaults in brackets):
 
@@ -34,26 +38,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, fields, replace
-from typing import Any, Protocol
+from dataclasses import MISSING, dataclass, fields, replace
+from typing import Any, ClassVar, Protocol
 
 from link_models.bands import Band, GilbertElliott
 
-FAULT_KINDS = ("blackout", "degrade", "corrupt", "duplicate", "reorder", "bandwidth")
 FAULT_DIRECTIONS = ("up", "down", "both")
-
-# Magnitude fields each kind takes, with their defaults (None: required or optional-absent).
-_KIND_FIELDS: dict[str, dict[str, Any]] = {
-    "blackout": {},
-    "degrade": {"extra_loss_db": 0.0, "loss_probability": 0.0, "extra_latency_s": 0.0,
-                "burst_p": None, "burst_r": None},
-    "corrupt": {"probability": 1.0, "bit_flips": 1},
-    "duplicate": {"probability": 1.0, "delay_s": 0.005},
-    "reorder": {"probability": 0.5, "delay_s": 0.1},
-    "bandwidth": {"bit_rate_bps": None},
-}
-_MAGNITUDES = ("extra_loss_db", "loss_probability", "extra_latency_s", "burst_p", "burst_r",
-               "probability", "bit_flips", "delay_s", "bit_rate_bps")
 MAX_BIT_FLIPS = 64
 
 # -- the bounds (docs/link_models.md, "Faults") ---------------------------------------------
@@ -116,33 +106,19 @@ def _probability(name: str, v: Any, *, open_low: bool = False) -> float:
     return x
 
 
-@dataclass(frozen=True)
-class Fault:
-    """One fault on one band's link. See the module docstring for the kinds.
+@dataclass(frozen=True, kw_only=True)
+class FaultBase:
+    """What every fault has: the ``direction`` it breaks ("up", "down" or "both"), from when
+    (``start_s``; None: when it is added, the channel's current simulated time) and for how
+    long (``duration_s``; None: until cleared). A kind is a subclass, with its magnitudes
+    (module docstring); ``kind`` is its name on the wire."""
 
-    ``start_s`` None starts it when it is added (the channel's current simulated time);
-    ``duration_s`` None lasts until cleared. Magnitudes left None take the kind's default; a
-    magnitude that does not belong to the kind is refused.
-    """
-
-    kind: str
+    kind: ClassVar[str]
     direction: str = "both"
     start_s: float | None = None
     duration_s: float | None = None
-    extra_loss_db: float | None = None
-    loss_probability: float | None = None
-    extra_latency_s: float | None = None
-    burst_p: float | None = None
-    burst_r: float | None = None
-    probability: float | None = None
-    bit_flips: int | None = None
-    delay_s: float | None = None
-    bit_rate_bps: float | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in FAULT_KINDS:
-            raise FaultError(f"unknown fault kind {self.kind!r} (choose one of "
-                             f"{', '.join(FAULT_KINDS)})")
         if self.direction not in FAULT_DIRECTIONS:
             raise FaultError(f"unknown direction {self.direction!r} (choose one of "
                              f"{', '.join(FAULT_DIRECTIONS)})")
@@ -155,62 +131,13 @@ class Fault:
             if self.duration_s > MAX_DURATION_S:
                 raise FaultError(f"duration_s must be at most {MAX_DURATION_S:g} s (a day; "
                                  f"give none for until cleared), got {self.duration_s!r}")
-        allowed = _KIND_FIELDS[self.kind]
-        for name in _MAGNITUDES:
-            if getattr(self, name) is not None and name not in allowed:
-                takes = ", ".join(allowed) or "no magnitudes"
-                raise FaultError(f"{name} does not apply to a {self.kind} fault "
-                                 f"({self.kind} takes {takes})")
-        for name, default in allowed.items():
-            if getattr(self, name) is None and default is not None:
-                object.__setattr__(self, name, default)
         self._check_magnitudes()
 
     def _check_magnitudes(self) -> None:
-        k = self.kind
-        if k == "degrade":
-            _within("extra_loss_db", self.extra_loss_db, 0.0, MAX_EXTRA_LOSS_DB, "dB")
-            _probability("loss_probability", self.loss_probability)
-            _within("extra_latency_s", self.extra_latency_s, 0.0, MAX_EXTRA_LATENCY_S, "s")
-            if (self.burst_p is None) != (self.burst_r is None):
-                raise FaultError("burst_p and burst_r go together (a Gilbert-Elliott chain)")
-            if self.burst_p is not None:
-                _probability("burst_p", self.burst_p)
-                _probability("burst_r", self.burst_r, open_low=True)
-            if (self.extra_loss_db == 0.0 and self.loss_probability == 0.0
-                    and self.extra_latency_s == 0.0 and self.burst_p is None):
-                raise FaultError("a degrade fault needs extra_loss_db, loss_probability, "
-                                 "extra_latency_s or burst_p/burst_r")
-        elif k in ("corrupt", "duplicate", "reorder"):
-            _probability("probability", self.probability, open_low=True)
-            if k == "corrupt":
-                b = self.bit_flips
-                if isinstance(b, bool) or not isinstance(b, int) or not 1 <= b <= MAX_BIT_FLIPS:
-                    raise FaultError(f"bit_flips must be an integer within 1..{MAX_BIT_FLIPS}, "
-                                     f"got {b!r}")
-            else:
-                d = _within("delay_s", self.delay_s, 0.0, MAX_EXTRA_LATENCY_S, "s")
-                if k == "reorder" and d == 0.0:
-                    raise FaultError(f"delay_s must be > 0 s, got {self.delay_s!r}")
-        elif k == "bandwidth":
-            if self.bit_rate_bps is None:
-                raise FaultError("a bandwidth fault needs bit_rate_bps")
-            if _number("bit_rate_bps", self.bit_rate_bps) <= 0.0:
-                raise FaultError(f"bit_rate_bps must be > 0, got {self.bit_rate_bps!r}")
-            if self.bit_rate_bps > MAX_BIT_RATE_BPS:
-                raise FaultError(f"bit_rate_bps must be at most {MAX_BIT_RATE_BPS:g} b/s, "
-                                 f"got {self.bit_rate_bps!r}")
+        """The kind's own bounds (``FaultError``)."""
 
     def check_band(self, band: Band) -> None:
-        """The bounds that depend on the band (``FaultError`` if one is broken): a bandwidth
-        fault's rate must drain the band's transmit buffer within ``MAX_DRAIN_S``."""
-        if self.kind == "bandwidth" and self.bit_rate_bps is not None:
-            low = min_bit_rate_bps(band)
-            if self.bit_rate_bps < low:
-                raise FaultError(
-                    f"bit_rate_bps must be at least {math.ceil(low)} b/s on {band.name} (its "
-                    f"{band.queue_bytes}-byte transmit buffer must drain within "
-                    f"{MAX_DRAIN_S:g} s), got {self.bit_rate_bps!r}")
+        """The bounds that depend on the band (``FaultError`` if one is broken)."""
 
     @property
     def end_s(self) -> float:
@@ -225,34 +152,164 @@ class Fault:
     def active(self, now: float) -> bool:
         return self.start_s is not None and self.start_s <= now < self.end_s
 
+    def to_dict(self) -> dict[str, Any]:
+        """The kind and the fields that are set, JSON-ready (``fault_from_dict`` reads it)."""
+        return {"kind": self.kind, **{f.name: getattr(self, f.name) for f in fields(self)
+                                      if getattr(self, f.name) is not None}}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Blackout(FaultBase):
+    """Every packet lost."""
+
+    kind: ClassVar[str] = "blackout"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Degrade(FaultBase):
+    """``extra_loss_db`` off the budget, ``loss_probability`` extra independent loss,
+    ``extra_latency_s``; ``burst_p``/``burst_r``: a Gilbert-Elliott chain replacing the
+    band's (the two go together). At least one of them."""
+
+    kind: ClassVar[str] = "degrade"
+    extra_loss_db: float = 0.0
+    loss_probability: float = 0.0
+    extra_latency_s: float = 0.0
+    burst_p: float | None = None
+    burst_r: float | None = None
+
+    def _check_magnitudes(self) -> None:
+        _within("extra_loss_db", self.extra_loss_db, 0.0, MAX_EXTRA_LOSS_DB, "dB")
+        _probability("loss_probability", self.loss_probability)
+        _within("extra_latency_s", self.extra_latency_s, 0.0, MAX_EXTRA_LATENCY_S, "s")
+        if (self.burst_p is None) != (self.burst_r is None):
+            raise FaultError("burst_p and burst_r go together (a Gilbert-Elliott chain)")
+        if self.burst_p is not None:
+            _probability("burst_p", self.burst_p)
+            _probability("burst_r", self.burst_r, open_low=True)
+        if (self.extra_loss_db == 0.0 and self.loss_probability == 0.0
+                and self.extra_latency_s == 0.0 and self.burst_p is None):
+            raise FaultError("a degrade fault needs extra_loss_db, loss_probability, "
+                             "extra_latency_s or burst_p/burst_r")
+
     def bursts(self) -> GilbertElliott | None:
         if self.burst_p is None or self.burst_r is None:
             return None
         return GilbertElliott(self.burst_p, self.burst_r)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The fields that are set, JSON-ready."""
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if getattr(self, f.name) is not None}
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Fault:
-        """A fault from JSON-like data; unknown keys and wrong types are refused with the
-        reason."""
-        if not isinstance(data, Mapping):
-            raise FaultError(f"a fault must be an object of fields, got {type(data).__name__}")
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise FaultError(f"unknown fault field(s) {', '.join(map(repr, unknown))} "
-                             f"(fields: {', '.join(sorted(names))})")
-        if "kind" not in data:
-            raise FaultError("a fault needs a kind")
-        kw = dict(data)
-        if "bit_flips" in kw and isinstance(kw["bit_flips"], float) \
-                and kw["bit_flips"].is_integer():
-            kw["bit_flips"] = int(kw["bit_flips"])  # JSON numbers may come back as floats
-        return cls(**kw)
+@dataclass(frozen=True, kw_only=True)
+class Corrupt(FaultBase):
+    """A packet corrupted with ``probability``: ``bit_flips`` bits flipped, delivered for the
+    CRC to reject."""
+
+    kind: ClassVar[str] = "corrupt"
+    probability: float = 1.0
+    bit_flips: int = 1
+
+    def _check_magnitudes(self) -> None:
+        _probability("probability", self.probability, open_low=True)
+        b = self.bit_flips
+        if isinstance(b, bool) or not isinstance(b, int) or not 1 <= b <= MAX_BIT_FLIPS:
+            raise FaultError(f"bit_flips must be an integer within 1..{MAX_BIT_FLIPS}, "
+                             f"got {b!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Duplicate(FaultBase):
+    """A packet sent twice with ``probability``, ``delay_s`` between the copies."""
+
+    kind: ClassVar[str] = "duplicate"
+    probability: float = 1.0
+    delay_s: float = 0.005
+
+    def _check_magnitudes(self) -> None:
+        _probability("probability", self.probability, open_low=True)
+        _within("delay_s", self.delay_s, 0.0, MAX_EXTRA_LATENCY_S, "s")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reorder(FaultBase):
+    """A packet held back ``delay_s`` with ``probability``."""
+
+    kind: ClassVar[str] = "reorder"
+    probability: float = 0.5
+    delay_s: float = 0.1
+
+    def _check_magnitudes(self) -> None:
+        _probability("probability", self.probability, open_low=True)
+        if _within("delay_s", self.delay_s, 0.0, MAX_EXTRA_LATENCY_S, "s") == 0.0:
+            raise FaultError(f"delay_s must be > 0 s, got {self.delay_s!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bandwidth(FaultBase):
+    """The air rate ``bit_rate_bps`` while it lasts."""
+
+    kind: ClassVar[str] = "bandwidth"
+    bit_rate_bps: float
+
+    def _check_magnitudes(self) -> None:
+        if _number("bit_rate_bps", self.bit_rate_bps) <= 0.0:
+            raise FaultError(f"bit_rate_bps must be > 0, got {self.bit_rate_bps!r}")
+        if self.bit_rate_bps > MAX_BIT_RATE_BPS:
+            raise FaultError(f"bit_rate_bps must be at most {MAX_BIT_RATE_BPS:g} b/s, "
+                             f"got {self.bit_rate_bps!r}")
+
+    def check_band(self, band: Band) -> None:
+        """Its rate must drain the band's transmit buffer within ``MAX_DRAIN_S``."""
+        low = min_bit_rate_bps(band)
+        if self.bit_rate_bps < low:
+            raise FaultError(
+                f"bit_rate_bps must be at least {math.ceil(low)} b/s on {band.name} (its "
+                f"{band.queue_bytes}-byte transmit buffer must drain within "
+                f"{MAX_DRAIN_S:g} s), got {self.bit_rate_bps!r}")
+
+
+Fault = Blackout | Degrade | Corrupt | Duplicate | Reorder | Bandwidth
+"""A fault: one of the kinds, each a frozen dataclass (match on the type)."""
+FAULT_TYPES: dict[str, type[FaultBase]] = {
+    cls.kind: cls for cls in (Blackout, Degrade, Corrupt, Duplicate, Reorder, Bandwidth)}
+FAULT_KINDS = tuple(FAULT_TYPES)
+_COMMON = frozenset({"direction", "start_s", "duration_s"})
+
+
+def make_fault(kind: str, direction: str = "both", **values: Any) -> Fault:
+    """The fault of ``kind`` (a name, as the wire, the command line and a schedule give it)
+    with ``values``; ``FaultError`` with the reason for an unknown kind, a magnitude the kind
+    does not take, a missing one, or a value out of bounds."""
+    cls = FAULT_TYPES.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise FaultError(f"unknown fault kind {kind!r} (choose one of "
+                         f"{', '.join(FAULT_KINDS)})")
+    takes = [f.name for f in fields(cls) if f.name not in _COMMON]
+    for name, value in values.items():
+        if name not in takes and name not in _COMMON and value is not None:
+            raise FaultError(f"{name} does not apply to a {kind} fault ({kind} takes "
+                             f"{', '.join(takes) or 'no magnitudes'})")
+    given = {k: v for k, v in values.items() if v is not None or k in _COMMON}
+    for f in fields(cls):
+        if f.name not in given and f.default is MISSING and f.default_factory is MISSING:
+            raise FaultError(f"a {kind} fault needs {f.name}")
+    return cls(direction=direction, **given)  # type: ignore[return-value]
+
+
+def fault_from_dict(data: Mapping[str, Any]) -> Fault:
+    """A fault from JSON-like data (``to_dict``'s); unknown keys and wrong types are refused
+    with the reason."""
+    if not isinstance(data, Mapping):
+        raise FaultError(f"a fault must be an object of fields, got {type(data).__name__}")
+    names = {"kind"} | _COMMON | {f.name for cls in FAULT_TYPES.values() for f in fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise FaultError(f"unknown fault field(s) {', '.join(map(repr, unknown))} "
+                         f"(fields: {', '.join(sorted(names))})")
+    if "kind" not in data:
+        raise FaultError("a fault needs a kind")
+    kw = {k: v for k, v in data.items() if k != "kind"}
+    if "bit_flips" in kw and isinstance(kw["bit_flips"], float) and kw["bit_flips"].is_integer():
+        kw["bit_flips"] = int(kw["bit_flips"])  # JSON numbers may come back as floats
+    return make_fault(data["kind"], **kw)
 
 
 @dataclass(frozen=True)
@@ -287,26 +344,28 @@ def fold(faults: list[Fault], direction: str) -> Effects:
     for f in faults:
         if not f.applies_to(direction):
             continue
-        if f.kind == "blackout":
-            fx["blackout"] = True
-        elif f.kind == "degrade":
-            fx["extra_loss_db"] = fx.get("extra_loss_db", 0.0) + f.extra_loss_db
-            keep_lp *= 1.0 - f.loss_probability
-            fx["extra_latency_s"] = fx.get("extra_latency_s", 0.0) + f.extra_latency_s
-            if f.burst_p is not None:
-                fx["bursts"] = f.bursts()
-        elif f.kind == "corrupt":
-            keep_c *= 1.0 - f.probability
-            fx["bit_flips"] = max(fx.get("bit_flips", 0), f.bit_flips)
-        elif f.kind == "duplicate":
-            keep_d *= 1.0 - f.probability
-            fx["duplicate_delay_s"] = max(fx.get("duplicate_delay_s", 0.0), f.delay_s)
-        elif f.kind == "reorder":
-            keep_r *= 1.0 - f.probability
-            fx["reorder_delay_s"] = max(fx.get("reorder_delay_s", 0.0), f.delay_s)
-        elif f.kind == "bandwidth":
-            rate = fx.get("bit_rate_bps")
-            fx["bit_rate_bps"] = f.bit_rate_bps if rate is None else min(rate, f.bit_rate_bps)
+        match f:
+            case Blackout():
+                fx["blackout"] = True
+            case Degrade():
+                fx["extra_loss_db"] = fx.get("extra_loss_db", 0.0) + f.extra_loss_db
+                keep_lp *= 1.0 - f.loss_probability
+                fx["extra_latency_s"] = fx.get("extra_latency_s", 0.0) + f.extra_latency_s
+                if f.burst_p is not None:
+                    fx["bursts"] = f.bursts()
+            case Corrupt():
+                keep_c *= 1.0 - f.probability
+                fx["bit_flips"] = max(fx.get("bit_flips", 0), f.bit_flips)
+            case Duplicate():
+                keep_d *= 1.0 - f.probability
+                fx["duplicate_delay_s"] = max(fx.get("duplicate_delay_s", 0.0), f.delay_s)
+            case Reorder():
+                keep_r *= 1.0 - f.probability
+                fx["reorder_delay_s"] = max(fx.get("reorder_delay_s", 0.0), f.delay_s)
+            case Bandwidth():
+                rate = fx.get("bit_rate_bps")
+                fx["bit_rate_bps"] = (f.bit_rate_bps if rate is None
+                                      else min(rate, f.bit_rate_bps))
     if not fx and keep_lp == keep_c == keep_d == keep_r == 1.0:
         return NO_EFFECTS
     if fx.get("extra_latency_s", 0.0) > MAX_EXTRA_LATENCY_S:
@@ -331,7 +390,7 @@ class FaultSet:
         ``MAX_FAULTS_PER_CHANNEL``. Nothing is changed either way."""
         _number("now", now)
         for fault in faults:
-            if not isinstance(fault, Fault):
+            if not isinstance(fault, FaultBase):
                 raise FaultError(f"expected a Fault, got {type(fault).__name__}")
             start = now if fault.start_s is None else fault.start_s
             if start > now + MAX_LEAD_S:
@@ -449,32 +508,35 @@ def injected(target: Any, fault: Fault, band: str | None = None) -> Iterator[int
 def blackout(target: Any, band: str | None = None, *, seconds: float | None = None,
              direction: str = "both") -> Any:
     """``with blackout(channels, "2g4", seconds=5): ...``: nothing gets through."""
-    return injected(target, Fault("blackout", direction, duration_s=seconds), band)
+    return injected(target, make_fault("blackout", direction, duration_s=seconds), band)
 
 
 def degrade(target: Any, band: str | None = None, *, seconds: float | None = None,
             direction: str = "both", **magnitudes: Any) -> Any:
     """``with degrade(ch, extra_loss_db=10): ...``."""
-    return injected(target, Fault("degrade", direction, duration_s=seconds, **magnitudes), band)
+    return injected(target, make_fault("degrade", direction, duration_s=seconds, **magnitudes),
+                    band)
 
 
 def corrupt(target: Any, band: str | None = None, *, seconds: float | None = None,
             direction: str = "both", **magnitudes: Any) -> Any:
-    return injected(target, Fault("corrupt", direction, duration_s=seconds, **magnitudes), band)
+    return injected(target, make_fault("corrupt", direction, duration_s=seconds, **magnitudes),
+                    band)
 
 
 def duplicate(target: Any, band: str | None = None, *, seconds: float | None = None,
               direction: str = "both", **magnitudes: Any) -> Any:
-    return injected(target, Fault("duplicate", direction, duration_s=seconds, **magnitudes),
+    return injected(target, make_fault("duplicate", direction, duration_s=seconds, **magnitudes),
                     band)
 
 
 def reorder(target: Any, band: str | None = None, *, seconds: float | None = None,
             direction: str = "both", **magnitudes: Any) -> Any:
-    return injected(target, Fault("reorder", direction, duration_s=seconds, **magnitudes), band)
+    return injected(target, make_fault("reorder", direction, duration_s=seconds, **magnitudes),
+                    band)
 
 
 def bandwidth(target: Any, band: str | None = None, *, bit_rate_bps: float,
               seconds: float | None = None, direction: str = "both") -> Any:
-    return injected(target, Fault("bandwidth", direction, duration_s=seconds,
+    return injected(target, make_fault("bandwidth", direction, duration_s=seconds,
                                   bit_rate_bps=bit_rate_bps), band)

@@ -30,7 +30,7 @@ from firmware_sim.sitl.vehicle import SitlConfig
 from gcs import lockstep
 from gcs.errors import GcsError
 from gcs.vehicle import Vehicle, same_mission
-from link_models.faults import Fault
+from link_models.faults import make_fault
 from protocols.base import mavlink
 from protocols.command import CommandTimeoutError
 from protocols.mission import MissionItem, MissionTimeouts
@@ -42,10 +42,10 @@ PATIENT = MissionTimeouts(retries=12)
 
 def lossy(ls: lockstep.Lockstep, loss: float) -> None:
     """The faults on the 2g4 channel, both ways (see the module docstring)."""
-    faults = [Fault("bandwidth", bit_rate_bps=20e6), Fault("duplicate", probability=0.1),
-              Fault("reorder", probability=0.1, delay_s=0.06)]
+    faults = [make_fault("bandwidth", bit_rate_bps=20e6), make_fault("duplicate", probability=0.1),
+              make_fault("reorder", probability=0.1, delay_s=0.06)]
     if loss > 0:
-        faults.append(Fault("degrade", loss_probability=loss))
+        faults.append(make_fault("degrade", loss_probability=loss))
     ls.faults.inject("2g4", *faults)
 
 

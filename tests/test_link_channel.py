@@ -16,7 +16,7 @@ from link_models import calibration as cal
 from link_models.bands import BAND_2G4, BAND_40M, Band, GilbertElliott
 from link_models.budget import LinkGeometry
 from link_models.channel import BandChannel, make_channels
-from link_models.faults import Fault, FaultError, blackout, corrupt
+from link_models.faults import Degrade, FaultError, blackout, corrupt, fault_from_dict, make_fault
 from link_models.radio_status import SIK_COMPONENT_ID, SIK_SYSTEM_ID, sik_to_dbm, sik_units
 from protocols.base import mavlink
 
@@ -203,7 +203,7 @@ def test_default_40m_telemetry_fits() -> None:
 
 def test_blackout_one_direction_for_its_window() -> None:
     ch = BandChannel(_quiet(BAND_2G4), 1, geometry=CLOSE)
-    fid = ch.add_fault(Fault("blackout", "down", start_s=1.0, duration_s=2.0))
+    fid = ch.add_fault(make_fault("blackout", "down", start_s=1.0, duration_s=2.0))
     assert fid == 1 and ch.active_faults(0.5) == [] and len(ch.active_faults(1.5)) == 1
     down_times, up_times = [], []
     for i in range(400):
@@ -242,7 +242,7 @@ def test_corruption_is_rejected_by_the_mavlink_crc() -> None:
     frames = [bytes(mavlink.MAVLink_attitude_message(i, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03)
                     .pack(enc)) for i in range(300)]
     ch = BandChannel(_quiet(BAND_2G4), 8, geometry=CLOSE)
-    ch.add_fault(Fault("corrupt", bit_flips=3))
+    ch.add_fault(make_fault("corrupt", bit_flips=3))
 
     def decoded(datagrams: list[bytes]) -> int:
         good = 0
@@ -264,7 +264,7 @@ def test_corruption_is_rejected_by_the_mavlink_crc() -> None:
 
 def test_duplicates_and_reordering_on_demand() -> None:
     ch = BandChannel(_quiet(BAND_2G4), 6, geometry=CLOSE)
-    ch.add_fault(Fault("duplicate", "down"))
+    ch.add_fault(make_fault("duplicate", "down"))
     got = [i for i, _ in _run(ch, 200, 0.01)]
     assert len(got) == 400 and got == sorted(got)
     assert ch.stats("down").duplicated == 200
@@ -273,7 +273,7 @@ def test_duplicates_and_reordering_on_demand() -> None:
     with corrupt(ch, probability=0.5, direction="up"):
         pass  # added and removed: nothing left behind
     assert ch.active_faults() == []
-    ch.add_fault(Fault("reorder", probability=0.3, delay_s=0.05))
+    ch.add_fault(make_fault("reorder", probability=0.3, delay_s=0.05))
     got = [i for i, _ in _run(ch, 1000, 0.01)]
     assert sorted(got) == list(range(1000))
     assert got != sorted(got)
@@ -285,19 +285,19 @@ def test_degrade_and_bandwidth_faults() -> None:
     g = LinkGeometry.at(60.0, height_m=5.0)
     ch = BandChannel(b, 1, geometry=g)
     base = ch.budget("down").per
-    ch.add_fault(Fault("degrade", "down", extra_loss_db=3.0))
+    ch.add_fault(make_fault("degrade", "down", extra_loss_db=3.0))
     assert ch.budget("down").per > base
     assert ch.budget("down").per == pytest.approx(
         ch.budget("down", extra_loss_db=3.0).per)
     assert ch.budget("up").per == pytest.approx(base)
     ch.clear_faults()
-    ch.add_fault(Fault("bandwidth", bit_rate_bps=2500.0))  # at least the 2g4 floor
+    ch.add_fault(make_fault("bandwidth", bit_rate_bps=2500.0))  # at least the 2g4 floor
     ch.downlink(bytes(40), 0.0)
     expect = (8 * 40 + 2 * b.frame_overhead_bits) / 2500.0 + 2 * b.packet_gap_s
     assert ch.next_delivery_s("down") >= expect + b.latency_s
     assert len(ch.tick(0.9)[0]) == 1
     ch.clear_faults()
-    ch.add_fault(Fault("degrade", loss_probability=1.0, start_s=1.0, duration_s=1.0))
+    ch.add_fault(make_fault("degrade", loss_probability=1.0, start_s=1.0, duration_s=1.0))
     assert _run(ch, 50, 0.01, t0=1.0) == []
     assert ch.stats("down").lost_fault == 50
     # After it ends, traffic flows again.
@@ -306,24 +306,24 @@ def test_degrade_and_bandwidth_faults() -> None:
 
 def test_fault_validation_refuses_with_the_reason_and_changes_nothing() -> None:
     ch = BandChannel("2g4", 1)
-    ch.add_fault(Fault("blackout", duration_s=100.0))
+    ch.add_fault(make_fault("blackout", duration_s=100.0))
     before = ch.faults.items()
     bad = [
-        (lambda: Fault("jam"), "unknown fault kind 'jam'"),
-        (lambda: Fault("blackout", duration_s=-1.0), "duration_s must be > 0"),
-        (lambda: Fault("blackout", direction="sideways"), "unknown direction"),
-        (lambda: Fault("blackout", extra_loss_db=3.0), "does not apply to a blackout"),
-        (lambda: Fault("corrupt", probability=1.5), "probability must be within"),
-        (lambda: Fault("corrupt", bit_flips=0), "bit_flips"),
-        (lambda: Fault("degrade"), "needs extra_loss_db"),
-        (lambda: Fault("degrade", burst_p=0.1), "go together"),
-        (lambda: Fault("bandwidth"), "needs bit_rate_bps"),
-        (lambda: Fault("bandwidth", bit_rate_bps=-5.0), "bit_rate_bps must be > 0"),
-        (lambda: Fault("reorder", delay_s=0.0), "delay_s must be > 0"),
-        (lambda: Fault.from_dict({"kind": "blackout", "seconds": 5}), "unknown fault field"),
-        (lambda: Fault.from_dict({"direction": "up"}), "needs a kind"),
-        (lambda: Fault("blackout", start_s=math.inf), "finite"),
-        (lambda: ch.add_fault(Fault("blackout", start_s=0.0, duration_s=1.0), now=5.0),
+        (lambda: make_fault("jam"), "unknown fault kind 'jam'"),
+        (lambda: make_fault("blackout", duration_s=-1.0), "duration_s must be > 0"),
+        (lambda: make_fault("blackout", direction="sideways"), "unknown direction"),
+        (lambda: make_fault("blackout", extra_loss_db=3.0), "does not apply to a blackout"),
+        (lambda: make_fault("corrupt", probability=1.5), "probability must be within"),
+        (lambda: make_fault("corrupt", bit_flips=0), "bit_flips"),
+        (lambda: make_fault("degrade"), "needs extra_loss_db"),
+        (lambda: make_fault("degrade", burst_p=0.1), "go together"),
+        (lambda: make_fault("bandwidth"), "needs bit_rate_bps"),
+        (lambda: make_fault("bandwidth", bit_rate_bps=-5.0), "bit_rate_bps must be > 0"),
+        (lambda: make_fault("reorder", delay_s=0.0), "delay_s must be > 0"),
+        (lambda: fault_from_dict({"kind": "blackout", "seconds": 5}), "unknown fault field"),
+        (lambda: fault_from_dict({"direction": "up"}), "needs a kind"),
+        (lambda: make_fault("blackout", start_s=math.inf), "finite"),
+        (lambda: ch.add_fault(make_fault("blackout", start_s=0.0, duration_s=1.0), now=5.0),
          "ended"),
         (lambda: ch.clear_faults(kind="jam"), "unknown fault kind"),
     ]
@@ -334,18 +334,20 @@ def test_fault_validation_refuses_with_the_reason_and_changes_nothing() -> None:
 
 
 def test_fault_round_trips_as_data() -> None:
-    f = Fault("degrade", "up", start_s=2.0, duration_s=3.0, extra_loss_db=6.0, burst_p=0.1,
-              burst_r=0.5)
-    assert Fault.from_dict(json.loads(json.dumps(f.to_dict()))) == f
-    assert Fault("reorder").probability == 0.5  # kind defaults are filled in
-    assert Fault.from_dict({"kind": "corrupt", "bit_flips": 2.0}).bit_flips == 2
+    f = make_fault("degrade", "up", start_s=2.0, duration_s=3.0, extra_loss_db=6.0,
+                   burst_p=0.1, burst_r=0.5)
+    assert f == Degrade(direction="up", start_s=2.0, duration_s=3.0, extra_loss_db=6.0,
+                        burst_p=0.1, burst_r=0.5)  # the kind is the type
+    assert fault_from_dict(json.loads(json.dumps(f.to_dict()))) == f
+    assert make_fault("reorder").probability == 0.5  # kind defaults are filled in
+    assert fault_from_dict({"kind": "corrupt", "bit_flips": 2.0}).bit_flips == 2
 
 
 def test_clear_faults_by_kind_and_direction() -> None:
     ch = BandChannel("40m", 1)
-    ch.add_fault(Fault("blackout", "up"))
-    ch.add_fault(Fault("corrupt", "down"))
-    ch.add_fault(Fault("duplicate", "both"))
+    ch.add_fault(make_fault("blackout", "up"))
+    ch.add_fault(make_fault("corrupt", "down"))
+    ch.add_fault(make_fault("duplicate", "both"))
     assert ch.clear_faults(kind="corrupt") == 1
     assert ch.clear_faults(direction="up") == 2  # the up one and the both one
     assert ch.faults.items() == []
@@ -372,7 +374,7 @@ def test_radio_status_follows_the_model() -> None:
     _run(far, 500, 0.01)
     assert far.radio_status("ground").rxerrors == far.stats("down").rx_errors > 0
     # A blackout leaves only noise in the receiver.
-    near.add_fault(Fault("blackout"))
+    near.add_fault(make_fault("blackout"))
     assert near.radio_status("vehicle").rssi == sik_units(near.budget("up").noise_dbm)
     msg = rn.to_message()
     enc = mavlink.MAVLink(None, srcSystem=SIK_SYSTEM_ID, srcComponent=SIK_COMPONENT_ID)
@@ -417,7 +419,7 @@ def test_time_may_not_run_backwards() -> None:
 
 def test_radios_inject_their_radio_status_like_sik() -> None:
     ch = BandChannel("2g4", 1, geometry=CLOSE, radio_status_interval_s=1.0)
-    ch.add_fault(Fault("blackout"))  # a dead link: the local radio still reports
+    ch.add_fault(make_fault("blackout"))  # a dead link: the local radio still reports
     frames = {"ground": [], "vehicle": []}
     for k in range(301):
         down, up = ch.tick(k * 0.01)
@@ -439,8 +441,8 @@ def test_add_faults_is_all_or_none() -> None:
     ch = BandChannel("40m", 1)
     ch.tick(10.0)
     with pytest.raises(FaultError, match="ended"):
-        ch.add_faults([Fault("blackout", duration_s=1.0),
-                       Fault("corrupt", start_s=0.0, duration_s=2.0)])
+        ch.add_faults([make_fault("blackout", duration_s=1.0),
+                       make_fault("corrupt", start_s=0.0, duration_s=2.0)])
     assert ch.faults.items() == []
-    ids = ch.add_faults([Fault("blackout", duration_s=1.0), Fault("duplicate", "up")])
+    ids = ch.add_faults([make_fault("blackout", duration_s=1.0), make_fault("duplicate", "up")])
     assert len(ids) == 2 and len(ch.active_faults()) == 2

@@ -27,9 +27,9 @@ from link_models.faults import (
     MAX_EXTRA_LATENCY_S,
     MAX_FAULTS_PER_CHANNEL,
     MAX_LEAD_S,
-    Fault,
     FaultError,
     fold,
+    make_fault,
     min_bit_rate_bps,
 )
 from link_models.plane_json import PayloadError, loads_bounded, nesting_depth
@@ -170,7 +170,7 @@ def test_pending_faults_are_capped_per_link() -> None:
 
 
 def test_latencies_add_only_up_to_the_bound() -> None:
-    faults = [Fault("degrade", extra_latency_s=MAX_EXTRA_LATENCY_S, start_s=0.0)] * 64
+    faults = [make_fault("degrade", extra_latency_s=MAX_EXTRA_LATENCY_S, start_s=0.0)] * 64
     assert fold(faults, "down").extra_latency_s == MAX_EXTRA_LATENCY_S
 
 
@@ -191,9 +191,9 @@ def _flows(ch: BandChannel, t0: float, n: int = 20, dt: float = 0.05) -> int:
 def test_the_worst_allowed_faults_leave_a_working_link(band_name: str, ending: str) -> None:
     b = band(band_name)
     ch = BandChannel(b, 3)
-    worst = [Fault("degrade", extra_latency_s=MAX_EXTRA_LATENCY_S, duration_s=1.0),
-             Fault("bandwidth", bit_rate_bps=math.ceil(min_bit_rate_bps(b)), duration_s=1.0),
-             Fault("duplicate", delay_s=MAX_EXTRA_LATENCY_S, duration_s=1.0)]
+    worst = [make_fault("degrade", extra_latency_s=MAX_EXTRA_LATENCY_S, duration_s=1.0),
+             make_fault("bandwidth", bit_rate_bps=math.ceil(min_bit_rate_bps(b)), duration_s=1.0),
+             make_fault("duplicate", delay_s=MAX_EXTRA_LATENCY_S, duration_s=1.0)]
     ch.add_faults(worst, 0.0)
     t = 0.0
     while t < 1.0:  # fill the radio's buffer at the low rate while it lasts

@@ -26,6 +26,7 @@ from link_models.faults import (
     MAX_LEAD_S,
     Fault,
     FaultError,
+    fault_from_dict,
 )
 from link_models.plane_json import PayloadError, loads_bounded
 from link_models.zenoh_session import FaultRefusedError, FaultRequester
@@ -62,7 +63,7 @@ def _fault_list(value: Any, what: str) -> list[Fault]:
     out = []
     for i, item in enumerate(value):
         try:
-            out.append(Fault.from_dict(item))
+            out.append(fault_from_dict(item))
         except (FaultError, TypeError) as exc:
             raise FaultError(f"{what}[{i}]: {exc}") from None
     return out
@@ -86,7 +87,7 @@ def _schedule(value: Any) -> list[tuple[Fault, float]]:
             raise FaultError(f"schedule[{i}].after_s must be at most {MAX_LEAD_S:g} s, "
                              f"got {after!r}")
         try:
-            fault = Fault.from_dict(entry["fault"])
+            fault = fault_from_dict(entry["fault"])
         except (FaultError, TypeError) as exc:
             raise FaultError(f"schedule[{i}].fault: {exc}") from None
         if fault.start_s is not None:
@@ -146,7 +147,7 @@ def parse_request(payload: bytes, parameters: Mapping[str, str] | None = None) -
     if not isinstance(body, Mapping):
         raise FaultError(f"the request must be a JSON object or list, got {type(body).__name__}")
     if "op" not in body and "kind" in body:
-        return FaultRequest("inject", ((Fault.from_dict(body), None),))
+        return FaultRequest("inject", ((fault_from_dict(body), None),))
     op = body.get("op")
     if op not in OPS:
         raise FaultError(f"unknown op {op!r} (choose one of {', '.join(OPS)})")

@@ -28,13 +28,13 @@ Fault requests (the query's payload, JSON; times are simulated seconds):
 | ``{"op": "schedule", "schedule": [{"after_s": T, "fault": F}, ...]}`` | each starts T s from now |
 | ``{"op": "clear"}`` (+ ``"kind"``, ``"direction"``, or ``"id"`` / ``"ids"``) | remove faults |
 
-``F`` is what ``link_models.faults.Fault.from_dict`` takes (``kind``, ``direction``,
+``F`` is what ``link_models.faults.fault_from_dict`` takes (``kind``, ``direction``,
 ``duration_s``, ``start_s`` absolute, magnitudes). The selector's parameters may carry ``op``,
 ``kind``, ``direction`` and ``id`` instead when there is no payload
 (``amphib/1/link/2g4/fault?op=clear;kind=blackout``).
 
 The reply (``ok`` reply, JSON): ``{"ok": true, "sysid", "band", "op", "time_s", "added":
-[ids], "removed": n, "active": [...], "pending": [...]}``, each fault a ``Fault.to_dict()``
+[ids], "removed": n, "active": [...], "pending": [...]}``, each fault its ``to_dict()``
 with its ``id`` and ``end_s``; a list also carries ``link`` (the link state). A refused
 request gets an error reply ``{"ok": false, "error": reason, ...}`` with the unchanged
 ``active`` list: nothing is half-applied. A pattern over the bands (``link/*/fault``) may only
