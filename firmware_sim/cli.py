@@ -307,6 +307,8 @@ def _zenoh_auth(args: argparse.Namespace):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from firmware_sim.sitl import run
     from firmware_sim.sitl.claims import ClaimTakenError
     from firmware_sim.sitl.persistence import StateDirError
@@ -315,7 +317,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     config = _run_config(args)
     try:
-        return run.run(config, duration_s=args.duration)
+        return run.run(config, duration_s=args.duration,
+                       ready=Path(args.ready_file) if args.ready_file else None)
     except ClaimTakenError as exc:
         raise UsageError([f"instance {config.instance} is busy: another SITL already sends "
                           f"as sysid {exc.sysid} to {exc.ground} ({exc.link}); start this one "
@@ -388,6 +391,10 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
                           "repeatable")
     run.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
                      help="simulation plane: also join this zenoh router (or peer); repeatable")
+    run.add_argument("--ready-file", default=None, metavar="FILE",
+                     help="write FILE (JSON: the vehicle's sockets per link, the simulation "
+                     "plane's endpoints, the pid) once up, and remove it at the end: for "
+                     "programs that start the SITL (docs/sitl.md)")
     run.add_argument("--no-zenoh", action="store_true",
                      help="no simulation plane (no truth, link state or fault injection)")
     run.add_argument("--zenoh-users", default=None, metavar="FILE",

@@ -6,8 +6,10 @@
 The vehicle is the UDP client: it sends each link to a ground port on 127.0.0.1 that this
 helper picks free; the test (or MAVProxy, MAVSDK, pymavlink) listens there. Its zenoh
 simulation plane listens on a free TCP port too (``zenoh_endpoint``; connect a session there,
-or use ``fault_client()``). Everything is on loopback. Teardown sends SIGTERM, waits, then
-kills. A SITL started with ``--zenoh-users`` wants a login: give ``zenoh_auth`` (a
+or use ``fault_client()``). Everything is on loopback. It knows the SITL is up, and where the
+vehicle's own sockets are, from the SITL's ready file (``--ready-file``, ``readiness``), not
+from its log. Teardown sends SIGTERM, waits, then kills. A SITL started with
+``--zenoh-users`` wants a login: give ``zenoh_auth`` (a
 ``link_models.zenoh_session.PlaneAuth`` with ``user`` and ``password``), which
 ``open_zenoh()`` uses.
 """
@@ -15,15 +17,18 @@ kills. A SITL started with ``--zenoh-users`` wants a login: give ``zenoh_auth`` 
 from __future__ import annotations
 
 import os
-import re
 import signal
 import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
+
+from firmware_sim.sitl import ready_file
+from firmware_sim.sitl.ready_file import Readiness
 
 if TYPE_CHECKING:
     import zenoh
@@ -31,7 +36,6 @@ if TYPE_CHECKING:
     from link_models.zenoh_session import PlaneAuth
 
 LINKS = ("2g4", "40m", "wired")
-_READY = re.compile(r"amphib-sitl: sysid (\d+), speedup ")
 
 
 def free_udp_port() -> int:
@@ -92,19 +96,19 @@ class SitlProcess:
         self.zenoh_auth = zenoh_auth
         self.zenoh_port = free_tcp_port() if zenoh else None
         self.args += ["--zenoh-listen", self.zenoh_endpoint] if zenoh else ["--no-zenoh"]
-        self.args += list(extra_args)
+        self.ready_path = self.state_dir / "ready.json"
+        self.args += ["--ready-file", str(self.ready_path), *extra_args]
+        self.readiness: Readiness | None = None
         self.start_timeout_s = start_timeout_s
         self.proc: subprocess.Popen[str] | None = None
         self.log_lines: list[str] = []
         self._reader: threading.Thread | None = None
 
     def vehicle_address(self, link: str) -> tuple[str, int]:
-        """The vehicle's own socket for ``link`` (from its start-up log line)."""
-        for line in self.log_lines:
-            m = re.search(rf"\b{re.escape(link)} ([\d.]+):(\d+) -> ", line)
-            if m:
-                return m.group(1), int(m.group(2))
-        raise LookupError(f"no address for {link} in the SITL log")
+        """The vehicle's own socket for ``link`` (from its ready file)."""
+        if self.readiness is None or link not in self.readiness.vehicle:
+            raise LookupError(f"no address for {link}: the SITL has not said it is ready")
+        return self.readiness.vehicle[link]
 
     @property
     def zenoh_endpoint(self) -> str:
@@ -138,24 +142,26 @@ class SitlProcess:
         return {n: f"udpin:127.0.0.1:{self.ports[n]}" for n in (names or LINKS)}
 
     def start(self) -> SitlProcess:
+        """Start it and wait for its ready file (``firmware_sim.sitl.ready_file``), reading its
+        log meanwhile so a chatty SITL never blocks on a full pipe."""
         env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.state_dir.mkdir(parents=True, exist_ok=True)
+        self.ready_path.unlink(missing_ok=True)
         self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                      text=True, env=env)
-        ready = threading.Event()
 
         def drain(stream) -> None:
-            # Read the log continuously so a chatty SITL never blocks on a full pipe.
             for line in stream:
                 self.log_lines.append(line.rstrip())
-                if _READY.match(line):
-                    ready.set()
-            ready.set()
 
         self._reader = threading.Thread(target=drain, args=(self.proc.stderr,), daemon=True)
         self._reader.start()
-        if ready.wait(self.start_timeout_s) and self.proc.poll() is None and any(
-                _READY.match(ln) for ln in self.log_lines):
-            return self
+        deadline = time.monotonic() + self.start_timeout_s  # a bound on a hung start
+        while self.proc.poll() is None and time.monotonic() < deadline:
+            self.readiness = ready_file.read(self.ready_path)
+            if self.readiness is not None:
+                return self
+            time.sleep(0.02)
         code = self.proc.poll()
         self.stop()
         raise RuntimeError(f"SITL did not start (exit {code}): " + " | ".join(self.log_lines))

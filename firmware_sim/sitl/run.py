@@ -6,14 +6,16 @@ This is the only place the SITL reads the wall clock; everything it calls takes 
 from __future__ import annotations
 
 import math
+import os
 import signal
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING
 
-from firmware_sim.sitl import console
+from firmware_sim.sitl import console, ready_file
 from firmware_sim.sitl.pacing import SLOW_FRACTION, Pacer
-from firmware_sim.sitl.udp import PortInUseError
+from firmware_sim.sitl.udp import Address, PortInUseError
 from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
 from firmware_sim.world import site
 from protocols.base import mavlink
@@ -72,11 +74,29 @@ def _access(config: SitlConfig) -> str:
     return f"users of {auth.users_file} only; faults: {faults}"
 
 
+def readiness(sitl: Sitl, plane: ZenohPlane | None) -> ready_file.Readiness:
+    """What the ready file says of ``sitl`` (``firmware_sim.sitl.ready_file``)."""
+    config = sitl.config
+    return ready_file.Readiness(
+        pid=os.getpid(), sysid=config.sysid, instance=config.instance, speedup=config.speedup,
+        vehicle={n: _pair(ep.port.local_address) for n, ep in sitl.endpoints.items()},
+        ground={n: _pair(ep.port.default_peer) for n, ep in sitl.endpoints.items()},
+        zenoh=config.zenoh_endpoints() if plane is not None else None)
+
+
+def _pair(address: Address | tuple[str, int]) -> tuple[str, int]:
+    """A socket address as (host, port), whether a tuple or an ``Address``."""
+    if isinstance(address, Address):
+        return address.host, address.port
+    return str(address[0]), int(address[1])
+
+
 def run(config: SitlConfig, duration_s: float | None = None,
         log: Callable[[str], None] = console.info,
-        warn: Callable[[str], None] = console.warning) -> int:
+        warn: Callable[[str], None] = console.warning, ready: Path | None = None) -> int:
     """Run until SIGINT/SIGTERM or ``duration_s`` of simulated time; returns the exit code.
-    ``log`` takes the running log's lines, ``warn`` its warnings (``console``: stderr)."""
+    ``log`` takes the running log's lines, ``warn`` its warnings (``console``: stderr);
+    ``ready``: the ready file to write once up and remove at the end (``ready_file``)."""
     sitl = build_sitl(config, wall_epoch_us=time.time_ns() // 1000, log=log)
     stop = False
 
@@ -104,6 +124,8 @@ def run(config: SitlConfig, duration_s: float | None = None,
         console.debug(f"pacing at {config.speedup:g}x: slow below {SLOW_FRACTION:.0%} of it "
                       f"over {pacer.window_s:g} s of wall time")
     try:
+        if ready is not None:
+            ready_file.write(ready, readiness(sitl, plane))
         while not stop and (duration_s is None or sitl.time_s < duration_s):
             sitl.observe_wall_clock(time.time_ns() // 1000)  # the signing timestamp's floor
             for _ in range(COMMS_DIVIDER):
@@ -119,6 +141,8 @@ def run(config: SitlConfig, duration_s: float | None = None,
             if wait > 0.0:
                 time.sleep(wait)
     finally:
+        if ready is not None:
+            ready.unlink(missing_ok=True)
         for s, handler in previous.items():
             signal.signal(s, handler)
         if plane is not None:
