@@ -21,7 +21,7 @@ from pathlib import Path
 
 import missions
 from gcs.errors import GcsError
-from gcs.sequencer import fly
+from gcs.sequencer import FlightSummary, fly
 from gcs.station import GroundStation
 from missions.ready import resolve_plan
 
@@ -49,7 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             SitlProcess(Path(state), speedup=args.speedup, extra_args=packs) as sitl:
         links = {n: f"udpin:127.0.0.1:{sitl.ground_port(n)}" for n in ("2g4", "40m")}
 
-        async def run() -> object:
+        async def run() -> FlightSummary:
             async with GroundStation(links, tlog_dir=args.out) as gs:
                 return await fly(gs, plan, log=lambda line: print(line, flush=True))
 

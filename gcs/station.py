@@ -351,8 +351,8 @@ class GroundStation:
         frames is not, and its untimed messages (HEARTBEAT, MISSION_CURRENT...) would turn
         the vehicle's state back; a link that dies leaves the others current at once."""
         links = self._link_boot_ms.get(sysid)
-        mine = links.get(name) if links is not None else None
-        if mine is None:
+        mine = None if links is None else links.get(name)
+        if links is None or mine is None:
             return True
         return max(links.values()) - mine <= STALE_LINK_MS
 

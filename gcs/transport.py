@@ -219,7 +219,7 @@ class MemoryPipe:
     def take(self, limit: int = 256) -> list[bytes]:
         """What the ground sent, oldest first (at most ``limit``)."""
         queue = self.from_ground
-        out = []
+        out: list[bytes] = []
         while queue and len(out) < limit:
             out.append(queue.popleft())
         return out

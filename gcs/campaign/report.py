@@ -16,6 +16,7 @@ outcome against the condition that most separates failures from successes.
 from __future__ import annotations
 
 import base64
+import functools
 import html
 import io
 import math
@@ -144,7 +145,7 @@ def _distribution_section(s: CampaignSummary, mission: Sequence[TrialRecord]) ->
                [d for d in s.distributions if d.key.startswith("dark_s.")])]
     for plot_id, title, dists in groups:
         if dists:
-            out.append(_figure(plot_id, lambda d=dists: _histograms(d, mission), title
+            out.append(_figure(plot_id, functools.partial(_histograms, dists, mission), title
                                + ": successes and failures stacked, the nominal dashed."))
     return out
 

@@ -314,7 +314,7 @@ def _quantile(sorted_values: Sequence[float], q: float) -> float:
     return sorted_values[i] + (pos - i) * (sorted_values[j] - sorted_values[i])
 
 
-def _distribution(key: str, label: str, unit: str, values: Sequence[float],
+def _distribution(key: str, label: str, unit: str, values: Sequence[float | None],
                   nominal: float | None) -> Distribution | None:
     vs = sorted(v for v in values if v is not None and math.isfinite(v))
     if not vs:
