@@ -203,11 +203,11 @@ class Vehicle:
     def _collect(self) -> None:
         for tap in list(self._taps):
             tap.poll()
-        for result in self.commands.take_results():
+        for result in self.commands.take_events():
             fut = self._command_waiters.pop(result.command, None)
             if fut is not None and not fut.done():
                 fut.set_result(result)
-        for presult in self.params.take_results():
+        for presult in self.params.take_events():
             for i, (match, pfut) in enumerate(self._param_waiters):
                 if match(presult) and not pfut.done():
                     pfut.set_result(presult)

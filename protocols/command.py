@@ -40,6 +40,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from protocols.base import LocalProtocolError, Peer, RemoteProtocolError, mavlink
+from protocols.state import TransitionTable
 
 __all__ = [
     "DEFAULT_RETRIES",
@@ -751,17 +752,29 @@ class _Event(enum.Enum):
     TIMEOUT_GIVE_UP = "timeout, no retries left"
 
 
-# Every legal transition of one in-flight command; anything absent is a bug in this module.
-_TRANSITIONS: dict[tuple[_State, _Event], _State] = {
-    (_State.AWAITING_ACK, _Event.ACK_IN_PROGRESS): _State.IN_PROGRESS,
-    (_State.AWAITING_ACK, _Event.ACK_FINAL): _State.DONE,
-    (_State.AWAITING_ACK, _Event.TIMEOUT_RESEND): _State.AWAITING_ACK,
-    (_State.AWAITING_ACK, _Event.TIMEOUT_GIVE_UP): _State.DONE,
-    (_State.IN_PROGRESS, _Event.ACK_IN_PROGRESS): _State.IN_PROGRESS,
-    (_State.IN_PROGRESS, _Event.ACK_FINAL): _State.DONE,
-    # The spec has no resend once the vehicle confirmed receipt: silence then is a failure.
-    (_State.IN_PROGRESS, _Event.TIMEOUT_GIVE_UP): _State.DONE,
-}
+# Every legal transition of one in-flight command. DONE is also the state of a command id with
+# nothing in flight: an ACK for it (a duplicate, or the late answer to a command we gave up on)
+# is listed as an explicit no-op, counted in ``ignored_acks``.
+_TRANSITIONS: TransitionTable[_State, _Event, _State] = TransitionTable("command client", {
+    _State.AWAITING_ACK: {
+        _Event.ACK_IN_PROGRESS: _State.IN_PROGRESS,
+        _Event.ACK_FINAL: _State.DONE,
+        _Event.TIMEOUT_RESEND: _State.AWAITING_ACK,
+        _Event.TIMEOUT_GIVE_UP: _State.DONE,
+    },
+    _State.IN_PROGRESS: {
+        _Event.ACK_IN_PROGRESS: _State.IN_PROGRESS,
+        _Event.ACK_FINAL: _State.DONE,
+        # The spec has no resend once the vehicle confirmed receipt: silence then is a failure.
+        _Event.TIMEOUT_GIVE_UP: _State.DONE,
+    },
+    _State.DONE: {
+        _Event.ACK_IN_PROGRESS: _State.DONE,  # ignore
+        _Event.ACK_FINAL: _State.DONE,  # ignore
+    },
+})
+# The events a peer's message makes (the others are our own timers): every state lists them.
+_WIRE_EVENTS = (_Event.ACK_IN_PROGRESS, _Event.ACK_FINAL)
 
 
 @dataclass
@@ -776,10 +789,7 @@ class _InFlight:
     texts: StatusTextWatch = field(default_factory=StatusTextWatch)
 
     def step(self, event: _Event) -> None:
-        try:
-            self.state = _TRANSITIONS[(self.state, event)]
-        except KeyError:  # pragma: no cover - guarded by the callers
-            raise LocalProtocolError(f"no transition from {self.state} on {event}") from None
+        self.state = _TRANSITIONS.lookup(self.state, event)
 
 
 class CommandClient:
@@ -796,7 +806,7 @@ class CommandClient:
 
     ``start`` returns the first message; ``tick`` the resends that fell due; ``receive`` takes
     COMMAND_ACK and STATUSTEXT from the vehicle. Finished commands are collected by
-    ``take_results()``, and ``result(command)`` keeps the latest per id.
+    ``take_events()``, and ``result(command)`` keeps the latest per id.
     """
 
     def __init__(
@@ -913,11 +923,14 @@ class CommandClient:
         if not self._from_target(msg) or not self._addressed_to_us(msg):
             self.ignored_acks += 1
             return []
+        event = (_Event.ACK_IN_PROGRESS if msg.result == mavlink.MAV_RESULT_IN_PROGRESS
+                 else _Event.ACK_FINAL)
         pending = self._in_flight.get(msg.command)
         if pending is None:  # a duplicate, or the answer to a command we gave up on
+            _TRANSITIONS.lookup(_State.DONE, event)  # listed: ignored
             self.ignored_acks += 1
             return []
-        if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
+        if event is _Event.ACK_IN_PROGRESS:
             pending.step(_Event.ACK_IN_PROGRESS)
             pending.progress = msg.progress
             pending.deadline = now + self.progress_timeout
@@ -982,7 +995,7 @@ class CommandClient:
         """When ``tick`` next has work (s), so an adapter can sleep until then."""
         return min((p.deadline for p in self._in_flight.values()), default=None)
 
-    def take_results(self) -> list[CommandResult]:
+    def take_events(self) -> list[CommandResult]:
         """Results finished since the last call, oldest first."""
         out, self._results = self._results, []
         return out

@@ -1,8 +1,9 @@
 """The MAVLink parameter protocol, sans-IO: a typed table, the vehicle server, the ground client.
 
-- ``ParamTable``: the vehicle's parameters in a fixed order, each with a MAV_PARAM_TYPE, a
-  range and a description; ``set`` validates and says why it refuses. No I/O: persistence is
-  the vehicle's, which takes the ``ParamChanged`` events the server reports.
+- ``ParamStore``: what the server needs of the vehicle's parameter store (the vehicle keeps
+  its own, ``firmware_sim.autopilot.param_store.ParamTable``), and ``ParamSetResult``, what
+  the store's ``set`` answers. No I/O: persistence is the vehicle's, which takes the
+  ``ParamChanged`` events the server reports.
 - ``ParamServer`` (vehicle): PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET addressed to
   us, answered with PARAM_VALUE (and a STATUSTEXT explaining a refused set). A list can be
   paced, a few values per ``tick``, so a slow radio is not flooded.
@@ -41,12 +42,10 @@ from __future__ import annotations
 import enum
 import logging
 import math
-import numbers
-import re
 import struct
 from collections import deque
-from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from protocols.base import LocalProtocolError, Peer, RemoteProtocolError, mavlink
 from protocols.command import (
@@ -57,8 +56,11 @@ from protocols.command import (
     StatusTextWatch,
     statustext_message,
 )
+from protocols.state import TransitionTable
 
 __all__ = [
+    "INT_PARAM_RANGES",
+    "MAX_PARAMS",
     "PARAM_ID_LEN",
     "ParamChanged",
     "ParamClient",
@@ -68,13 +70,13 @@ __all__ = [
     "ParamRefusedError",
     "ParamServer",
     "ParamSetResult",
-    "ParamSpec",
-    "ParamTable",
+    "ParamStore",
     "ParamTimeoutError",
     "ParamWriteResult",
     "decode_param_id",
     "encode_param_id",
     "f32",
+    "fits_f32",
     "from_wire",
     "param_type_name",
     "same_f32",
@@ -86,12 +88,11 @@ log = logging.getLogger(__name__)
 PARAM_ID_LEN = 16
 """param_id is char[16]."""
 _INDEX_NONE = 65535  # PARAM_VALUE.param_index when the vehicle does not say (uint16 -1)
-_MAX_PARAMS = 32767  # PARAM_REQUEST_READ.param_index is an int16
-_NAME_RE = re.compile(r"[A-Z][A-Z0-9_]{0,15}")
-_F32_EXACT_INT = 2**24  # beyond this not every integer survives the float transport
+MAX_PARAMS = 32767
+"""The most parameters a vehicle can serve: PARAM_REQUEST_READ.param_index is an int16."""
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
-_INT_RANGES: dict[int, tuple[int, int]] = {
+INT_PARAM_RANGES: dict[int, tuple[int, int]] = {
     mavlink.MAV_PARAM_TYPE_UINT8: (0, 2**8 - 1),
     mavlink.MAV_PARAM_TYPE_INT8: (-(2**7), 2**7 - 1),
     mavlink.MAV_PARAM_TYPE_UINT16: (0, 2**16 - 1),
@@ -99,8 +100,8 @@ _INT_RANGES: dict[int, tuple[int, int]] = {
     mavlink.MAV_PARAM_TYPE_UINT32: (0, 2**32 - 1),
     mavlink.MAV_PARAM_TYPE_INT32: (-(2**31), 2**31 - 1),
 }
-# 64-bit types cannot travel as one float and are not offered.
-_TABLE_TYPES = frozenset({REAL32, *_INT_RANGES})
+"""The integer MAV_PARAM_TYPEs that travel as one float, and their ranges (64-bit types cannot
+and are not offered)."""
 
 
 # --- encoding helpers ----------------------------------------------------------------------
@@ -129,7 +130,7 @@ def to_wire(value: float, param_type: int, bytewise: bool) -> float:
     fmt = _BYTEWISE_FORMATS.get(param_type)
     if not bytewise or fmt is None or not math.isfinite(value) or value != int(value):
         return value
-    lo, hi = _INT_RANGES[param_type]
+    lo, hi = INT_PARAM_RANGES[param_type]
     if not lo <= value <= hi:
         return value  # out of range: sent as it is, for the vehicle to refuse
     return struct.unpack("<f", struct.pack(fmt, int(value)))[0]
@@ -151,7 +152,8 @@ def same_f32(a: float, b: float) -> bool:
     return fa == fb or (math.isnan(fa) and math.isnan(fb))
 
 
-def _fits_f32(value: float) -> bool:
+def fits_f32(value: float) -> bool:
+    """Within float32's range (or not finite): sendable as a ``param_value``."""
     return not math.isfinite(value) or abs(value) <= 3.4028234663852886e38
 
 
@@ -185,27 +187,12 @@ def _fmt(value: float) -> str:
     return f"{value:g}"
 
 
-# --- the table -----------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: name (ArduPilot style, 1-16 of A-Z 0-9 _), default, type, range, text.
-
-    ``minimum`` and ``maximum`` are inclusive, in the parameter's own unit (``units``)."""
-
-    name: str
-    default: float
-    param_type: int = REAL32
-    minimum: float = -math.inf
-    maximum: float = math.inf
-    description: str = ""
-    units: str = ""
+# --- the store's contract ------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class ParamSetResult:
-    """What ``ParamTable.set`` did.
+    """What a ``ParamStore``'s ``set`` did.
 
     ``value`` is what the table holds afterwards: the new value (rounded to float32) if
     accepted, the unchanged one if refused, None for an unknown name. ``reason`` says why a
@@ -228,140 +215,24 @@ class ParamSetResult:
         )
 
 
-class ParamTable:
-    """The vehicle's parameters, in a fixed order (the protocol's indices), typed and bounded.
+class ParamStore(Protocol):
+    """What ``ParamServer`` needs of the vehicle's parameter store (the vehicle's
+    ``firmware_sim.autopilot.param_store.ParamTable``): the parameters in a fixed order (the
+    protocol's indices), each with a MAV_PARAM_TYPE, and a ``set`` that validates."""
 
-    Values are held as they travel: float32 for REAL32, integers (as floats) for integer
-    types. Iterating yields names in index order.
-    """
+    def __len__(self) -> int: ...
 
-    def __init__(self, specs: Iterable[ParamSpec]) -> None:
-        self._specs: list[ParamSpec] = []
-        self._index: dict[str, int] = {}
-        self._values: list[float] = []
-        for spec in specs:
-            self._add(spec)
-        if len(self._specs) > _MAX_PARAMS:
-            raise LocalProtocolError(f"at most {_MAX_PARAMS} parameters, got {len(self._specs)}")
+    def __contains__(self, name: object) -> bool: ...
 
-    def _add(self, spec: ParamSpec) -> None:
-        if not isinstance(spec.name, str) or not _NAME_RE.fullmatch(spec.name):
-            raise LocalProtocolError(
-                f"parameter name {spec.name!r}: 1-16 characters of A-Z, 0-9, _ "
-                "starting with a letter"
-            )
-        if spec.name in self._index:
-            raise LocalProtocolError(f"parameter {spec.name} defined twice")
-        if spec.param_type not in _TABLE_TYPES:
-            raise LocalProtocolError(
-                f"{spec.name}: type {param_type_name(spec.param_type)} cannot travel as a float"
-            )
-        lo, hi = spec.minimum, spec.maximum
-        if math.isnan(lo) or math.isnan(hi) or lo > hi:
-            raise LocalProtocolError(f"{spec.name}: bad range {lo}..{hi}")
-        problem = self._problem(spec, spec.default)
-        if problem is not None:
-            raise LocalProtocolError(f"default refused: {problem}")
-        self._index[spec.name] = len(self._specs)
-        self._specs.append(spec)
-        self._values.append(self._stored(spec, spec.default))
+    def __getitem__(self, name: str) -> float: ...
 
-    # -- reading --
+    def index_of(self, name: str) -> int: ...
 
-    def __len__(self) -> int:
-        return len(self._specs)
+    def name_at(self, index: int) -> str: ...
 
-    def __iter__(self) -> Iterator[str]:
-        return (s.name for s in self._specs)
+    def type_of(self, name: str) -> int: ...
 
-    def __contains__(self, name: object) -> bool:
-        return name in self._index
-
-    def __getitem__(self, name: str) -> float:
-        return self._values[self._index[name]]
-
-    def get(self, name: str, default: float | None = None) -> float | None:
-        i = self._index.get(name)
-        return default if i is None else self._values[i]
-
-    def index_of(self, name: str) -> int:
-        """The protocol index of ``name``; KeyError if there is no such parameter."""
-        return self._index[name]
-
-    def name_at(self, index: int) -> str:
-        """The name at protocol index ``index``; IndexError outside 0..len-1."""
-        if not 0 <= index < len(self._specs):
-            raise IndexError(f"no parameter at index {index} (table has {len(self._specs)})")
-        return self._specs[index].name
-
-    def spec(self, name: str) -> ParamSpec:
-        return self._specs[self._index[name]]
-
-    def type_of(self, name: str) -> int:
-        return self._specs[self._index[name]].param_type
-
-    def items(self) -> Iterator[tuple[str, float]]:
-        return zip((s.name for s in self._specs), list(self._values), strict=True)
-
-    def as_dict(self) -> dict[str, float]:
-        """Name to value, in index order (a copy)."""
-        return dict(self.items())
-
-    # -- writing --
-
-    def check(self, name: str, value: float) -> ParamSetResult:
-        """What ``set`` would do, without doing it."""
-        return self._evaluate(name, value, apply=False)
-
-    def set(self, name: str, value: float) -> ParamSetResult:
-        """Validate and apply. Refusals (unknown name, NaN/inf, out of range, a fraction for
-        an integer type, an integer the float transport cannot carry exactly) leave the value
-        unchanged and say why. A value that is not a real number is our caller's bug:
-        LocalProtocolError."""
-        return self._evaluate(name, value, apply=True)
-
-    def load(self, values: Mapping[str, float]) -> list[ParamSetResult]:
-        """Apply saved values (the vehicle restoring its store); the refused ones are reported."""
-        return [r for r in (self.set(n, v) for n, v in values.items()) if not r.accepted]
-
-    def _evaluate(self, name: str, value: float, *, apply: bool) -> ParamSetResult:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise LocalProtocolError(f"{name}: value must be a real number, got {value!r}")
-        i = self._index.get(name)
-        if i is None:
-            return ParamSetResult(name, False, None, None, f"{name}: unknown parameter")
-        spec, old = self._specs[i], self._values[i]
-        problem = self._problem(spec, float(value))
-        if problem is not None:
-            return ParamSetResult(name, False, old, old, problem)
-        new = self._stored(spec, float(value))
-        if apply:
-            self._values[i] = new
-        return ParamSetResult(name, True, new, old)
-
-    @staticmethod
-    def _problem(spec: ParamSpec, value: float) -> str | None:
-        name = spec.name
-        if not math.isfinite(value):
-            return f"{name}: {value} is not a finite number"
-        if spec.param_type in _INT_RANGES:
-            tname = param_type_name(spec.param_type)
-            if value != math.floor(value):
-                return f"{name}: {_fmt(value)} is not an integer ({tname})"
-            lo, hi = _INT_RANGES[spec.param_type]
-            if not lo <= value <= hi:
-                return f"{name}: {_fmt(value)} outside {tname} range {lo}..{hi}"
-            if abs(value) > _F32_EXACT_INT and f32(value) != value:
-                return f"{name}: {int(value)} is not exact as a float32"
-        elif not _fits_f32(value) or math.isinf(f32(value)):
-            return f"{name}: {_fmt(value)} does not fit a float32"
-        if not spec.minimum <= value <= spec.maximum:
-            return f"{name}: {_fmt(value)} out of range {_fmt(spec.minimum)}..{_fmt(spec.maximum)}"
-        return None
-
-    @staticmethod
-    def _stored(spec: ParamSpec, value: float) -> float:
-        return float(value) if spec.param_type in _INT_RANGES else f32(value)
+    def set(self, name: str, value: float) -> ParamSetResult: ...
 
 
 # --- vehicle side --------------------------------------------------------------------------
@@ -382,7 +253,7 @@ def _addressed(msg: mavlink.MAVLink_message, system: int, component: int) -> boo
 
 
 class ParamServer:
-    """Serves a ``ParamTable`` as ``(system, component)``.
+    """Serves a ``ParamStore`` as ``(system, component)``.
 
     ``max_per_tick`` paces PARAM_REQUEST_LIST: None (the default, right for the wired link)
     answers the whole list from ``receive``; a number K streams at most K values per ``tick``
@@ -403,7 +274,7 @@ class ParamServer:
 
     def __init__(
         self,
-        table: ParamTable,
+        table: ParamStore,
         system: int,
         component: int,
         *,
@@ -631,18 +502,29 @@ class _FetchEvent(enum.Enum):
     STALLED = "too many requests unanswered in a row, or every gap out of tries"
 
 
-_FETCH_TRANSITIONS: dict[tuple[_Phase, _FetchEvent], _Phase] = {
-    (_Phase.LISTING, _FetchEvent.VALUE): _Phase.STREAMING,
-    (_Phase.LISTING, _FetchEvent.COMPLETE): _Phase.DONE,
-    (_Phase.LISTING, _FetchEvent.LIST_TIMEOUT_RESEND): _Phase.LISTING,
-    (_Phase.LISTING, _FetchEvent.LIST_TIMEOUT_GIVE_UP): _Phase.DONE,
-    (_Phase.STREAMING, _FetchEvent.VALUE): _Phase.STREAMING,
-    (_Phase.STREAMING, _FetchEvent.COMPLETE): _Phase.DONE,
-    (_Phase.STREAMING, _FetchEvent.QUIET): _Phase.GAP_FILL,
-    (_Phase.GAP_FILL, _FetchEvent.VALUE): _Phase.GAP_FILL,
-    (_Phase.GAP_FILL, _FetchEvent.COMPLETE): _Phase.DONE,
-    (_Phase.GAP_FILL, _FetchEvent.STALLED): _Phase.DONE,
-}
+# A fetch's phases. Both wire events (VALUE, COMPLETE) are listed in every phase before DONE;
+# the rest are our own timers. After DONE there is no fetch: a PARAM_VALUE then only updates
+# ``values``.
+_FETCH_TRANSITIONS: TransitionTable[_Phase, _FetchEvent, _Phase] = TransitionTable(
+    "parameter fetch", {
+        _Phase.LISTING: {
+            _FetchEvent.VALUE: _Phase.STREAMING,
+            _FetchEvent.COMPLETE: _Phase.DONE,
+            _FetchEvent.LIST_TIMEOUT_RESEND: _Phase.LISTING,
+            _FetchEvent.LIST_TIMEOUT_GIVE_UP: _Phase.DONE,
+        },
+        _Phase.STREAMING: {
+            _FetchEvent.VALUE: _Phase.STREAMING,
+            _FetchEvent.COMPLETE: _Phase.DONE,
+            _FetchEvent.QUIET: _Phase.GAP_FILL,
+        },
+        _Phase.GAP_FILL: {
+            _FetchEvent.VALUE: _Phase.GAP_FILL,
+            _FetchEvent.COMPLETE: _Phase.DONE,
+            _FetchEvent.STALLED: _Phase.DONE,
+        },
+    })
+_FETCH_WIRE_EVENTS = (_FetchEvent.VALUE, _FetchEvent.COMPLETE)
 
 
 @dataclass
@@ -660,10 +542,7 @@ class _Fetch:
     unanswered_run: int = 0  # gap requests in a row that timed out
 
     def step(self, event: _FetchEvent) -> None:
-        try:
-            self.phase = _FETCH_TRANSITIONS[(self.phase, event)]
-        except KeyError:  # pragma: no cover - guarded by the callers
-            raise LocalProtocolError(f"no fetch transition from {self.phase} on {event}") from None
+        self.phase = _FETCH_TRANSITIONS.lookup(self.phase, event)
 
     def missing(self) -> list[int]:
         if self.count is None:
@@ -777,8 +656,8 @@ class ParamClient:
         if isinstance(name_or_index, bool) or not isinstance(name_or_index, str | int):
             raise LocalProtocolError(f"read by name or index, got {name_or_index!r}")
         if isinstance(name_or_index, int):
-            if not 0 <= name_or_index <= _MAX_PARAMS:
-                raise LocalProtocolError(f"index must be 0-{_MAX_PARAMS}, got {name_or_index}")
+            if not 0 <= name_or_index <= MAX_PARAMS:
+                raise LocalProtocolError(f"index must be 0-{MAX_PARAMS}, got {name_or_index}")
             msg = mavlink.MAVLink_param_request_read_message(
                 tgt.system, tgt.component, b"", name_or_index
             )
@@ -799,7 +678,7 @@ class ParamClient:
         if name in self._writes:
             raise LocalProtocolError(f"a set of {name} is already running")
         value = float(value)
-        if not _fits_f32(value):
+        if not fits_f32(value):
             raise LocalProtocolError(f"{name}: {value} does not fit a float32")
         ptype = self.types.get(name, REAL32) if param_type is None else param_type
         if not 1 <= ptype <= 10:
@@ -860,7 +739,7 @@ class ParamClient:
                 self._write_timeout(name, op)
         return out
 
-    def take_results(self) -> list[ParamResult]:
+    def take_events(self) -> list[ParamResult]:
         """Results finished since the last call, oldest first."""
         out, self._results = self._results, []
         return out

@@ -32,6 +32,7 @@ from firmware_sim.autopilot.medium import (
 )
 from firmware_sim.autopilot.mission import MissionExecutor, fit
 from firmware_sim.autopilot.modes import MODES, Mode, check_mode_change, mode_name
+from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.params import autopilot_param_specs, markdown_table
 from firmware_sim.control.design import design_gains
 from firmware_sim.control.mixer import mix_air, mix_water
@@ -40,7 +41,6 @@ from firmware_sim.vehicle.battery import BatteryReading
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from protocols.base import mavlink
 from protocols.mission import MissionItem
-from protocols.params import ParamTable
 
 M = mavlink
 

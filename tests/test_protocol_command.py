@@ -101,7 +101,7 @@ class Rig:
     def command(self, command: int, params: list[float] | None = None, **kw: object):
         self.send(self.client.start(command, params or [], self.now, **kw))  # type: ignore[arg-type]
         self.run()
-        results = self.client.take_results()
+        results = self.client.take_events()
         assert len(results) == 1
         return results[0]
 
@@ -197,7 +197,7 @@ def test_warning_text_preferred_over_later_info() -> None:
         out = rig.server.receive(msg, rig.now)
         rig.link.send_from_b([out[0], info, out[1]])
     rig.pump()
-    (result,) = rig.client.take_results()
+    (result,) = rig.client.take_events()
     assert result.statustext == "PreArm: GPS fix"
 
 
@@ -391,7 +391,7 @@ def test_in_progress_then_complete() -> None:
     rig.send(rig.client.tick(rig.now))
     rig.link.send_from_b(rig.server.complete(request, mavlink.MAV_RESULT_ACCEPTED, now=rig.now))
     rig.pump()
-    (result,) = rig.client.take_results()
+    (result,) = rig.client.take_events()
     assert result.ok and result.progress == 60 and len(handler.calls) == 1
     assert rig.server.running == []
     # The final ACK is cached too: a resend after completion gets it, not a second takeoff.
@@ -499,7 +499,7 @@ def test_one_in_flight_per_command_id_others_concurrent() -> None:
     rig.send(rig.client.start(TAKEOFF, [0, 0, 0, 0, 0, 0, 5], rig.now))
     assert sorted(rig.client.pending) == sorted([ARM, TAKEOFF])
     rig.run()
-    results = rig.client.take_results()
+    results = rig.client.take_events()
     assert {r.command for r in results} == {ARM, TAKEOFF} and all(r.ok for r in results)
     rig.send(rig.client.start(ARM, [0], rig.now))  # free again once done
 
@@ -546,7 +546,7 @@ def test_late_duplicate_ack_is_ignored() -> None:
     link = MemoryLink(a=VEHICLE, b=GCS)
     link.send_from_a([mavlink.MAVLink_command_ack_message(ARM, 2, 0, 0, 255, 190)])
     rig.client.receive(link.receive_at_b()[0], rig.now)
-    assert rig.client.take_results() == [] and rig.client.result(ARM).ok
+    assert rig.client.take_events() == [] and rig.client.result(ARM).ok
 
 
 # --- robustness ----------------------------------------------------------------------------

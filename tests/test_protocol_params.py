@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import pytest
 
+from firmware_sim.autopilot.param_store import ParamSpec, ParamTable
 from protocols.base import LocalProtocolError, Peer, RemoteProtocolError, mavlink
 from protocols.params import (
     ParamChanged,
@@ -19,8 +20,6 @@ from protocols.params import (
     ParamReadResult,
     ParamRefusedError,
     ParamServer,
-    ParamSpec,
-    ParamTable,
     ParamTimeoutError,
     ParamWriteResult,
     decode_param_id,
@@ -121,7 +120,7 @@ class Rig:
             self.link.send_from_b(self.server.tick(self.now))
             self.send(self.client.tick(self.now))
             self.pump()
-        return self.client.take_results()  # type: ignore[return-value]
+        return self.client.take_events()  # type: ignore[return-value]
 
     def sent(self, kind: str) -> list[mavlink.MAVLink_message]:
         return [m for m in self.at_vehicle if m.get_type() == kind]
@@ -545,15 +544,15 @@ def test_client_ignores_values_from_other_systems() -> None:
     link = MemoryLink(a=(2, 1), b=GCS)
     link.send_from_a([mavlink.MAVLink_param_value_message(b"ARMING_CHECK", 3.0, INT32, 5, 2)])
     client.receive(link.receive_at_b()[0], 0.1)
-    assert client.take_results() == [] and client.values == {}
+    assert client.take_events() == [] and client.values == {}
 
 
 @pytest.mark.parametrize("ptype", [mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8,
                                    mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT16,
                                    mavlink.MAV_PARAM_TYPE_INT32])
 def test_bytewise_integers_round_trip_and_c_cast_is_left_alone(ptype: int) -> None:
-    from protocols.params import _INT_RANGES, from_wire, to_wire
-    lo, hi = _INT_RANGES[ptype]
+    from protocols.params import INT_PARAM_RANGES, from_wire, to_wire
+    lo, hi = INT_PARAM_RANGES[ptype]
     for v in (lo, -1 if lo < 0 else 0, 1, 77, hi):
         wire = to_wire(float(v), ptype, True)
         assert from_wire(wire, ptype, True) == v

@@ -37,6 +37,7 @@ import pytest
 from pymavlink import mavutil
 
 from firmware_sim.autopilot.failsafe import MAX_GCS_SOURCES, GcsMonitor
+from firmware_sim.autopilot.param_store import ParamSpec, ParamTable
 from firmware_sim.sitl.link_seam import PassThrough
 from firmware_sim.sitl.peers import MAX_PEERS
 from firmware_sim.sitl.udp import Address
@@ -48,7 +49,7 @@ from protocols.base import Peer, mavlink
 from protocols.command import MAX_SERVED, CommandOutcome, CommandServer, statustext_of
 from protocols.framing import decode_datagram, new_parser
 from protocols.mission import MissionClient, MissionItem, MissionServer
-from protocols.params import ParamServer, ParamSpec, ParamTable
+from protocols.params import ParamServer
 
 M = mavlink
 GCS = ("127.0.0.1", 40000)

@@ -18,6 +18,7 @@ import pytest
 
 from firmware_sim import cli
 from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS, UPLOAD_COMMANDS
+from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.sitl.persistence import (
     FENCE_FILE,
@@ -32,7 +33,6 @@ from firmware_sim.sitl.vehicle import _mission_to_dicts, restore_state
 from firmware_sim.testing import free_udp_port
 from protocols.base import mavlink
 from protocols.mission import FENCE, MISSION, RALLY, MissionItem, fence_problem, item_problem
-from protocols.params import ParamTable
 
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

@@ -60,6 +60,7 @@ from firmware_sim.autopilot.failsafe import (
 from firmware_sim.autopilot.medium import Medium, MediumEstimator, landed_state
 from firmware_sim.autopilot.mission import NAV_TAKEOFF, MissionExecutor, is_nav
 from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change, resolve
+from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.speeds import (
     SpeedChange,
     SpeedRefusedError,
@@ -76,7 +77,6 @@ from firmware_sim.vehicle.params import VehicleParams
 from protocols.base import mavlink
 from protocols.command import CommandOutcome
 from protocols.mission import MissionItem
-from protocols.params import ParamTable
 
 __all__ = [
     "ArmedChanged",

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_sim.autopilot.autopilot import Autopilot
+from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimator, EstimatorParams
@@ -30,7 +31,6 @@ from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
 from firmware_sim.world.world import World
-from protocols.params import ParamTable
 
 
 @dataclass

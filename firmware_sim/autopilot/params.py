@@ -45,10 +45,10 @@ BATT2_CRT_MAH 6 (5 %, half a minute: surfacing from 3 m takes 12 s).
 
 from __future__ import annotations
 
+from firmware_sim.autopilot.param_store import ParamSpec
 from firmware_sim.vehicle.battery import LIPO_1S, NIMH_3S
 from firmware_sim.vehicle.params import DEFAULT_PARAMS
 from protocols.base import mavlink
-from protocols.params import ParamSpec
 
 __all__ = ["ACTION_LAND", "ACTION_NONE", "ACTION_RTL", "BATT_CRT_MAH", "BATT_LOW_MAH",
            "autopilot_param_specs"]

@@ -21,6 +21,7 @@ from firmware_sim.autopilot import events as ap_events
 from firmware_sim.autopilot.autopilot import GUIDED_TIMEOUT_S
 from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS, UPLOAD_COMMANDS
+from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.targets import TargetError, global_int_target, local_ned_target
 from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
@@ -66,7 +67,7 @@ from protocols.mission import (
     MissionServer,
     UploadFailed,
 )
-from protocols.params import ParamServer, ParamTable
+from protocols.params import ParamServer
 from protocols.signing import UNITS_PER_S, SigningClock, StreamTable, timestamp_from_unix_us
 
 M = mavlink
