@@ -218,7 +218,7 @@ def test_the_vehicle_keeps_fence_and_rally_lists_beside_the_mission():
     assert server.items_of(FENCE) == tuple(fence_items)
     assert server.items_of(RALLY) == tuple(rally)
     assert server.items == ()
-    kinds = [(type(e).__name__, getattr(e, "mission_type", None)) for e in server.events()]
+    kinds = [(type(e).__name__, getattr(e, "mission_type", None)) for e in server.take_events()]
     assert kinds == [("MissionReplaced", FENCE), ("MissionReplaced", RALLY)]
 
 
@@ -236,7 +236,7 @@ def test_a_broken_fence_is_refused_whole_with_its_reason(items, reason):
                            fence=_square(20.0))
     ack = _upload(server, items, FENCE)
     assert ack.type != M.MAV_MISSION_ACCEPTED and ack.mission_type == FENCE
-    failed = [e for e in server.events() if isinstance(e, UploadFailed)]
+    failed = [e for e in server.take_events() if isinstance(e, UploadFailed)]
     assert [str(f.reason) for f in failed] == [reason]
     assert server.items_of(FENCE) == tuple(_square(20.0))  # the old fence stays
-    assert not [e for e in server.events() if isinstance(e, MissionReplaced)]
+    assert not [e for e in server.take_events() if isinstance(e, MissionReplaced)]

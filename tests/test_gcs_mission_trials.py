@@ -128,7 +128,7 @@ class Trial:
         self.link.pending_to_a.clear()
 
     def _watch_server(self) -> None:
-        for event in self.server.events():
+        for event in self.server.take_events():
             if isinstance(event, MissionReplaced):
                 self.replaced.append(event.items)
         if self.server.items is not self._last_held:  # hashing every step is slow

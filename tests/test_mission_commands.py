@@ -297,7 +297,7 @@ def test_the_vehicle_stores_a_command_it_does_not_fly_and_names_a_bad_one():
         replies = send(item.to_message(Peer(1, 1)))
     ack = replies[-1]
     assert ack.get_type() == "MISSION_ACK" and ack.type == M.MAV_MISSION_INVALID_PARAM1
-    failed = [e for e in server.events() if isinstance(e, UploadFailed)]
+    failed = [e for e in server.take_events() if isinstance(e, UploadFailed)]
     assert len(failed) == 1
     assert str(failed[0].reason) == ("item 2 DO_SET_SERVO: servo number must be a whole number "
                                      "1..32, got 0 (MAV_MISSION_INVALID_PARAM1)")

@@ -172,7 +172,7 @@ def test_upload_then_download_round_trips_exactly(n: int, window: int) -> None:
     up = bench.upload(items)
     assert up == TransferResult(Operation.UPLOAD, True, mavlink.MAV_MISSION_ACCEPTED)
     assert bench.server.items == tuple(items)
-    assert bench.server.events() == [MissionReplaced(tuple(items), Peer(*GCS))]
+    assert bench.server.take_events() == [MissionReplaced(tuple(items), Peer(*GCS))]
     down = bench.download()
     assert down.ok and down.operation is Operation.DOWNLOAD
     assert down.items == tuple(items)
@@ -197,7 +197,7 @@ def test_clear() -> None:
     result = bench.run(bench.client.start_clear(bench.clock.now))
     assert result.ok and result.operation is Operation.CLEAR
     assert bench.server.items == ()
-    assert bench.server.events() == [MissionCleared(Peer(*GCS))]
+    assert bench.server.take_events() == [MissionCleared(Peer(*GCS))]
     assert bench.download().items == ()
 
 
@@ -205,7 +205,7 @@ def test_upload_of_nothing_clears() -> None:
     bench = Bench()
     assert bench.upload([]).ok
     assert bench.server.items == ()
-    assert bench.server.events() == [MissionCleared(Peer(*GCS))]
+    assert bench.server.take_events() == [MissionCleared(Peer(*GCS))]
 
 
 def test_set_current() -> None:
@@ -229,7 +229,7 @@ def test_server_set_current_api() -> None:
     msg = server.current_message()
     assert msg.get_type() == "MISSION_CURRENT" and msg.seq == 1
     assert MissionServer().current_message().total == 0xFFFF  # no mission
-    assert server.events()[-1].seq == 1
+    assert server.take_events()[-1].seq == 1
 
 
 @pytest.mark.parametrize(
@@ -453,9 +453,9 @@ def test_repeated_final_item_gets_the_ack_again() -> None:
     peer.count(2)
     peer.item(items[0])
     assert only(peer.item(items[1]), "MISSION_ACK").type == 0
-    assert len(server.events()) == 1
+    assert len(server.take_events()) == 1
     assert only(peer.item(items[1]), "MISSION_ACK").type == 0  # our ACK was lost
-    assert server.events() == []  # not replaced twice
+    assert server.take_events() == []  # not replaced twice
     assert peer.item(items[0]) == []  # anything else is stale
 
 
@@ -480,7 +480,7 @@ def test_rerequest_after_1s_and_give_up_after_8s_keeps_the_old_mission() -> None
     assert ack.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert (ack.target_system, ack.target_component) == GCS
     assert server.items == OLD and not server.busy
-    (failed,) = server.events()
+    (failed,) = server.take_events()
     assert isinstance(failed, UploadFailed) and failed.result == ack.type
     assert isinstance(failed.reason, MissionTimeoutError)
     # The client comes back with its last item: it is told the upload was cancelled.
@@ -502,7 +502,7 @@ def test_interrupted_client_upload_leaves_the_old_mission() -> None:
         bench.clock.advance(0.05)
     assert [m.type for m in cancelled] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
     assert bench.server.items == OLD
-    assert isinstance(bench.server.events()[-1], UploadFailed)
+    assert isinstance(bench.server.take_events()[-1], UploadFailed)
 
 
 def test_same_peer_restarts_and_another_peer_is_denied() -> None:
@@ -551,7 +551,7 @@ def test_client_cancel_mid_upload_keeps_the_old_mission() -> None:
     assert result is not None and not result.ok and result.reason is None
     bench.settle(0.5)
     assert not bench.server.busy and bench.server.items == OLD
-    assert isinstance(bench.server.events()[-1], UploadFailed)
+    assert isinstance(bench.server.take_events()[-1], UploadFailed)
 
 
 def test_legacy_messages_are_answered_in_kind() -> None:
@@ -640,7 +640,7 @@ def test_invalid_item_is_refused_with_its_result_and_the_old_mission_stays(
     assert result.result == expected
     assert isinstance(result.reason, MissionRejectedError)
     assert bench.server.items == OLD
-    (failed,) = bench.server.events()
+    (failed,) = bench.server.take_events()
     assert isinstance(failed, UploadFailed) and failed.result == expected
     # The vehicle stopped asking after the bad item.
     assert max(m.seq for m in bench.to_gcs if m.get_type() == "MISSION_REQUEST_INT") == 1

@@ -548,7 +548,7 @@ class Sitl:
         return handle
 
     def _after_protocols(self) -> None:
-        for event in self.mission.events():
+        for event in self.mission.take_events():
             if isinstance(event, MissionReplaced | MissionCleared):
                 items = list(event.items) if isinstance(event, MissionReplaced) else []
                 self._store(event.mission_type, items)
