@@ -109,6 +109,12 @@ class ClosedLoop:
         sim.step(self.u)
         self.events.extend(self.ap.take_events())
 
+    def take_events(self) -> list:
+        """The events gathered since the last call, oldest first, and forget them (the SITL
+        drains them every step; tests that want the whole history read ``events``)."""
+        out, self.events = self.events, []
+        return out
+
     def run(self, seconds: float, each: Callable[[ClosedLoop], None] | None = None) -> None:
         for _ in range(round(seconds / self.sim.dt_s)):
             self.step()

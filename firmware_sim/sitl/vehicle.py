@@ -598,8 +598,7 @@ class Sitl:
                 sd.save_mission(rows)
 
     def _drain_autopilot_events(self) -> None:
-        events, self.loop.events = self.loop.events, []
-        for event in events:
+        for event in self.loop.take_events():
             if isinstance(event, ap_events.StatusText):
                 self.statustext(event.severity, event.text)
             elif isinstance(event, ap_events.ItemReached):
