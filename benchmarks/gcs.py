@@ -103,9 +103,9 @@ _ITEM_LINE = re.compile(r"^(\d+) (\d+) (-?\d+\.\d+) (-?\d+\.\d+) (-?\d+\.\d+) p1
 
 def _mission(alt_m: float) -> list[Any]:
     """200 items: home, takeoff, a 14 x 14 lawnmower of waypoints 5 m apart, land."""
-    from firmware_sim.geo import DEFAULT_HOME
     from protocols.base import mavlink as m
     from protocols.mission import MissionItem
+    from world.geo import DEFAULT_HOME
 
     home = DEFAULT_HOME
 

@@ -20,7 +20,7 @@ from firmware_sim.vehicle.hydrostatics import neutral_heave_thrust_n
 from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ, rk4_step, simulate_constant, step_batch
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from firmware_sim.vehicle.state import make_input, make_state
-from firmware_sim.world.world import GRAVITY_M_S2, World, dry_land, open_water
+from world.world import GRAVITY_M_S2, World, dry_land, open_water
 
 DT = 1.0 / DEFAULT_RATE_HZ
 TARGET_STEPS_PER_S = 50.0 * DEFAULT_RATE_HZ  # 50x real time at 400 Hz

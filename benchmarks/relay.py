@@ -52,9 +52,9 @@ def _band(kind: str) -> Any:
 
 
 def _serve(kind: str, ground_port: int, conn: Any) -> None:  # in the spawned process
-    from firmware_sim.geo import DEFAULT_HOME
     from link_models.relay import RelayCore
     from link_models.relay_udp import UdpRelay
+    from world.geo import DEFAULT_HOME
 
     core = RelayCore(_band(kind), 1, home=(DEFAULT_HOME.lat_deg, DEFAULT_HOME.lon_deg))
     with UdpRelay(core, "udpin:127.0.0.1:0", f"udpout:127.0.0.1:{ground_port}") as relay:
@@ -82,8 +82,8 @@ class _Relay:
 
 
 def _frames(n: int) -> list[bytes]:
-    from firmware_sim.geo import DEFAULT_HOME
     from protocols.base import mavlink
+    from world.geo import DEFAULT_HOME
 
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     lat, lon, _ = DEFAULT_HOME.ned_to_geodetic(3.0, 0.0, 0.0)

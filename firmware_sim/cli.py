@@ -22,9 +22,9 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, NoReturn
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
-from firmware_sim.world.fluids import FLUIDS, UnknownFluidError, fluid
-from firmware_sim.world.world import World, dry_land
 from protocols.console import EXIT_FAILED, EXIT_USAGE, add_standard_options, configure_logging
+from world.fluids import FLUIDS, UnknownFluidError, fluid
+from world.world import World, dry_land
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.vehicle import SitlConfig
@@ -111,7 +111,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _parse_links(items: Sequence[str], option: str) -> dict:
     from firmware_sim.sitl.udp import parse_address
-    from firmware_sim.sitl.vehicle import LINKS
+    from protocols.vocabulary import LINKS
 
     out = {}
     problems = []
@@ -175,8 +175,8 @@ def _plan_world(arg: str, water: str | None):
 def _run_config(args: argparse.Namespace):
     from pathlib import Path
 
-    from firmware_sim.geo import DEFAULT_HOME, HomeError, parse_home
     from firmware_sim.sitl.vehicle import SitlConfig
+    from world.geo import DEFAULT_HOME, HomeError, parse_home
 
     problems = []
     if not 0 <= args.instance <= 99:

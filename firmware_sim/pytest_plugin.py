@@ -202,7 +202,7 @@ class LockstepRunner:
 def lockstep(request: pytest.FixtureRequest, tmp_path: Path) -> LockstepRunner:
     """Lockstep worlds for this test (see the module docstring)."""
     from firmware_sim.cli import UsageError, config_from_argv
-    from firmware_sim.sitl.vehicle import LINKS
+    from protocols.vocabulary import LINKS
 
     options = sitl_options(request, LOCKSTEP_MARKER, _LOCKSTEP_OPTIONS, "lockstep")
     argv = [*_sitl_argv(options), "--seed", str(int(options.get("seed", 0))),

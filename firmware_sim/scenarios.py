@@ -15,12 +15,12 @@ import numpy as np
 from firmware_sim.vehicle.dynamics import D_HULL_DEPTH, D_IMMERSION
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
 from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ
-from firmware_sim.vehicle.medium import Medium
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat
 from firmware_sim.vehicle.sim import VehicleSim
 from firmware_sim.vehicle.state import POS, QUAT, VEL, make_input, make_state
-from firmware_sim.world.world import World
+from protocols.vocabulary import Medium
+from world.world import World
 
 InputFn = Callable[[float], np.ndarray]
 

@@ -25,12 +25,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
 
+from protocols.vocabulary import LINKS
+
 if TYPE_CHECKING:
     import zenoh
 
     from link_models.zenoh_session import PlaneAuth
 
-LINKS = ("2g4", "40m", "wired")
 _READY = re.compile(r"amphib-sitl: sysid (\d+), speedup ")
 
 

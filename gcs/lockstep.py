@@ -49,7 +49,7 @@ import missions
 from firmware_sim.sitl.fault_requests import LocalFaultClient
 from firmware_sim.sitl.persistence import StateDir
 from firmware_sim.sitl.udp import Address
-from firmware_sim.sitl.vehicle import COMMS_DIVIDER, LINKS, Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig
 from gcs.clock import StationClock
 from gcs.errors import GcsError
 from gcs.sequencer import EventCallback, FlightSummary, Timeouts, fly
@@ -58,6 +58,7 @@ from gcs.transport import MemoryPipe
 from gcs.vehicle import ProgressCallback
 from gcs.virtual_time import VirtualTimeLoop, run_virtual
 from link_models.link_faults import LinkFaults
+from protocols.vocabulary import LINKS
 
 T = TypeVar("T")
 LOCKSTEP_EPOCH_US = 1_577_836_800_000_000  # 2020-01-01T00:00:00Z: simulated time 0

@@ -42,10 +42,10 @@ from gcs.tlog import TlogFormatError, read_tlog
 from protocols.base import mavlink as m
 from protocols.console import EXIT_FAILED, EXIT_USAGE
 from protocols.modes import Mode
+from protocols.vocabulary import MEDIUM_NAMES
 
 __all__ = [
     "LINK_LOSS_S",
-    "MEDIUM_NAMES",
     "MODE_NAMES",
     "FlightSeries",
     "LinkSeries",
@@ -59,7 +59,6 @@ __all__ = [
 ]
 
 MODE_NAMES: dict[int, str] = {int(mode): mode.name for mode in Mode}  # in the enum's order
-MEDIUM_NAMES: dict[int, str] = {0: "AIR", 1: "SURFACE", 2: "SUBMERGED", 3: "GROUND"}
 MEDIUM_COLOURS: dict[int, str] = {0: "#9ecae1", 1: "#41b6c4", 2: "#08306b", 3: "#a6761d"}
 LINK_COLOURS: dict[str, str] = {"2g4": "tab:orange", "40m": "tab:purple", "wired": "tab:grey"}
 LINK_LOSS_S = 1.5  # the ground station's link-loss threshold

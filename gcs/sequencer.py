@@ -34,16 +34,16 @@ from gcs.errors import GcsError
 from gcs.station import GroundStation
 from gcs.vehicle import ProgressCallback, Vehicle, same_mission
 from gcs.whereabouts import describe_offset, distance_m, format_distance
-from missions import Medium, PhaseMission, Plan
+from missions import Domain, PhaseMission, Plan
 from missions.fence import fence_items, fence_params, rally_items
 from protocols.base import mavlink
 from protocols.command import statustext_of
 from protocols.modes import Mode
+from protocols.vocabulary import Medium
 
 M = mavlink
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 RALLY = mavlink.MAV_MISSION_TYPE_RALLY
-AIR, SURFACE, SUBMERGED, GROUND = 0, 1, 2, 3
 # How far the vehicle may be from where the plan starts. An M8 receiver's error is 2 m CEP
 # (5 m at worst after a cold start), a home read off a map or a phone is good to about 10 m;
 # 25 m allows both, and is still less than the length of a river bank: a vehicle farther off
@@ -210,8 +210,8 @@ class Sequencer:
             # Dark since the last message heard, not since the loss was declared.
             monitor = self.station.links[link].monitor
             self._dark_since[link] = monitor.last_heard.get(sysid, now)
-            expected = self.vehicle.state.medium == SUBMERGED or (
-                self._phase is not None and self._phase.medium is Medium.AQUATIC)
+            expected = self.vehicle.state.medium == Medium.SUBMERGED or (
+                self._phase is not None and self._phase.medium is Domain.AQUATIC)
             self.emit("link", f"{link} lost" + (" (expected under water)" if expected else ""),
                       band=link, up=False, expected=expected)
             return
@@ -315,7 +315,7 @@ class Sequencer:
                 self.emit("item", f"item {s.mission_seq} of {last}{what}  [{radios}]",
                           seq=s.mission_seq, total=last, links=links)
 
-        target = Mode.AUTO if pm.medium is Medium.AERIAL else Mode.AQUA_AUTO
+        target = Mode.AUTO if pm.medium is Domain.AERIAL else Mode.AQUA_AUTO
         reboots = s.reboots
 
         def complete() -> bool:
@@ -347,10 +347,10 @@ class Sequencer:
         if pm.items[-1].command == M.MAV_CMD_NAV_LAND or \
                 pm.items[-1].command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             await self._wait(lambda: s.landed_state == M.MAV_LANDED_STATE_ON_GROUND and
-                             s.medium in (SURFACE, GROUND), self.timeouts.settle_s,
+                             s.medium in (Medium.SURFACE, Medium.GROUND), self.timeouts.settle_s,
                              "the vehicle to be down")
-        elif pm.medium is Medium.AQUATIC:
-            await self._wait(lambda: s.medium == SURFACE, self.timeouts.surface_s,
+        elif pm.medium is Domain.AQUATIC:
+            await self._wait(lambda: s.medium == Medium.SURFACE, self.timeouts.surface_s,
                              "the vehicle to float at the surface")
 
     def _link_summary(self) -> dict[str, bool]:
@@ -372,8 +372,8 @@ class Sequencer:
         try:
             if resume_seq is None:
                 await self._upload(pm)
-            target = Mode.AUTO if pm.medium is Medium.AERIAL else Mode.AQUA_AUTO
-            if pm.medium is Medium.AQUATIC and s.medium not in (SURFACE, SUBMERGED):
+            target = Mode.AUTO if pm.medium is Domain.AERIAL else Mode.AQUA_AUTO
+            if pm.medium is Domain.AQUATIC and s.medium not in (Medium.SURFACE, Medium.SUBMERGED):
                 raise GcsError(f"an aquatic phase needs the vehicle in the water, but it is "
                                f"{s.medium_name}")
             if resume_seq is None and s.mode == target:
@@ -400,12 +400,12 @@ class Sequencer:
         s = self.vehicle.state
         self.emit("abort", f"aborting: {why}")
         try:
-            if s.medium == SUBMERGED or s.aquatic_mode:
+            if s.medium == Medium.SUBMERGED or s.aquatic_mode:
                 await self._mode(Mode.AQUA_SURFACE)
-                await self._wait(lambda: s.medium == SURFACE, self.timeouts.surface_s,
+                await self._wait(lambda: s.medium == Medium.SURFACE, self.timeouts.surface_s,
                                  "the vehicle to surface")
                 self.emit("step", "surfaced")
-            if s.medium in (AIR,) or (s.medium == SURFACE and s.armed):
+            if s.medium in (Medium.AIR,) or (s.medium == Medium.SURFACE and s.armed):
                 await self._mode(Mode.RTL)
                 self.emit("step", "RTL")
         except GcsError as exc:

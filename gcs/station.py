@@ -50,6 +50,7 @@ from protocols.base import encode, mavlink
 from protocols.command import statustext_message
 from protocols.framing import Decoded, StreamDecoder, decode_datagram, new_parser
 from protocols.signing import SigningClock, StreamTable, sign_with, timestamp_from_unix_us
+from protocols.vocabulary import LINKS, ground_port
 
 M = mavlink
 GCS_SYSID = 255
@@ -68,16 +69,14 @@ MessageCallback = Callable[[str, mavlink.MAVLink_message], None]
 LinkCallback = Callable[[int, str, bool], None]
 
 
-def instance_links(instance: int = 0, links: Iterable[str] = ("2g4", "40m", "wired"),
+def instance_links(instance: int = 0, links: Iterable[str] = LINKS,
                    host: str = "127.0.0.1") -> dict[str, str]:
     """Connection strings for SITL instance ``I``'s ground ports (docs/design.md, Ports)."""
-    ports = {"2g4": 14550 + 10 * instance, "40m": 14551 + 10 * instance,
-             "wired": 14540 + instance}
     out = {}
     for name in links:
-        if name not in ports:
+        if name not in LINKS:
             raise GcsError(f"unknown link {name!r}; links are 2g4, 40m and wired")
-        out[name] = f"udpin:{host}:{ports[name]}"
+        out[name] = f"udpin:{host}:{ground_port(name, instance)}"
     return out
 
 

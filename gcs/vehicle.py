@@ -41,9 +41,9 @@ from protocols.params import (
     ParamResult,
     ParamWriteResult,
 )
+from protocols.vocabulary import FORCE_MAGIC
 
 M = mavlink
-FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces it (ArduPilot)
 # Resends per mission message before giving up. The spec's 5 lose one item in 500 at 20 %
 # loss each way (0.36^6), so a 200-item transfer would fail a third of the time; with 15 a
 # transfer fails only when the link is really gone, which NO_LINK_S tells sooner.

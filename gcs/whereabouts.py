@@ -1,6 +1,6 @@
 """How far and which way one place is from another, in words a pre-flight refusal can use.
 
-The plan's local frame (``firmware_sim.geo``) is flat-earth, good for the few kilometres a
+The plan's local frame (``world.geo``) is flat-earth, good for the few kilometres a
 mission spans but not for a vehicle on the wrong continent; these are great-circle figures on
 a sphere of the Earth's mean radius, within 0.5 % anywhere, which is all a message needs.
 """

@@ -170,8 +170,8 @@ def _surface_entry(freq_hz: float, eps: complex, horizontal_m: float, ground_hei
     return x, theta, psi
 
 
-def path_loss(band: Band | str, geometry: LinkGeometry, medium: rf.Medium,
-              ground: GroundAntenna | None = None, surface: rf.Medium | None = None,
+def path_loss(band: Band | str, geometry: LinkGeometry, medium: rf.Dielectric,
+              ground: GroundAntenna | None = None, surface: rf.Dielectric | None = None,
               two_ray: rf.TwoRayModel = "envelope", roughness_m: float = 0.0) -> PathLoss:
     """Segments of the path between the ground antenna and the vehicle antenna.
 
@@ -350,10 +350,10 @@ def ebn0_db_from_power(band: Band, rx_power_dbm: float, noise_dbm: float) -> flo
                                                           / band.bit_rate_bps)
 
 
-def link_budget(band: Band | str, geometry: LinkGeometry, medium: rf.Medium,
+def link_budget(band: Band | str, geometry: LinkGeometry, medium: rf.Dielectric,
                 direction: Direction = "down", ground: GroundAntenna | None = None, *,
                 frame_bytes: int | None = None, extra_loss_db: float = 0.0,
-                surface: rf.Medium | None = None, two_ray: rf.TwoRayModel = "envelope",
+                surface: rf.Dielectric | None = None, two_ray: rf.TwoRayModel = "envelope",
                 roughness_m: float = 0.0, path: PathLoss | None = None) -> Budget:
     """The budget of one direction: ``down`` is vehicle → ground, ``up`` ground → vehicle.
 

@@ -42,7 +42,7 @@ class Calibration2g4:
 
 @dataclass(frozen=True)
 class Design40m:
-    depth_m: float = 4.0  # the default river's bed (firmware_sim.world.World.water_depth_m)
+    depth_m: float = 4.0  # the default river's bed (world.World.water_depth_m)
     distance_m: float = 30.0  # the nearer three quarters of the default river (15-55 m north)
     per: float = 0.01
     water: str = "fresh"
@@ -60,7 +60,7 @@ def rx_power_for_per_dbm(b: Band, per: float, frame_bytes: int, noise_dbm: float
         b.noise_bandwidth_hz / b.bit_rate_bps)
 
 
-def _shortfall_db(b: Band, geometry: LinkGeometry, medium: rf.Medium, per: float,
+def _shortfall_db(b: Band, geometry: LinkGeometry, medium: rf.Dielectric, per: float,
                   ground: GroundAntenna | None, frame_bytes: int | None) -> float:
     """min over directions of (rx power − power for ``per``): > 0 means better than ``per``."""
     worst = math.inf
@@ -88,7 +88,7 @@ def fit_40m_tx_power_dbm(design: Design40m = DESIGN_40M, base: Band | None = Non
     return -_shortfall_db(b, g, get_medium(design.water), design.per, None, None)
 
 
-def per_at(band: Band | str, geometry: LinkGeometry, water: str | rf.Medium = "fresh",
+def per_at(band: Band | str, geometry: LinkGeometry, water: str | rf.Dielectric = "fresh",
            direction: Direction | None = None, ground: GroundAntenna | None = None,
            frame_bytes: int | None = None) -> float:
     """PER of the reference frame (worst direction unless one is given)."""
@@ -121,7 +121,7 @@ def _first_crossing(f, lo: float, hi: float, steps: int = 400, tol: float = 1e-4
 
 
 def range_at_per(band: Band | str, per: float = 0.5, *, height_m: float = 0.0,
-                 depth_m: float = 0.0, water: str | rf.Medium = "fresh",
+                 depth_m: float = 0.0, water: str | rf.Dielectric = "fresh",
                  ground: GroundAntenna | None = None, direction: Direction | None = None,
                  frame_bytes: int | None = None, max_m: float = 5000.0) -> float:
     """Horizontal distance (m) at which the PER first reaches ``per``."""
@@ -132,7 +132,7 @@ def range_at_per(band: Band | str, per: float = 0.5, *, height_m: float = 0.0,
 
 
 def max_depth_at_per(band: Band | str, distance_m: float, per: float = 0.5, *,
-                     water: str | rf.Medium = "fresh", ground: GroundAntenna | None = None,
+                     water: str | rf.Dielectric = "fresh", ground: GroundAntenna | None = None,
                      direction: Direction | None = None, frame_bytes: int | None = None,
                      max_m: float = 50.0) -> float:
     """Depth (m) at which the PER first reaches ``per`` at ``distance_m`` horizontally."""

@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.world.fluids import Fluid
 from link_models import rf
 from link_models.bands import Band, GilbertElliott
 from link_models.bands import band as get_band
@@ -54,6 +53,7 @@ from link_models.budget import (
 from link_models.faults import NO_EFFECTS, Effects, Fault, FaultError, FaultSet, fold
 from link_models.media import medium as get_medium
 from link_models.radio_status import RadioStatus, sik_units
+from world.fluids import Fluid
 
 _RANDOM_BLOCK = 4096
 # Below this SNR the receiver does not even detect a preamble: a lost frame is silence, not an
@@ -130,7 +130,7 @@ class BandChannel:
     """One band's channel between the vehicle's radio and the ground's (a ``LinkSeam``).
 
     ``band``: ``"2g4"``, ``"40m"`` or a ``Band``. ``rng``: a seeded generator (or an int
-    seed). ``water``: the fluid the vehicle is in (preset name, ``Fluid`` or ``rf.Medium``);
+    seed). ``water``: the fluid the vehicle is in (preset name, ``Fluid`` or ``rf.Dielectric``);
     ``surface``: what lies under the air path for the two-ray term (default the same water).
     ``ground``: the ground antenna, or several (the best at each refresh serves: see the
     module docstring; ``ground`` is then the one in use, ``grounds`` all of them). Geometry:
@@ -139,11 +139,11 @@ class BandChannel:
     """
 
     def __init__(self, band: Band | str, rng: np.random.Generator | int | None = None, *,
-                 water: str | Fluid | rf.Medium = "fresh",
+                 water: str | Fluid | rf.Dielectric = "fresh",
                  ground: GroundAntenna | Sequence[GroundAntenna] | None = None,
                  geometry: LinkGeometry | None = None,
                  geometry_fn: Callable[[float], LinkGeometry] | None = None,
-                 surface: str | Fluid | rf.Medium | None = None,
+                 surface: str | Fluid | rf.Dielectric | None = None,
                  refresh_interval_s: float = 0.02,
                  radio_status_interval_s: float | None = None) -> None:
         self.band = get_band(band)

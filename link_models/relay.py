@@ -14,7 +14,7 @@ Geometry: the relay watches the vehicle's datagrams for ``GLOBAL_POSITION_INT`` 
 the project's pymavlink dialect, CRC checked) from the first system that sends one. Home is
 the ``home`` given or else that first position's latitude and longitude; the water surface is
 home's altitude, so ``relative_alt`` < 0 is depth (the ArduSub convention this vehicle follows;
-docs/design.md). North and east come from the local flat earth of ``firmware_sim.geo``; the
+docs/design.md). North and east come from the local flat earth of ``world.geo``; the
 attitude from ``ATTITUDE`` (decoded at most every ``attitude_interval_s``) turns the band's
 antenna offset into the antenna's position, as in the SITL. Until the first position the
 channel keeps its default geometry (the vehicle on the slipway at home).
@@ -33,13 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.geo import Home
-from firmware_sim.world.fluids import Fluid
 from link_models import rf
 from link_models.bands import Band
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel
 from protocols.base import mavlink
+from world.fluids import Fluid
+from world.geo import Home
 
 MSG_ATTITUDE = 30
 MSG_GLOBAL_POSITION_INT = 33
@@ -110,7 +110,7 @@ class RelayCore:
     """
 
     def __init__(self, band: Band | str, rng: np.random.Generator | int | None = None, *,
-                 water: str | Fluid | rf.Medium = "fresh",
+                 water: str | Fluid | rf.Dielectric = "fresh",
                  ground: GroundAntenna | None = None,
                  home: tuple[float, float] | None = None,
                  radio_status_interval_s: float | None = None,

@@ -293,7 +293,7 @@ def open_relay(*, band: str, vehicle: str, ground: str, water: str = "fresh", se
     home_ll = None
     if home is not None:
         lat, lon = _numbers("--home", home, ("LAT", "LON", "ALT", "HDG"), 2)[:2]
-        from firmware_sim.geo import Home
+        from world.geo import Home
         try:
             Home(lat, lon, 0.0)
         except ValueError as exc:

@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from firmware_sim.world.fluids import Fluid
+from world.fluids import Fluid
 
 C0_M_S = 299_792_458.0
 MU0_H_M = 1.25663706212e-6
@@ -141,7 +141,7 @@ def dielectric_permittivity(freq_hz: float, relative_permittivity: float,
 
 
 @dataclass(frozen=True)
-class Medium:
+class Dielectric:
     """A homogeneous, non-magnetic medium for radio purposes.
 
     ``relative_permittivity`` None means water: its ε comes from the Debye model at
@@ -169,14 +169,14 @@ class Medium:
                                        self.conductivity_s_per_m, self.loss_tangent)
 
 
-def medium_from_fluid(f: Fluid) -> Medium:
-    """The radio medium of a ``firmware_sim.world.fluids`` preset."""
-    return Medium(f.name, f.conductivity_s_m, f.temperature_c, f.relative_permittivity)
+def dielectric_from_fluid(f: Fluid) -> Dielectric:
+    """The radio medium of a ``world.fluids`` preset."""
+    return Dielectric(f.name, f.conductivity_s_m, f.temperature_c, f.relative_permittivity)
 
 
 # Dry-to-moist average ground: εr 15, σ 0.005 S/m, the order of ITU-R P.527's "medium dry
 # ground" over 10 MHz-3 GHz. Used as the reflecting surface when the path is over land.
-GROUND = Medium("ground", 0.005, relative_permittivity=15.0)
+GROUND = Dielectric("ground", 0.005, relative_permittivity=15.0)
 
 
 # --- plane waves in a lossy medium --------------------------------------------------------

@@ -29,7 +29,7 @@ from missions.errors import Issue, PlanError, Severity
 from missions.estimate import PackUse
 from missions.fence import summary_lines
 from missions.files import WriteError, convert_file, read
-from missions.model import Medium
+from missions.model import Domain
 from missions.ready import ready_plans, resolve_plan
 from missions.vehicles import add_vehicle_options, vehicle_options
 from protocols.console import (
@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
                "invalid input (validate: a plan with a planning error)")
     add_standard_options(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    medium = {"choices": [m.value for m in Medium], "default": None,
+    medium = {"choices": [m.value for m in Domain], "default": None,
               "help": "the phase's medium, for a mission file whose medium cannot be inferred"}
     v = sub.add_parser("validate", help="check a plan: its estimate, or its problems (exit 2)")
     v.add_argument("file", metavar="PLAN", help="a plan or mission file, or a ready plan's "
@@ -118,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{name}\t{path}")
             return EXIT_OK
         vehicle = vehicle_options(args)
-        medium = Medium(args.medium) if args.medium else None
+        medium = Domain(args.medium) if args.medium else None
         if args.command == "validate":
             path = resolve_plan(args.file)
             report = read(path, medium=medium, vehicle=vehicle)

@@ -61,13 +61,13 @@ from missions.model import (
     ChangeSpeed,
     Command,
     Dive,
+    Domain,
     Fence,
     Item,
     Jump,
     Land,
     LatLon,
     Loiter,
-    Medium,
     Phase,
     Plan,
     Position,
@@ -336,7 +336,7 @@ def _phase_values(plan: Plan, i: int, phase: Phase, out: _Issues,
     constraints = phase.constraints.over(plan.constraints)
     vehicle = plan.vehicle_for(phase)
     lim = limits_for(phase.medium)
-    aerial = phase.medium is Medium.AERIAL
+    aerial = phase.medium is Domain.AERIAL
     medium_word = "aerial" if aerial else "aquatic"
     for key, rng, param in (("speed_m_s", lim.speed_range, lim.params[0]),
                             ("up_m_s", lim.up_range, lim.params[1]),
@@ -564,7 +564,7 @@ def _sequence(plan: Plan, est: PlanEstimate, out: _Issues) -> set[int]:
         after_what = (f"at the end of phases[{previous[p.vehicle]}] "
                       f"({brief(plan.phases[previous[p.vehicle]].name)})"
                       if p.vehicle in previous else "at the start of the plan")
-        if phase.medium is Medium.AQUATIC and before in (State.AIR, State.GROUND):
+        if phase.medium is Domain.AQUATIC and before in (State.AIR, State.GROUND):
             if before is State.AIR:
                 fix = "end it with a land item at a point over water"
             elif p.vehicle not in previous:
@@ -576,12 +576,12 @@ def _sequence(plan: Plan, est: PlanEstimate, out: _Issues) -> set[int]:
             out.error(("phases", p.index), "medium",
                       f"an aquatic phase must follow a landing on water, but the vehicle is "
                       f"{_state_words(before, p.start)} {after_what}: {fix}")
-        if phase.medium is Medium.AERIAL and before is State.SUBMERGED:
+        if phase.medium is Domain.AERIAL and before is State.SUBMERGED:
             out.error(("phases", p.index), "medium",
                       f"an aerial phase cannot start submerged: the vehicle is "
                       f"{_state_words(before, p.start)} {after_what}; the aerial system can "
                       "only take off from the surface, so end that phase with a surface item")
-        if phase.medium is Medium.AERIAL:
+        if phase.medium is Domain.AERIAL:
             for leg in p.legs:
                 item = phase.items[leg.item]
                 if isinstance(item, Waypoint | Loiter) and leg.before is not State.AIR:
@@ -609,7 +609,7 @@ def _world_rules(plan: Plan, est: PlanEstimate, view: WorldView, out: _Issues,
     radius = _collision_radius_m()
     for p in est.phases:
         phase = plan.phases[p.index]
-        aquatic = phase.medium is Medium.AQUATIC and p.index not in skip
+        aquatic = phase.medium is Domain.AQUATIC and p.index not in skip
         for leg in p.legs:
             item = phase.items[leg.item]
             path = _ip(p.index, leg.item)
@@ -737,7 +737,7 @@ def _budget_words(pack: str, use: PackUse, reserve: float) -> str:
 def _link(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
     antennas = [a for a in plan.effective_antennas() if a.band.value == "2g4"]
     if not antennas:
-        if any(p.medium is Medium.AERIAL for p in plan.phases):
+        if any(p.medium is Domain.AERIAL for p in plan.phases):
             out.warn(("antennas",), None, "no 2.4 GHz ground antenna: the aerial link cannot "
                                           "reach the vehicle anywhere, and its range is not "
                                           "checked")
@@ -788,7 +788,7 @@ def _buoyancy(plan: Plan, view: WorldView, out: _Issues) -> None:
     from firmware_sim.vehicle.params import DEFAULT_PARAMS
 
     p = DEFAULT_PARAMS
-    uses_water = any(ph.medium is Medium.AQUATIC for ph in plan.phases)
+    uses_water = any(ph.medium is Domain.AQUATIC for ph in plan.phases)
     fluid = view.world.fluid
     density = p.mass_kg / p.hull_volume_m3
     if uses_water and fluid.density_kg_m3 < density:
@@ -929,7 +929,7 @@ def _fence_rules(plan: Plan, out: _Issues) -> None:
                           f"rally altitude {_g(point.alt_m)} m is above the fence's "
                           f"{_g(fence.max_alt_m)} m ceiling (fence.max_alt_m)")
     for i, phase in enumerate(plan.phases):
-        aerial = phase.medium is Medium.AERIAL
+        aerial = phase.medium is Domain.AERIAL
         for j, item in enumerate(phase.items):
             _fence_item(plan, fence, _ip(i, j), item, aerial, zones_ok, out)
 

@@ -21,23 +21,23 @@ from __future__ import annotations
 import math
 from functools import cache
 
-from firmware_sim.geo import Home
 from missions.model import (
     ChangeSpeed,
     Command,
     Delay,
+    Domain,
     Item,
     Jump,
     Land,
     LatLon,
     Loiter,
-    Medium,
     ReturnToLaunch,
     Takeoff,
     Waypoint,
 )
 from protocols.base import mavlink as mav
 from protocols.mission import DIALECT_COMMANDS, MissionItem
+from world.geo import Home
 
 __all__ = [
     "ABSOLUTE_FRAMES",
@@ -179,7 +179,7 @@ def xy_scale(frame: int) -> float:
 # -- what a Command does ----------------------------------------------------------------------
 
 
-def planning_item(item: Item, medium: Medium, home: Home, seq_offset: int = 1,
+def planning_item(item: Item, medium: Domain, home: Home, seq_offset: int = 1,
                   count: int | None = None) -> Item:
     """What ``item`` does, as the typed item the rules and the estimate know (the item itself
     if it is typed, or a Command that has no typed meaning). ``seq_offset``: the seq of the
@@ -194,7 +194,7 @@ def planning_item(item: Item, medium: Medium, home: Home, seq_offset: int = 1,
             return item  # check says why (a terrain frame, a NaN altitude ...)
         z = item.z - home.alt_m if item.frame in ABSOLUTE_FRAMES else item.z
         pos = None if item.x == 0 and item.y == 0 else LatLon(item.x / 1e7, item.y / 1e7)
-        aerial = medium is Medium.AERIAL
+        aerial = medium is Domain.AERIAL
         if c == mav.MAV_CMD_NAV_TAKEOFF:
             return Takeoff(alt_m=z)
         if c == mav.MAV_CMD_NAV_LAND:

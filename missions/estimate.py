@@ -66,11 +66,11 @@ from missions.model import (
     Command,
     Delay,
     Dive,
+    Domain,
     Item,
     Jump,
     Land,
     Loiter,
-    Medium,
     Phase,
     Plan,
     Position,
@@ -128,8 +128,8 @@ AQUATIC_DEFAULTS = SpeedLimits(0.25, 0.25, 0.2, (0.05, 0.35), (0.02, 0.4), (0.02
                                ("AQUA_SPEED", "AQUA_SPEED_UP", "AQUA_SPEED_DN"))
 
 
-def limits_for(medium: Medium) -> SpeedLimits:
-    return AERIAL_DEFAULTS if medium is Medium.AERIAL else AQUATIC_DEFAULTS
+def limits_for(medium: Domain) -> SpeedLimits:
+    return AERIAL_DEFAULTS if medium is Domain.AERIAL else AQUATIC_DEFAULTS
 
 
 # -- batteries --------------------------------------------------------------------------------
@@ -282,7 +282,7 @@ def aquatic_model(fluid: str = "fresh") -> AquaticModel:
     from firmware_sim.vehicle import battery as b
     from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
     from firmware_sim.vehicle.params import DEFAULT_PARAMS
-    from firmware_sim.world.world import open_water
+    from world.world import open_water
 
     p = DEFAULT_PARAMS
     world = open_water(fluid)
@@ -414,7 +414,7 @@ class PhaseEstimate:
 
     index: int
     name: str
-    medium: Medium
+    medium: Domain
     vehicle: str
     start_time_s: float
     duration_s: float
@@ -513,12 +513,12 @@ class _Walker:
         before, start, t0 = v.state, v.pos, v.time_s
         # A phase can only start at the surface or on the ground (check says so if not):
         # measure from there.
-        if phase.medium is Medium.AQUATIC and v.state in (State.AIR, State.GROUND):
+        if phase.medium is Domain.AQUATIC and v.state in (State.AIR, State.GROUND):
             v.state, v.pos = State.FLOATING, Point(v.pos.north_m, v.pos.east_m, 0.0)
-        if phase.medium is Medium.AERIAL and v.state is State.SUBMERGED:
+        if phase.medium is Domain.AERIAL and v.state is State.SUBMERGED:
             v.state, v.pos = State.FLOATING, Point(v.pos.north_m, v.pos.east_m, 0.0)
         legs = self._run(index, phase, v, speeds)
-        if phase.medium is Medium.AQUATIC and legs:
+        if phase.medium is Domain.AQUATIC and legs:
             legs[-1] = self._float_up(legs[-1], v)
         return PhaseEstimate(
             index=index, name=phase.name, medium=phase.medium, vehicle=spec.name,
@@ -677,11 +677,11 @@ class _Walker:
             return v.pos.north_m, v.pos.east_m
         return resolve(self.plan.home, position)
 
-    def item(self, pi: int, ij: int, medium: Medium, item: object, v: _Vehicle,
+    def item(self, pi: int, ij: int, medium: Domain, item: object, v: _Vehicle,
              speeds: dict[str, float]) -> Leg:
         before, start, t0 = v.state, v.pos, v.time_s
         segs: list[Segment] = []
-        aerial = medium is Medium.AERIAL
+        aerial = medium is Domain.AERIAL
         accel = AERIAL_ACCEL_M_S2
 
         def move(to: Point, airborne: bool) -> None:

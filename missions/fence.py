@@ -32,7 +32,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_sim.geo import Home
 from missions.errors import Issue, PathKey, PlanError, format_path
 from missions.estimate import PlanEstimate
 from missions.geometry import sample_segment
@@ -53,6 +52,7 @@ from missions.model import (
 )
 from protocols.base import mavlink as mav
 from protocols.mission import FENCE, RALLY, MissionItem
+from world.geo import Home
 
 __all__ = [
     "ACTION_NAMES",

@@ -37,7 +37,7 @@ from pathlib import Path
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError, Severity
 from missions.limits import MISSION_MAX_ITEMS, too_big
-from missions.model import Medium, Plan
+from missions.model import Domain, Plan
 from missions.qgcplan import dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
 from missions.tomlio import dumps_toml, loads_toml
 from missions.translate import PhaseMission, keep_exact, plan_from_items, to_missions
@@ -135,7 +135,7 @@ def _read(path: str | Path) -> str:
                                source=source)]) from None
 
 
-def read(path: str | Path, *, medium: Medium | None = None, local: bool = False,
+def read(path: str | Path, *, medium: Domain | None = None, local: bool = False,
          vehicle: VehicleOptions | None = None) -> Report:
     """Read ``path`` into a plan and check it: the report, its issues the planning rules'
     errors and warnings. PlanError only if the file cannot be read or translated."""
@@ -146,7 +146,7 @@ def read(path: str | Path, *, medium: Medium | None = None, local: bool = False,
     return report
 
 
-def validate(path: str | Path, *, medium: Medium | None = None, local: bool = False,
+def validate(path: str | Path, *, medium: Domain | None = None, local: bool = False,
              vehicle: VehicleOptions | None = None) -> Report:
     """Load and check the plan in ``path``: the report (plan, warnings, estimate) if it is
     valid; PlanError with every problem otherwise."""
@@ -156,13 +156,13 @@ def validate(path: str | Path, *, medium: Medium | None = None, local: bool = Fa
     return report
 
 
-def load(path: str | Path, *, medium: Medium | None = None, local: bool = False,
+def load(path: str | Path, *, medium: Domain | None = None, local: bool = False,
          vehicle: VehicleOptions | None = None) -> Plan:
     """The valid plan in ``path`` (PlanError listing every problem if it is not one)."""
     return validate(path, medium=medium, local=local, vehicle=vehicle).plan
 
 
-def loads(text: str, fmt: str, *, source: str | None = None, medium: Medium | None = None,
+def loads(text: str, fmt: str, *, source: str | None = None, medium: Domain | None = None,
           local: bool = False, name: str = "imported",
           vehicle: VehicleOptions | None = None) -> Report:
     """``validate`` for text already read: ``fmt`` is "toml", "wpl" or "qgc". ``medium``
@@ -172,7 +172,7 @@ def loads(text: str, fmt: str, *, source: str | None = None, medium: Medium | No
                  vehicle=vehicle)
 
 
-def reads(text: str, fmt: str, *, source: str | None = None, medium: Medium | None = None,
+def reads(text: str, fmt: str, *, source: str | None = None, medium: Domain | None = None,
           local: bool = False, name: str = "imported", vehicle: VehicleOptions | None = None,
           strict: bool = True, warnings: Sequence[Issue] = ()) -> Report:
     """``loads``, or with ``strict=False`` ``read``: the planning rules' errors in the
@@ -290,7 +290,7 @@ def _mission_text(fmt: str, mission: PhaseMission, plan: Plan) -> str:
     if fmt == "wpl":
         return dumps_wpl(mission.items)
     phase = plan.phases[mission.index]
-    speed = phase.speeds.speed_m_s or (3.0 if mission.medium is Medium.AERIAL else 0.25)
+    speed = phase.speeds.speed_m_s or (3.0 if mission.medium is Domain.AERIAL else 0.25)
     # the fence and rally points are the whole plan's: every phase's file carries them
     return dumps_qgc_plan(mission.items, cruise_speed_m_s=speed, hover_speed_m_s=speed,
                           fence=plan.fence, rally=plan.rally, home=plan.home)
@@ -361,7 +361,7 @@ class Conversion:
 
 
 def convert_file(source: str | Path, target: str | Path, *, phase: int | None = None,
-                 medium: Medium | None = None, local: bool = False,
+                 medium: Domain | None = None, local: bool = False,
                  vehicle: VehicleOptions | None = None) -> Conversion:
     """Read ``source``, write it as ``target``'s format. PlanError only if it cannot be read,
     translated or written (WriteError for the last)."""
@@ -372,7 +372,7 @@ def convert_file(source: str | Path, target: str | Path, *, phase: int | None = 
 
 
 def convert(source: str | Path, target: str | Path, *, phase: int | None = None,
-            medium: Medium | None = None, local: bool = False,
+            medium: Domain | None = None, local: bool = False,
             vehicle: VehicleOptions | None = None) -> tuple[Path, ...]:
     """``convert_file``'s files written (its planning problems dropped)."""
     return convert_file(source, target, phase=phase, medium=medium, local=local,

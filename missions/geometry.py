@@ -1,10 +1,10 @@
 """The plan's world as the simulator builds it, and the questions the checks ask of it.
 
-``build_world(plan)`` gives the ``firmware_sim.world.World`` the plan describes (so the SITL,
+``build_world(plan)`` gives the ``world.World`` the plan describes (so the SITL,
 the checks and a later link prediction all see the same river, sea or pipe), and
 ``WorldView`` answers: is this point over water, how deep is the bed here, does a sphere here
 touch the bridge. Water and bed come from the simulator's own compiled terrain functions
-(``firmware_sim.world.terrain``), so the checks and the physics agree to the centimetre.
+(``world.terrain``), so the checks and the physics agree to the centimetre.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from firmware_sim.world.fluids import fluid
-from firmware_sim.world.terrain import signed_distance_to_water, terrain_elevation
-from firmware_sim.world.world import World, WorldParams, dry_land, open_water
 from missions.model import Plan, resolve
+from world.fluids import fluid
+from world.terrain import signed_distance_to_water, terrain_elevation
+from world.world import World, WorldParams, dry_land, open_water
 
 __all__ = ["WorldView", "build_world"]
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 from typing import ClassVar
 
-from firmware_sim.geo import DEFAULT_HOME, Home
+from world.geo import DEFAULT_HOME, Home
 
 __all__ = [
     "AERIAL_ITEMS",
@@ -48,6 +48,7 @@ __all__ = [
     "Constraints",
     "Delay",
     "Dive",
+    "Domain",
     "Fence",
     "FenceAction",
     "FenceCircle",
@@ -57,7 +58,6 @@ __all__ = [
     "Land",
     "LatLon",
     "Loiter",
-    "Medium",
     "Metadata",
     "Phase",
     "Plan",
@@ -79,7 +79,7 @@ __all__ = [
 FORMAT_VERSION = 1
 
 
-class Medium(StrEnum):
+class Domain(StrEnum):
     """What a phase flies through, and so which mission mode runs it."""
 
     AERIAL = "aerial"  # AUTO (custom_mode 3)
@@ -347,7 +347,7 @@ class Phase:
     """One medium, one vehicle, one MAVLink mission."""
 
     name: str
-    medium: Medium
+    medium: Domain
     items: tuple[Item, ...]
     speeds: Speeds = Speeds()
     constraints: Constraints = Constraints()
@@ -355,7 +355,7 @@ class Phase:
     description: str = ""
 
 
-#: How far from home a position may be. The local flat-earth frame (firmware_sim.geo) is
+#: How far from home a position may be. The local flat-earth frame (world.geo) is
 #: good to a metre within a few km, and nothing this vehicle flies goes beyond 10 km.
 MAX_OFFSET_M = 10_000.0
 
@@ -385,7 +385,7 @@ class World:
 
     ``preset``: "river" (the SITL's default world: waterline 3 m north of home, a river 40 m
     wide, a bridge 20 m east), "open_water" (water everywhere) or "dry_land" (no water).
-    ``fluid``: the water type, a firmware_sim.world.fluids preset (fresh, brackish, sea, oil).
+    ``fluid``: the water type, a world.fluids preset (fresh, brackish, sea, oil).
     ``water_polygon``: the water region's edge, replacing the preset's; ``water_depth_m``:
     the depth away from the banks; ``bank_width_m``: how far from the waterline the bed takes
     to reach that depth; ``bridge``: whether the default bridge stands (default: only in the

@@ -50,12 +50,12 @@ from link_models.budget import (
     path_loss,
 )
 from link_models.media import medium as get_medium
-from link_models.rf import Medium as RadioMedium
+from link_models.rf import Dielectric
 from missions.errors import Issue, PlanError, format_path
 from missions.estimate import Leg, PlanEstimate, Point, Segment, State, estimate
 from missions.fence import FenceApproach, approach, summary_lines
 from missions.geometry import WorldView, build_world
-from missions.model import Medium, Plan, resolve
+from missions.model import Domain, Plan, resolve
 from missions.vehicles import VehicleOptions
 
 __all__ = [
@@ -176,7 +176,7 @@ class PhasePrediction:
 
     index: int
     name: str
-    medium: Medium
+    medium: Domain
     vehicle: str
     start_time_s: float
     duration_s: float
@@ -260,7 +260,7 @@ class _Radio:
 
     band: str
     ground: tuple[GroundAntenna, ...]
-    water: RadioMedium
+    water: Dielectric
     offset_body_m: tuple[float, float, float]
     ge_delivery: float  # 1 − the burst chain's long-run loss
 
@@ -290,7 +290,7 @@ def _rest_depths(fluid: str) -> tuple[float, float]:
     ground at water level), metres; a liquid too light to float in: awash (depth 0)."""
     from firmware_sim.vehicle.hydrostatics import SinksError, floating_equilibrium
     from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
-    from firmware_sim.world.fluids import fluid as get_fluid
+    from world.fluids import fluid as get_fluid
 
     try:
         floating = floating_equilibrium(P, get_fluid(fluid).density_kg_m3).centre_of_mass_depth_m

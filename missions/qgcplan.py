@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.geo import Home, HomeError
 from missions.commands import xy_scale
 from missions.errors import Issue, PathKey, PlanError, Severity
 from missions.limits import brief, json_too_deep, too_big, too_deep
@@ -50,6 +49,7 @@ from missions.model import (
 from missions.wpl import file_frame, memory_frame
 from protocols.base import mavlink as mav
 from protocols.mission import MissionItem
+from world.geo import Home, HomeError
 
 __all__ = ["QgcPlanFile", "dumps_qgc_plan", "loads_qgc_document", "loads_qgc_plan"]
 

@@ -25,8 +25,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from typing import Any
 
-from firmware_sim.geo import DEFAULT_HOME, Home, HomeError
-from firmware_sim.world.fluids import FLUIDS
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError, Severity
 from missions.limits import MAX_NESTING, MISSION_MAX_ITEMS, brief, too_big, too_deep
@@ -46,6 +44,7 @@ from missions.model import (
     Constraints,
     Delay,
     Dive,
+    Domain,
     Fence,
     FenceCircle,
     FencePolygon,
@@ -54,7 +53,6 @@ from missions.model import (
     Land,
     LatLon,
     Loiter,
-    Medium,
     Metadata,
     Phase,
     Plan,
@@ -73,6 +71,8 @@ from missions.model import (
 )
 from missions.tomlscan import line_for, scan
 from missions.units import UNITS, QuantityError, parse_quantity, split_unit_key
+from world.fluids import FLUIDS
+from world.geo import DEFAULT_HOME, Home, HomeError
 
 __all__ = ["WORLD_PRESETS", "dumps_toml", "loads_toml", "parse_document"]
 
@@ -835,7 +835,7 @@ def _item(t: _Table) -> Item | None:
 
 def _phase(t: _Table, index: int) -> Phase | None:
     name = t.text("name", required=True)
-    medium = t.text("medium", required=True, choices=[m.value for m in Medium])
+    medium = t.text("medium", required=True, choices=[m.value for m in Domain])
     vehicle = t.text("vehicle", default="")
     description = t.text("description")
     speed = t.quantity("speed", "m_s", lo=0.0, hi=100.0, lo_open=True)
@@ -866,7 +866,7 @@ def _phase(t: _Table, index: int) -> Phase | None:
             or _Missing in (speed, up, down)):
         return None
     return Phase(
-        name=name or "", medium=Medium(medium), items=tuple(items),
+        name=name or "", medium=Domain(medium), items=tuple(items),
         speeds=Speeds(speed, up, down), constraints=constraints or Constraints(),
         vehicle=vehicle or None, description=description or "",
     )

@@ -47,7 +47,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
 
-from firmware_sim.geo import Home, HomeError
 from missions.commands import command_from_item, command_item
 from missions.errors import Issue, PathKey, PlanError
 from missions.estimate import Point, estimate
@@ -59,12 +58,12 @@ from missions.model import (
     Command,
     Delay,
     Dive,
+    Domain,
     Item,
     Jump,
     Land,
     LatLon,
     Loiter,
-    Medium,
     Metadata,
     Phase,
     Plan,
@@ -79,6 +78,7 @@ from missions.model import (
 )
 from protocols.base import mavlink as mav
 from protocols.mission import MissionItem
+from world.geo import Home, HomeError
 
 __all__ = [
     "AQUA_AUTO",
@@ -114,7 +114,7 @@ class PhaseMission:
 
     index: int
     name: str
-    medium: Medium
+    medium: Domain
     vehicle: str
     sysid: int
     mode: int
@@ -179,12 +179,12 @@ def to_missions(plan: Plan) -> tuple[PhaseMission, ...]:
                 sources.append(j)
         out.append(PhaseMission(
             index=i, name=phase.name, medium=phase.medium, vehicle=vehicle.name,
-            sysid=vehicle.sysid, mode=AUTO if phase.medium is Medium.AERIAL else AQUA_AUTO,
+            sysid=vehicle.sysid, mode=AUTO if phase.medium is Domain.AERIAL else AQUA_AUTO,
             items=tuple(items), plan_item=tuple(sources)))
     return tuple(out)
 
 
-def _item_to_mavlink(home: Home, medium: Medium, item: Item, start: Point, end: Point,
+def _item_to_mavlink(home: Home, medium: Domain, item: Item, start: Point, end: Point,
                      seq: int, offset: int = 1) -> list[MissionItem]:
     def at(point: Point, command: int, z: float, **params: float) -> MissionItem:
         lat, lon, _ = home.ned_to_geodetic(point.north_m, point.east_m, 0.0)
@@ -192,7 +192,7 @@ def _item_to_mavlink(home: Home, medium: Medium, item: Item, start: Point, end: 
                            y=_e7(lon), z=z, **params)
 
     def vertical(alt: float | None, depth: float | None, default: float) -> float:
-        if medium is Medium.AERIAL:
+        if medium is Domain.AERIAL:
             return alt if alt is not None else default
         return 0.0 - depth if depth is not None else default
 
@@ -254,7 +254,7 @@ def home_from_item(item: MissionItem, where: PathKey = ("items", 0)) -> Home:
         raise PlanError([Issue(f"item 0 is not a usable home: {exc}", where)]) from None
 
 
-def infer_medium(items: Sequence[MissionItem], home: Home | None = None) -> Medium:
+def infer_medium(items: Sequence[MissionItem], home: Home | None = None) -> Domain:
     """Aquatic if a navigation item goes below the surface and none goes above it (an
     ArduSub mission's takeoff to a depth and its closing NAV_LAND do not make it aerial;
     a takeoff to a height, or an RTL, does)."""
@@ -271,7 +271,7 @@ def infer_medium(items: Sequence[MissionItem], home: Home | None = None) -> Medi
     aerial = any(up(i) > 0 for i in located) or any(
         i.command in _AERIAL_ONLY - {mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF}
         for i in body)
-    return Medium.AQUATIC if deep and not aerial else Medium.AERIAL
+    return Domain.AQUATIC if deep and not aerial else Domain.AERIAL
 
 
 _MAX_HEIGHT_M = 10_000.0  # the TOML form's altitude range (depths go to 11 000 m)
@@ -293,7 +293,7 @@ def _jump_targets(items: Sequence[MissionItem]) -> set[int]:
             and math.isfinite(m.param1) and m.param1 == int(m.param1)}
 
 
-def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Medium | None = None,
+def phase_from_items(items: Sequence[MissionItem], *, name: str, medium: Domain | None = None,
                      home: Home | None = None, start: tuple[int, int] | None = None,
                      local: bool = False, paths: Sequence[PathKey] | None = None) -> Phase:
     """One phase from a mission (item 0 is home). ``start``: the vehicle's (x, y) degE7 when
@@ -366,7 +366,7 @@ def _jump(item: Command, index_of: dict[int, int], own: int) -> Jump | None:
     return Jump(to_item=target, repeat=int(p2), frame=item.frame)
 
 
-def _typed(mi: MissionItem, medium: Medium, home: Home,
+def _typed(mi: MissionItem, medium: Domain, home: Home,
            position: Callable[[MissionItem], Position | None], pos: tuple[int, int] | None,
            last: bool) -> Item | None:
     """The typed plan item for one mission item, or None if none says it (a Command then)."""
@@ -384,7 +384,7 @@ def _typed(mi: MissionItem, medium: Medium, home: Home,
     # only values the TOML form takes back (a plan's altitudes, depths, times and offsets
     # have ranges): a file's other values stay in a Command
     if cmd in _TYPED_POSITIONAL or cmd == mav.MAV_CMD_NAV_DELAY:
-        up = z if medium is Medium.AERIAL or cmd in _AERIAL_ONLY else 0.0 - z
+        up = z if medium is Domain.AERIAL or cmd in _AERIAL_ONLY else 0.0 - z
         if not (0.0 <= up <= _MAX_HEIGHT_M and mi.param1 <= _MAX_TIME_S):
             return None
         where = position(mi)
@@ -398,7 +398,7 @@ def _typed(mi: MissionItem, medium: Medium, home: Home,
     if cmd == mav.MAV_CMD_NAV_WAYPOINT:
         if position(mi) is None:
             return None  # "here": a Command keeps the 0, 0
-        if medium is Medium.AERIAL:
+        if medium is Domain.AERIAL:
             return Waypoint(position=position(mi), alt_m=z, hold_s=mi.param1)
         if z == 0.0 and last and mi.param1 == 0:
             return Surface(position=position(mi))
@@ -408,9 +408,9 @@ def _typed(mi: MissionItem, medium: Medium, home: Home,
             return None
         return Waypoint(position=position(mi), depth_m=0.0 - z, hold_s=mi.param1)
     if cmd == mav.MAV_CMD_NAV_LOITER_TIME:
-        if medium is Medium.AQUATIC and z > 0:
+        if medium is Domain.AQUATIC and z > 0:
             return None
-        vertical = {"alt_m": z} if medium is Medium.AERIAL else {"depth_m": 0.0 - z}
+        vertical = {"alt_m": z} if medium is Domain.AERIAL else {"depth_m": 0.0 - z}
         return Loiter(time_s=mi.param1, position=position(mi), **vertical)
     if cmd == mav.MAV_CMD_NAV_LAND:
         return Land(position=position(mi)) if z == 0.0 and mi.param1 == 0.0 else None
@@ -478,7 +478,7 @@ def local_position(home: Home, x: int, y: int) -> NE:
 
 
 def plan_from_items(items: Sequence[MissionItem], *, name: str = "imported",
-                    medium: Medium | None = None, local: bool = False,
+                    medium: Domain | None = None, local: bool = False,
                     paths: Sequence[PathKey] | None = None) -> Plan:
     """A one-phase plan from one mission (as read from a mission file), in the default world,
     not checked; ``to_missions`` gives the items back exactly (``keep_exact``). Home is item
@@ -500,7 +500,7 @@ def plan_from_items(items: Sequence[MissionItem], *, name: str = "imported",
     if start_xy is not None and start_xy != (items[0].x, items[0].y):
         start_pos = (local_position(home, *start_xy) if local
                      else LatLon(start_xy[0] / 1e7, start_xy[1] / 1e7))
-    if start_xy is not None and phase.medium is Medium.AQUATIC:
+    if start_xy is not None and phase.medium is Domain.AQUATIC:
         # the first aquatic item starts where the vehicle floats: a dive there is a dive
         phase = phase_from_items(items, name=name, medium=medium, home=home, local=local,
                                  paths=where, start=start_xy)
@@ -509,11 +509,11 @@ def plan_from_items(items: Sequence[MissionItem], *, name: str = "imported",
         start = StartMedium.GROUND
         if first is not None and first.command != mav.MAV_CMD_NAV_TAKEOFF:
             start_pos = None  # an aerial mission without a takeoff: the vehicle is airborne
-    if phase.medium is Medium.AQUATIC and start_xy is None:
+    if phase.medium is Domain.AQUATIC and start_xy is None:
         start = StartMedium.FLOATING  # afloat at home
     plan = Plan(metadata=Metadata(name=name), phases=(phase,), home=home, start=start,
                 start_position=start_pos)
-    if start is StartMedium.GROUND and phase.medium is Medium.AERIAL:
+    if start is StartMedium.GROUND and phase.medium is Domain.AERIAL:
         n, e = (0.0, 0.0) if start_pos is None else resolve(home, start_pos)
         if WorldView(build_world(plan)).over_water(n, e):
             plan = replace(plan, start=StartMedium.FLOATING)

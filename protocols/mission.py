@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, fields
 from enum import Enum
 
 from protocols.base import LocalProtocolError, Peer, RemoteProtocolError, mavlink
+from protocols.vocabulary import CurrentChanged
 
 __all__ = [
     "ARDUPILOT_GIVE_UP_S",
@@ -39,7 +40,6 @@ __all__ = [
     "SPEC_ITEM_TIMEOUT_S",
     "SPEC_RETRIES",
     "ClearRefused",
-    "CurrentChanged",
     "InvalidItemError",
     "ItemProblem",
     "MissionCleared",
@@ -639,13 +639,6 @@ class ClearRefused:
 
     peer: Peer
     reason: str
-
-
-@dataclass(frozen=True)
-class CurrentChanged:
-    """The current item changed (by MISSION_SET_CURRENT or ``set_current``)."""
-
-    seq: int
 
 
 MissionEvent = MissionReplaced | MissionCleared | UploadFailed | CurrentChanged | ClearRefused

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+from protocols.vocabulary import MEDIUM_NAMES
+
 
 class Mode(IntEnum):
     """HEARTBEAT.custom_mode values."""
@@ -26,10 +28,6 @@ class Mode(IntEnum):
     AQUA_AUTO = 102
     AQUA_SURFACE = 103
     AQUA_GUIDED = 104
-
-
-#: NAMED_VALUE_INT "MEDIUM" and the zenoh truth's medium.
-MEDIUM_NAMES = {0: "AIR", 1: "SURFACE", 2: "SUBMERGED", 3: "GROUND"}
 
 
 def mode_name(mode: int) -> str:

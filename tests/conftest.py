@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
-from firmware_sim.world.world import World, WorldParams, dry_land, open_water
+from world.world import World, WorldParams, dry_land, open_water
 
 pytest_plugins = ["pytester"]  # tests/test_pytest_plugin.py runs small user suites
 

@@ -45,14 +45,14 @@ from firmware_sim.vehicle.rotation import (
 )
 from firmware_sim.vehicle.sim import standing_state
 from firmware_sim.vehicle.state import make_input, make_state
-from firmware_sim.world.terrain import (
+from world.terrain import (
     obstacle_force,
     signed_distance_to_water,
     smoothstep,
     terrain_elevation,
     water_here,
 )
-from firmware_sim.world.world import World, dry_land, open_water
+from world.world import World, dry_land, open_water
 
 # The first test to need the AOT build may have to build it (20 s here, a minute on a slow
 # machine); the SITL and the fresh gains designs take a while too.
@@ -237,9 +237,8 @@ def test_every_export_is_built_and_called_through_its_checks(built):
 
 def test_kernel_sources_cover_every_kernel_module():
     registry = aot.load_kernel_modules()
-    package = ROOT / "firmware_sim"
     for k in registry.values():
-        rel = Path(sys.modules[k.py_func.__module__].__file__).resolve().relative_to(package)
+        rel = Path(sys.modules[k.py_func.__module__].__file__).resolve().relative_to(ROOT)
         assert str(rel) in kernels.SOURCES, f"{k.name}: {rel} not hashed"
 
 
@@ -251,7 +250,7 @@ def _kernel_probe(setup: str) -> dict[str, Any]:
         "from firmware_sim.vehicle.integrator import rk4_step\n"
         "from firmware_sim.vehicle.state import make_state, make_input\n"
         "from firmware_sim.vehicle.params import DEFAULT_PARAMS\n"
-        "from firmware_sim.world.world import World\n"
+        "from world.world import World\n"
         "x = rk4_step(make_state(), make_input(), 0.0025, DEFAULT_PARAMS, World().compiled())\n"
         "print(json.dumps({'numba': 'numba' in sys.modules, 'z': float(x[2]),\n"
         "                  'aot': kernels.aot_module() is not None}))\n")
@@ -354,8 +353,8 @@ def test_gains_round_trip_through_json():
 
 def test_parameters_the_cache_ignores_do_not_change_the_design():
     # No source the design runs reads them ...
-    sources = [ROOT / "firmware_sim" / rel for rel in gains_cache.SOURCES + kernels.SOURCES
-               if rel != "control/gains_cache.py"]
+    sources = [ROOT / rel for rel in gains_cache.SOURCES + kernels.SOURCES
+               if rel != "firmware_sim/control/gains_cache.py"]
     for name in gains_cache.BATTERY_ONLY:
         for path in sources:
             assert name not in path.read_text(), f"{path.name} reads {name}"

@@ -11,12 +11,12 @@ import math
 import numpy as np
 
 from firmware_sim.autopilot.closed_loop import ClosedLoop
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode, resolve
-from firmware_sim.geo import DEFAULT_HOME as HOME
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from protocols.base import mavlink
+from protocols.vocabulary import Medium
+from world.geo import DEFAULT_HOME as HOME
 
 M = mavlink
 FLOAT_Z = floating_equilibrium(P, 1000.0).centre_of_mass_depth_m

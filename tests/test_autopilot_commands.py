@@ -11,19 +11,19 @@ import pytest
 
 from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot.autopilot import Autopilot
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.autopilot.targets import GuidedTarget
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimate
-from firmware_sim.geo import DEFAULT_HOME as HOME
 from firmware_sim.vehicle import battery
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from firmware_sim.vehicle.rotation import euler_to_quat
 from protocols.base import mavlink
 from protocols.mission import MissionItem
 from protocols.params import ParamTable
+from protocols.vocabulary import Medium
+from world.geo import DEFAULT_HOME as HOME
 
 M = mavlink
 ACCEPTED, DENIED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED

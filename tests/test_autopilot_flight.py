@@ -11,14 +11,14 @@ import pytest
 
 from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot.closed_loop import ClosedLoop
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode
-from firmware_sim.geo import DEFAULT_HOME as HOME
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from firmware_sim.vehicle.params import replace as replace_params
 from protocols.base import mavlink
 from protocols.mission import MissionItem
+from protocols.vocabulary import Medium
+from world.geo import DEFAULT_HOME as HOME
 
 M = mavlink
 ACCEPTED = M.MAV_RESULT_ACCEPTED

@@ -8,9 +8,9 @@ from __future__ import annotations
 from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.autopilot.modes import Mode
-from firmware_sim.geo import DEFAULT_HOME as HOME
 from protocols.base import mavlink
 from protocols.mission import MissionItem
+from world.geo import DEFAULT_HOME as HOME
 
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

@@ -18,16 +18,16 @@ from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot import failsafe, guidance
 from firmware_sim.autopilot.autopilot import Autopilot
 from firmware_sim.autopilot.closed_loop import ClosedLoop
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.control.design import design_gains
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
 from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.vehicle.params import DEFAULT_PARAMS
 from missions.geometry import build_world
 from protocols.base import mavlink
 from protocols.mission import MissionItem
+from protocols.vocabulary import Medium
+from world.geo import DEFAULT_HOME, Home
 
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

@@ -26,7 +26,6 @@ from firmware_sim.autopilot.medium import (
     LANDED_LANDING,
     LANDED_ON_GROUND,
     LANDED_TAKEOFF,
-    Medium,
     MediumEstimator,
     landed_state,
 )
@@ -41,6 +40,7 @@ from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from protocols.base import mavlink
 from protocols.mission import MissionItem
 from protocols.params import ParamTable
+from protocols.vocabulary import Medium
 
 M = mavlink
 

@@ -14,7 +14,7 @@ from firmware_sim.vehicle import battery as bat
 from firmware_sim.vehicle.dynamics import D_ROTOR_SHAFT_POWER, evaluate
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, replace
 from firmware_sim.vehicle.state import make_input, make_state
-from firmware_sim.world.world import dry_land, open_water
+from world.world import dry_land, open_water
 
 CHEMISTRIES = (bat.LIPO_1S, bat.NIMH_3S)
 

@@ -297,8 +297,8 @@ def test_design_is_deterministic_and_cached():
 
 
 def test_design_follows_the_medium():
-    from firmware_sim.world.fluids import fluid
-    from firmware_sim.world.world import World
+    from world.fluids import fluid
+    from world.world import World
 
     sea = design_gains(DEFAULT_PARAMS, World(fluid=fluid("sea")))
     fresh = design_gains()

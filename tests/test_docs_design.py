@@ -15,7 +15,8 @@ from gcs.station import GCS_COMPID, GCS_SYSID
 from link_models import zenoh_session as zs
 from link_models.faults import FAULT_DIRECTIONS, FAULT_KINDS
 from protocols import console
-from protocols.modes import MEDIUM_NAMES, Mode
+from protocols.modes import Mode
+from protocols.vocabulary import MEDIUM_NAMES
 
 PAGE = (Path(__file__).resolve().parent.parent / "docs" / "design.md").read_text("utf-8")
 

@@ -19,7 +19,6 @@ from firmware_sim.estimation import (
     SurgeParams,
 )
 from firmware_sim.estimation.kalman import Axis
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors import SensorSuite
 from firmware_sim.sensors.imu import ImuSample
 from firmware_sim.sensors.suite import Samples
@@ -29,7 +28,8 @@ from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
 from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat
 from firmware_sim.vehicle.sim import VehicleSim
 from firmware_sim.vehicle.state import VEL, make_input, make_state
-from firmware_sim.world.world import World, dry_land
+from world.geo import DEFAULT_HOME, Home
+from world.world import World, dry_land
 
 HOVER = math.sqrt(P.mass_kg * 9.80665 / (4 * P.lift_constant)) / P.rotor_speed_max_rad_s
 HOVER_RAD_S = HOVER * P.rotor_speed_max_rad_s

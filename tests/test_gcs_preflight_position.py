@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 import missions
-from firmware_sim.geo import Home
 from firmware_sim.testing import SitlProcess
 from gcs import HOME_TOLERANCE_M, FlightSummary, Sequencer, lockstep
 from gcs.whereabouts import bearing_deg, compass_point, describe_offset, distance_m
+from world.geo import Home
 
 ROOT = Path(__file__).resolve().parents[1]
 CANBERRA = Home(lat_deg=-35.363261, lon_deg=149.165230, alt_m=584.0, heading_deg=353.0)

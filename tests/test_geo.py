@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from firmware_sim.geo import (
+from world.geo import (
     DEFAULT_HOME,
     Home,
     HomeError,

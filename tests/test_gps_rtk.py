@@ -8,7 +8,6 @@ import pytest
 
 from firmware_sim.cli import _run_config, build_parser
 from firmware_sim.estimation.estimator import EstimatorParams
-from firmware_sim.geo import DEFAULT_HOME
 from firmware_sim.sensors.gps import (
     FIX_RTK_FIXED,
     GPS_TYPES,
@@ -21,8 +20,9 @@ from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.vehicle.dynamics import evaluate
 from firmware_sim.vehicle.params import DEFAULT_PARAMS
 from firmware_sim.vehicle.state import make_state
-from firmware_sim.world.world import dry_land
 from protocols.base import mavlink
+from world.geo import DEFAULT_HOME
+from world.world import dry_land
 
 
 def test_rtk_fixes_are_centimetres_and_say_rtk_fixed() -> None:

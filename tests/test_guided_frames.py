@@ -20,11 +20,12 @@ import math
 
 import pytest
 
-from firmware_sim.sitl.vehicle import LINKS, Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import Sitl, SitlConfig
 from firmware_sim.testing import MemoryPort
 from protocols.base import Peer, mavlink
 from protocols.command import statustext_of
 from protocols.mission import MissionClient, MissionItem
+from protocols.vocabulary import LINKS
 
 M = mavlink
 GUIDED, ALT_HOLD, AUTO = 4, 2, 3

@@ -9,7 +9,7 @@ from firmware_sim.vehicle.dynamics import derivative
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
 from firmware_sim.vehicle.integrator import simulate
 from firmware_sim.vehicle.state import N_INPUT, POS, make_state
-from firmware_sim.world.world import open_water
+from world.world import open_water
 
 RATE_HZ = 400.0
 INPUT_HZ = 50.0  # inputs held for 20 ms, as from a radio link

@@ -18,7 +18,6 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.testing import SitlProcess, free_udp_port
 from link_models.budget import GroundAntenna
 from link_models.cli import main
@@ -26,6 +25,7 @@ from link_models.radio_status import SIK_SYSTEM_ID
 from link_models.relay import RelayCore, euler_to_quaternion, watched_frames
 from link_models.relay_udp import Endpoint, EndpointError, UdpRelay
 from protocols.base import mavlink
+from world.geo import DEFAULT_HOME, Home
 
 HOME = DEFAULT_HOME
 

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from firmware_sim.world.fluids import FLUIDS
 from link_models import rf
 from link_models.media import medium
+from world.fluids import FLUIDS
 
 F2G4 = 2.44e9
 F40M = 40.68e6

@@ -8,10 +8,10 @@ import math
 import pytest
 
 from firmware_sim.autopilot import events as ev
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.mission import UPLOAD_COMMANDS, MissionExecutor
 from protocols.base import Peer, mavlink
 from protocols.mission import MissionItem, MissionServer, UploadFailed, item_problem
+from protocols.vocabulary import Medium
 
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -307,7 +307,7 @@ def test_the_vehicle_stores_a_command_it_does_not_fly_and_names_a_bad_one():
 # -- what the ground station hears, against the vehicle in lockstep ----------------------------
 
 def _abs(seq: int, cmd: int, n: float = 0.0, e: float = 0.0, z: float = 0.0, **params):
-    from firmware_sim.geo import DEFAULT_HOME as H
+    from world.geo import DEFAULT_HOME as H
     lat, lon, _ = H.ned_to_geodetic(n, e, 0.0)
     return MissionItem(seq, REL, cmd, x=round(lat * 1e7), y=round(lon * 1e7), z=z, **params)
 

@@ -17,10 +17,10 @@ from missions import (
     Constraints,
     Delay,
     Dive,
+    Domain,
     Land,
     LatLon,
     Loiter,
-    Medium,
     Metadata,
     Phase,
     Plan,
@@ -46,11 +46,11 @@ def _plan(*phases: Phase, **kw: object) -> Plan:
 
 
 def aerial(name: str, *items: object, **kw: object) -> Phase:
-    return Phase(name, Medium.AERIAL, items, **kw)  # type: ignore[arg-type]
+    return Phase(name, Domain.AERIAL, items, **kw)  # type: ignore[arg-type]
 
 
 def aquatic(name: str, *items: object, **kw: object) -> Phase:
-    return Phase(name, Medium.AQUATIC, items, **kw)  # type: ignore[arg-type]
+    return Phase(name, Domain.AQUATIC, items, **kw)  # type: ignore[arg-type]
 
 
 HOP = aerial("out", Takeoff(alt_m=1.5), Land(position=NE(6.0, 0.0)))

@@ -28,7 +28,7 @@ class Flown:
 
 
 def _plan(fluid: str) -> Plan:
-    swim = Phase("swim", missions.Medium.AQUATIC, (
+    swim = Phase("swim", missions.Domain.AQUATIC, (
         Dive(depth_m=1.0), Waypoint(position=NE(20.0, 4.0), depth_m=1.0), Surface()))
     return Plan(Metadata(f"swim-{fluid}"), (swim,),
                 world=PlanWorld(preset="open_water", fluid=fluid), start=StartMedium.FLOATING,
@@ -38,13 +38,13 @@ def _plan(fluid: str) -> Plan:
 def fly_phase(plan: Plan, seed: int = 1) -> Flown:
     from firmware_sim.autopilot.closed_loop import ClosedLoop
     from firmware_sim.autopilot.events import MissionFinished
-    from firmware_sim.autopilot.medium import Medium as ApMedium
     from firmware_sim.autopilot.modes import Mode
     from firmware_sim.sensors.gps import GPS_TYPES
     from firmware_sim.sensors.suite import SensorParams
     from firmware_sim.vehicle.hydrostatics import floating_equilibrium
     from firmware_sim.vehicle.params import DEFAULT_PARAMS
     from missions.geometry import build_world
+    from protocols.vocabulary import Domain as ApMedium
 
     world = build_world(plan)
     (mission,) = missions.to_missions(plan)

@@ -14,15 +14,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from firmware_sim.geo import DEFAULT_HOME
 from missions import (
     NE,
+    Domain,
     Fence,
     FenceAction,
     FenceCircle,
     FencePolygon,
     LatLon,
-    Medium,
     Metadata,
     Phase,
     Plan,
@@ -51,6 +50,7 @@ from protocols.base import mavlink as mav
 from protocols.mission import FENCE as FENCE_LIST
 from protocols.mission import RALLY as RALLY_LIST
 from protocols.mission import MissionItem
+from world.geo import DEFAULT_HOME
 
 # A valid plan with a fence and a rally point; tests change one thing and expect one problem.
 BASE = """\
@@ -585,7 +585,7 @@ def test_dumps_qgc_plan_without_a_fence_writes_qgroundcontrols_empty_sections() 
 
 
 def _plan(fence: Fence | None = FENCE, rally: tuple[RallyPoint, ...] = ()) -> Plan:
-    return Plan(Metadata("m"), (Phase("p", Medium.AERIAL, (Takeoff(alt_m=1.0),)),),
+    return Plan(Metadata("m"), (Phase("p", Domain.AERIAL, (Takeoff(alt_m=1.0),)),),
                 fence=fence, rally=rally)
 
 
@@ -810,7 +810,7 @@ def test_the_estimate_flies_an_rtl_to_the_nearest_rally_point_as_the_vehicle_doe
     def plan(rally: tuple[RallyPoint, ...]) -> Plan:
         items = (Takeoff(alt_m=5.0), Waypoint(position=NE(-30.0, 0.0), alt_m=5.0),
                  ReturnToLaunch())
-        return Plan(Metadata("rtl"), (Phase("air", Medium.AERIAL, items),), rally=rally)
+        return Plan(Metadata("rtl"), (Phase("air", Domain.AERIAL, items),), rally=rally)
 
     home_only = estimate_plan(plan(())).phases[0].legs[-1].end
     near = estimate_plan(plan((RallyPoint(NE(-25.0, 0.0), 5.0),))).phases[0].legs[-1].end

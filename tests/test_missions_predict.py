@@ -57,10 +57,10 @@ def fly(plan: Plan, seed: int, sample_every: int = 4) -> Flight:
     bands' channels take the true pose; a band is up while both directions are."""
     from firmware_sim.autopilot.closed_loop import ClosedLoop
     from firmware_sim.autopilot.events import MissionFinished
-    from firmware_sim.autopilot.medium import Medium as ApMedium
     from link_models.budget import GroundAntenna
     from link_models.channel import BandChannel
     from missions.geometry import build_world
+    from protocols.vocabulary import Domain as ApMedium
 
     loop = ClosedLoop.start(world=build_world(plan), home=plan.home, seed=seed)
     ap = loop.ap
@@ -137,7 +137,7 @@ def _band(leg, band: str):
 
 def test_a_leg_far_beyond_80_m_shows_2g4_dark():
     far = NE(200.0, 0.0)
-    plan = _plan((Phase("out", missions.Medium.AERIAL, (
+    plan = _plan((Phase("out", missions.Domain.AERIAL, (
         Takeoff(alt_m=5.0), Waypoint(position=far, alt_m=5.0),
         missions.Loiter(time_s=10.0), Land())),))
     pred = predict(plan)
@@ -162,7 +162,7 @@ def test_a_leg_far_beyond_80_m_shows_2g4_dark():
 
 
 def test_a_second_antenna_out_there_keeps_the_link():
-    plan = _plan((Phase("out", missions.Medium.AERIAL, (
+    plan = _plan((Phase("out", missions.Domain.AERIAL, (
         Takeoff(alt_m=5.0), Waypoint(position=NE(150.0, 0.0), alt_m=5.0), Land())),),
         antennas=(Antenna("home", Band.B2G4), Antenna("far", Band.B2G4, NE(150.0, 0.0)),
                   Antenna("home-40m", Band.B40M)))
@@ -172,7 +172,7 @@ def test_a_second_antenna_out_there_keeps_the_link():
 
 
 def _submerged(fluid: str) -> Prediction:
-    return predict(_plan((Phase("swim", missions.Medium.AQUATIC, (
+    return predict(_plan((Phase("swim", missions.Domain.AQUATIC, (
         missions.Dive(depth_m=1.0), Waypoint(position=NE(5.0, 0.0), depth_m=1.0),
         missions.Surface())),), fluid=fluid, floating=True))
 
@@ -204,7 +204,7 @@ def test_the_same_leg_in_fresh_water_keeps_40m_up():
 
 
 def test_no_antenna_for_a_band_means_dark_without_a_margin():
-    plan = _plan((Phase("hop", missions.Medium.AERIAL, (Takeoff(alt_m=2.0), Land())),),
+    plan = _plan((Phase("hop", missions.Domain.AERIAL, (Takeoff(alt_m=2.0), Land())),),
                  antennas=(Antenna("only-2g4", Band.B2G4),))
     pred = predict(plan)
     leg = pred.phases[0].legs[0]
@@ -407,7 +407,7 @@ def test_the_flight_leaves_what_the_low_failsafe_keeps(smoke_flight):
 def test_predicted_time_and_energy_per_phase_match_the_flight(smoke_flight):
     pred, flight = smoke_flight
     for p, f in zip(pred.phases, flight.phases, strict=True):
-        if p.medium is missions.Medium.AERIAL:
+        if p.medium is missions.Domain.AERIAL:
             assert f.duration_s == pytest.approx(p.duration_s, abs=AERIAL_TIME_TOL_S), p.name
             assert f.aerial_mah == pytest.approx(p.aerial_mah, abs=AERIAL_MAH_TOL), p.name
             assert f.aquatic_mah < 1.0  # the aquatic avionics only

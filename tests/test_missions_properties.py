@@ -12,7 +12,6 @@ from dataclasses import replace
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from firmware_sim.geo import DEFAULT_HOME
 from missions import (
     NE,
     Antenna,
@@ -21,10 +20,10 @@ from missions import (
     Constraints,
     Delay,
     Dive,
+    Domain,
     Land,
     LatLon,
     Loiter,
-    Medium,
     Metadata,
     Phase,
     Plan,
@@ -52,6 +51,7 @@ from missions.tomlio import parse_document
 from missions.tomlscan import key_lines, line_for
 from missions.wpl import memory_frame
 from protocols.mission import MissionItem
+from world.geo import DEFAULT_HOME
 
 SETTINGS = settings(max_examples=40, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -110,8 +110,8 @@ def plans(draw: st.DrawFn) -> Plan:
                              draw(_num(10, 500))) for i, n in enumerate(names))
     phases = []
     for i in range(draw(st.integers(1, 4))):
-        medium = draw(st.sampled_from(Medium))
-        items = draw(st.lists(aerial_item if medium is Medium.AERIAL else aquatic_item,
+        medium = draw(st.sampled_from(Domain))
+        items = draw(st.lists(aerial_item if medium is Domain.AERIAL else aquatic_item,
                               min_size=1, max_size=6))
         vehicle = draw(st.sampled_from(names)) if len(names) > 1 else draw(
             st.sampled_from([None, names[0]]))
@@ -201,8 +201,8 @@ def valid_plans(draw: st.DrawFn) -> Plan:
     landing on the water."""
     near = st.builds(NE, _num(-10, 10), _num(-10, 10))
     phases = []
-    for i, medium in enumerate(draw(st.lists(st.sampled_from(Medium), min_size=1, max_size=3))):
-        if medium is Medium.AQUATIC:
+    for i, medium in enumerate(draw(st.lists(st.sampled_from(Domain), min_size=1, max_size=3))):
+        if medium is Domain.AQUATIC:
             items: list[object] = [Dive(depth_m=draw(_num(0.1, 2.5)))]
             items += [Waypoint(position=draw(near), depth_m=draw(_num(0.0, 2.5)))
                       for _ in range(draw(st.integers(0, 2)))]

@@ -70,11 +70,11 @@ def _same(a: tuple[MissionItem, ...], b: tuple[MissionItem, ...]) -> None:
        local=st.booleans())
 def test_wpl_plan_toml_wpl_keeps_every_item(tmp_path: Path, items: tuple[MissionItem, ...],
                                             medium: str | None, local: bool) -> None:
-    from missions import Medium
+    from missions import Domain
 
     src = tmp_path / "m.txt"
     src.write_text(dumps_wpl(items))
-    chosen = Medium(medium) if medium else None
+    chosen = Domain(medium) if medium else None
     convert_file(src, tmp_path / "m.plan", medium=chosen)
     convert_file(tmp_path / "m.plan", tmp_path / "m.toml", medium=chosen, local=local)
     convert_file(tmp_path / "m.toml", tmp_path / "back.waypoints")

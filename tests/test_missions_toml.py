@@ -11,10 +11,10 @@ from missions import (
     NE,
     ChangeSpeed,
     Dive,
+    Domain,
     Land,
     LatLon,
     Loiter,
-    Medium,
     PlanError,
     Surface,
     Takeoff,
@@ -79,7 +79,7 @@ def _one(text: str) -> str:
 def test_base_is_valid() -> None:
     report = loads_toml(BASE, "t.toml")
     plan = report.plan
-    assert [p.medium for p in plan.phases] == [Medium.AERIAL, Medium.AQUATIC, Medium.AERIAL]
+    assert [p.medium for p in plan.phases] == [Domain.AERIAL, Domain.AQUATIC, Domain.AERIAL]
     assert plan.phases[0].items == (Takeoff(alt_m=1.5), Land(position=NE(6.0, 0.0)))
     assert plan.phases[1].items == (Dive(depth_m=0.5), Surface())
     assert report.ok and not report.warnings

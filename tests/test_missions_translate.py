@@ -14,11 +14,11 @@ from missions import (
     Command,
     Delay,
     Dive,
+    Domain,
     Jump,
     Land,
     LatLon,
     Loiter,
-    Medium,
     Metadata,
     Phase,
     Plan,
@@ -51,7 +51,7 @@ def _plan(*phases: Phase, **kw: object) -> Plan:
 
 def test_conventions_of_every_item_kind() -> None:
     plan = _plan(
-        Phase("out", Medium.AERIAL, (
+        Phase("out", Domain.AERIAL, (
             Takeoff(alt_m=2.0),
             ChangeSpeed(speed_m_s=2.0),
             Waypoint(position=NE(2.0, 0.0), alt_m=3.0, hold_s=1.5),
@@ -59,17 +59,17 @@ def test_conventions_of_every_item_kind() -> None:
             Delay(time_s=2.0),
             Land(position=NE(6.0, 0.0)),
         ), speeds=Speeds(speed_m_s=2.5, up_m_s=1.0, down_m_s=0.5)),
-        Phase("dip", Medium.AQUATIC, (
+        Phase("dip", Domain.AQUATIC, (
             Dive(depth_m=1.0),
             Waypoint(position=NE(6.0, 2.0), depth_m=1.5),
             Loiter(time_s=10.0, depth_m=1.0),
             Surface(),
         )),
-        Phase("back", Medium.AERIAL, (Takeoff(alt_m=1.5), ReturnToLaunch())),
+        Phase("back", Domain.AERIAL, (Takeoff(alt_m=1.5), ReturnToLaunch())),
     )
     out, dip, back = to_missions(plan)
     assert (out.mode, dip.mode, back.mode) == (AUTO, AQUA_AUTO, AUTO)
-    assert (out.medium, dip.medium) == (Medium.AERIAL, Medium.AQUATIC)
+    assert (out.medium, dip.medium) == (Domain.AERIAL, Domain.AQUATIC)
     home = plan.home
     for mission in (out, dip, back):
         h = mission.items[0]
@@ -171,7 +171,7 @@ def test_foreign_missions_import_exactly() -> None:
     ]
     plan = plan_from_items(items, name="imported")
     phase = plan.phases[0]
-    assert phase.medium is Medium.AERIAL
+    assert phase.medium is Domain.AERIAL
     assert [type(i).__name__ for i in phase.items] == ["Command", "Command", "Command",
                                                        "Waypoint", "Command"]
     assert phase.items[0] == Command(command=mav.MAV_CMD_NAV_TAKEOFF, frame=REL, z=5.0)
@@ -194,7 +194,7 @@ def test_aquatic_missions_start_afloat_where_they_begin() -> None:
              _item(2, mav.MAV_CMD_NAV_WAYPOINT, -1.0, x=517464100),
              _item(3, mav.MAV_CMD_NAV_WAYPOINT, 0.0, x=517464100)]
     plan = plan_from_items(items)
-    assert plan.phases[0].medium is Medium.AQUATIC
+    assert plan.phases[0].medium is Domain.AQUATIC
     assert plan.start is StartMedium.FLOATING
     assert plan.start_position == LatLon(51.7464, -1.2585)
     assert plan.phases[0].items[0] == Dive(depth_m=1.0, position=LatLon(51.7464, -1.2585))
@@ -240,7 +240,7 @@ def test_every_command_converts_and_check_says_what_the_vehicle_does_with_it() -
     # the surface is kept, and check says so
     above = [HOME, _item(1, mav.MAV_CMD_NAV_WAYPOINT, -1.0), _item(2, mav.MAV_CMD_NAV_WAYPOINT,
                                                                   2.0)]
-    phase = phase_from_items(above, name="x", medium=Medium.AQUATIC)
+    phase = phase_from_items(above, name="x", medium=Domain.AQUATIC)
     assert isinstance(phase.items[1], Command)
     with pytest.raises(PlanError, match="the mission is empty"):
         plan_from_items([])
@@ -282,6 +282,6 @@ def test_leading_speeds_become_the_phase_speeds_only_in_order() -> None:
 
 
 def test_a_phase_naming_a_missing_vehicle_cannot_be_translated() -> None:
-    plan = _plan(Phase("x", Medium.AERIAL, (Takeoff(alt_m=1.0),), vehicle="ghost"))
+    plan = _plan(Phase("x", Domain.AERIAL, (Takeoff(alt_m=1.0),), vehicle="ghost"))
     with pytest.raises(ValueError, match="names vehicle 'ghost'"):
         to_missions(plan)

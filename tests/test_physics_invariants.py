@@ -13,7 +13,7 @@ from firmware_sim.vehicle.integrator import rk4_step, simulate_constant
 from firmware_sim.vehicle.params import replace
 from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat
 from firmware_sim.vehicle.state import POS, QUAT, RATE, ROTOR, THRUST, VEL, make_input, make_state
-from firmware_sim.world.world import GRAVITY_M_S2, dry_land
+from world.world import GRAVITY_M_S2, dry_land
 
 DT = 1.0 / 400.0
 
@@ -95,8 +95,8 @@ def test_roll_and_pitch_torque_signs(params, land_w):
 @pytest.mark.parametrize("water", ["fresh", "sea", "brackish"])
 def test_floating_equilibrium_matches_closed_form(params, water):
     from firmware_sim.scenarios import drop_onto_water
-    from firmware_sim.world.fluids import fluid
-    from firmware_sim.world.world import World
+    from world.fluids import fluid
+    from world.world import World
 
     world = World(fluid=fluid(water))
     summary = drop_onto_water(params, world, height_m=0.5, duration_s=20.0)
@@ -220,7 +220,7 @@ def test_stands_on_land_without_sinking_and_friction_stops_it(params, river):
 
 def test_landing_medium_is_decided_by_position(params, river):
     from firmware_sim.scenarios import run
-    from firmware_sim.vehicle.medium import Medium
+    from protocols.vocabulary import Medium
 
     idle = make_input()
     on_land = run(make_state(position_ned=(0.0, 0.0, -1.0)), lambda _t: idle, 4.0, params, river)

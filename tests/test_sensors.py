@@ -8,7 +8,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from firmware_sim.geo import DEFAULT_HOME
 from firmware_sim.sensors import (
     FIX_3D,
     FIX_NONE,
@@ -35,7 +34,8 @@ from firmware_sim.vehicle.params import DEFAULT_PARAMS
 from firmware_sim.vehicle.rotation import quat_to_rotmat
 from firmware_sim.vehicle.sim import VehicleSim
 from firmware_sim.vehicle.state import VEL, make_input, make_state
-from firmware_sim.world.world import GRAVITY_M_S2, World, dry_land, open_water
+from world.geo import DEFAULT_HOME
+from world.world import GRAVITY_M_S2, World, dry_land, open_water
 
 G = GRAVITY_M_S2
 RIVER = World()  # the default river: water from N 15 to N 55

@@ -16,8 +16,9 @@ import pytest
 from pymavlink import mavutil
 
 from firmware_sim import cli
-from firmware_sim.testing import LINKS, SitlProcess, free_udp_port
+from firmware_sim.testing import SitlProcess, free_udp_port
 from protocols.console import EXIT_OK, EXIT_USAGE, version
+from protocols.vocabulary import LINKS
 
 
 def _sitl(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:

@@ -40,7 +40,7 @@ from firmware_sim.autopilot.failsafe import MAX_GCS_SOURCES, GcsMonitor
 from firmware_sim.sitl.link_seam import PassThrough
 from firmware_sim.sitl.peers import MAX_PEERS
 from firmware_sim.sitl.udp import Address
-from firmware_sim.sitl.vehicle import LINKS, MISSION_MAX_ITEMS, Sitl, SitlConfig, build_sitl
+from firmware_sim.sitl.vehicle import MISSION_MAX_ITEMS, Sitl, SitlConfig, build_sitl
 from firmware_sim.testing import MemoryPort, SitlProcess, free_udp_port
 from gcs.station import GroundStation
 from gcs.transport import MemoryPipe
@@ -49,6 +49,7 @@ from protocols.command import MAX_SERVED, CommandOutcome, CommandServer, statust
 from protocols.framing import decode_datagram, new_parser
 from protocols.mission import MissionClient, MissionItem, MissionServer
 from protocols.params import ParamServer, ParamSpec, ParamTable
+from protocols.vocabulary import LINKS
 
 M = mavlink
 GCS = ("127.0.0.1", 40000)

@@ -10,8 +10,8 @@ from firmware_sim.autopilot.modes import Mode
 from firmware_sim.scenarios import _item
 from firmware_sim.sitl.udp import Address
 from firmware_sim.sitl.vehicle import SitlConfig, build_sitl
-from firmware_sim.vehicle.medium import Medium
 from protocols.base import mavlink as m
+from protocols.vocabulary import Medium
 
 
 def _count(sock: socket.socket) -> int:

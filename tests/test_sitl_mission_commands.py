@@ -215,7 +215,7 @@ def _qgc_plan(path: Path) -> None:
     """A QGroundControl plan as QGC writes one, around the SITL's default home over land
     (the river is north): take off, speed, an ROI, a waypoint, CONDITION_YAW, a photo, a
     loiter, camera spacing along a leg, RTL; a fence round the work area and a rally point."""
-    from firmware_sim.geo import DEFAULT_HOME as H
+    from world.geo import DEFAULT_HOME as H
 
     def at(n: float, e: float) -> tuple[float, float]:
         lat, lon, _ = H.ned_to_geodetic(n, e, 0.0)

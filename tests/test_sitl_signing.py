@@ -31,7 +31,7 @@ from pymavlink import mavutil
 
 from firmware_sim.sitl.link_seam import PassThrough
 from firmware_sim.sitl.persistence import StateDir
-from firmware_sim.sitl.vehicle import LINKS, Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import Sitl, SitlConfig
 from firmware_sim.testing import MemoryPort, SitlProcess
 from gcs import lockstep
 from gcs.errors import GcsError
@@ -52,6 +52,7 @@ from protocols.signing import (
     signed_timestamp,
     timestamp_from_unix_us,
 )
+from protocols.vocabulary import LINKS
 
 M = mavlink
 KEY = bytes(range(32))

@@ -10,14 +10,14 @@ import pytest
 
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.cli import UsageError, config_from_argv
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sitl.vehicle import SitlConfig
-from firmware_sim.world.fluids import fluid
-from firmware_sim.world.site import REACH_M, default_world, describe, is_dry, river_offset_ne
-from firmware_sim.world.world import World
 from gcs import lockstep
 from missions.geometry import WorldView
 from protocols.base import mavlink
+from world.fluids import fluid
+from world.geo import DEFAULT_HOME, Home
+from world.site import REACH_M, default_world, describe, is_dry, river_offset_ne
+from world.world import World
 
 M = mavlink
 # ArduPilot's Tools/autotest/locations.txt CMAC, and PX4's PX4_HOME_LAT/LON/ALT defaults.

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
-from firmware_sim.vehicle.medium import Medium
 from firmware_sim.vehicle.rotation import quat_to_rotmat
 from firmware_sim.vehicle.sim import VehicleSim
 from firmware_sim.vehicle.state import POS, QUAT, VEL, make_input, make_state
-from firmware_sim.world.world import GRAVITY_M_S2, World, dry_land
+from protocols.vocabulary import Medium
+from world.world import GRAVITY_M_S2, World, dry_land
 
 
 def test_hovering_draws_the_lipo_and_leaves_the_nimh(params):

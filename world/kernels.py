@@ -1,38 +1,38 @@
-"""The compiled physics without numba at import time: ahead-of-time when built, JIT otherwise.
+"""Compiled pure functions without numba at import time: ahead-of-time when built, JIT otherwise.
 
-Every physics function (rotation, rotors, hull, contact, dynamics, RK4, terrain) is a plain
-Python function decorated with ``kernel``; that Python source is the only source of the
-physics. A ``Kernel`` is called like the function and runs one of two compilations of it:
+Every physics function (the world's terrain here, the vehicle's rotation, rotors, hull,
+contact, dynamics and RK4 in ``firmware_sim.vehicle``) is a plain Python function decorated
+with ``kernel``; that Python source is the only source of the physics. A ``Kernel`` is called
+like the function and runs one of two compilations of it:
 
-- **AOT**: ``python -m firmware_sim.vehicle.aot build`` (run by ``make`` after install)
-  compiles the kernels declared with ``aot=`` into a plain CPython extension
-  (``_aot_kernels_<hash>``, next to this file, git-ignored) that needs only numpy, so the SITL
-  never loads numba or LLVM (about 140 MB). The hash is of the kernels' sources
-  (``SOURCES``) and of the parameter tuples' fields: a build from other sources is never
-  loaded.
+- **AOT**: the extension module the firmware builds (``python -m firmware_sim.vehicle.aot
+  build``, see ``firmware_sim.vehicle.kernels``) and hands to ``use_aot``: a plain CPython
+  extension that needs only numpy, so the SITL never loads numba or LLVM (about 140 MB).
 - **JIT**: ``numba.njit(cache=True)`` on first call, numba imported then. Used for kernels
-  without an AOT export, when no fresh build exists, and inside compiled code (numba sees a
-  Kernel as its dispatcher, ``_numba_type_``).
+  without an AOT export, when no fresh build exists (or none was handed over: this layer
+  knows nothing of the firmware), and inside compiled code (numba sees a Kernel as its
+  dispatcher, ``_numba_type_``).
+
+The decorator lives in the bottom layer because the terrain kernels are shared: the vehicle's
+physics calls them compiled, and the plan checks (``missions.geometry``) and the site call
+them from Python.
 
 ``AMPHIB_KERNELS`` chooses: ``auto`` (default: AOT when fresh, else JIT), ``jit``, or ``aot``
 (an exported kernel fails if there is no fresh build; for tests and benchmarks).
 
 ``aot`` declares the exported signature as ``"arg, arg, ... -> result"`` with the tokens of
-``ARGUMENTS`` (``P`` is ``VehicleParams``, ``W`` is ``WorldParams``); results are numba type
-expressions over the same names. AOT arguments are checked and converted before the call
-(float64, C-contiguous, right dimension): the extension itself would read any buffer it is
-given as the declared type.
+``ARGUMENTS`` (``W`` is ``WorldParams``; ``P``, ``VehicleParams``, is registered by the
+firmware with ``register_argument``); results are numba type expressions over the same names.
+AOT arguments are checked and converted before the call (float64, C-contiguous, right
+dimension): the extension itself would read any buffer it is given as the declared type.
 """
 
 from __future__ import annotations
 
 import functools
-import hashlib
-import importlib
 import inspect
 import os
 from collections.abc import Callable
-from pathlib import Path
 from types import ModuleType
 from typing import Any, Generic, ParamSpec, TypeVar, overload
 
@@ -43,31 +43,16 @@ Result = TypeVar("Result")
 
 MODE_ENV = "AMPHIB_KERNELS"
 MODES = ("auto", "jit", "aot")
-AOT_PREFIX = "_aot_kernels_"
-PACKAGE = "firmware_sim.vehicle"
-
-# Every file the compiled kernels depend on, relative to the firmware_sim package: the kernel
-# modules, the state layout, this file and the builder. Of the parameter tuples the kernels
-# take, only their layout matters (``layout``), not the rest of params.py and world.py.
-SOURCES = (
-    "vehicle/kernels.py",
-    "vehicle/aot.py",
-    "vehicle/state.py",
-    "vehicle/rotation.py",
-    "vehicle/rotors.py",
-    "vehicle/rigid_body.py",
-    "vehicle/hydro.py",
-    "vehicle/contact.py",
-    "vehicle/dynamics.py",
-    "vehicle/integrator.py",
-    "world/terrain.py",
-)
 
 # A parallel kernel's loop is written ``for i in prange(n)``: plain ``range`` until the kernel
 # is JIT-compiled, when its module's ``prange`` becomes ``numba.prange``.
 prange = range
 
 REGISTRY: dict[str, Kernel[..., Any]] = {}
+
+# Where the AOT extension comes from: a function the firmware registers (``use_aot``) that
+# returns the fresh build, or None. Without one, every kernel runs on the JIT.
+_aot_loader: list[Callable[[], ModuleType | None]] = []
 
 
 def mode() -> str:
@@ -78,39 +63,21 @@ def mode() -> str:
     return value
 
 
-def layout() -> str:
-    """The fields of the tuples the kernels take (``VehicleParams``, ``WorldParams``)."""
-    from firmware_sim.vehicle.params import VehicleParams
-    from firmware_sim.world.world import WorldParams
-
-    return repr((VehicleParams._fields, WorldParams._fields))
-
-
-@functools.cache
-def source_hash() -> str:
-    """Hash of ``SOURCES`` and ``layout()``: the AOT module built from them is
-    ``AOT_PREFIX + source_hash()``."""
-    root = Path(__file__).resolve().parent.parent
-    digest = hashlib.sha256(layout().encode())
-    for rel in SOURCES:
-        digest.update(b"\0" + rel.encode() + b"\0")
-        digest.update((root / rel).read_bytes())
-    return digest.hexdigest()[:16]
+def use_aot(loader: Callable[[], ModuleType | None]) -> None:
+    """Take the AOT extension from ``loader`` from now on. A kernel already resolved to its
+    JIT (called before the loader was known) resolves again on its next call."""
+    _aot_loader[:] = [loader]
+    for k in REGISTRY.values():
+        k._aot = None
+        k._impl = None
 
 
-def aot_module_name() -> str:
-    return AOT_PREFIX + source_hash()
-
-
-@functools.cache
 def aot_module() -> ModuleType | None:
-    """The fresh AOT extension, or None (mode ``jit``, or no build from these sources)."""
-    if mode() == "jit":
+    """The fresh AOT extension from the registered loader, or None (mode ``jit``, no loader,
+    or no build from these sources)."""
+    if mode() == "jit" or not _aot_loader:
         return None
-    try:
-        return importlib.import_module(f"{PACKAGE}.{aot_module_name()}")
-    except ImportError:
-        return None
+    return _aot_loader[0]()
 
 
 class AotUnavailableError(RuntimeError):
@@ -131,20 +98,9 @@ def _array(ndim: int) -> Callable[[Any], np.ndarray]:
     return convert
 
 
-# The parameter tuples last found fit to pass as they are: a simulation passes the same two
+# The parameter tuples last found fit to pass as they are: a simulation passes the same ones
 # on every step, and checking them again each time cost more than a tenth of the step.
-_checked: dict[str, Any] = {"P": None, "W": None}
-
-
-def _vehicle_params(value: Any) -> Any:
-    if value is _checked["P"]:
-        return value
-    from firmware_sim.vehicle.params import VehicleParams
-
-    if type(value) is not VehicleParams:
-        raise TypeError(f"expected VehicleParams, got {type(value).__name__}")
-    _checked["P"] = value
-    return value
+_checked: dict[str, Any] = {"W": None}
 
 
 _WORLD_ARRAYS = (("water_polygon", 2), ("piers", 2), ("deck", 1))
@@ -153,7 +109,7 @@ _WORLD_ARRAYS = (("water_polygon", 2), ("piers", 2), ("deck", 1))
 def _world_params(value: Any) -> Any:
     if value is _checked["W"]:
         return value
-    from firmware_sim.world.world import WorldParams
+    from world.world import WorldParams
 
     if type(value) is not WorldParams:
         raise TypeError(f"expected WorldParams, got {type(value).__name__}")
@@ -173,9 +129,15 @@ ARGUMENTS: dict[str, tuple[str, Callable[[Any], Any] | None]] = {
     "b1": ("boolean", None),
     "a1": ("float64[::1]", _array(1)),
     "a2": ("float64[:, ::1]", _array(2)),
-    "P": ("P", _vehicle_params),
     "W": ("W", _world_params),
 }
+
+
+def register_argument(token: str, numba_type: str,
+                      convert: Callable[[Any], Any] | None) -> None:
+    """Declare an AOT argument type of a layer above (the firmware's ``P``, ``VehicleParams``),
+    before the kernels that take it are decorated."""
+    ARGUMENTS[token] = (numba_type, convert)
 
 
 def parse_signature(text: str) -> tuple[tuple[str, ...], str]:
@@ -245,8 +207,8 @@ class Kernel(Generic[Args, Result]):
                 return compiled
             if mode() == "aot":
                 raise AotUnavailableError(
-                    f"{MODE_ENV}=aot but there is no AOT build of these sources "
-                    f"({aot_module_name()}): run python -m firmware_sim.vehicle.aot build")
+                    f"{MODE_ENV}=aot but there is no AOT build of these sources for "
+                    f"{self.name}: run python -m firmware_sim.vehicle.aot build")
         return self.jit
 
     @property

@@ -17,10 +17,10 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from firmware_sim.geo import DEFAULT_HOME, Home
-from firmware_sim.world.fluids import fluid
-from firmware_sim.world.terrain import signed_distance_to_water
-from firmware_sim.world.world import Bridge, Pier, World, dry_land
+from world.fluids import fluid
+from world.geo import DEFAULT_HOME, Home
+from world.terrain import signed_distance_to_water
+from world.world import Bridge, Pier, World, dry_land
 
 #: The default river's anchor: the default home (its slipway, 3 m south of the waterline).
 RIVER_ANCHOR = DEFAULT_HOME

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from firmware_sim.vehicle.kernels import kernel
+from world.kernels import kernel
 
 
 @kernel(aot="f8 -> f8")

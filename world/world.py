@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from firmware_sim.world.fluids import Fluid, fluid
+from world.fluids import Fluid, fluid
 
 GRAVITY_M_S2 = 9.80665
 

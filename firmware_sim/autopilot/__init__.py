@@ -13,9 +13,9 @@ from firmware_sim.autopilot.events import (
     ModeChanged,
     StatusText,
 )
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.autopilot.params import autopilot_param_specs
+from protocols.vocabulary import Medium
 
 __all__ = [
     "ArmedChanged",

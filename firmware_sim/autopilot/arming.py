@@ -22,8 +22,8 @@ import math
 from dataclasses import dataclass
 
 from firmware_sim.autopilot.failsafe import CRITICAL, LOW
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import MODES, WATER, Mode
+from protocols.vocabulary import Medium
 
 EPH_MAX_M = 5.0
 SETTLE_S = 2.0

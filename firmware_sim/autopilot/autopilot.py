@@ -57,7 +57,7 @@ from firmware_sim.autopilot.failsafe import (
     Decision,
     GcsMonitor,
 )
-from firmware_sim.autopilot.medium import Medium, MediumEstimator, landed_state
+from firmware_sim.autopilot.medium import MediumEstimator, landed_state
 from firmware_sim.autopilot.mission import NAV_TAKEOFF, MissionExecutor, is_nav
 from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change, resolve
 from firmware_sim.autopilot.speeds import (
@@ -70,13 +70,14 @@ from firmware_sim.autopilot.speeds import (
 from firmware_sim.autopilot.targets import ALT_MAX_M, DEPTH_MAX_M, GuidedTarget
 from firmware_sim.control.design import AutopilotGains
 from firmware_sim.control.mixer import max_thrust, rear_arm
-from firmware_sim.geo import Home
 from firmware_sim.vehicle.hydrostatics import neutral_heave_thrust_n
 from firmware_sim.vehicle.params import VehicleParams
 from protocols.base import mavlink
 from protocols.command import CommandOutcome
 from protocols.mission import MissionItem
 from protocols.params import ParamTable
+from protocols.vocabulary import Medium
+from world.geo import Home
 
 __all__ = [
     "ArmedChanged",

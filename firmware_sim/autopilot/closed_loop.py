@@ -24,13 +24,13 @@ from firmware_sim.autopilot.autopilot import Autopilot
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimator, EstimatorParams
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.suite import SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
-from firmware_sim.world.world import World
 from protocols.params import ParamTable
+from world.geo import DEFAULT_HOME, Home
+from world.world import World
 
 
 @dataclass

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from protocols.base import mavlink
+from protocols.vocabulary import CurrentChanged
 
 EMERGENCY = mavlink.MAV_SEVERITY_EMERGENCY
 CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
@@ -31,13 +32,6 @@ class StatusText:
 @dataclass(frozen=True)
 class ItemReached:
     """Mission item ``seq`` is complete (MISSION_ITEM_REACHED)."""
-
-    seq: int
-
-
-@dataclass(frozen=True)
-class CurrentChanged:
-    """The mission's current item is now ``seq`` (MISSION_CURRENT)."""
 
     seq: int
 

@@ -68,7 +68,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.autopilot.params import (
     ACTION_NONE,
@@ -77,6 +76,7 @@ from firmware_sim.autopilot.params import (
     FS_GCS_LAND,
     FS_GCS_RTL_OR_CONTINUE,
 )
+from protocols.vocabulary import Medium
 
 RES_TIME_CONSTANT_S = 30.0  # memory of the resistance fit
 RES_MIN_EXCITATION_A2 = 0.01  # Σ ΔI² needed before the fit is used (A²)

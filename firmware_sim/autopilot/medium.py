@@ -19,10 +19,10 @@ the ground, IN_AIR in flight and under water, TAKEOFF and LANDING while those ph
 
 from __future__ import annotations
 
-from firmware_sim.vehicle.medium import Medium
 from protocols.base import mavlink
+from protocols.vocabulary import Medium
 
-__all__ = ["Medium", "MediumEstimator", "landed_state"]
+__all__ = ["MediumEstimator", "landed_state"]
 
 SUBMERGED_ENTER_M = 0.07
 SUBMERGED_EXIT_M = 0.05

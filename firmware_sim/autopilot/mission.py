@@ -39,11 +39,11 @@ from typing import Protocol
 
 from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot.control import wrap_pi
-from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import WATER
 from protocols.base import mavlink
 from protocols.mission import DIALECT_COMMANDS, MissionItem
 from protocols.mission import command_name as dialect_command_name
+from protocols.vocabulary import Medium
 
 M = mavlink
 NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware_sim.autopilot.medium import Medium
 from protocols.modes import Mode, mode_name
+from protocols.vocabulary import Medium
 
 __all__ = ["MODES", "Mode", "ModeInfo", "check_mode_change", "family", "is_aquatic", "mode_name",
            "resolve"]

@@ -32,8 +32,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_sim.geo import Home
 from protocols.base import mavlink
+from world.geo import Home
 
 __all__ = [
     "ALT_MAX_M",

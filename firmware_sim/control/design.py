@@ -77,7 +77,7 @@ from firmware_sim.control.mixer import (
 )
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.state import N_INPUT, ROTOR, THRUST, U_HEAVE, U_ROTOR
-from firmware_sim.world.world import World, WorldParams, dry_land, open_water
+from world.world import World, WorldParams, dry_land, open_water
 
 RATE_HZ = 400.0
 """Autopilot loop rate (Hz); its zero-order hold adds half a sample of delay."""

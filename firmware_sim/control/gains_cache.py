@@ -31,15 +31,17 @@ from firmware_sim.control.design import RATE_HZ, AutopilotGains, design_worlds
 from firmware_sim.vehicle import kernels
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.params import replace as replace_params
-from firmware_sim.world.fluids import FLUIDS, fluid
-from firmware_sim.world.world import World, WorldParams
+from world.fluids import FLUIDS, fluid
+from world.world import World, WorldParams
 
 CACHE_PATH = Path(__file__).with_name("default_gains.json")
 FORMAT = 1
 
-# The design's sources, relative to the firmware_sim package (the physics kernels' are added).
-SOURCES = ("control/design.py", "control/linearize.py", "control/lti.py", "control/mixer.py",
-           "control/gains_cache.py")
+# The design's sources, relative to the directory holding the firmware_sim package (as the
+# physics kernels' are, which are added).
+SOURCES = ("firmware_sim/control/design.py", "firmware_sim/control/linearize.py",
+           "firmware_sim/control/lti.py", "firmware_sim/control/mixer.py",
+           "firmware_sim/control/gains_cache.py")
 
 # Parameters only the battery model reads (checked in tests/test_aot.py): a vehicle fitted
 # with a bigger pack flies with the default gains.
@@ -52,7 +54,7 @@ BATTERY_ONLY = ("motor_efficiency", "aerial_avionics_current_a", "thruster_effic
 @functools.cache
 def sources_hash() -> str:
     """Hash of the design's sources and of the kernels' (``kernels.source_hash``)."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parent.parent.parent
     digest = hashlib.sha256(kernels.source_hash().encode())
     for rel in SOURCES:
         digest.update(b"\0" + rel.encode() + b"\0")

@@ -43,7 +43,7 @@ from firmware_sim.vehicle.state import (
     make_input,
     make_state,
 )
-from firmware_sim.world.world import WorldParams, dry_land, open_water
+from world.world import WorldParams, dry_land, open_water
 
 # Error-state layout (19).
 E_POS = 0

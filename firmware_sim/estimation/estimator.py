@@ -40,10 +40,10 @@ from firmware_sim.estimation.attitude import (
 )
 from firmware_sim.estimation.kalman import Axis
 from firmware_sim.estimation.surge import SurgeModel, SurgeParams
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.suite import Samples, SensorParams
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.state import U_REAR_LEFT, U_REAR_RIGHT
+from world.geo import DEFAULT_HOME, Home
 
 Vec3 = tuple[float, float, float]
 _DEFAULT_SENSORS = SensorParams()

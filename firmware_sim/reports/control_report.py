@@ -26,7 +26,7 @@ from firmware_sim.control.linearize import ERROR_STATE_NAMES, INPUT_NAMES, Opera
 from firmware_sim.control.lti import to_transfer_function
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.rotation import quat_to_euler
-from firmware_sim.world.world import World
+from world.world import World
 
 SCHEMA = "amphib-sitl/control-report/1"
 

@@ -30,8 +30,8 @@ from firmware_sim.vehicle.rotors import (
     rotor_torques,
     total_thrust,
 )
-from firmware_sim.world.fluids import FLUIDS
-from firmware_sim.world.world import GRAVITY_M_S2
+from world.fluids import FLUIDS
+from world.world import GRAVITY_M_S2
 
 PAPER_FRAME = np.array([1.0, -1.0, -1.0])  # FRD <-> FLU, and NED <-> z-up (x north, y west)
 

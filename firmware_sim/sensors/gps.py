@@ -41,9 +41,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.noise import GaussMarkov, NormalStream
 from firmware_sim.sensors.truth import Vec3, point_ned, point_velocity_ned, rotation, submerged
+from world.geo import DEFAULT_HOME, Home
 
 FIX_NONE = 0
 FIX_3D = 3

@@ -18,14 +18,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.baro import Baro, BaroParams, BaroSample
 from firmware_sim.sensors.compass import Compass, CompassParams, CompassSample
 from firmware_sim.sensors.depth import DepthParams, DepthSample, DepthSensor
 from firmware_sim.sensors.gps import Gps, GpsParams, GpsSample
 from firmware_sim.sensors.imu import Imu, ImuParams, ImuSample
 from firmware_sim.vehicle.dynamics import evaluate
-from firmware_sim.world.world import World, WorldParams
+from world.geo import DEFAULT_HOME, Home
+from world.world import World, WorldParams
 
 _EPS_S = 1e-9
 

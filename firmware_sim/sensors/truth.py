@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from firmware_sim.vehicle.state import POS, QUAT, RATE, VEL
-from firmware_sim.world.terrain import water_here
+from world.terrain import water_here
 
 Vec3 = tuple[float, float, float]
 Rot = tuple[float, float, float, float, float, float, float, float, float]

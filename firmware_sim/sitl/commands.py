@@ -26,13 +26,13 @@ from firmware_sim.autopilot.targets import (
 from firmware_sim.sitl.streams import IntervalRefusedError
 from protocols.base import mavlink
 from protocols.command import CommandOutcome, CommandRequest
+from protocols.vocabulary import FORCE_MAGIC
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.endpoint import MavEndpoint
     from firmware_sim.sitl.vehicle import Sitl
 
 M = mavlink
-FORCE_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces arming/disarming
 
 Handler = Callable[["Sitl", "MavEndpoint", CommandRequest, float], CommandOutcome]
 

@@ -15,9 +15,9 @@ from firmware_sim.sitl import console
 from firmware_sim.sitl.pacing import SLOW_FRACTION, Pacer
 from firmware_sim.sitl.udp import PortInUseError
 from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
-from firmware_sim.world import site
 from protocols.base import mavlink
 from protocols.command import statustext_message
+from world import site
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.zenoh_plane import ZenohPlane

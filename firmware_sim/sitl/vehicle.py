@@ -22,7 +22,6 @@ from firmware_sim.autopilot.autopilot import GUIDED_TIMEOUT_S
 from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS, UPLOAD_COMMANDS
 from firmware_sim.autopilot.targets import TargetError, global_int_target, local_ned_target
-from firmware_sim.geo import DEFAULT_HOME, Home
 from firmware_sim.sensors.gps import gps_type
 from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.sitl import commands, ftp, telemetry
@@ -35,14 +34,15 @@ from firmware_sim.sitl.repeats import REPEAT_INTERVAL_S, LineBudget, RepeatGate
 from firmware_sim.sitl.udp import Address, DatagramPort, UdpEndpoint
 from firmware_sim.vehicle.battery import MAV_BATTERY_TYPE_LIPO, MAV_BATTERY_TYPE_NIMH
 from firmware_sim.vehicle.dynamics import D_HULL_DEPTH
-from firmware_sim.vehicle.medium import Medium
 from firmware_sim.vehicle.params import VehicleParams, build_params
 from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat, rotate
-from firmware_sim.world.site import default_world
-from firmware_sim.world.world import World
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
 from protocols.base import Peer, mavlink
+from protocols.vocabulary import LINKS, Medium, ground_port
+from world.geo import DEFAULT_HOME, Home
+from world.site import default_world
+from world.world import World
 
 if TYPE_CHECKING:
     from link_models.zenoh_session import PlaneAuth
@@ -70,7 +70,6 @@ from protocols.params import ParamServer, ParamTable
 from protocols.signing import UNITS_PER_S, SigningClock, StreamTable, timestamp_from_unix_us
 
 M = mavlink
-LINKS = ("2g4", "40m", "wired")
 COMMS_DIVIDER = 4  # service the endpoints every 4 physics steps: 100 Hz at 400 Hz
 TEXT_REPEAT_S = 1.0  # the same STATUSTEXT at most once in this much simulated time
 TEXTS_PER_S = 20  # and at most this many STATUSTEXTs a simulated second
@@ -137,9 +136,7 @@ class SitlConfig:
         """Where the vehicle sends ``link``'s traffic (docs/design.md, Ports)."""
         if link in self.outs:
             return self.outs[link]
-        port = {"2g4": 14550 + 10 * self.instance, "40m": 14551 + 10 * self.instance,
-                "wired": 14540 + self.instance}[link]
-        return Address(self.gcs_host, port)
+        return Address(self.gcs_host, ground_port(link, self.instance))
 
 
 def _mission_to_dicts(items: tuple[MissionItem, ...]) -> list[dict]:

@@ -38,8 +38,8 @@ def load_kernel_modules() -> dict[str, kernels.Kernel[..., Any]]:
     import firmware_sim.vehicle.integrator
     import firmware_sim.vehicle.rigid_body
     import firmware_sim.vehicle.rotation
-    import firmware_sim.vehicle.rotors
-    import firmware_sim.world.terrain  # noqa: F401
+    import firmware_sim.vehicle.rotors  # noqa: F401
+    import world.terrain  # noqa: F401
 
     return dict(kernels.REGISTRY)
 
@@ -77,7 +77,7 @@ def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
     from numba import typeof, types
 
     from firmware_sim.vehicle.params import DEFAULT_PARAMS
-    from firmware_sim.world.world import World
+    from world.world import World
 
     names: dict[str, Any] = {
         "f8": types.float64, "i8": types.int64, "b1": types.boolean,

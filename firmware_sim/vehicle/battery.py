@@ -96,7 +96,7 @@ from firmware_sim.vehicle.dynamics import D_ROTOR_SHAFT_POWER
 from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.vehicle.params import replace as replace_params
-from firmware_sim.world.world import World, open_water
+from world.world import World, open_water
 
 MAH_PER_AMP_SECOND = 1.0 / 3.6  # 1 A for 1 s is 1000/3600 mAh
 

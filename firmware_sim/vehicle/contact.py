@@ -14,7 +14,7 @@ import numpy as np
 from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross
 from firmware_sim.vehicle.rotation import rotate, rotate_back
-from firmware_sim.world.terrain import obstacle_force, terrain_elevation
+from world.terrain import obstacle_force, terrain_elevation
 
 
 @kernel

@@ -43,7 +43,7 @@ from firmware_sim.vehicle.state import (
     U_ROTOR,
     VEL,
 )
-from firmware_sim.world.terrain import water_here
+from world.terrain import water_here
 
 # Indices of the diagnostics vector returned by ``evaluate``.
 D_IMMERSION = 0  # immersed hull volume fraction

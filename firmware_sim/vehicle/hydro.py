@@ -20,7 +20,7 @@ import numpy as np
 from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross
 from firmware_sim.vehicle.rotation import rotate_back
-from firmware_sim.world.terrain import smoothstep
+from world.terrain import smoothstep
 
 
 @kernel

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from firmware_sim.vehicle.params import VehicleParams
-from firmware_sim.world.world import GRAVITY_M_S2
+from world.world import GRAVITY_M_S2
 
 
 @dataclass(frozen=True)

@@ -1,22 +1,14 @@
-"""Which medium the vehicle is in, from the physics' ground truth (docs/design.md, Medium)."""
+"""Which medium the vehicle is in, from the physics' ground truth (docs/design.md, Medium).
+
+The values themselves (``Medium``) are the link's vocabulary, ``protocols.vocabulary``.
+"""
 
 from __future__ import annotations
-
-from enum import IntEnum
 
 import numpy as np
 
 from firmware_sim.vehicle.dynamics import D_GROUND_LOAD, D_IMMERSION
-
-
-class Medium(IntEnum):
-    """The MEDIUM values of NAMED_VALUE_INT and the zenoh truth."""
-
-    AIR = 0
-    SURFACE = 1
-    SUBMERGED = 2
-    GROUND = 3
-
+from protocols.vocabulary import Medium
 
 # The hull is "submerged" once its top is under (the immersed fraction is then exactly 1), and
 # "floating" from a few per cent immersion: a touch of spray is not a landing.

@@ -14,10 +14,11 @@ from firmware_sim.vehicle.dynamics import (
     evaluate,
 )
 from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ, step_evaluate
-from firmware_sim.vehicle.medium import Medium, classify
+from firmware_sim.vehicle.medium import classify
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.vehicle.state import N_INPUT, make_state
-from firmware_sim.world.world import World
+from protocols.vocabulary import Medium
+from world.world import World
 
 BATTERY_PERIOD_S = 0.02
 
@@ -85,7 +86,7 @@ def standing_state(params: VehicleParams, world: World, north_m: float = 0.0,
     """The vehicle at rest on its landing gear on dry ground at (north, east): the feet
     compressed by exactly their share of the weight, so the state is an equilibrium (the
     accelerometer reads gravity from the first sample)."""
-    from firmware_sim.world.terrain import terrain_elevation
+    from world.terrain import terrain_elevation
 
     ground_z = -terrain_elevation(north_m, east_m, world.compiled())
     squash = params.mass_kg * world.gravity_m_s2 / (4.0 * params.contact_stiffness_n_m)

@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.world.fluids import FLUIDS
 from gcs.campaign.errors import CampaignUsageError
+from world.fluids import FLUIDS
 
 __all__ = ["KEYS", "WATER_FLUIDS", "Choice", "Conditions", "Range", "VarySpec",
            "allowed_fluids", "check_plan", "draw", "parse_vary"]

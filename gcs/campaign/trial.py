@@ -140,9 +140,9 @@ def _params(plan: Any, conditions: Conditions) -> dict[str, str]:
 
 
 def _fly(task: TrialTask) -> TrialRecord:
-    from firmware_sim.world.fluids import fluid as fluid_preset
     from gcs import lockstep
     from gcs.sequencer import fly
+    from world.fluids import fluid as fluid_preset
 
     plan = _plan(task.plan_path)
     conditions = conditions_for(task)
