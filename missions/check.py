@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from missions import performance
 from missions.errors import Issue, PathKey, Severity
 from missions.estimate import (
     MAX_STEPS,
@@ -461,15 +462,14 @@ def _command_rules(given: Plan, plan: Plan, out: _Issues) -> frozenset[tuple[int
     vehicle's own ``item_problem``), skipped in flight, a jump to no item or forever. Returns
     the (phase, item) of the speed changes that came from Commands (their ranges are
     checked here, with what the firmware does with them)."""
-    from firmware_sim.autopilot.mission import (
-        NAV_COMMANDS,
-        SUPPORTED_COMMANDS,
-        UPLOAD_COMMANDS,
-        is_nav,
-    )
     from missions.commands import command_item, describe
     from protocols.base import mavlink as mav
     from protocols.mission import DEFAULT_FRAMES, item_problem
+    from protocols.vocabulary import is_nav
+
+    vehicle = performance.current()
+    NAV_COMMANDS, SUPPORTED_COMMANDS = vehicle.nav_commands, vehicle.supported_commands
+    UPLOAD_COMMANDS = vehicle.upload_commands
 
     raw: set[tuple[int, int]] = set()
     for i, (phase, seen) in enumerate(zip(given.phases, plan.phases, strict=True)):
@@ -671,9 +671,7 @@ def _bridge(path: PathKey, leg: Leg, view: WorldView, radius: float, out: _Issue
 
 
 def _collision_radius_m() -> float:
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
-    return float(DEFAULT_PARAMS.collision_radius_m)
+    return performance.current().collision_radius_m
 
 
 # -- 6. batteries -----------------------------------------------------------------------------
@@ -785,9 +783,7 @@ def _endings(plan: Plan, est: PlanEstimate, out: _Issues) -> None:
 
 
 def _buoyancy(plan: Plan, view: WorldView, out: _Issues) -> None:
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
-    p = DEFAULT_PARAMS
+    p = performance.current()
     uses_water = any(ph.medium is Domain.AQUATIC for ph in plan.phases)
     fluid = view.world.fluid
     density = p.mass_kg / p.hull_volume_m3

@@ -55,11 +55,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from functools import cache
 from typing import NamedTuple
 
+from missions import performance
 from missions.geometry import WorldView, build_world
 from missions.model import (
     ChangeSpeed,
@@ -83,6 +84,9 @@ from missions.model import (
     item_type_name,
     resolve,
 )
+from world.geo import wrap_pi
+from world.performance import VehiclePerformance
+from world.world import open_water
 
 __all__ = [
     "AERIAL_DEFAULTS",
@@ -156,29 +160,25 @@ class BatteryModel:
     aquatic_reserve_mah: float = 0.0
 
 
-@cache
 def battery_model() -> BatteryModel:
-    """Computed once from firmware_sim's battery model and DEFAULT_PARAMS."""
-    from firmware_sim.autopilot.params import autopilot_param_specs
-    from firmware_sim.vehicle import battery as b
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS
+    """From the vehicle's performance (``missions.performance.current``): the firmware's
+    battery model run to its cutoffs, the calibrated cruise in fresh water."""
+    return _battery_model(performance.current())
 
-    p = DEFAULT_PARAMS
-    defaults = {s.name: s.default for s in autopilot_param_specs()}
-    hover = b.hover_endurance(p)
-    resting = b.run_to_cutoff(b.aerial_battery(p), hover.motor_power_w,
-                              p.aerial_avionics_current_a, b.HOVER_STEP_S, resting=True)
-    cruise = b.aquatic_cruise_endurance_min(p)
-    aq_s = cruise.endurance_min * 60.0
+
+@cache
+def _battery_model(perf: VehiclePerformance) -> BatteryModel:
+    cruise = perf.fluid("fresh")
+    aq_s = cruise.cruise_endurance_s
     return BatteryModel(
-        aerial_current_a=resting.mean_current_a,
-        aerial_usable_fraction=resting.charge_used_mah / p.lipo_capacity_mah,
-        aerial_endurance_s=resting.duration_s,
-        aquatic_current_a=cruise.mean_current_a,
-        aquatic_usable_fraction=(cruise.mean_current_a * aq_s / 3.6) / p.nimh_capacity_mah,
+        aerial_current_a=perf.hover_current_a,
+        aerial_usable_fraction=perf.hover_charge_mah / perf.lipo_capacity_mah,
+        aerial_endurance_s=perf.hover_duration_s,
+        aquatic_current_a=cruise.cruise_current_a,
+        aquatic_usable_fraction=(cruise.cruise_current_a * aq_s / 3.6) / perf.nimh_capacity_mah,
         aquatic_endurance_s=aq_s,
-        aerial_reserve_mah=float(defaults["BATT_LOW_MAH"]),
-        aquatic_reserve_mah=float(defaults["BATT2_LOW_MAH"]),
+        aerial_reserve_mah=perf.batt_low_mah,
+        aquatic_reserve_mah=perf.batt2_low_mah,
     )
 
 
@@ -243,6 +243,7 @@ class AquaticModel:
     cruise_current_a: float
     avionics_current_a: float
     amps_per_motor_watt: float  # at the cruise: (mean current - avionics) / motor power
+    vehicle: VehiclePerformance = field(repr=False, compare=False, default=performance.DEFAULT)
 
     def current_a(self, heave_n: float, surge_n: float, yaw_nm: float = 0.0, *,
                   surface: bool = False) -> float:
@@ -250,79 +251,56 @@ class AquaticModel:
         ``surge_n`` (shared by the two rear thrusters), submerged or afloat: their electrical
         power (battery.aquatic_motor_power_w) at the calibrated cruise's amperes per watt,
         plus the avionics."""
-        from firmware_sim.vehicle import battery as b
-        from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
         del yaw_nm  # turning costs little beside holding depth; not modelled
         wet = self.surface_wetness if surface else (1.0, 1.0, 1.0)
         thrusts = (abs(heave_n), abs(surge_n) / 2.0, abs(surge_n) / 2.0)
-        motor = b.aquatic_motor_power_w(thrusts, wet, self.density_kg_m3, DEFAULT_PARAMS)
+        motor = performance.thruster_power_w(self.vehicle, thrusts, wet, self.density_kg_m3)
         return self.avionics_current_a + motor * self.amps_per_motor_watt
 
     def surge_drag_n(self, speed_m_s: float, *, surface: bool = False) -> float:
         """The hull's surge drag (N) at ``speed_m_s``, at depth or afloat."""
-        from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
-        p, f = DEFAULT_PARAMS, self.surface_immersion if surface else 1.0
+        p, f = self.vehicle, self.surface_immersion if surface else 1.0
         return f * (p.damping_linear_x * speed_m_s + p.damping_quadratic_x * speed_m_s ** 2)
 
     def heave_drag_n(self, speed_m_s: float) -> float:
         """The hull's heave drag (N) at ``speed_m_s``, submerged."""
-        from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
-        p, v = DEFAULT_PARAMS, abs(speed_m_s)
+        p, v = self.vehicle, abs(speed_m_s)
         return p.damping_linear_z * v + p.damping_quadratic_z * v * v
 
 
-@cache
 def aquatic_model(fluid: str = "fresh") -> AquaticModel:
-    """The aquatic system in ``fluid`` ("fresh", "brackish", "sea", "oil"), computed once."""
-    import numpy as np
+    """The aquatic system in ``fluid`` ("fresh", "brackish", "sea", "oil"), from the
+    vehicle's performance (``missions.performance.current``)."""
+    return _aquatic_model(performance.current(), fluid)
 
-    from firmware_sim.vehicle import battery as b
-    from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS
-    from world.world import open_water
 
-    p = DEFAULT_PARAMS
+@cache
+def _aquatic_model(p: VehiclePerformance, fluid: str) -> AquaticModel:
     world = open_water(fluid)
     rho, g = world.fluid.density_kg_m3, world.gravity_m_s2
     net = rho * g * p.hull_volume_m3 - p.mass_kg * g
-    floats = net > 0.0
-    if floats:
-        from firmware_sim.vehicle.hydrostatics import floating_equilibrium
-
-        z = floating_equilibrium(p, rho).centre_of_mass_depth_m
-    else:  # held with the hull's top at the surface: about its half-height under
-        z = p.hull_semi_z_m
-    pos, level = np.array([0.0, 0.0, z]), np.eye(3)
-    immersion, _ = hull_immersion(pos, level, True, p)
-    wet = thruster_wetness(pos, level, True, p)
+    at = p.fluid(fluid)
     usable_heave = HEAVE_USABLE_FRACTION * p.heave_thrust_max_n
     dive = _drag_speed(usable_heave - net, p.damping_linear_z, p.damping_quadratic_z)
     rise = _drag_speed(net, p.damping_linear_z, p.damping_quadratic_z)
-    cruise = b.aquatic_cruise_endurance_min(p, world)
-    endurance = cruise.endurance_min * 60.0
+    endurance = at.cruise_endurance_s
     return AquaticModel(
-        fluid=fluid, density_kg_m3=rho, gravity_m_s2=g, net_buoyancy_n=net, floats=floats,
-        surface_immersion=float(immersion),
-        surface_wetness=(float(wet[0]), float(wet[1]), float(wet[2])),
+        fluid=fluid, density_kg_m3=rho, gravity_m_s2=g, net_buoyancy_n=net, floats=net > 0.0,
+        surface_immersion=at.surface_immersion, surface_wetness=at.surface_wetness,
         dive_max_m_s=dive, float_m_s=rise,
-        usable_fraction=(cruise.mean_current_a * endurance / 3.6) / p.nimh_capacity_mah,
-        endurance_s=endurance, cruise_current_a=cruise.mean_current_a,
+        usable_fraction=(at.cruise_current_a * endurance / 3.6) / p.nimh_capacity_mah,
+        endurance_s=endurance, cruise_current_a=at.cruise_current_a,
         avionics_current_a=p.aquatic_avionics_current_a,
-        amps_per_motor_watt=(cruise.mean_current_a - p.aquatic_avionics_current_a)
-        / cruise.motor_power_w,
+        amps_per_motor_watt=(at.cruise_current_a - p.aquatic_avionics_current_a)
+        / at.cruise_motor_power_w,
+        vehicle=p,
     )
 
 
-@cache
 def _nav_constants() -> tuple[float, float]:
-    """AQUA_WP_RADIUS and AQUA_DEPTH_TOL defaults (m), from the firmware's parameter table."""
-    from firmware_sim.autopilot.params import autopilot_param_specs
-
-    specs = {s.name: s for s in autopilot_param_specs()}
-    return float(specs["AQUA_WP_RADIUS"].default), float(specs["AQUA_DEPTH_TOL"].default)
+    """AQUA_WP_RADIUS and AQUA_DEPTH_TOL defaults (m), the firmware's parameter defaults."""
+    p = performance.current()
+    return p.aqua_wp_radius_m, p.aqua_depth_tol_m
 
 
 # -- results ----------------------------------------------------------------------------------
@@ -591,15 +569,13 @@ class _Walker:
         """After a phase's last item surfaces the vehicle, it floats up on its buoyancy from
         AQUA_DEPTH_TOL under the surface-hold depth until the medium estimator calls it at
         the surface (SUBMERGED_EXIT_M), before the ground station sees the phase done."""
-        from firmware_sim.autopilot.guidance import SURFACE_HOLD_DEPTH_M
-        from firmware_sim.autopilot.medium import SUBMERGED_EXIT_M
-
         a = self.aqua
         if not (leg.before is State.SUBMERGED and leg.after is State.FLOATING and a.floats
                 and a.float_m_s > 0.0):
             return leg
         _, tol = _nav_constants()
-        tail = (SURFACE_HOLD_DEPTH_M + tol - SUBMERGED_EXIT_M) / a.float_m_s
+        perf = performance.current()
+        tail = (perf.surface_hold_depth_m + tol - perf.submerged_exit_m) / a.float_m_s
         seg = Segment(v.pos, v.pos, tail, False)
         mah = self._aqua_current(seg) * tail / 3.6
         v.time_s += tail
@@ -612,13 +588,9 @@ class _Walker:
         """An aquatic move as the firmware flies it (guidance.WaterNav, module docstring):
         the turn onto the leg, the swim with its slowing within SLOW_RADIUS_M to the arrival
         radius, the depth reference's ramp and the depth loop's lag; the longer of the two."""
-        from firmware_sim.autopilot.control import wrap_pi
-        from firmware_sim.autopilot.guidance import (
-            SLOW_RADIUS_M,
-            STOP_RADIUS_M,
-            SURFACE_HOLD_DEPTH_M,
-        )
-
+        perf = performance.current()
+        SLOW_RADIUS_M, STOP_RADIUS_M = perf.slow_radius_m, perf.stop_radius_m
+        SURFACE_HOLD_DEPTH_M = perf.surface_hold_depth_m
         radius, tol = _nav_constants()
         dn, de = to.north_m - a.north_m, to.east_m - a.east_m
         h = math.hypot(dn, de)

@@ -22,8 +22,12 @@ import re
 import reprlib
 from typing import Any
 
-from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS
 from missions.errors import Issue, PathKey, PlanError
+from missions.performance import DEFAULT
+
+# How many items the vehicle stores in each list (firmware_sim.autopilot.mission): a phase
+# needing more is refused.
+MISSION_MAX_ITEMS = DEFAULT.mission_max_items
 
 __all__ = ["MAX_NESTING", "MAX_PLAN_BYTES", "MISSION_MAX_ITEMS", "brief", "json_too_deep",
            "named_part", "too_big", "too_deep"]

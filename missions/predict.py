@@ -35,7 +35,6 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cache
 from itertools import pairwise
 from typing import Any
 
@@ -51,6 +50,7 @@ from link_models.budget import (
 )
 from link_models.media import medium as get_medium
 from link_models.rf import Dielectric
+from missions import performance
 from missions.errors import Issue, PlanError, format_path
 from missions.estimate import Leg, PlanEstimate, Point, Segment, State, estimate
 from missions.fence import FenceApproach, approach, summary_lines
@@ -284,19 +284,11 @@ class _Radio:
         return best, up
 
 
-@cache
 def _rest_depths(fluid: str) -> tuple[float, float]:
     """(centre of mass depth floating in ``fluid``, centre of mass height standing on level
     ground at water level), metres; a liquid too light to float in: awash (depth 0)."""
-    from firmware_sim.vehicle.hydrostatics import SinksError, floating_equilibrium
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
-    from world.fluids import fluid as get_fluid
-
-    try:
-        floating = floating_equilibrium(P, get_fluid(fluid).density_kg_m3).centre_of_mass_depth_m
-    except SinksError:
-        floating = 0.0
-    return floating, P.gear_height_m
+    p = performance.current()
+    return p.fluid(fluid).rest_depth_m, p.gear_height_m
 
 
 class _Path:

@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
-__all__ = ["FORCE_MAGIC", "LINKS", "MEDIUM_NAMES", "CurrentChanged", "Medium", "ground_port"]
+__all__ = ["FORCE_MAGIC", "LINKS", "MEDIUM_NAMES", "NAV_LAST", "CurrentChanged", "Medium",
+           "ground_port", "is_nav"]
 
 
 class Medium(IntEnum):
@@ -41,6 +42,15 @@ def ground_port(link: str, instance: int = 0) -> int:
     except KeyError:
         raise ValueError(f"unknown link {link!r}; links are {', '.join(LINKS)}") from None
     return base + step * instance
+
+
+#: The last navigation command id (MAV_CMD_NAV_LAST): the ids up to it move the vehicle.
+NAV_LAST = 95
+
+
+def is_nav(command: int) -> bool:
+    """A navigation command, by ArduPilot's rule (ids up to MAV_CMD_NAV_LAST, 95)."""
+    return command <= NAV_LAST
 
 
 #: param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces arming or disarming (ArduPilot's).

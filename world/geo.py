@@ -33,6 +33,15 @@ LAT_LIMIT_DEG = 89.0  # beyond this the east scale (cos lat) makes the flat eart
 ALT_MIN_M = -500.0  # the Dead Sea shore is at -430 m
 ALT_MAX_M = 9000.0
 FIELDS = ("LAT", "LON", "ALT", "HDG")
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(angle: float) -> float:
+    """Angle in (-π, π]: a heading difference, for the autopilot and the plan estimate."""
+    a = math.fmod(angle + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
 
 
 class HomeError(ValueError):

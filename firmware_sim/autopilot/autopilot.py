@@ -58,7 +58,7 @@ from firmware_sim.autopilot.failsafe import (
     GcsMonitor,
 )
 from firmware_sim.autopilot.medium import MediumEstimator, landed_state
-from firmware_sim.autopilot.mission import NAV_TAKEOFF, MissionExecutor, is_nav
+from firmware_sim.autopilot.mission import NAV_TAKEOFF, MissionExecutor
 from firmware_sim.autopilot.modes import AIR, MODES, WATER, Mode, check_mode_change, resolve
 from firmware_sim.autopilot.speeds import (
     SpeedChange,
@@ -76,7 +76,7 @@ from protocols.base import mavlink
 from protocols.command import CommandOutcome
 from protocols.mission import MissionItem
 from protocols.params import ParamTable
-from protocols.vocabulary import Medium
+from protocols.vocabulary import Medium, is_nav
 from world.geo import Home
 
 __all__ = [

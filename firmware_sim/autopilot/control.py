@@ -39,16 +39,7 @@ import numpy as np
 from firmware_sim.control.design import AutopilotGains, LoopGains
 from firmware_sim.control.mixer import allocation_matrix, max_thrust, rear_arm
 from firmware_sim.vehicle.params import VehicleParams
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap_pi(angle: float) -> float:
-    """Angle in (-π, π]."""
-    a = math.fmod(angle + math.pi, TWO_PI)
-    if a <= 0.0:
-        a += TWO_PI
-    return a - math.pi
+from world.geo import wrap_pi
 
 
 class Pid:

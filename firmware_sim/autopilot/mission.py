@@ -43,7 +43,7 @@ from firmware_sim.autopilot.modes import WATER
 from protocols.base import mavlink
 from protocols.mission import DIALECT_COMMANDS, MissionItem
 from protocols.mission import command_name as dialect_command_name
-from protocols.vocabulary import Medium
+from protocols.vocabulary import Medium, is_nav
 
 M = mavlink
 NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
@@ -95,11 +95,6 @@ DEFAULT_YAW_RATE_DEG_S = 45.0  # CONDITION_YAW with rate 0
 YAW_REACHED_DEG = 2.0  # CONDITION_YAW is met within this (ArduCopter's test)
 
 SHORT_NAMES = {NAV_RETURN_TO_LAUNCH: "NAV_RTL"}
-
-
-def is_nav(command: int) -> bool:
-    """A navigation command, by ArduPilot's rule (ids up to MAV_CMD_NAV_LAST, 95)."""
-    return command <= 95
 
 
 def command_name(command: int) -> str:
