@@ -30,6 +30,7 @@ demo: $(STAMP)
 # suite is CPU-bound now that the ground station's flights run in lockstep.
 test: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q -n auto --dist loadfile
 
 bench: $(TEST_STAMP)
@@ -37,6 +38,7 @@ bench: $(TEST_STAMP)
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -23,13 +23,13 @@ from typing import TYPE_CHECKING, NoReturn
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
 from protocols.console import EXIT_FAILED, EXIT_USAGE, add_standard_options, configure_logging
-from world.fluids import FLUIDS, UnknownFluidError, fluid
+from world.fluids import UnknownFluidError, fluid
 from world.world import World, dry_land
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.vehicle import SitlConfig
     from link_models.budget import GroundAntenna
-    from missions.model import Plan
+    from world.geo import Home
 
 #: ``--water none``: no water anywhere (dry land), for the running vehicle only.
 NO_WATER = "none"
@@ -130,46 +130,24 @@ def _parse_links(items: Sequence[str], option: str) -> dict:
     return out
 
 
-def plan_antennas(plan: Plan) -> dict[str, tuple[GroundAntenna, ...]]:
-    """Each band's ground antennas from a plan (``Plan.effective_antennas()``: none declared
-    means one per band at home, 1.5 m up), in plan order, as ``missions.predict`` places
-    them: band name -> tuple of ``GroundAntenna`` (NED m from the plan's home). A band the
-    plan gives no antenna is left out (the SITL keeps its default one at home)."""
-    from link_models.budget import GroundAntenna
-    from missions.model import resolve
-
-    out: dict[str, tuple[GroundAntenna, ...]] = {}
-    for a in plan.effective_antennas():
-        n, e = (0.0, 0.0) if a.position is None else resolve(plan.home, a.position)
-        out[a.band.value] = (*out.get(a.band.value, ()), GroundAntenna(n, e, a.height_m))
-    return out
+#: Where ``--world PLAN`` comes from: the package that reads plans (``missions``, a layer
+#: beside the firmware, not below it) registers ``plan_world(arg, water)`` under this
+#: entry-point group with the name ``plan`` (pyproject.toml), so the firmware never imports it.
+WORLD_SOURCES = "amphib_sitl.worlds"
 
 
-def _plan_world(arg: str, water: str | None):
+def _plan_world(arg: str, water: str | None
+                ) -> tuple[World | None, Home | None, dict[str, tuple[GroundAntenna, ...]],
+                           str | None]:
     """(world, home, antennas, None) from a plan's [world], [home] and [[antennas]] (a file,
-    or a ready plan by name: ``missions.ready.resolve_plan``), or (None, None, {}, why)."""
-    from dataclasses import replace
+    or a ready plan by name), or (None, None, {}, why): ``missions.sitl_world.plan_world``,
+    found through ``WORLD_SOURCES``."""
+    from importlib.metadata import entry_points
 
-    import missions
-    from missions.geometry import build_world
-    from missions.ready import ready_plans, resolve_plan
-
-    path = resolve_plan(arg)
-    if not path.is_file():
-        why = "is a directory" if path.is_dir() else "no such file"
-        return None, None, {}, f"{why}, nor a ready plan ({', '.join(ready_plans())})"
-    try:
-        # read, not checked as a flight: a world is wanted from the file, and a mission over
-        # its battery budget still names a place (its planning problems are the GCS's)
-        plan = missions.read(path).plan
-    except missions.PlanError as exc:
-        return None, None, {}, str(exc).splitlines()[0]
-    except ValueError as exc:
-        return None, None, {}, str(exc)
-    world = build_world(plan)
-    if water is not None and water in FLUIDS:  # an unknown one is reported with --water
-        world = replace(world, fluid=fluid(water))
-    return world, plan.home, plan_antennas(plan), None
+    found = entry_points(group=WORLD_SOURCES, name="plan")
+    if not found:
+        return None, None, {}, "reading a plan needs the missions package, not installed"
+    return next(iter(found)).load()(arg, water)
 
 
 def _run_config(args: argparse.Namespace):

@@ -237,10 +237,10 @@ def config_for_plan(plan: missions.Plan, *, seed: int = 0, sysid: int | None = N
     """The vehicle ``plan`` describes, in the plan's world: its home, world, ground antennas
     and declared packs (``params`` override any vehicle parameter). ``LockstepError`` when
     lockstep cannot fly the plan as written."""
-    from firmware_sim.cli import plan_antennas
     from firmware_sim.sensors.gps import GPS_TYPES
     from firmware_sim.vehicle.params import ParameterError, build_params
     from missions.geometry import build_world
+    from missions.sitl_world import plan_antennas
 
     name = plan.metadata.name
     if len(plan.vehicles) > 1:

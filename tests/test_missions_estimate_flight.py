@@ -44,7 +44,7 @@ def fly_phase(plan: Plan, seed: int = 1) -> Flown:
     from firmware_sim.vehicle.hydrostatics import floating_equilibrium
     from firmware_sim.vehicle.params import DEFAULT_PARAMS
     from missions.geometry import build_world
-    from protocols.vocabulary import Domain as ApMedium
+    from protocols.vocabulary import Medium as ApMedium
 
     world = build_world(plan)
     (mission,) = missions.to_missions(plan)

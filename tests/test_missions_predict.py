@@ -60,7 +60,7 @@ def fly(plan: Plan, seed: int, sample_every: int = 4) -> Flight:
     from link_models.budget import GroundAntenna
     from link_models.channel import BandChannel
     from missions.geometry import build_world
-    from protocols.vocabulary import Domain as ApMedium
+    from protocols.vocabulary import Medium as ApMedium
 
     loop = ClosedLoop.start(world=build_world(plan), home=plan.home, seed=seed)
     ap = loop.ap

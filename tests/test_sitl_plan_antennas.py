@@ -22,7 +22,7 @@ import pytest
 from pymavlink import mavutil
 
 import missions
-from firmware_sim.cli import _run_config, build_parser, plan_antennas
+from firmware_sim.cli import _run_config, build_parser
 from firmware_sim.sitl.udp import Address
 from firmware_sim.sitl.vehicle import Sitl, SitlConfig, build_sitl
 from firmware_sim.testing import SitlProcess
@@ -32,6 +32,7 @@ from link_models.bands import band as get_band
 from link_models.budget import DIRECTIONS, GroundAntenna, LinkGeometry, antenna_position_ned
 from link_models.radio_status import sik_units
 from missions import predict as mp
+from missions.sitl_world import plan_antennas
 
 PLAN = Path(__file__).resolve().parents[1] / "missions" / "plans" / "blackbox_search.toml"
 BOAT = GroundAntenna(115.0, 35.0, 1.0)
