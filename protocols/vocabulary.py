@@ -37,10 +37,7 @@ _PORTS: dict[str, tuple[int, int]] = {"2g4": (14550, 10), "40m": (14551, 10),
 
 def ground_port(link: str, instance: int = 0) -> int:
     """The UDP port the ground station listens on for SITL ``instance``'s ``link``."""
-    try:
-        base, step = _PORTS[link]
-    except KeyError:
-        raise ValueError(f"unknown link {link!r}; links are {', '.join(LINKS)}") from None
+    base, step = _PORTS[link]  # KeyError for a link that is not one of LINKS
     return base + step * instance
 
 

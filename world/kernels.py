@@ -9,8 +9,9 @@ like the function and runs one of two compilations of it:
   build``, see ``firmware_sim.vehicle.kernels``) and hands to ``use_aot``: a plain CPython
   extension that needs only numpy, so the SITL never loads numba or LLVM (about 140 MB).
 - **JIT**: ``numba.njit(cache=True)`` on first call, numba imported then. Used for kernels
-  without an AOT export, when no fresh build exists (or none was handed over: this layer
-  knows nothing of the firmware), and inside compiled code (numba sees a Kernel as its
+  without an AOT export, when no fresh build exists (or no provider is installed: this layer
+  finds the firmware's only through packaging metadata, ``AOT_PROVIDERS``), and inside
+  compiled code (numba sees a Kernel as its
   dispatcher, ``_numba_type_``).
 
 The decorator lives in the bottom layer because the terrain kernels are shared: the vehicle's
@@ -54,6 +55,13 @@ REGISTRY: dict[str, Kernel[..., Any]] = {}
 # returns the fresh build, or None. Without one, every kernel runs on the JIT.
 _aot_loader: list[Callable[[], ModuleType | None]] = []
 
+#: The entry-point group (name ``aot``) of the module that builds and registers the AOT
+#: extension, ``firmware_sim.vehicle.kernels`` (pyproject.toml): a process that uses the terrain
+#: without having imported the firmware (the plan checks) still runs the AOT build, and this
+#: layer imports nothing above it.
+AOT_PROVIDERS = "amphib.kernels"
+_searched: list[bool] = []
+
 
 def mode() -> str:
     """The kernel mode from ``AMPHIB_KERNELS`` (see the module docstring)."""
@@ -72,11 +80,27 @@ def use_aot(loader: Callable[[], ModuleType | None]) -> None:
         k._impl = None
 
 
+def _find_provider() -> None:
+    """Import the installed AOT provider (``AOT_PROVIDERS``), once: it calls ``use_aot``."""
+    if _searched:
+        return
+    _searched.append(True)
+    from importlib.metadata import entry_points
+
+    for entry in entry_points(group=AOT_PROVIDERS, name="aot"):
+        entry.load()
+        return
+
+
 def aot_module() -> ModuleType | None:
-    """The fresh AOT extension from the registered loader, or None (mode ``jit``, no loader,
-    or no build from these sources)."""
-    if mode() == "jit" or not _aot_loader:
+    """The fresh AOT extension from the registered loader (or the installed provider's), or
+    None (mode ``jit``, no provider, or no build from these sources)."""
+    if mode() == "jit":
         return None
+    if not _aot_loader:
+        _find_provider()
+        if not _aot_loader:
+            return None
     return _aot_loader[0]()
 
 

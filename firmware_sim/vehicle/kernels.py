@@ -7,7 +7,9 @@ in the bottom layer use them too). This module adds what only the firmware knows
   compiles every kernel declared with ``aot=`` (the vehicle's and the terrain's) into a plain
   CPython extension (``_aot_kernels_<hash>``, next to this file, git-ignored). The hash is of
   the kernels' sources (``SOURCES``) and of the parameter tuples' fields: a build from other
-  sources is never loaded. Importing this module hands that build to ``world.kernels``;
+  sources is never loaded. Importing this module hands that build to ``world.kernels``
+  (which imports it through the entry point ``amphib.kernels`` when the terrain is used
+  before the firmware, as by the plan checks);
 - the ``P`` argument token, ``VehicleParams``.
 
 Every vehicle kernel module imports ``kernel`` from here, so the build and ``P`` are known
