@@ -22,8 +22,9 @@ from firmware_sim.vehicle import battery as b
 from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
 from firmware_sim.vehicle.hydrostatics import SinksError, floating_equilibrium
 from firmware_sim.vehicle.params import DEFAULT_PARAMS
+from protocols.params import ParamSpec
 from world.fluids import FLUIDS
-from world.performance import FluidPerformance, VehiclePerformance
+from world.performance import FluidPerformance, Speeds, VehiclePerformance
 from world.world import open_water
 
 
@@ -51,11 +52,21 @@ def _fluid(name: str) -> FluidPerformance:
         cruise_motor_power_w=float(cruise.motor_power_w))
 
 
+def _speeds(specs: dict[str, ParamSpec], names: tuple[str, str, str], scale: float) -> Speeds:
+    """Defaults and ranges of the three speed parameters ``names``, times ``scale`` (m/s)."""
+    values = [(specs[n].default * scale, (specs[n].minimum * scale, specs[n].maximum * scale))
+              for n in names]
+    return Speeds(float(values[0][0]), float(values[1][0]), float(values[2][0]),
+                  values[0][1], values[1][1], values[2][1])
+
+
 @cache
 def performance() -> VehiclePerformance:
     """The default vehicle's performance, computed once (about a second: the battery runs)."""
     p = DEFAULT_PARAMS
-    defaults = {s.name: s.default for s in autopilot_param_specs()}
+    specs = {s.name: s for s in autopilot_param_specs()}
+    defaults = {name: s.default for name, s in specs.items()}
+    cm = 0.01  # the aerial parameters are in centimetres, as ArduCopter's
     hover = b.hover_endurance(p)
     resting = b.run_to_cutoff(b.aerial_battery(p), hover.motor_power_w,
                               p.aerial_avionics_current_a, b.HOVER_STEP_S, resting=True)
@@ -76,6 +87,12 @@ def performance() -> VehiclePerformance:
         slow_radius_m=guidance.SLOW_RADIUS_M, stop_radius_m=guidance.STOP_RADIUS_M,
         surface_hold_depth_m=guidance.SURFACE_HOLD_DEPTH_M,
         submerged_exit_m=medium_estimator.SUBMERGED_EXIT_M,
+        aerial_speeds=_speeds(specs, ("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN"), cm),
+        aquatic_speeds=_speeds(specs, ("AQUA_SPEED", "AQUA_SPEED_UP", "AQUA_SPEED_DN"), 1.0),
+        aerial_accel_m_s2=float(defaults["WPNAV_ACCEL"]) * cm,
+        land_alt_low_m=float(defaults["LAND_ALT_LOW"]) * cm,
+        land_speed_m_s=float(defaults["LAND_SPEED"]) * cm,
+        rtl_alt_m=float(defaults["RTL_ALT"]) * cm,
         aqua_wp_radius_m=float(defaults["AQUA_WP_RADIUS"]),
         aqua_depth_tol_m=float(defaults["AQUA_DEPTH_TOL"]),
         batt_low_mah=float(defaults["BATT_LOW_MAH"]),

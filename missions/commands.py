@@ -35,6 +35,7 @@ from missions.model import (
     Takeoff,
     Waypoint,
 )
+from missions.performance import DEFAULT
 from protocols.base import mavlink as mav
 from protocols.mission import DIALECT_COMMANDS, MissionItem
 from world.geo import Home
@@ -203,7 +204,9 @@ def planning_item(item: Item, medium: Domain, home: Home, seq_offset: int = 1,
         if c in _LOITERS:
             if c == mav.MAV_CMD_NAV_LOITER_TURNS:
                 radius = abs(p3) if math.isfinite(p3) and abs(p3) >= 1.0 else _CIRCLE_RADIUS_M
-                speed = 3.0 if aerial else 0.25  # the default WPNAV_SPEED / AQUA_SPEED
+                # the default WPNAV_SPEED / AQUA_SPEED
+                speeds = DEFAULT.aerial_speeds if aerial else DEFAULT.aquatic_speeds
+                speed = speeds.speed_m_s
                 turns = p1 if math.isfinite(p1) and p1 > 0 else 0.0
                 hold = turns * 2 * math.pi * radius / speed
             elif c == mav.MAV_CMD_NAV_LOITER_UNLIM:

@@ -85,7 +85,7 @@ from missions.model import (
     resolve,
 )
 from world.geo import wrap_pi
-from world.performance import VehiclePerformance
+from world.performance import Speeds, VehiclePerformance
 from world.world import open_water
 
 __all__ = [
@@ -107,10 +107,12 @@ __all__ = [
     "limits_for",
 ]
 
-LAND_ALT_LOW_M = 2.0  # LAND_ALT_LOW 200 cm: below it the landing slows
-LAND_SPEED_M_S = 0.5  # LAND_SPEED 50 cm/s
-RTL_ALT_M = 7.0  # RTL_ALT 700 cm (clears the default bridge deck)
-AERIAL_ACCEL_M_S2 = 2.0  # WPNAV_ACCEL 200 cm/s/s
+# The firmware's parameter defaults, as the default vehicle's performance has them
+# (missions.performance.DEFAULT, checked against the firmware's in tests/test_layers.py).
+LAND_ALT_LOW_M = performance.DEFAULT.land_alt_low_m  # LAND_ALT_LOW 200 cm: the landing slows
+LAND_SPEED_M_S = performance.DEFAULT.land_speed_m_s  # LAND_SPEED 50 cm/s
+RTL_ALT_M = performance.DEFAULT.rtl_alt_m  # RTL_ALT 700 cm (clears the default bridge deck)
+AERIAL_ACCEL_M_S2 = performance.DEFAULT.aerial_accel_m_s2  # WPNAV_ACCEL 200 cm/s/s
 
 
 @dataclass(frozen=True)
@@ -126,10 +128,15 @@ class SpeedLimits:
     params: tuple[str, str, str]  # the firmware parameters behind them
 
 
-AERIAL_DEFAULTS = SpeedLimits(3.0, 1.5, 1.0, (0.2, 3.0), (0.1, 1.5), (0.1, 1.5),
-                              ("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN"))
-AQUATIC_DEFAULTS = SpeedLimits(0.25, 0.25, 0.2, (0.05, 0.35), (0.02, 0.4), (0.02, 0.3),
-                               ("AQUA_SPEED", "AQUA_SPEED_UP", "AQUA_SPEED_DN"))
+def _limits(s: Speeds, params: tuple[str, str, str]) -> SpeedLimits:
+    return SpeedLimits(s.speed_m_s, s.up_m_s, s.down_m_s, s.speed_range, s.up_range,
+                       s.down_range, params)
+
+
+AERIAL_DEFAULTS = _limits(performance.DEFAULT.aerial_speeds,
+                          ("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN"))
+AQUATIC_DEFAULTS = _limits(performance.DEFAULT.aquatic_speeds,
+                           ("AQUA_SPEED", "AQUA_SPEED_UP", "AQUA_SPEED_DN"))
 
 
 def limits_for(medium: Domain) -> SpeedLimits:
@@ -218,7 +225,8 @@ def _drag_speed(force_n: float, linear: float, quadratic: float) -> float:
 
 @dataclass(frozen=True)
 class AquaticModel:
-    """The aquatic system in one fluid, from firmware_sim's vehicle and battery models.
+    """The aquatic system in one fluid, from the vehicle's performance (``world.performance``:
+    the firmware's vehicle and battery models' numbers).
 
     ``net_buoyancy_n``: ρ g V_hull - m g, fully submerged (N, + up), what the heave thruster
     holds down at depth (negative: the vehicle sinks, the thruster holds it up);

@@ -17,7 +17,7 @@ import math
 from collections.abc import Sequence
 
 from protocols.mission import DIALECT_COMMANDS
-from world.performance import FluidPerformance, VehiclePerformance
+from world.performance import FluidPerformance, Speeds, VehiclePerformance
 
 __all__ = ["DEFAULT", "current", "thruster_power_w", "use"]
 
@@ -83,6 +83,14 @@ DEFAULT = VehiclePerformance(
     stop_radius_m=0.5,
     surface_hold_depth_m=0.1,
     submerged_exit_m=0.05,
+    aerial_speeds=Speeds(speed_m_s=3.0, up_m_s=1.5, down_m_s=1.0, speed_range=(0.2, 3.0),
+                         up_range=(0.1, 1.5), down_range=(0.1, 1.5)),
+    aquatic_speeds=Speeds(speed_m_s=0.25, up_m_s=0.25, down_m_s=0.2, speed_range=(0.05, 0.35),
+                          up_range=(0.02, 0.4), down_range=(0.02, 0.3)),
+    aerial_accel_m_s2=2.0,
+    land_alt_low_m=2.0,
+    land_speed_m_s=0.5,
+    rtl_alt_m=7.0,
     aqua_wp_radius_m=1.0,
     aqua_depth_tol_m=0.2,
     batt_low_mah=150.0,

@@ -13,7 +13,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["FluidPerformance", "VehiclePerformance"]
+__all__ = ["FluidPerformance", "Speeds", "VehiclePerformance"]
+
+
+@dataclass(frozen=True)
+class Speeds:
+    """A mission mode's default speeds (m/s) and the ranges its parameters accept: horizontal
+    (WPNAV_SPEED, AQUA_SPEED), up (..._SPEED_UP) and down (..._SPEED_DN)."""
+
+    speed_m_s: float
+    up_m_s: float
+    down_m_s: float
+    speed_range: tuple[float, float]
+    up_range: tuple[float, float]
+    down_range: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -67,7 +80,13 @@ class VehiclePerformance:
     stop_radius_m: float
     surface_hold_depth_m: float
     submerged_exit_m: float
-    # -- parameter defaults
+    # -- parameter defaults (and the speeds' ranges)
+    aerial_speeds: Speeds
+    aquatic_speeds: Speeds
+    aerial_accel_m_s2: float
+    land_alt_low_m: float
+    land_speed_m_s: float
+    rtl_alt_m: float
     aqua_wp_radius_m: float
     aqua_depth_tol_m: float
     batt_low_mah: float
