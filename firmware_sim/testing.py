@@ -29,13 +29,13 @@ from typing import TYPE_CHECKING
 
 from firmware_sim.sitl import ready_file
 from firmware_sim.sitl.ready_file import Readiness
+from protocols.vocabulary import LINKS
 
 if TYPE_CHECKING:
     import zenoh
 
     from link_models.zenoh_session import PlaneAuth
 
-LINKS = ("2g4", "40m", "wired")
 
 
 def free_udp_port() -> int:

@@ -49,7 +49,7 @@ import missions
 from firmware_sim.sitl.fault_requests import LocalFaultClient
 from firmware_sim.sitl.persistence import StateDir
 from firmware_sim.sitl.udp import Address
-from firmware_sim.sitl.vehicle import COMMS_DIVIDER, LINKS, Sitl, SitlConfig
+from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig
 from gcs.clock import StationClock
 from gcs.errors import GcsError
 from gcs.sequencer import EventCallback, FlightSummary, Timeouts, fly
@@ -58,6 +58,7 @@ from gcs.transport import MemoryPipe
 from gcs.vehicle import ProgressCallback
 from gcs.virtual_time import VirtualTimeLoop, run_virtual
 from link_models.link_faults import LinkFaults
+from protocols.vocabulary import LINKS
 
 T = TypeVar("T")
 LOCKSTEP_EPOCH_US = 1_577_836_800_000_000  # 2020-01-01T00:00:00Z: simulated time 0
@@ -236,10 +237,10 @@ def config_for_plan(plan: missions.Plan, *, seed: int = 0, sysid: int | None = N
     """The vehicle ``plan`` describes, in the plan's world: its home, world, ground antennas
     and declared packs (``params`` override any vehicle parameter). ``LockstepError`` when
     lockstep cannot fly the plan as written."""
-    from firmware_sim.cli import plan_antennas
     from firmware_sim.sensors.gps import GPS_TYPES
     from firmware_sim.vehicle.params import ParameterError, build_params
     from missions.geometry import build_world
+    from missions.sitl_world import plan_antennas
 
     name = plan.metadata.name
     if len(plan.vehicles) > 1:

@@ -21,23 +21,24 @@ from __future__ import annotations
 import math
 from functools import cache
 
-from firmware_sim.geo import Home
 from missions.model import (
     ChangeSpeed,
     Command,
     Delay,
+    Domain,
     Item,
     Jump,
     Land,
     LatLon,
     Loiter,
-    Medium,
     ReturnToLaunch,
     Takeoff,
     Waypoint,
 )
+from missions.performance import DEFAULT
 from protocols.base import mavlink as mav
 from protocols.mission import DIALECT_COMMANDS, MissionItem
+from world.geo import Home
 
 __all__ = [
     "ABSOLUTE_FRAMES",
@@ -179,7 +180,7 @@ def xy_scale(frame: int) -> float:
 # -- what a Command does ----------------------------------------------------------------------
 
 
-def planning_item(item: Item, medium: Medium, home: Home, seq_offset: int = 1,
+def planning_item(item: Item, medium: Domain, home: Home, seq_offset: int = 1,
                   count: int | None = None) -> Item:
     """What ``item`` does, as the typed item the rules and the estimate know (the item itself
     if it is typed, or a Command that has no typed meaning). ``seq_offset``: the seq of the
@@ -194,7 +195,7 @@ def planning_item(item: Item, medium: Medium, home: Home, seq_offset: int = 1,
             return item  # check says why (a terrain frame, a NaN altitude ...)
         z = item.z - home.alt_m if item.frame in ABSOLUTE_FRAMES else item.z
         pos = None if item.x == 0 and item.y == 0 else LatLon(item.x / 1e7, item.y / 1e7)
-        aerial = medium is Medium.AERIAL
+        aerial = medium is Domain.AERIAL
         if c == mav.MAV_CMD_NAV_TAKEOFF:
             return Takeoff(alt_m=z)
         if c == mav.MAV_CMD_NAV_LAND:
@@ -203,7 +204,9 @@ def planning_item(item: Item, medium: Medium, home: Home, seq_offset: int = 1,
         if c in _LOITERS:
             if c == mav.MAV_CMD_NAV_LOITER_TURNS:
                 radius = abs(p3) if math.isfinite(p3) and abs(p3) >= 1.0 else _CIRCLE_RADIUS_M
-                speed = 3.0 if aerial else 0.25  # the default WPNAV_SPEED / AQUA_SPEED
+                # the default WPNAV_SPEED / AQUA_SPEED
+                speeds = DEFAULT.aerial_speeds if aerial else DEFAULT.aquatic_speeds
+                speed = speeds.speed_m_s
                 turns = p1 if math.isfinite(p1) and p1 > 0 else 0.0
                 hold = turns * 2 * math.pi * radius / speed
             elif c == mav.MAV_CMD_NAV_LOITER_UNLIM:

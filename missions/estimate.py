@@ -55,22 +55,23 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from functools import cache
 from typing import NamedTuple
 
+from missions import performance
 from missions.geometry import WorldView, build_world
 from missions.model import (
     ChangeSpeed,
     Command,
     Delay,
     Dive,
+    Domain,
     Item,
     Jump,
     Land,
     Loiter,
-    Medium,
     Phase,
     Plan,
     Position,
@@ -83,6 +84,9 @@ from missions.model import (
     item_type_name,
     resolve,
 )
+from world.geo import wrap_pi
+from world.performance import Speeds, VehiclePerformance
+from world.world import open_water
 
 __all__ = [
     "AERIAL_DEFAULTS",
@@ -103,10 +107,12 @@ __all__ = [
     "limits_for",
 ]
 
-LAND_ALT_LOW_M = 2.0  # LAND_ALT_LOW 200 cm: below it the landing slows
-LAND_SPEED_M_S = 0.5  # LAND_SPEED 50 cm/s
-RTL_ALT_M = 7.0  # RTL_ALT 700 cm (clears the default bridge deck)
-AERIAL_ACCEL_M_S2 = 2.0  # WPNAV_ACCEL 200 cm/s/s
+# The firmware's parameter defaults, as the default vehicle's performance has them
+# (missions.performance.DEFAULT, checked against the firmware's in tests/test_layers.py).
+LAND_ALT_LOW_M = performance.DEFAULT.land_alt_low_m  # LAND_ALT_LOW 200 cm: the landing slows
+LAND_SPEED_M_S = performance.DEFAULT.land_speed_m_s  # LAND_SPEED 50 cm/s
+RTL_ALT_M = performance.DEFAULT.rtl_alt_m  # RTL_ALT 700 cm (clears the default bridge deck)
+AERIAL_ACCEL_M_S2 = performance.DEFAULT.aerial_accel_m_s2  # WPNAV_ACCEL 200 cm/s/s
 
 
 @dataclass(frozen=True)
@@ -122,14 +128,19 @@ class SpeedLimits:
     params: tuple[str, str, str]  # the firmware parameters behind them
 
 
-AERIAL_DEFAULTS = SpeedLimits(3.0, 1.5, 1.0, (0.2, 3.0), (0.1, 1.5), (0.1, 1.5),
-                              ("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN"))
-AQUATIC_DEFAULTS = SpeedLimits(0.25, 0.25, 0.2, (0.05, 0.35), (0.02, 0.4), (0.02, 0.3),
-                               ("AQUA_SPEED", "AQUA_SPEED_UP", "AQUA_SPEED_DN"))
+def _limits(s: Speeds, params: tuple[str, str, str]) -> SpeedLimits:
+    return SpeedLimits(s.speed_m_s, s.up_m_s, s.down_m_s, s.speed_range, s.up_range,
+                       s.down_range, params)
 
 
-def limits_for(medium: Medium) -> SpeedLimits:
-    return AERIAL_DEFAULTS if medium is Medium.AERIAL else AQUATIC_DEFAULTS
+AERIAL_DEFAULTS = _limits(performance.DEFAULT.aerial_speeds,
+                          ("WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN"))
+AQUATIC_DEFAULTS = _limits(performance.DEFAULT.aquatic_speeds,
+                           ("AQUA_SPEED", "AQUA_SPEED_UP", "AQUA_SPEED_DN"))
+
+
+def limits_for(medium: Domain) -> SpeedLimits:
+    return AERIAL_DEFAULTS if medium is Domain.AERIAL else AQUATIC_DEFAULTS
 
 
 # -- batteries --------------------------------------------------------------------------------
@@ -156,29 +167,25 @@ class BatteryModel:
     aquatic_reserve_mah: float = 0.0
 
 
-@cache
 def battery_model() -> BatteryModel:
-    """Computed once from firmware_sim's battery model and DEFAULT_PARAMS."""
-    from firmware_sim.autopilot.params import autopilot_param_specs
-    from firmware_sim.vehicle import battery as b
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS
+    """From the vehicle's performance (``missions.performance.current``): the firmware's
+    battery model run to its cutoffs, the calibrated cruise in fresh water."""
+    return _battery_model(performance.current())
 
-    p = DEFAULT_PARAMS
-    defaults = {s.name: s.default for s in autopilot_param_specs()}
-    hover = b.hover_endurance(p)
-    resting = b.run_to_cutoff(b.aerial_battery(p), hover.motor_power_w,
-                              p.aerial_avionics_current_a, b.HOVER_STEP_S, resting=True)
-    cruise = b.aquatic_cruise_endurance_min(p)
-    aq_s = cruise.endurance_min * 60.0
+
+@cache
+def _battery_model(perf: VehiclePerformance) -> BatteryModel:
+    cruise = perf.fluid("fresh")
+    aq_s = cruise.cruise_endurance_s
     return BatteryModel(
-        aerial_current_a=resting.mean_current_a,
-        aerial_usable_fraction=resting.charge_used_mah / p.lipo_capacity_mah,
-        aerial_endurance_s=resting.duration_s,
-        aquatic_current_a=cruise.mean_current_a,
-        aquatic_usable_fraction=(cruise.mean_current_a * aq_s / 3.6) / p.nimh_capacity_mah,
+        aerial_current_a=perf.hover_current_a,
+        aerial_usable_fraction=perf.hover_charge_mah / perf.lipo_capacity_mah,
+        aerial_endurance_s=perf.hover_duration_s,
+        aquatic_current_a=cruise.cruise_current_a,
+        aquatic_usable_fraction=(cruise.cruise_current_a * aq_s / 3.6) / perf.nimh_capacity_mah,
         aquatic_endurance_s=aq_s,
-        aerial_reserve_mah=float(defaults["BATT_LOW_MAH"]),
-        aquatic_reserve_mah=float(defaults["BATT2_LOW_MAH"]),
+        aerial_reserve_mah=perf.batt_low_mah,
+        aquatic_reserve_mah=perf.batt2_low_mah,
     )
 
 
@@ -218,7 +225,8 @@ def _drag_speed(force_n: float, linear: float, quadratic: float) -> float:
 
 @dataclass(frozen=True)
 class AquaticModel:
-    """The aquatic system in one fluid, from firmware_sim's vehicle and battery models.
+    """The aquatic system in one fluid, from the vehicle's performance (``world.performance``:
+    the firmware's vehicle and battery models' numbers).
 
     ``net_buoyancy_n``: ρ g V_hull - m g, fully submerged (N, + up), what the heave thruster
     holds down at depth (negative: the vehicle sinks, the thruster holds it up);
@@ -243,6 +251,7 @@ class AquaticModel:
     cruise_current_a: float
     avionics_current_a: float
     amps_per_motor_watt: float  # at the cruise: (mean current - avionics) / motor power
+    vehicle: VehiclePerformance = field(repr=False, compare=False, default=performance.DEFAULT)
 
     def current_a(self, heave_n: float, surge_n: float, yaw_nm: float = 0.0, *,
                   surface: bool = False) -> float:
@@ -250,79 +259,56 @@ class AquaticModel:
         ``surge_n`` (shared by the two rear thrusters), submerged or afloat: their electrical
         power (battery.aquatic_motor_power_w) at the calibrated cruise's amperes per watt,
         plus the avionics."""
-        from firmware_sim.vehicle import battery as b
-        from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
         del yaw_nm  # turning costs little beside holding depth; not modelled
         wet = self.surface_wetness if surface else (1.0, 1.0, 1.0)
         thrusts = (abs(heave_n), abs(surge_n) / 2.0, abs(surge_n) / 2.0)
-        motor = b.aquatic_motor_power_w(thrusts, wet, self.density_kg_m3, DEFAULT_PARAMS)
+        motor = performance.thruster_power_w(self.vehicle, thrusts, wet, self.density_kg_m3)
         return self.avionics_current_a + motor * self.amps_per_motor_watt
 
     def surge_drag_n(self, speed_m_s: float, *, surface: bool = False) -> float:
         """The hull's surge drag (N) at ``speed_m_s``, at depth or afloat."""
-        from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
-        p, f = DEFAULT_PARAMS, self.surface_immersion if surface else 1.0
+        p, f = self.vehicle, self.surface_immersion if surface else 1.0
         return f * (p.damping_linear_x * speed_m_s + p.damping_quadratic_x * speed_m_s ** 2)
 
     def heave_drag_n(self, speed_m_s: float) -> float:
         """The hull's heave drag (N) at ``speed_m_s``, submerged."""
-        from firmware_sim.vehicle.params import DEFAULT_PARAMS
-
-        p, v = DEFAULT_PARAMS, abs(speed_m_s)
+        p, v = self.vehicle, abs(speed_m_s)
         return p.damping_linear_z * v + p.damping_quadratic_z * v * v
 
 
-@cache
 def aquatic_model(fluid: str = "fresh") -> AquaticModel:
-    """The aquatic system in ``fluid`` ("fresh", "brackish", "sea", "oil"), computed once."""
-    import numpy as np
+    """The aquatic system in ``fluid`` ("fresh", "brackish", "sea", "oil"), from the
+    vehicle's performance (``missions.performance.current``)."""
+    return _aquatic_model(performance.current(), fluid)
 
-    from firmware_sim.vehicle import battery as b
-    from firmware_sim.vehicle.hydro import hull_immersion, thruster_wetness
-    from firmware_sim.vehicle.params import DEFAULT_PARAMS
-    from firmware_sim.world.world import open_water
 
-    p = DEFAULT_PARAMS
+@cache
+def _aquatic_model(p: VehiclePerformance, fluid: str) -> AquaticModel:
     world = open_water(fluid)
     rho, g = world.fluid.density_kg_m3, world.gravity_m_s2
     net = rho * g * p.hull_volume_m3 - p.mass_kg * g
-    floats = net > 0.0
-    if floats:
-        from firmware_sim.vehicle.hydrostatics import floating_equilibrium
-
-        z = floating_equilibrium(p, rho).centre_of_mass_depth_m
-    else:  # held with the hull's top at the surface: about its half-height under
-        z = p.hull_semi_z_m
-    pos, level = np.array([0.0, 0.0, z]), np.eye(3)
-    immersion, _ = hull_immersion(pos, level, True, p)
-    wet = thruster_wetness(pos, level, True, p)
+    at = p.fluid(fluid)
     usable_heave = HEAVE_USABLE_FRACTION * p.heave_thrust_max_n
     dive = _drag_speed(usable_heave - net, p.damping_linear_z, p.damping_quadratic_z)
     rise = _drag_speed(net, p.damping_linear_z, p.damping_quadratic_z)
-    cruise = b.aquatic_cruise_endurance_min(p, world)
-    endurance = cruise.endurance_min * 60.0
+    endurance = at.cruise_endurance_s
     return AquaticModel(
-        fluid=fluid, density_kg_m3=rho, gravity_m_s2=g, net_buoyancy_n=net, floats=floats,
-        surface_immersion=float(immersion),
-        surface_wetness=(float(wet[0]), float(wet[1]), float(wet[2])),
+        fluid=fluid, density_kg_m3=rho, gravity_m_s2=g, net_buoyancy_n=net, floats=net > 0.0,
+        surface_immersion=at.surface_immersion, surface_wetness=at.surface_wetness,
         dive_max_m_s=dive, float_m_s=rise,
-        usable_fraction=(cruise.mean_current_a * endurance / 3.6) / p.nimh_capacity_mah,
-        endurance_s=endurance, cruise_current_a=cruise.mean_current_a,
+        usable_fraction=(at.cruise_current_a * endurance / 3.6) / p.nimh_capacity_mah,
+        endurance_s=endurance, cruise_current_a=at.cruise_current_a,
         avionics_current_a=p.aquatic_avionics_current_a,
-        amps_per_motor_watt=(cruise.mean_current_a - p.aquatic_avionics_current_a)
-        / cruise.motor_power_w,
+        amps_per_motor_watt=(at.cruise_current_a - p.aquatic_avionics_current_a)
+        / at.cruise_motor_power_w,
+        vehicle=p,
     )
 
 
-@cache
 def _nav_constants() -> tuple[float, float]:
-    """AQUA_WP_RADIUS and AQUA_DEPTH_TOL defaults (m), from the firmware's parameter table."""
-    from firmware_sim.autopilot.params import autopilot_param_specs
-
-    specs = {s.name: s for s in autopilot_param_specs()}
-    return float(specs["AQUA_WP_RADIUS"].default), float(specs["AQUA_DEPTH_TOL"].default)
+    """AQUA_WP_RADIUS and AQUA_DEPTH_TOL defaults (m), the firmware's parameter defaults."""
+    p = performance.current()
+    return p.aqua_wp_radius_m, p.aqua_depth_tol_m
 
 
 # -- results ----------------------------------------------------------------------------------
@@ -414,7 +400,7 @@ class PhaseEstimate:
 
     index: int
     name: str
-    medium: Medium
+    medium: Domain
     vehicle: str
     start_time_s: float
     duration_s: float
@@ -513,12 +499,12 @@ class _Walker:
         before, start, t0 = v.state, v.pos, v.time_s
         # A phase can only start at the surface or on the ground (check says so if not):
         # measure from there.
-        if phase.medium is Medium.AQUATIC and v.state in (State.AIR, State.GROUND):
+        if phase.medium is Domain.AQUATIC and v.state in (State.AIR, State.GROUND):
             v.state, v.pos = State.FLOATING, Point(v.pos.north_m, v.pos.east_m, 0.0)
-        if phase.medium is Medium.AERIAL and v.state is State.SUBMERGED:
+        if phase.medium is Domain.AERIAL and v.state is State.SUBMERGED:
             v.state, v.pos = State.FLOATING, Point(v.pos.north_m, v.pos.east_m, 0.0)
         legs = self._run(index, phase, v, speeds)
-        if phase.medium is Medium.AQUATIC and legs:
+        if phase.medium is Domain.AQUATIC and legs:
             legs[-1] = self._float_up(legs[-1], v)
         return PhaseEstimate(
             index=index, name=phase.name, medium=phase.medium, vehicle=spec.name,
@@ -591,15 +577,13 @@ class _Walker:
         """After a phase's last item surfaces the vehicle, it floats up on its buoyancy from
         AQUA_DEPTH_TOL under the surface-hold depth until the medium estimator calls it at
         the surface (SUBMERGED_EXIT_M), before the ground station sees the phase done."""
-        from firmware_sim.autopilot.guidance import SURFACE_HOLD_DEPTH_M
-        from firmware_sim.autopilot.medium import SUBMERGED_EXIT_M
-
         a = self.aqua
         if not (leg.before is State.SUBMERGED and leg.after is State.FLOATING and a.floats
                 and a.float_m_s > 0.0):
             return leg
         _, tol = _nav_constants()
-        tail = (SURFACE_HOLD_DEPTH_M + tol - SUBMERGED_EXIT_M) / a.float_m_s
+        perf = performance.current()
+        tail = (perf.surface_hold_depth_m + tol - perf.submerged_exit_m) / a.float_m_s
         seg = Segment(v.pos, v.pos, tail, False)
         mah = self._aqua_current(seg) * tail / 3.6
         v.time_s += tail
@@ -612,13 +596,9 @@ class _Walker:
         """An aquatic move as the firmware flies it (guidance.WaterNav, module docstring):
         the turn onto the leg, the swim with its slowing within SLOW_RADIUS_M to the arrival
         radius, the depth reference's ramp and the depth loop's lag; the longer of the two."""
-        from firmware_sim.autopilot.control import wrap_pi
-        from firmware_sim.autopilot.guidance import (
-            SLOW_RADIUS_M,
-            STOP_RADIUS_M,
-            SURFACE_HOLD_DEPTH_M,
-        )
-
+        perf = performance.current()
+        SLOW_RADIUS_M, STOP_RADIUS_M = perf.slow_radius_m, perf.stop_radius_m
+        SURFACE_HOLD_DEPTH_M = perf.surface_hold_depth_m
         radius, tol = _nav_constants()
         dn, de = to.north_m - a.north_m, to.east_m - a.east_m
         h = math.hypot(dn, de)
@@ -677,11 +657,11 @@ class _Walker:
             return v.pos.north_m, v.pos.east_m
         return resolve(self.plan.home, position)
 
-    def item(self, pi: int, ij: int, medium: Medium, item: object, v: _Vehicle,
+    def item(self, pi: int, ij: int, medium: Domain, item: object, v: _Vehicle,
              speeds: dict[str, float]) -> Leg:
         before, start, t0 = v.state, v.pos, v.time_s
         segs: list[Segment] = []
-        aerial = medium is Medium.AERIAL
+        aerial = medium is Domain.AERIAL
         accel = AERIAL_ACCEL_M_S2
 
         def move(to: Point, airborne: bool) -> None:

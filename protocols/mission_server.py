@@ -38,6 +38,7 @@ from protocols.mission_items import (
 from protocols.mission_items import ack_message as _ack
 from protocols.mission_items import result_name as _result_name
 from protocols.state import Rule, TransitionTable
+from protocols.vocabulary import CurrentChanged
 
 __all__ = [
     "ARDUPILOT_GIVE_UP_S",
@@ -96,13 +97,6 @@ class ClearRefused:
 
     peer: Peer
     reason: str
-
-
-@dataclass(frozen=True)
-class CurrentChanged:
-    """The current item changed (by MISSION_SET_CURRENT or ``set_current``)."""
-
-    seq: int
 
 
 MissionEvent = MissionReplaced | MissionCleared | UploadFailed | CurrentChanged | ClearRefused

@@ -17,9 +17,9 @@ from firmware_sim.sitl import console, ready_file
 from firmware_sim.sitl.pacing import SLOW_FRACTION, Pacer
 from firmware_sim.sitl.udp import Address, PortInUseError
 from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
-from firmware_sim.world import site
 from protocols.base import mavlink
 from protocols.command import statustext_message
+from world import site
 
 if TYPE_CHECKING:
     from firmware_sim.sitl.zenoh_plane import ZenohPlane
