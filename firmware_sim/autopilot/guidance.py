@@ -34,6 +34,7 @@ dead-reckoned (docs/design.md, Units and frames), so "arrived" is in the estimat
 from __future__ import annotations
 
 import math
+from enum import StrEnum
 
 from firmware_sim.autopilot.control import (
     D_DEPTH,
@@ -159,23 +160,41 @@ class Track:
                 v * d[2])
 
 
-# Air phases
-A_IDLE = "idle"  # landed (ground or water), motors off
-A_TAKEOFF = "takeoff"
-A_HOLD = "hold"
-A_TRACK = "track"
-A_LAND = "land"  # approach (if far) then descend
-A_RTL = "rtl"
-A_VEL = "velocity"  # GUIDED: fly a velocity (SET_POSITION_TARGET_*, velocity only)
-A_POSVEL = "posvel"  # GUIDED: a position that moves at a velocity (both given)
+class AirPhase(StrEnum):
+    """What ``AirNav`` is flying. A StrEnum: each compares equal to its value ("hold"), which
+    logs and scripts read."""
+
+    IDLE = "idle"  # landed (ground or water), motors off
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    TRACK = "track"
+    LAND = "land"  # approach (if far) then descend
+    RTL = "rtl"  # RtlStage says where in the return it is
+    VEL = "velocity"  # GUIDED: fly a velocity (SET_POSITION_TARGET_*, velocity only)
+    POSVEL = "posvel"  # GUIDED: a position that moves at a velocity (both given)
+    BRAKE = "brake"  # stopping (then HOLD where it stopped)
+
+
+class RtlStage(StrEnum):
+    """The stages of ``AirPhase.RTL``: climb to the return height, fly home, land there."""
+
+    NONE = ""  # not returning
+    CLIMB = "climb"
+    RETURN = "return"
+    LAND = "land"
+
+
+# The phases by their old module-level names (mission.py and scripts use some of them).
+A_IDLE, A_TAKEOFF, A_HOLD, A_TRACK = AirPhase.IDLE, AirPhase.TAKEOFF, AirPhase.HOLD, AirPhase.TRACK
+A_LAND, A_RTL, A_VEL, A_POSVEL = AirPhase.LAND, AirPhase.RTL, AirPhase.VEL, AirPhase.POSVEL
+A_BRAKE = AirPhase.BRAKE
 # Phases that keep their heading target when another begins (no snap to the current heading).
-_STEERED = (A_HOLD, A_TRACK, A_TAKEOFF, A_VEL, A_POSVEL)
+_STEERED = (AirPhase.HOLD, AirPhase.TRACK, AirPhase.TAKEOFF, AirPhase.VEL, AirPhase.POSVEL)
 
 
 def expired(now: float, until: float) -> bool:
     """A guided velocity or turn rate given until ``until`` (s) has run out at ``now``."""
     return now >= until
-A_BRAKE = "brake"  # stopping (then A_HOLD where it stopped)
 
 
 def braking(v0: float, decel: float, t: float) -> tuple[float, float]:
@@ -195,7 +214,7 @@ class AirNav:
         self.s = settings
         self.hover_n = hover_thrust_n
         self.sp = AirSetpoint()
-        self.phase = A_IDLE
+        self.phase: AirPhase = AirPhase.IDLE
         self.track: Track | None = None
         self.hold_point = (0.0, 0.0, 0.0)
         self.yaw = 0.0
@@ -203,7 +222,7 @@ class AirNav:
         self.takeoff_target = 0.0
         self.land_point: tuple[float, float] | None = None
         self.land_descending = False
-        self.rtl_stage = ""
+        self.rtl_stage: RtlStage = RtlStage.NONE
         self.rtl_home = (0.0, 0.0)
         self.rtl_alt = 0.0
         self._contact_since: float | None = None
@@ -211,8 +230,8 @@ class AirNav:
         self.landed_on_water = False
         self.just_landed = False  # set by update for one call when a landing completes
         self.takeoff_done = False
-        # GUIDED velocity (A_VEL, A_POSVEL): NED m/s, flown until ``vel_until`` (s), when the
-        # vehicle stops unless a new one came (ArduCopter's GUID_TIMEOUT).
+        # GUIDED velocity (AirPhase.VEL, AirPhase.POSVEL): NED m/s, flown until ``vel_until``
+        # (s), when the vehicle stops unless a new one came (ArduCopter's GUID_TIMEOUT).
         self.vel = (0.0, 0.0, 0.0)
         self.vel_until = -math.inf
         self.posvel_point = (0.0, 0.0, 0.0)
@@ -233,12 +252,12 @@ class AirNav:
 
     def idle(self) -> None:
         self._stop_turning()
-        self.phase = A_IDLE
+        self.phase = AirPhase.IDLE
         self.track = None
 
     def set_landed(self, on_water: bool) -> None:
         self._stop_turning()
-        self.phase = A_IDLE
+        self.phase = AirPhase.IDLE
         self.landed = True
         self.landed_on_water = on_water
         self.track = None
@@ -247,7 +266,7 @@ class AirNav:
         n, e, _ = est.position_ned_m
         alt = est.altitude_m
         self._stop_turning()
-        self.phase = A_TAKEOFF
+        self.phase = AirPhase.TAKEOFF
         self.landed = False
         self.landed_on_water = False
         self.takeoff_done = False
@@ -267,12 +286,12 @@ class AirNav:
     def _reference_now(self, est) -> tuple[float, float, float]:
         """Where a new leg starts: the current reference if one is flying, else the stopping
         point."""
-        if self.phase in (A_TRACK, A_TAKEOFF) and self.track is not None:
+        if self.phase in (AirPhase.TRACK, AirPhase.TAKEOFF) and self.track is not None:
             n, e, alt, *_ = self.track.reference()
             return n, e, alt
-        if self.phase == A_HOLD:
+        if self.phase == AirPhase.HOLD:
             return self.hold_point
-        if self.phase == A_POSVEL:
+        if self.phase == AirPhase.POSVEL:
             return self.posvel_point
         return self.stopping_point(est)
 
@@ -284,7 +303,7 @@ class AirNav:
         if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
-        self.phase = A_HOLD
+        self.phase = AirPhase.HOLD
         self.track = None
 
     def brake(self, est) -> None:
@@ -297,7 +316,7 @@ class AirNav:
         self.brake_climb0 = -est.velocity_ned_m_s[2]
         self.brake_t = 0.0
         self.yaw = est.euler_rad[2]
-        self.phase = A_BRAKE
+        self.phase = AirPhase.BRAKE
         self.track = None
 
     def goto(self, est, n: float, e: float, alt: float) -> None:
@@ -306,7 +325,7 @@ class AirNav:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         self.track = Track(start, (n, e, alt), self.s)
-        self.phase = A_TRACK
+        self.phase = AirPhase.TRACK
 
     def velocity(self, est, vel_ned: tuple[float, float, float], until: float) -> None:
         """GUIDED: fly ``vel_ned`` (NED m/s) until ``until`` (s), then stop and hold."""
@@ -316,7 +335,7 @@ class AirNav:
         self.vel = vel_ned
         self.vel_until = until
         self.track = None
-        self.phase = A_VEL
+        self.phase = AirPhase.VEL
 
     def posvel(self, est, point: tuple[float, float, float], vel_ned: tuple[float, float, float],
                until: float) -> None:
@@ -330,7 +349,7 @@ class AirNav:
         self.vel = vel_ned
         self.vel_until = until
         self.track = None
-        self.phase = A_POSVEL
+        self.phase = AirPhase.POSVEL
 
     def set_yaw(self, yaw: float) -> None:
         """GUIDED: turn to ``yaw`` (rad from north, + clockwise), at the heading loop's rate."""
@@ -346,7 +365,7 @@ class AirNav:
         if self.landed:
             self.idle()
             return
-        if self.phase not in (*_STEERED, A_RTL):
+        if self.phase not in (*_STEERED, AirPhase.RTL):
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         n, e, _ = est.position_ned_m
@@ -360,7 +379,7 @@ class AirNav:
             self.track = None
             self.land_descending = True
         self.land_point = point
-        self.phase = A_LAND
+        self.phase = AirPhase.LAND
         self._contact_since = None
         self._descent = -est.velocity_ned_m_s[2]
 
@@ -375,31 +394,31 @@ class AirNav:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         start = self._reference_now(est)
-        self.phase = A_RTL
+        self.phase = AirPhase.RTL
         if self.rtl_alt > alt + 0.5:
-            self.rtl_stage = "climb"
+            self.rtl_stage = RtlStage.CLIMB
             self.track = Track(start, (start[0], start[1], self.rtl_alt), self.s)
         else:
-            self.rtl_stage = "return"
+            self.rtl_stage = RtlStage.RETURN
             self.track = Track(start, (home[0], home[1], max(start[2], self.rtl_alt - 0.5)),
                                self.s)
 
     # -- status -----------------------------------------------------------------------------
     @property
     def taking_off(self) -> bool:
-        return self.phase == A_TAKEOFF
+        return self.phase == AirPhase.TAKEOFF
 
     @property
     def landing(self) -> bool:
-        return (self.phase == A_LAND and self.land_descending) or \
-            (self.phase == A_RTL and self.rtl_stage == "land")
+        return (self.phase == AirPhase.LAND and self.land_descending) or \
+            (self.phase == AirPhase.RTL and self.rtl_stage == RtlStage.LAND)
 
     def arrived(self, est, radius_m: float) -> bool:
         """The leg's reference is at its end and the vehicle within ``radius_m`` of it (and
         WP_ALT_TOL_M of its height)."""
-        if self.phase == A_HOLD:
+        if self.phase == AirPhase.HOLD:
             n, e, alt = self.hold_point
-        elif self.phase == A_TRACK and self.track is not None and self.track.done:
+        elif self.phase == AirPhase.TRACK and self.track is not None and self.track.done:
             n, e, alt = self.track.end
         else:
             return False
@@ -421,52 +440,52 @@ class AirNav:
         self._turn(dt, now)
         sp.yaw = self.yaw
         phase = self.phase
-        if phase == A_IDLE:
+        if phase == AirPhase.IDLE:
             return
-        if phase in (A_VEL, A_POSVEL) and expired(now, self.vel_until):
+        if phase in (AirPhase.VEL, AirPhase.POSVEL) and expired(now, self.vel_until):
             # No new velocity in time: stop (ArduCopter's GUID_TIMEOUT), where the moving
             # point had got to or at the stopping point.
-            self.hold(est, self.posvel_point if phase == A_POSVEL else None)
+            self.hold(est, self.posvel_point if phase == AirPhase.POSVEL else None)
             phase = self.phase
-        if phase == A_TAKEOFF:
+        if phase == AirPhase.TAKEOFF:
             self._follow(est, dt)
             if est.altitude_m < self.takeoff_start_alt + TAKEOFF_RELAX_M:
                 sp.relax = True
             if est.altitude_m >= self.takeoff_target - TAKEOFF_DONE_M:
                 self.takeoff_done = True
-                self.phase = A_HOLD
+                self.phase = AirPhase.HOLD
                 self.track = None
             return
-        if phase == A_HOLD:
+        if phase == AirPhase.HOLD:
             sp.n, sp.e, sp.alt = self.hold_point
             sp.vn = sp.ve = sp.climb = 0.0
             return
-        if phase == A_TRACK:
+        if phase == AirPhase.TRACK:
             self._follow(est, dt)
             return
-        if phase in (A_VEL, A_POSVEL):
-            self._fly_velocity(est, dt, phase == A_POSVEL)
-        if phase == A_BRAKE:
+        if phase in (AirPhase.VEL, AirPhase.POSVEL):
+            self._fly_velocity(est, dt, phase == AirPhase.POSVEL)
+        if phase == AirPhase.BRAKE:
             self._brake(est, dt)
             return
-        if phase == A_RTL:
+        if phase == AirPhase.RTL:
             self._follow(est, dt)
-            if self.rtl_stage == "climb" and self.track is not None and self.track.done:
+            if self.rtl_stage == RtlStage.CLIMB and self.track is not None and self.track.done:
                 start = self.track.end
-                self.rtl_stage = "return"
+                self.rtl_stage = RtlStage.RETURN
                 self.track = Track(start, (self.rtl_home[0], self.rtl_home[1], start[2]), s)
-            elif self.rtl_stage == "return" and self.track is not None and self.track.done:
+            elif self.rtl_stage == RtlStage.RETURN and self.track is not None and self.track.done:
                 n, e, _ = est.position_ned_m
                 if math.hypot(self.rtl_home[0] - n, self.rtl_home[1] - e) < 2.0:
-                    self.rtl_stage = "land"
+                    self.rtl_stage = RtlStage.LAND
                     self.land_point = self.rtl_home
                     self.track = None
                     self._contact_since = None
                     self._descent = -est.velocity_ned_m_s[2]
-            if self.rtl_stage == "land":
+            if self.rtl_stage == RtlStage.LAND:
                 self._descend(est, dt, now, thrust_n)
             return
-        if phase == A_LAND:
+        if phase == AirPhase.LAND:
             if not self.land_descending:
                 self._follow(est, dt)
                 if self.track is not None and self.track.done:
@@ -488,8 +507,8 @@ class AirNav:
                 self.yaw = wrap_pi(self.yaw + self._yaw_rate * dt)
 
     def _fly_velocity(self, est, dt: float, with_point: bool) -> None:
-        """A_VEL: the velocity alone (velocity and climb-rate loops); A_POSVEL: the moving
-        point with the velocity as feed-forward. The speed limits are raised to what was
+        """AirPhase.VEL: the velocity alone (velocity and climb-rate loops); AirPhase.POSVEL:
+        the moving point with the velocity as feed-forward. The speed limits are raised to what was
         asked (it was checked against the vehicle's limits), so it is flown, not capped."""
         sp = self.sp
         vn, ve, vd = self.vel
@@ -507,7 +526,7 @@ class AirNav:
     def _brake(self, est, dt: float) -> None:
         """The stop: horizontal velocity reference zero (the velocity loop alone, so nothing
         pulls the vehicle back to a point it overran), the altitude on its stopping
-        reference; at rest, A_HOLD where it is."""
+        reference; at rest, AirPhase.HOLD where it is."""
         sp = self.sp
         self.brake_t += dt
         rise, climb = braking(self.brake_climb0, BRAKE_DECEL_Z_M_S2, self.brake_t)
@@ -521,7 +540,7 @@ class AirNav:
                              self.brake_t > BRAKE_SETTLE_S):
             n, e, _ = est.position_ned_m
             self.hold_point = (n, e, sp.alt)
-            self.phase = A_HOLD
+            self.phase = AirPhase.HOLD
             sp.h_mode, sp.n, sp.e = H_POS, n, e
 
     def _follow(self, est, dt: float) -> None:
@@ -564,12 +583,18 @@ class AirNav:
             self._contact_since = None
 
 
-# Water phases
-W_FLOAT = "float"  # thrusters off
-W_HOLD = "hold"
-W_GOTO = "goto"
-W_SURFACE = "surface"
-W_PILOT = "pilot"  # AQUA_DEPTH_HOLD / AQUA_MANUAL: set by the autopilot from the sticks
+class WaterPhase(StrEnum):
+    """What ``WaterNav`` is doing (a StrEnum, as ``AirPhase``)."""
+
+    FLOAT = "float"  # thrusters off (or, where it sinks, the surface held on the heave)
+    HOLD = "hold"
+    GOTO = "goto"
+    SURFACE = "surface"
+    PILOT = "pilot"  # AQUA_DEPTH_HOLD / AQUA_MANUAL: set by the autopilot from the sticks
+
+
+W_FLOAT, W_HOLD, W_GOTO = WaterPhase.FLOAT, WaterPhase.HOLD, WaterPhase.GOTO
+W_SURFACE, W_PILOT = WaterPhase.SURFACE, WaterPhase.PILOT
 
 
 def surface_hold_depth_m(hull_semi_z_m: float, buoyancy_centre_height_m: float) -> float:
@@ -586,14 +611,14 @@ class WaterNav:
     """The aquatic phases (module docstring). ``update`` fills ``sp`` for the controller.
 
     ``surface_depth_m``: None for a vehicle that floats in its liquid ("at the surface" =
-    heave thruster off); else the depth the depth PID holds instead of floating (W_FLOAT and
-    every depth-0 target)."""
+    heave thruster off); else the depth the depth PID holds instead of floating
+    (WaterPhase.FLOAT and every depth-0 target)."""
 
     def __init__(self, settings: NavSettings) -> None:
         self.s = settings
         self.sp = WaterSetpoint()
         self.surface_depth_m: float | None = None
-        self.phase = W_FLOAT
+        self.phase: WaterPhase = WaterPhase.FLOAT
         self.target = (0.0, 0.0, 0.0)  # north, east, depth (m, + down)
         self.radius = 1.0
         self.given_speed: float | None = None  # a leg's own surge speed; None: AQUA_SPEED
@@ -609,10 +634,10 @@ class WaterNav:
         return self.s.aqua_speed if self.given_speed is None else self.given_speed
 
     def float_(self) -> None:
-        self.phase = W_FLOAT
+        self.phase = WaterPhase.FLOAT
 
     def _start(self, est) -> None:
-        if self.phase in (W_FLOAT, W_PILOT):
+        if self.phase in (WaterPhase.FLOAT, WaterPhase.PILOT):
             self.depth_cmd = max(est.depth_m, 0.0)
             self.heading = est.euler_rad[2]
             self._stopped = True
@@ -623,12 +648,12 @@ class WaterNav:
         # The leg's line starts at the previous target, as ArduPilot's legs do (so a drift
         # before the leg is steered out of, not carried along it), else here.
         self.leg_start = (self.target[0], self.target[1]) if self.phase in (
-            W_GOTO, W_HOLD) else (pn, pe)
+            WaterPhase.GOTO, WaterPhase.HOLD) else (pn, pe)
         self._start(est)
         self.target = (n, e, max(depth, 0.0))
         self.radius = radius
         self.given_speed = speed
-        self.phase = W_GOTO
+        self.phase = WaterPhase.GOTO
         pn, pe, _ = est.position_ned_m
         self._stopped = math.hypot(n - pn, e - pe) < STOP_RADIUS_M
 
@@ -637,13 +662,14 @@ class WaterNav:
         if point is None:
             n, e, _ = est.position_ned_m
             depth = est.depth_m if est.depth_m > SURFACE_HOLD_DEPTH_M else 0.0
-            if self.phase == W_GOTO or self.phase == W_HOLD:
-                depth = self.target[2] if self.phase == W_HOLD else max(self.depth_cmd, 0.0)
+            if self.phase in (WaterPhase.GOTO, WaterPhase.HOLD):
+                depth = self.target[2] if self.phase == WaterPhase.HOLD else \
+                    max(self.depth_cmd, 0.0)
             point = (n, e, depth)
         self.target = (point[0], point[1], max(point[2], 0.0))
         self.given_speed = None
         self.radius = 1.0
-        self.phase = W_HOLD
+        self.phase = WaterPhase.HOLD
         self._stopped = True
 
     def face(self, heading: float) -> None:
@@ -655,11 +681,11 @@ class WaterNav:
         self._start(est)
         n, e, _ = est.position_ned_m
         self.target = (n, e, 0.0)
-        self.phase = W_SURFACE
+        self.phase = WaterPhase.SURFACE
 
     def pilot(self, est) -> None:
         self._start(est)
-        self.phase = W_PILOT
+        self.phase = WaterPhase.PILOT
 
     def arrived(self, est, radius_m: float, depth_tol_m: float) -> bool:
         n, e, depth = self.target
@@ -673,10 +699,10 @@ class WaterNav:
     def update(self, est, dt: float) -> None:
         sp, s = self.sp, self.s
         phase = self.phase
-        if phase == W_PILOT:
+        if phase == WaterPhase.PILOT:
             return
         hold = self.surface_depth_m
-        if phase == W_FLOAT:
+        if phase == WaterPhase.FLOAT:
             sp.hd_mode, sp.s_mode = HD_MOMENT, S_FORCE
             sp.yaw_nm = sp.surge_n = 0.0
             if hold is None:
@@ -698,14 +724,14 @@ class WaterNav:
             sp.d_mode, sp.depth = D_DEPTH, d
         # horizontal
         sp.hd_mode = HD_HEADING
-        if phase == W_SURFACE:
+        if phase == WaterPhase.SURFACE:
             sp.s_mode, sp.speed = S_SPEED, 0.0
             sp.heading = self.heading
             return
         n, e, _ = self.target
         pn, pe, _ = est.position_ned_m
         dist = math.hypot(n - pn, e - pe)
-        go_radius = max(self.radius, 1.0) if phase == W_HOLD else STOP_RADIUS_M
+        go_radius = max(self.radius, 1.0) if phase == WaterPhase.HOLD else STOP_RADIUS_M
         if self._stopped and dist > go_radius:
             self._stopped = False
         elif not self._stopped and dist < STOP_RADIUS_M:
@@ -716,7 +742,7 @@ class WaterNav:
             sp.heading = self.heading
             return
         an, ae = n, e
-        if phase == W_GOTO and dist > LOOKAHEAD_M:
+        if phase == WaterPhase.GOTO and dist > LOOKAHEAD_M:
             # line of sight: steer for a point LOOKAHEAD_M ahead of the projection on the leg
             # (no sway thruster: this is how a cross-track error is taken out, which in a
             # 1.5 m pipe matters)

@@ -39,6 +39,7 @@ from typing import Protocol
 
 from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot.control import wrap_pi
+from firmware_sim.autopilot.guidance import AirPhase
 from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import WATER
 from protocols.base import mavlink
@@ -638,7 +639,8 @@ class MissionExecutor:
         if air.landed:
             raise self._cannot(item, "needs takeoff first")
         if n is None:
-            n, e = (air.hold_point[0], air.hold_point[1]) if air.phase == "hold" else (pn, pe)
+            held = air.phase == AirPhase.HOLD
+            n, e = (air.hold_point[0], air.hold_point[1]) if held else (pn, pe)
         if cmd in (NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_LOITER_TURNS) and alt == 0.0:
             alt = est.altitude_m
         r = float(item.param2) if cmd == NAV_WAYPOINT and item.param2 > 0 else \
@@ -710,7 +712,7 @@ class MissionExecutor:
             return air.landed
         if cmd == NAV_TAKEOFF:
             if self._point is None:
-                return not air.landed and air.phase == "hold"
+                return not air.landed and air.phase == AirPhase.HOLD
             return air.arrived(est, 1.0)
         if self._arrived_at is None:
             if not air.arrived(est, self._radius):
