@@ -100,7 +100,7 @@ _NIMH_CRT = ("aquatic mode: BATT2_FS_CRT_ACT 0 warn, else " + _SURFACE + "; aeri
 
 ACTIONS: dict[Failsafe, dict[Where, Response]] = {
     Failsafe.BATTERY1_LOW: {
-        Where.FLYING: _r("BATT_FS_LOW_ACT 0 warn, 1 LAND, 2 RTL (in RTL or LAND: stays)",
+        Where.FLYING: _r("BATT_FS_LOW_ACT 0 warn, 1 LAND, 2 RTL; in LAND (2: or RTL) stays",
                          None, Mode.LAND, Mode.RTL),
         **_LIPO},
     Failsafe.BATTERY1_CRITICAL: {
