@@ -15,6 +15,7 @@ altitude and heading loops. See docs/autopilot.md.
 ``Autopilot`` is the facade: the state and the work are its parts', each in its module:
 
 - ``modes`` (``mode_machine.ModeMachine``): the mode, and the one table of its transitions;
+- ``arm_disarm`` (``arm_disarm.ArmDisarm``): armed or not, arming, disarming, DISARM_DELAY;
 - ``failsafes`` (``failsafes.Failsafes``): the failsafes, their priority and their actions;
 - ``flight`` (``flight.Flight``): each family's outer loop, landings, the held surface;
 - ``pilot`` (``pilot.Pilot``): the sticks and the pilot's modes;
@@ -36,6 +37,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from firmware_sim.autopilot import arming, failsafe, fence, guidance
+from firmware_sim.autopilot.arm_disarm import ArmDisarm
 from firmware_sim.autopilot.control import AerialController, AquaticController
 from firmware_sim.autopilot.events import (
     INFO,
@@ -54,7 +56,7 @@ from firmware_sim.autopilot.failsafe import BatteryMonitor, BatterySettings, Gcs
 from firmware_sim.autopilot.failsafes import Failsafes
 from firmware_sim.autopilot.flight import Drive, Flight
 from firmware_sim.autopilot.geofence import Geofence
-from firmware_sim.autopilot.guided import GOTO_CLEARANCE_M, GUIDED_TIMEOUT_S, Guided
+from firmware_sim.autopilot.guided import GUIDED_TIMEOUT_S, Guided
 from firmware_sim.autopilot.medium import Medium, MediumEstimator, landed_state
 from firmware_sim.autopilot.mission import NAV_TAKEOFF, MissionExecutor, is_nav
 from firmware_sim.autopilot.mode_machine import ModeMachine, Trigger
@@ -77,7 +79,6 @@ if TYPE_CHECKING:
     from firmware_sim.vehicle.battery import BatteryReading
 
 __all__ = [
-    "GOTO_CLEARANCE_M",
     "GUIDED_TIMEOUT_S",
     "ArmedChanged",
     "Autopilot",
@@ -136,7 +137,7 @@ class Autopilot:
         self.pilot = Pilot(self)
         self.guided = Guided(self)
         self.geofence = Geofence()
-        self._armed = False
+        self.arm_disarm = ArmDisarm(self)
         self.drive = Drive.NONE
         self._events: list[Event] = []
         self._home_ne = (0.0, 0.0)
@@ -150,14 +151,12 @@ class Autopilot:
         self._outer_count = 0
         self._readings: Sequence[BatteryReading] | None = None
         self.finite_jumps_only = False
-        self.landed_since: float | None = None  # for DISARM_DELAY
         self._speed_override: dict[str, float] = {}
         self._p: dict[str, float] = {}
         self.thrust_max = max_thrust(vehicle_params)
         self.surge_max = 2.0 * vehicle_params.rear_thrust_max_n
         self.yaw_moment_max = 2.0 * rear_arm(vehicle_params) * vehicle_params.rear_thrust_max_n
         self._u = _ZEROS
-        self._prearm_ok = False  # the pre-arm checks, the mode aside, passed (10 Hz)
         self._refresh_params()
 
     # ================================================================== read-only state
@@ -167,7 +166,15 @@ class Autopilot:
 
     @property
     def armed(self) -> bool:
-        return self._armed
+        return self.arm_disarm.armed
+
+    @property
+    def battery_settings(self) -> tuple[BatterySettings, BatterySettings]:
+        return self._batt_settings
+
+    @property
+    def first_estimate_s(self) -> float | None:
+        return self._first_est_s
 
     @property
     def medium(self) -> Medium:
@@ -198,7 +205,7 @@ class Autopilot:
     @property
     def flying(self) -> bool:
         """Armed in an aerial mode and not landed (taking off and landing count)."""
-        return self._armed and self.family == AIR and not self.air.landed
+        return self.armed and self.family == AIR and not self.air.landed
 
     @property
     def air_on(self) -> bool:
@@ -235,7 +242,7 @@ class Autopilot:
     @property
     def landed_state(self) -> int:
         """MAV_LANDED_STATE (docs/design.md, Medium)."""
-        air = self.family == AIR and self._armed
+        air = self.family == AIR and self.armed
         return landed_state(self.medium, air and self.air.taking_off,
                             air and self.air.landing)
 
@@ -246,7 +253,7 @@ class Autopilot:
             return M.MAV_STATE_BOOT
         if not self._settled():
             return M.MAV_STATE_CALIBRATING
-        if not self._armed:
+        if not self.armed:
             return M.MAV_STATE_STANDBY
         if self.failsafes.critical:
             return M.MAV_STATE_CRITICAL
@@ -262,7 +269,7 @@ class Autopilot:
         """Armed, or every pre-arm check but the mode's passes now (SYS_STATUS's PREARM_CHECK
         health bit, MAVSDK's ``is_armable``, QGroundControl's "Ready"). The mode is left out
         as ArduPilot leaves it out: a client switches to an armable mode as it arms."""
-        return self._armed or self._prearm_ok
+        return self.armed or self.arm_disarm.prearm_ok
 
     @property
     def mission_progress(self) -> tuple[int, int, int]:
@@ -352,13 +359,12 @@ class Autopilot:
         if self._outer_count % PARAM_EVERY == 1:
             self._refresh_params()
             self._update_batteries(now)
-            self._prearm_ok = not self._armed and \
-                arming.checks_failure(self._arming_context()) is None
+            self.arm_disarm.refresh()
         on_ground = self.air.landed and not self.air.landed_on_water
         self.medium_est.update(est.in_water, est.depth_m, est.velocity_ned_m_s[2], on_ground,
                                now)
         self.failsafes.check(est, now)
-        if not self._armed:
+        if not self.armed:
             self.drive = Drive.NONE
             return
         if self.family == AIR:
@@ -367,7 +373,7 @@ class Autopilot:
         else:
             self.set_drive(Drive.AIR, False)
             self.flight.outer_water(est, now, dt)
-        self._auto_disarm(now)
+        self.arm_disarm.auto_disarm(now)
 
     def lift_off(self) -> None:
         self.flight.lift_off()
@@ -419,8 +425,6 @@ class Autopilot:
     # ================================================================== helpers
     def emit(self, event: Event) -> None:
         self._events.append(event)
-
-    _emit = emit
 
     def _settled(self) -> bool:
         est = self.est
@@ -474,7 +478,7 @@ class Autopilot:
 
     # ================================================================== mission host
     def mission_takeoff(self, alt_m: float) -> str | None:
-        if not self._armed:
+        if not self.armed:
             return "not armed"
         if self.medium == Medium.SUBMERGED:
             return "under water"
@@ -564,86 +568,25 @@ class Autopilot:
     def _outcome(why: str | None) -> CommandOutcome:
         return CommandOutcome.accepted() if why is None else CommandOutcome.denied(why)
 
-    def _arming_context(self) -> arming.ArmingContext:
-        est = self.est
-        b1, b2 = self.batteries
-        s1, s2 = self._batt_settings
-        return arming.ArmingContext(
-            mode=self.mode, medium=self.medium,
-            estimate_age_s=0.0 if self._first_est_s is None else self.now - self._first_est_s,
-            epv_m=est.epv_m if est else math.inf, eph_m=est.eph_m if est else math.inf,
-            speed_m_s=math.sqrt(sum(v * v for v in est.velocity_ned_m_s)) if est else 0.0,
-            position_ok=self.position_ok(), gps_ok=bool(est and est.gps_ok),
-            battery1=(b1.level, b1.used_v, b1.brownout),
-            battery2=(b2.level, b2.used_v, b2.brownout),
-            battery1_thresholds=(s1.low_v, s1.crt_v), battery2_thresholds=(s2.low_v, s2.crt_v),
-            has_mission=self.mission.has_items,
-            throttle=self.pilot.values(self.now)[2] / 1000.0 if self.pilot.live(self.now)
-            else 0.0,
-            arming_check=self._p["ARMING_CHECK"] != 0,
-            fence_ok=self.geofence.ok_to_arm(self.est, self.fence_limits(),
-                                             self._p["FENCE_MARGIN"], self._home_ne,
-                                             self.fence_enabled))
-
     def arm(self, now: float, force: bool = False) -> CommandOutcome:
-        if self._armed:
-            return CommandOutcome.accepted()
-        if self.est is None:
-            return CommandOutcome.temporarily_rejected("PreArm: Estimator not settled")
-        if not force:
-            why = arming.prearm_failure(self._arming_context())
-            if why is not None:
-                if why == "PreArm: Estimator not settled":
-                    return CommandOutcome.temporarily_rejected(why)
-                return CommandOutcome(M.MAV_RESULT_FAILED, reason=why)
-        est = self.est
-        self._armed = True
+        """COMPONENT_ARM_DISARM 1 (``arm_disarm.ArmDisarm.arm``)."""
+        return self.arm_disarm.arm(now, force)
+
+    def on_armed(self, est: Estimate) -> None:
+        """Arming: speeds back to their parameters, home where the vehicle is (with a fix)."""
         self._speed_override.clear()
         self._refresh_params()
         if est.gps_ok:
             n, e, _ = est.position_ned_m
             self._home_ne = (n, e)
             self._home_set = True
-        in_water = self.medium in (Medium.SURFACE, Medium.SUBMERGED)
-        self.air.set_landed(on_water=in_water)
-        self.landed_since = now
-        self.pilot.contact_since = None
-        self.emit(ArmedChanged(True))
-        self.modes.enter(self.mode)
-        return CommandOutcome.accepted()
 
     def disarm(self, now: float, force: bool = False) -> CommandOutcome:
-        if not self._armed:
-            return CommandOutcome.accepted()
-        if self.flying and not force:
-            return CommandOutcome.denied("Disarm refused: flying (force to override)")
-        if self.water_on and self.holds_surface and not force:
-            return CommandOutcome.denied("Disarm refused: it sinks here (force it)")
-        self.disarm_now("gcs")
-        return CommandOutcome.accepted()
+        """COMPONENT_ARM_DISARM 0: refused while flying or holding a surface it sinks at."""
+        return self.arm_disarm.disarm(now, force)
 
     def disarm_now(self, reason: str) -> None:
-        self._armed = False
-        self.drive_off()
-        if self.mission.running:
-            self.mission.pause()
-        in_water = bool(self.est and self.est.in_water)
-        self.air.set_landed(on_water=in_water)
-        self.water.float_()
-        self.emit(ArmedChanged(False))
-        if reason != "gcs":
-            self.emit(StatusText(INFO, f"Disarmed: {reason}"))
-
-    def _auto_disarm(self, now: float) -> None:
-        delay = self._p["DISARM_DELAY"]
-        if delay <= 0 or self.family != AIR or not self.air.landed or \
-                self.air.landed_on_water or self.air_on or self.medium != Medium.GROUND:
-            self.landed_since = None if not self.air.landed else self.landed_since
-            return
-        if self.landed_since is None:
-            self.landed_since = now
-        elif now - self.landed_since >= delay:
-            self.disarm_now("landed")
+        self.arm_disarm.disarm_now(reason)
 
     def start_takeoff(self, alt_m: float) -> None:
         est = self.est
@@ -654,7 +597,7 @@ class Autopilot:
     def takeoff(self, alt_m: float, now: float) -> CommandOutcome:
         if self.mode != Mode.GUIDED:
             return CommandOutcome.denied(f"Takeoff needs GUIDED (mode {self.mode.name})")
-        if not self._armed:
+        if not self.armed:
             return CommandOutcome.denied("Takeoff refused: not armed")
         if self.medium == Medium.SUBMERGED:
             return CommandOutcome.denied("Takeoff refused: under water")
@@ -688,7 +631,7 @@ class Autopilot:
         if last is not None and not (first or 1) <= last < n:
             return CommandOutcome.denied(f"Mission start refused: no item {last}")
         target = self.modes.target(Trigger.MISSION_START)
-        if target == Mode.AUTO and self._armed and self.air.landed:
+        if target == Mode.AUTO and self.armed and self.air.landed:
             item = self.next_nav(first or 1)
             if item is not None and item.command != NAV_TAKEOFF:
                 return CommandOutcome.denied("Mission start refused: needs NAV_TAKEOFF")
@@ -696,7 +639,7 @@ class Autopilot:
             why = self.modes.fire(Trigger.MISSION_START)
             if why is not None:
                 return CommandOutcome.denied(why)
-        if self._armed:
+        if self.armed:
             self.mission.start(first, last)
         else:  # runs from ``first`` once armed
             self.mission.set_current(first or 1)
@@ -761,7 +704,7 @@ class Autopilot:
             self.mission.load(list(items))
         except ValueError as exc:
             return CommandOutcome.denied(str(exc)[:50])
-        if running and self._armed and self.mode in (Mode.AUTO, Mode.AQUA_AUTO):
+        if running and self.armed and self.mode in (Mode.AUTO, Mode.AQUA_AUTO):
             if self.mode == Mode.AUTO and self.air.landed:
                 item = self.next_nav(1)
                 if item is None or item.command != NAV_TAKEOFF:

@@ -33,12 +33,16 @@ last bit. Every loop is started at the current reference and measurement when it
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firmware_sim.control.design import AutopilotGains, LoopGains
 from firmware_sim.control.mixer import allocation_matrix, max_thrust, rear_arm
 from firmware_sim.vehicle.params import VehicleParams
+
+if TYPE_CHECKING:
+    from firmware_sim.estimation.estimator import Estimate
 
 TWO_PI = 2.0 * math.pi
 
@@ -256,7 +260,7 @@ class AerialController:
         self.thrust_n = 0.0  # last collective commanded (N)
         self.engaged = False
 
-    def engage(self, est) -> None:
+    def engage(self, est: Estimate) -> None:
         """Start every loop at the current state (bumpless)."""
         p, q, r = est.rates_body_rad_s
         self.roll_rate.reset(p, p)
@@ -269,7 +273,7 @@ class AerialController:
         self.climb_ref = climb
         self.engaged = True
 
-    def _reset_velocity(self, est) -> None:
+    def _reset_velocity(self, est: Estimate) -> None:
         vn, ve, _ = est.velocity_ned_m_s
         psi = est.euler_rad[2]
         c, s = math.cos(psi), math.sin(psi)
@@ -281,7 +285,7 @@ class AerialController:
         self.engaged = False
         self.thrust_n = 0.0
 
-    def outer(self, sp: AirSetpoint, est, dt: float) -> None:
+    def outer(self, sp: AirSetpoint, est: Estimate, dt: float) -> None:
         """Position, velocity, altitude and heading loops: the references of ``inner``."""
         psi = est.euler_rad[2]
         tilt = sp.tilt_max
@@ -327,7 +331,7 @@ class AerialController:
             self.pitch_rate.integral = 0.0
             self.yaw_rate.integral = 0.0
 
-    def inner(self, est, dt: float) -> tuple[float, float, float, float]:
+    def inner(self, est: Estimate, dt: float) -> tuple[float, float, float, float]:
         """Attitude, rates, climb rate and the mixer: the four rotor commands (0..1)."""
         phi, theta, _ = est.euler_rad
         p, q, r = est.rates_body_rad_s
@@ -450,11 +454,11 @@ class AquaticController:
         # integrator trims the few tenths of a newton left.
         self.sinks = self.neutral_n < 0.0
 
-    def engage(self, est) -> None:
+    def engage(self, est: Estimate) -> None:
         self._psi_last = self._psi_unw = est.euler_rad[2]
         self._modes = (-1, -1, -1)
 
-    def step(self, sp: WaterSetpoint, est, dt: float) -> tuple[float, float, float]:
+    def step(self, sp: WaterSetpoint, est: Estimate, dt: float) -> tuple[float, float, float]:
         """Thruster commands (heave, rear left, rear right), each -1..1."""
         psi = est.euler_rad[2]
         self._psi_unw += wrap_pi(psi - self._psi_last)

@@ -110,14 +110,14 @@ class Flight:
         ap = self.ap
         ap.air.landed = False
         ap.air.landed_on_water = False
-        ap.landed_since = None
+        ap.arm_disarm.landed_since = None
         ap.pilot.contact_since = None
 
     def on_landed(self, on_water: bool) -> None:
         ap = self.ap
         if on_water:  # the landing detector saw the water: floating now, not after the dwell
             ap.medium_est.reset(Medium.SURFACE)
-        ap.landed_since = ap.now
+        ap.arm_disarm.landed_since = ap.now
         ap.pilot.contact_since = None
         ap.set_drive(Drive.AIR, False)
         ap.air_ctrl.disengage()

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 from firmware_sim.autopilot.control import (
     D_DEPTH,
@@ -51,6 +52,9 @@ from firmware_sim.autopilot.control import (
     WaterSetpoint,
     wrap_pi,
 )
+
+if TYPE_CHECKING:
+    from firmware_sim.estimation.estimator import Estimate
 
 LEASH_H_M = 3.0
 LEASH_V_M = 1.0
@@ -262,7 +266,7 @@ class AirNav:
         self.landed_on_water = on_water
         self.track = None
 
-    def takeoff(self, est, alt_target: float) -> None:
+    def takeoff(self, est: Estimate, alt_target: float) -> None:
         n, e, _ = est.position_ned_m
         alt = est.altitude_m
         self._stop_turning()
@@ -276,14 +280,14 @@ class AirNav:
         self.track = Track((n, e, alt), (n, e, alt_target), self.s)
         self.hold_point = (n, e, alt_target)
 
-    def stopping_point(self, est) -> tuple[float, float, float]:
+    def stopping_point(self, est: Estimate) -> tuple[float, float, float]:
         n, e, _ = est.position_ned_m
         vn, ve, vd = est.velocity_ned_m_s
         a = max(self.s.accel, 0.5)
         return (n + vn * abs(vn) / (2 * a), e + ve * abs(ve) / (2 * a),
                 est.altitude_m - vd * abs(vd) / (2 * a))
 
-    def _reference_now(self, est) -> tuple[float, float, float]:
+    def _reference_now(self, est: Estimate) -> tuple[float, float, float]:
         """Where a new leg starts: the current reference if one is flying, else the stopping
         point."""
         if self.phase in (AirPhase.TRACK, AirPhase.TAKEOFF) and self.track is not None:
@@ -295,7 +299,7 @@ class AirNav:
             return self.posvel_point
         return self.stopping_point(est)
 
-    def hold(self, est, point: tuple[float, float, float] | None = None) -> None:
+    def hold(self, est: Estimate, point: tuple[float, float, float] | None = None) -> None:
         if self.landed:
             self.idle()
             return
@@ -306,7 +310,7 @@ class AirNav:
         self.phase = AirPhase.HOLD
         self.track = None
 
-    def brake(self, est) -> None:
+    def brake(self, est: Estimate) -> None:
         """Stop as hard as the tilt limit allows, heading held, then hold where it stopped
         (BRAKE); landed: motors off."""
         if self.landed:
@@ -319,7 +323,7 @@ class AirNav:
         self.phase = AirPhase.BRAKE
         self.track = None
 
-    def goto(self, est, n: float, e: float, alt: float) -> None:
+    def goto(self, est: Estimate, n: float, e: float, alt: float) -> None:
         start = self._reference_now(est)
         if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
@@ -327,7 +331,7 @@ class AirNav:
         self.track = Track(start, (n, e, alt), self.s)
         self.phase = AirPhase.TRACK
 
-    def velocity(self, est, vel_ned: tuple[float, float, float], until: float) -> None:
+    def velocity(self, est: Estimate, vel_ned: tuple[float, float, float], until: float) -> None:
         """GUIDED: fly ``vel_ned`` (NED m/s) until ``until`` (s), then stop and hold."""
         if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
@@ -337,8 +341,8 @@ class AirNav:
         self.track = None
         self.phase = AirPhase.VEL
 
-    def posvel(self, est, point: tuple[float, float, float], vel_ned: tuple[float, float, float],
-               until: float) -> None:
+    def posvel(self, est: Estimate, point: tuple[float, float, float],
+               vel_ned: tuple[float, float, float], until: float) -> None:
         """GUIDED: a position (north, east m; altitude above home m) that moves at ``vel_ned``
         (NED m/s), the velocity being the controller's feed-forward (ArduCopter's posvel
         target), until ``until`` (s); then it holds where the point got to."""
@@ -361,7 +365,7 @@ class AirNav:
         (after ``set_yaw``: from that yaw, ArduCopter's angle-and-rate) until ``until`` (s)."""
         self._yaw_rate, self._yaw_rate_until = rate, until
 
-    def land(self, est, point: tuple[float, float] | None = None) -> None:
+    def land(self, est: Estimate, point: tuple[float, float] | None = None) -> None:
         if self.landed:
             self.idle()
             return
@@ -383,7 +387,7 @@ class AirNav:
         self._contact_since = None
         self._descent = -est.velocity_ned_m_s[2]
 
-    def rtl(self, est, home: tuple[float, float], rtl_alt: float) -> None:
+    def rtl(self, est: Estimate, home: tuple[float, float], rtl_alt: float) -> None:
         if self.landed:
             self.idle()
             return
@@ -413,7 +417,7 @@ class AirNav:
         return (self.phase == AirPhase.LAND and self.land_descending) or \
             (self.phase == AirPhase.RTL and self.rtl_stage == RtlStage.LAND)
 
-    def arrived(self, est, radius_m: float) -> bool:
+    def arrived(self, est: Estimate, radius_m: float) -> bool:
         """The leg's reference is at its end and the vehicle within ``radius_m`` of it (and
         WP_ALT_TOL_M of its height)."""
         if self.phase == AirPhase.HOLD:
@@ -427,7 +431,7 @@ class AirNav:
             WP_ALT_TOL_M
 
     # -- the tick ---------------------------------------------------------------------------
-    def update(self, est, dt: float, now: float, thrust_n: float) -> None:
+    def update(self, est: Estimate, dt: float, now: float, thrust_n: float) -> None:
         sp = self.sp
         s = self.s
         self.just_landed = False
@@ -506,7 +510,7 @@ class AirNav:
             else:
                 self.yaw = wrap_pi(self.yaw + self._yaw_rate * dt)
 
-    def _fly_velocity(self, est, dt: float, with_point: bool) -> None:
+    def _fly_velocity(self, est: Estimate, dt: float, with_point: bool) -> None:
         """AirPhase.VEL: the velocity alone (velocity and climb-rate loops); AirPhase.POSVEL:
         the moving point with the velocity as feed-forward. The speed limits are raised to what was
         asked (it was checked against the vehicle's limits), so it is flown, not capped."""
@@ -523,7 +527,7 @@ class AirNav:
         n, e, alt = n + vn * dt, e + ve * dt, alt - vd * dt
         self.posvel_point = (n, e, alt)
         sp.n, sp.e, sp.alt = n, e, alt
-    def _brake(self, est, dt: float) -> None:
+    def _brake(self, est: Estimate, dt: float) -> None:
         """The stop: horizontal velocity reference zero (the velocity loop alone, so nothing
         pulls the vehicle back to a point it overran), the altitude on its stopping
         reference; at rest, AirPhase.HOLD where it is."""
@@ -543,7 +547,7 @@ class AirNav:
             self.phase = AirPhase.HOLD
             sp.h_mode, sp.n, sp.e = H_POS, n, e
 
-    def _follow(self, est, dt: float) -> None:
+    def _follow(self, est: Estimate, dt: float) -> None:
         sp = self.sp
         tr = self.track
         if tr is None:
@@ -555,7 +559,7 @@ class AirNav:
         tr.step(dt, leashed)
         sp.n, sp.e, sp.alt, sp.vn, sp.ve, sp.climb = tr.reference()
 
-    def _descend(self, est, dt: float, now: float, thrust_n: float) -> None:
+    def _descend(self, est: Estimate, dt: float, now: float, thrust_n: float) -> None:
         sp, s = self.sp, self.s
         lp = self.land_point
         if lp is not None:
@@ -636,13 +640,13 @@ class WaterNav:
     def float_(self) -> None:
         self.phase = WaterPhase.FLOAT
 
-    def _start(self, est) -> None:
+    def _start(self, est: Estimate) -> None:
         if self.phase in (WaterPhase.FLOAT, WaterPhase.PILOT):
             self.depth_cmd = max(est.depth_m, 0.0)
             self.heading = est.euler_rad[2]
             self._stopped = True
 
-    def goto(self, est, n: float, e: float, depth: float, speed: float | None = None,
+    def goto(self, est: Estimate, n: float, e: float, depth: float, speed: float | None = None,
              radius: float = 1.0) -> None:
         pn, pe, _ = est.position_ned_m
         # The leg's line starts at the previous target, as ArduPilot's legs do (so a drift
@@ -657,7 +661,7 @@ class WaterNav:
         pn, pe, _ = est.position_ned_m
         self._stopped = math.hypot(n - pn, e - pe) < STOP_RADIUS_M
 
-    def hold(self, est, point: tuple[float, float, float] | None = None) -> None:
+    def hold(self, est: Estimate, point: tuple[float, float, float] | None = None) -> None:
         self._start(est)
         if point is None:
             n, e, _ = est.position_ned_m
@@ -677,17 +681,17 @@ class WaterNav:
         no sway thruster)."""
         self.heading = heading
 
-    def surface(self, est) -> None:
+    def surface(self, est: Estimate) -> None:
         self._start(est)
         n, e, _ = est.position_ned_m
         self.target = (n, e, 0.0)
         self.phase = WaterPhase.SURFACE
 
-    def pilot(self, est) -> None:
+    def pilot(self, est: Estimate) -> None:
         self._start(est)
         self.phase = WaterPhase.PILOT
 
-    def arrived(self, est, radius_m: float, depth_tol_m: float) -> bool:
+    def arrived(self, est: Estimate, radius_m: float, depth_tol_m: float) -> bool:
         n, e, depth = self.target
         pn, pe, _ = est.position_ned_m
         if math.hypot(n - pn, e - pe) > radius_m:
@@ -696,7 +700,7 @@ class WaterNav:
             return est.depth_m < SURFACE_HOLD_DEPTH_M + depth_tol_m
         return abs(est.depth_m - depth) <= depth_tol_m
 
-    def update(self, est, dt: float) -> None:
+    def update(self, est: Estimate, dt: float) -> None:
         sp, s = self.sp, self.s
         phase = self.phase
         if phase == WaterPhase.PILOT:
