@@ -163,7 +163,8 @@ class Failsafes:
 
     def __init__(self, ap: Autopilot) -> None:
         self.ap = ap
-        self.active: set[Failsafe] = set()  # fired and not cleared (the fence: its breach)
+        # fired and not cleared; the fence is not counted (its breach is the geofence's)
+        self.active: set[Failsafe] = set()
         self.takeoff = FsTakeoff.NONE
 
     @property
