@@ -18,9 +18,10 @@ medium's rules, which the table itself keeps: an aquatic trigger from an aerial 
 where the recovery is meant). ``Trigger.SET_MODE`` goes to the mode asked for (``REQUESTED``);
 BRAKE asked for in the water is the aquatic hold (``modes.resolve``).
 
-Then the actions, in this order: the exit actions of the old mode (``EXIT``: a mission pauses)
-and of its family when the family changes (the controllers hand over), ``ModeChanged``, and the
-entry action of the new mode (``ENTRY``: what guidance starts doing). A switch to the mode the
+Then the actions, in this order: the hand-over when the family changes (the controllers off,
+guidance of the old family idle), the exit action of the old mode (``EXIT``: a mission
+pauses), ``ModeChanged``, and the entry action of the new mode (``ENTRY``: what guidance starts
+doing). A switch to the mode the
 vehicle is in does nothing (no event, no entry), unless the request was resolved to it (BRAKE
 in water while already in AQUA_GUIDED: it stops there all the same).
 
@@ -336,11 +337,14 @@ class ModeMachine:
         return None
 
 
-def _cell(target: Target) -> str:
+def _cell(target: Target, trigger: Trigger, family: str) -> str:
     if isinstance(target, Refusal):
-        return f"refused: {target.reason}"
-    if isinstance(target, _Requested):
-        return "the mode asked for"
+        if trigger.operator:
+            return f"DENIED `{target.reason}`"
+        return f"error ({target.reason})"
+    if isinstance(target, _Requested):  # ``modes.resolve``
+        where = "in the water" if family == WATER else "under water"
+        return f"the mode asked for (BRAKE {where}: the aquatic hold)"
     return target.name
 
 
@@ -357,5 +361,6 @@ def markdown_table() -> str:
              "| --- | --- | --- | --- |"]
     for t in Trigger:
         lines.append(f"| {t.value} | {'yes' if t.operator else 'no'} | "
-                     f"{_cell(TRANSITIONS[(air, t)])} | {_cell(TRANSITIONS[(water, t)])} |")
+                     f"{_cell(TRANSITIONS[(air, t)], t, AIR)} | "
+                     f"{_cell(TRANSITIONS[(water, t)], t, WATER)} |")
     return "\n".join(lines)
