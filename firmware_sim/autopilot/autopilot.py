@@ -99,6 +99,8 @@ OUTER_DT_S = 1.0 / OUTER_RATE_HZ
 PARAM_EVERY = 5  # outer ticks between parameter / battery refreshes (10 Hz)
 INNER_DT_S = 1.0 / 400.0
 _ZEROS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# At 400 Hz: globals, not Enum class attributes (about 0.6 us a lookup on Python 3.11)
+_AIR, _WATER = Drive.AIR, Drive.WATER
 
 
 class Autopilot:
@@ -210,12 +212,12 @@ class Autopilot:
     @property
     def air_on(self) -> bool:
         """The aerial cascade drives the rotors."""
-        return self.drive == Drive.AIR
+        return self.drive is _AIR
 
     @property
     def water_on(self) -> bool:
         """The aquatic controller drives the thrusters."""
-        return self.drive == Drive.WATER
+        return self.drive is _WATER
 
     _air_on = air_on  # the names tests and scripts read
     _water_on = water_on
@@ -343,10 +345,11 @@ class Autopilot:
             if self._next_outer <= now:
                 self._next_outer = now + OUTER_DT_S
             self._outer(est, now, odt)
-        if self.drive == Drive.AIR:
+        drive = self.drive
+        if drive is _AIR:
             u1, u2, u3, u4 = self.air_ctrl.inner(est, dt)
             u = (u1, u2, u3, u4, 0.0, 0.0, 0.0)
-        elif self.drive == Drive.WATER:
+        elif drive is _WATER:
             h, left, right = self.water_ctrl.step(self.water.sp, est, dt)
             u = (0.0, 0.0, 0.0, 0.0, h, left, right)
         else:

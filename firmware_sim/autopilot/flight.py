@@ -56,7 +56,7 @@ class Flight:
             if air.just_landed:
                 self.on_landed(air.landed_on_water)
             ap.failsafes.climbed()
-            on = air.phase != guidance.AirPhase.IDLE
+            on = air.phase != guidance.A_IDLE
         if on and not ap.air_on:
             ap.air_ctrl.engage(est)
         elif not on and ap.air_on:
@@ -81,7 +81,7 @@ class Flight:
         if not (landed_wet and ap.holds_surface):
             ap.set_drive(Drive.WATER, False)
             return
-        if water.phase != guidance.WaterPhase.FLOAT:
+        if water.phase != guidance.W_FLOAT:
             water.float_()
         water.update(est, dt)
         if not ap.water_on:
@@ -138,14 +138,14 @@ class Flight:
                 return
         elif mode in _PILOT_WATER:
             ap.pilot.fly_water(est, now, dt)
-        elif mode == Mode.AQUA_SURFACE and water.phase == guidance.WaterPhase.SURFACE and \
+        elif mode == Mode.AQUA_SURFACE and water.phase == guidance.W_SURFACE and \
                 ap.medium == Medium.SURFACE and est.depth_m < guidance.SURFACE_HOLD_DEPTH_M:
             water.float_()
             ap.emit(StatusText(INFO, "Surfaced: holding the surface" if ap.holds_surface
                                else "Surfaced: floating"))
             if ap.failsafes.surfaced():
                 return
-        if water.phase == guidance.WaterPhase.FLOAT and not ap.holds_surface:
+        if water.phase == guidance.W_FLOAT and not ap.holds_surface:
             self.watch_sinking(est, now)
         water.update(est, dt)
         if not ap.water_on:

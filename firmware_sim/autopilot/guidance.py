@@ -188,12 +188,14 @@ class RtlStage(StrEnum):
     LAND = "land"
 
 
-# The phases by their old module-level names (mission.py and scripts use some of them).
+# The phases as module-level names, which the code here reads: on Python 3.11 an Enum class
+# attribute costs about 0.6 us to look up, a global a tenth of that, and the phases are
+# compared many times per outer step.
 A_IDLE, A_TAKEOFF, A_HOLD, A_TRACK = AirPhase.IDLE, AirPhase.TAKEOFF, AirPhase.HOLD, AirPhase.TRACK
 A_LAND, A_RTL, A_VEL, A_POSVEL = AirPhase.LAND, AirPhase.RTL, AirPhase.VEL, AirPhase.POSVEL
 A_BRAKE = AirPhase.BRAKE
 # Phases that keep their heading target when another begins (no snap to the current heading).
-_STEERED = (AirPhase.HOLD, AirPhase.TRACK, AirPhase.TAKEOFF, AirPhase.VEL, AirPhase.POSVEL)
+_STEERED = (A_HOLD, A_TRACK, A_TAKEOFF, A_VEL, A_POSVEL)
 
 
 def expired(now: float, until: float) -> bool:
@@ -218,7 +220,7 @@ class AirNav:
         self.s = settings
         self.hover_n = hover_thrust_n
         self.sp = AirSetpoint()
-        self.phase: AirPhase = AirPhase.IDLE
+        self.phase: AirPhase = A_IDLE
         self.track: Track | None = None
         self.hold_point = (0.0, 0.0, 0.0)
         self.yaw = 0.0
@@ -234,7 +236,7 @@ class AirNav:
         self.landed_on_water = False
         self.just_landed = False  # set by update for one call when a landing completes
         self.takeoff_done = False
-        # GUIDED velocity (AirPhase.VEL, AirPhase.POSVEL): NED m/s, flown until ``vel_until``
+        # GUIDED velocity (A_VEL, A_POSVEL): NED m/s, flown until ``vel_until``
         # (s), when the vehicle stops unless a new one came (ArduCopter's GUID_TIMEOUT).
         self.vel = (0.0, 0.0, 0.0)
         self.vel_until = -math.inf
@@ -256,12 +258,12 @@ class AirNav:
 
     def idle(self) -> None:
         self._stop_turning()
-        self.phase = AirPhase.IDLE
+        self.phase = A_IDLE
         self.track = None
 
     def set_landed(self, on_water: bool) -> None:
         self._stop_turning()
-        self.phase = AirPhase.IDLE
+        self.phase = A_IDLE
         self.landed = True
         self.landed_on_water = on_water
         self.track = None
@@ -270,7 +272,7 @@ class AirNav:
         n, e, _ = est.position_ned_m
         alt = est.altitude_m
         self._stop_turning()
-        self.phase = AirPhase.TAKEOFF
+        self.phase = A_TAKEOFF
         self.landed = False
         self.landed_on_water = False
         self.takeoff_done = False
@@ -290,12 +292,12 @@ class AirNav:
     def _reference_now(self, est: Estimate) -> tuple[float, float, float]:
         """Where a new leg starts: the current reference if one is flying, else the stopping
         point."""
-        if self.phase in (AirPhase.TRACK, AirPhase.TAKEOFF) and self.track is not None:
+        if self.phase in (A_TRACK, A_TAKEOFF) and self.track is not None:
             n, e, alt, *_ = self.track.reference()
             return n, e, alt
-        if self.phase == AirPhase.HOLD:
+        if self.phase == A_HOLD:
             return self.hold_point
-        if self.phase == AirPhase.POSVEL:
+        if self.phase == A_POSVEL:
             return self.posvel_point
         return self.stopping_point(est)
 
@@ -307,7 +309,7 @@ class AirNav:
         if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
-        self.phase = AirPhase.HOLD
+        self.phase = A_HOLD
         self.track = None
 
     def brake(self, est: Estimate) -> None:
@@ -320,7 +322,7 @@ class AirNav:
         self.brake_climb0 = -est.velocity_ned_m_s[2]
         self.brake_t = 0.0
         self.yaw = est.euler_rad[2]
-        self.phase = AirPhase.BRAKE
+        self.phase = A_BRAKE
         self.track = None
 
     def goto(self, est: Estimate, n: float, e: float, alt: float) -> None:
@@ -329,7 +331,7 @@ class AirNav:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         self.track = Track(start, (n, e, alt), self.s)
-        self.phase = AirPhase.TRACK
+        self.phase = A_TRACK
 
     def velocity(self, est: Estimate, vel_ned: tuple[float, float, float], until: float) -> None:
         """GUIDED: fly ``vel_ned`` (NED m/s) until ``until`` (s), then stop and hold."""
@@ -339,7 +341,7 @@ class AirNav:
         self.vel = vel_ned
         self.vel_until = until
         self.track = None
-        self.phase = AirPhase.VEL
+        self.phase = A_VEL
 
     def posvel(self, est: Estimate, point: tuple[float, float, float],
                vel_ned: tuple[float, float, float], until: float) -> None:
@@ -353,7 +355,7 @@ class AirNav:
         self.vel = vel_ned
         self.vel_until = until
         self.track = None
-        self.phase = AirPhase.POSVEL
+        self.phase = A_POSVEL
 
     def set_yaw(self, yaw: float) -> None:
         """GUIDED: turn to ``yaw`` (rad from north, + clockwise), at the heading loop's rate."""
@@ -369,7 +371,7 @@ class AirNav:
         if self.landed:
             self.idle()
             return
-        if self.phase not in (*_STEERED, AirPhase.RTL):
+        if self.phase not in (*_STEERED, A_RTL):
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         n, e, _ = est.position_ned_m
@@ -383,7 +385,7 @@ class AirNav:
             self.track = None
             self.land_descending = True
         self.land_point = point
-        self.phase = AirPhase.LAND
+        self.phase = A_LAND
         self._contact_since = None
         self._descent = -est.velocity_ned_m_s[2]
 
@@ -398,7 +400,7 @@ class AirNav:
             self.yaw = est.euler_rad[2]
         self._stop_turning()
         start = self._reference_now(est)
-        self.phase = AirPhase.RTL
+        self.phase = A_RTL
         if self.rtl_alt > alt + 0.5:
             self.rtl_stage = RtlStage.CLIMB
             self.track = Track(start, (start[0], start[1], self.rtl_alt), self.s)
@@ -410,19 +412,19 @@ class AirNav:
     # -- status -----------------------------------------------------------------------------
     @property
     def taking_off(self) -> bool:
-        return self.phase == AirPhase.TAKEOFF
+        return self.phase == A_TAKEOFF
 
     @property
     def landing(self) -> bool:
-        return (self.phase == AirPhase.LAND and self.land_descending) or \
-            (self.phase == AirPhase.RTL and self.rtl_stage == RtlStage.LAND)
+        return (self.phase == A_LAND and self.land_descending) or \
+            (self.phase == A_RTL and self.rtl_stage == RtlStage.LAND)
 
     def arrived(self, est: Estimate, radius_m: float) -> bool:
         """The leg's reference is at its end and the vehicle within ``radius_m`` of it (and
         WP_ALT_TOL_M of its height)."""
-        if self.phase == AirPhase.HOLD:
+        if self.phase == A_HOLD:
             n, e, alt = self.hold_point
-        elif self.phase == AirPhase.TRACK and self.track is not None and self.track.done:
+        elif self.phase == A_TRACK and self.track is not None and self.track.done:
             n, e, alt = self.track.end
         else:
             return False
@@ -444,35 +446,35 @@ class AirNav:
         self._turn(dt, now)
         sp.yaw = self.yaw
         phase = self.phase
-        if phase == AirPhase.IDLE:
+        if phase == A_IDLE:
             return
-        if phase in (AirPhase.VEL, AirPhase.POSVEL) and expired(now, self.vel_until):
+        if phase in (A_VEL, A_POSVEL) and expired(now, self.vel_until):
             # No new velocity in time: stop (ArduCopter's GUID_TIMEOUT), where the moving
             # point had got to or at the stopping point.
-            self.hold(est, self.posvel_point if phase == AirPhase.POSVEL else None)
+            self.hold(est, self.posvel_point if phase == A_POSVEL else None)
             phase = self.phase
-        if phase == AirPhase.TAKEOFF:
+        if phase == A_TAKEOFF:
             self._follow(est, dt)
             if est.altitude_m < self.takeoff_start_alt + TAKEOFF_RELAX_M:
                 sp.relax = True
             if est.altitude_m >= self.takeoff_target - TAKEOFF_DONE_M:
                 self.takeoff_done = True
-                self.phase = AirPhase.HOLD
+                self.phase = A_HOLD
                 self.track = None
             return
-        if phase == AirPhase.HOLD:
+        if phase == A_HOLD:
             sp.n, sp.e, sp.alt = self.hold_point
             sp.vn = sp.ve = sp.climb = 0.0
             return
-        if phase == AirPhase.TRACK:
+        if phase == A_TRACK:
             self._follow(est, dt)
             return
-        if phase in (AirPhase.VEL, AirPhase.POSVEL):
-            self._fly_velocity(est, dt, phase == AirPhase.POSVEL)
-        if phase == AirPhase.BRAKE:
+        if phase in (A_VEL, A_POSVEL):
+            self._fly_velocity(est, dt, phase == A_POSVEL)
+        if phase == A_BRAKE:
             self._brake(est, dt)
             return
-        if phase == AirPhase.RTL:
+        if phase == A_RTL:
             self._follow(est, dt)
             if self.rtl_stage == RtlStage.CLIMB and self.track is not None and self.track.done:
                 start = self.track.end
@@ -489,7 +491,7 @@ class AirNav:
             if self.rtl_stage == RtlStage.LAND:
                 self._descend(est, dt, now, thrust_n)
             return
-        if phase == AirPhase.LAND:
+        if phase == A_LAND:
             if not self.land_descending:
                 self._follow(est, dt)
                 if self.track is not None and self.track.done:
@@ -511,7 +513,7 @@ class AirNav:
                 self.yaw = wrap_pi(self.yaw + self._yaw_rate * dt)
 
     def _fly_velocity(self, est: Estimate, dt: float, with_point: bool) -> None:
-        """AirPhase.VEL: the velocity alone (velocity and climb-rate loops); AirPhase.POSVEL:
+        """A_VEL: the velocity alone (velocity and climb-rate loops); A_POSVEL:
         the moving point with the velocity as feed-forward. The speed limits are raised to what was
         asked (it was checked against the vehicle's limits), so it is flown, not capped."""
         sp = self.sp
@@ -530,7 +532,7 @@ class AirNav:
     def _brake(self, est: Estimate, dt: float) -> None:
         """The stop: horizontal velocity reference zero (the velocity loop alone, so nothing
         pulls the vehicle back to a point it overran), the altitude on its stopping
-        reference; at rest, AirPhase.HOLD where it is."""
+        reference; at rest, A_HOLD where it is."""
         sp = self.sp
         self.brake_t += dt
         rise, climb = braking(self.brake_climb0, BRAKE_DECEL_Z_M_S2, self.brake_t)
@@ -544,7 +546,7 @@ class AirNav:
                              self.brake_t > BRAKE_SETTLE_S):
             n, e, _ = est.position_ned_m
             self.hold_point = (n, e, sp.alt)
-            self.phase = AirPhase.HOLD
+            self.phase = A_HOLD
             sp.h_mode, sp.n, sp.e = H_POS, n, e
 
     def _follow(self, est: Estimate, dt: float) -> None:
@@ -616,13 +618,13 @@ class WaterNav:
 
     ``surface_depth_m``: None for a vehicle that floats in its liquid ("at the surface" =
     heave thruster off); else the depth the depth PID holds instead of floating
-    (WaterPhase.FLOAT and every depth-0 target)."""
+    (W_FLOAT and every depth-0 target)."""
 
     def __init__(self, settings: NavSettings) -> None:
         self.s = settings
         self.sp = WaterSetpoint()
         self.surface_depth_m: float | None = None
-        self.phase: WaterPhase = WaterPhase.FLOAT
+        self.phase: WaterPhase = W_FLOAT
         self.target = (0.0, 0.0, 0.0)  # north, east, depth (m, + down)
         self.radius = 1.0
         self.given_speed: float | None = None  # a leg's own surge speed; None: AQUA_SPEED
@@ -638,10 +640,10 @@ class WaterNav:
         return self.s.aqua_speed if self.given_speed is None else self.given_speed
 
     def float_(self) -> None:
-        self.phase = WaterPhase.FLOAT
+        self.phase = W_FLOAT
 
     def _start(self, est: Estimate) -> None:
-        if self.phase in (WaterPhase.FLOAT, WaterPhase.PILOT):
+        if self.phase in (W_FLOAT, W_PILOT):
             self.depth_cmd = max(est.depth_m, 0.0)
             self.heading = est.euler_rad[2]
             self._stopped = True
@@ -652,12 +654,12 @@ class WaterNav:
         # The leg's line starts at the previous target, as ArduPilot's legs do (so a drift
         # before the leg is steered out of, not carried along it), else here.
         self.leg_start = (self.target[0], self.target[1]) if self.phase in (
-            WaterPhase.GOTO, WaterPhase.HOLD) else (pn, pe)
+            W_GOTO, W_HOLD) else (pn, pe)
         self._start(est)
         self.target = (n, e, max(depth, 0.0))
         self.radius = radius
         self.given_speed = speed
-        self.phase = WaterPhase.GOTO
+        self.phase = W_GOTO
         pn, pe, _ = est.position_ned_m
         self._stopped = math.hypot(n - pn, e - pe) < STOP_RADIUS_M
 
@@ -666,14 +668,14 @@ class WaterNav:
         if point is None:
             n, e, _ = est.position_ned_m
             depth = est.depth_m if est.depth_m > SURFACE_HOLD_DEPTH_M else 0.0
-            if self.phase in (WaterPhase.GOTO, WaterPhase.HOLD):
-                depth = self.target[2] if self.phase == WaterPhase.HOLD else \
+            if self.phase in (W_GOTO, W_HOLD):
+                depth = self.target[2] if self.phase == W_HOLD else \
                     max(self.depth_cmd, 0.0)
             point = (n, e, depth)
         self.target = (point[0], point[1], max(point[2], 0.0))
         self.given_speed = None
         self.radius = 1.0
-        self.phase = WaterPhase.HOLD
+        self.phase = W_HOLD
         self._stopped = True
 
     def face(self, heading: float) -> None:
@@ -685,11 +687,11 @@ class WaterNav:
         self._start(est)
         n, e, _ = est.position_ned_m
         self.target = (n, e, 0.0)
-        self.phase = WaterPhase.SURFACE
+        self.phase = W_SURFACE
 
     def pilot(self, est: Estimate) -> None:
         self._start(est)
-        self.phase = WaterPhase.PILOT
+        self.phase = W_PILOT
 
     def arrived(self, est: Estimate, radius_m: float, depth_tol_m: float) -> bool:
         n, e, depth = self.target
@@ -703,10 +705,10 @@ class WaterNav:
     def update(self, est: Estimate, dt: float) -> None:
         sp, s = self.sp, self.s
         phase = self.phase
-        if phase == WaterPhase.PILOT:
+        if phase == W_PILOT:
             return
         hold = self.surface_depth_m
-        if phase == WaterPhase.FLOAT:
+        if phase == W_FLOAT:
             sp.hd_mode, sp.s_mode = HD_MOMENT, S_FORCE
             sp.yaw_nm = sp.surge_n = 0.0
             if hold is None:
@@ -728,14 +730,14 @@ class WaterNav:
             sp.d_mode, sp.depth = D_DEPTH, d
         # horizontal
         sp.hd_mode = HD_HEADING
-        if phase == WaterPhase.SURFACE:
+        if phase == W_SURFACE:
             sp.s_mode, sp.speed = S_SPEED, 0.0
             sp.heading = self.heading
             return
         n, e, _ = self.target
         pn, pe, _ = est.position_ned_m
         dist = math.hypot(n - pn, e - pe)
-        go_radius = max(self.radius, 1.0) if phase == WaterPhase.HOLD else STOP_RADIUS_M
+        go_radius = max(self.radius, 1.0) if phase == W_HOLD else STOP_RADIUS_M
         if self._stopped and dist > go_radius:
             self._stopped = False
         elif not self._stopped and dist < STOP_RADIUS_M:
@@ -746,7 +748,7 @@ class WaterNav:
             sp.heading = self.heading
             return
         an, ae = n, e
-        if phase == WaterPhase.GOTO and dist > LOOKAHEAD_M:
+        if phase == W_GOTO and dist > LOOKAHEAD_M:
             # line of sight: steer for a point LOOKAHEAD_M ahead of the projection on the leg
             # (no sway thruster: this is how a cross-track error is taken out, which in a
             # 1.5 m pipe matters)

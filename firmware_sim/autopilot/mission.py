@@ -39,7 +39,7 @@ from typing import Protocol
 
 from firmware_sim.autopilot import events as ev
 from firmware_sim.autopilot.control import wrap_pi
-from firmware_sim.autopilot.guidance import AirPhase
+from firmware_sim.autopilot.guidance import A_HOLD
 from firmware_sim.autopilot.medium import Medium
 from firmware_sim.autopilot.modes import WATER
 from protocols.base import mavlink
@@ -639,7 +639,7 @@ class MissionExecutor:
         if air.landed:
             raise self._cannot(item, "needs takeoff first")
         if n is None:
-            held = air.phase == AirPhase.HOLD
+            held = air.phase == A_HOLD
             n, e = (air.hold_point[0], air.hold_point[1]) if held else (pn, pe)
         if cmd in (NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_LOITER_TURNS) and alt == 0.0:
             alt = est.altitude_m
@@ -712,7 +712,7 @@ class MissionExecutor:
             return air.landed
         if cmd == NAV_TAKEOFF:
             if self._point is None:
-                return not air.landed and air.phase == AirPhase.HOLD
+                return not air.landed and air.phase == A_HOLD
             return air.arrived(est, 1.0)
         if self._arrived_at is None:
             if not air.arrived(est, self._radius):

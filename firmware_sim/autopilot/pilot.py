@@ -200,7 +200,7 @@ class Pilot:
         x, _y, z, r = self.values(now)
         water = ap.water
         sp = water.sp
-        if water.phase != guidance.WaterPhase.PILOT:
+        if water.phase != guidance.W_PILOT:
             water.pilot(est)
         if ap.mode == Mode.AQUA_MANUAL:
             sp.d_mode, sp.s_mode = D_FORCE, S_FORCE
