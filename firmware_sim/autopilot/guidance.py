@@ -34,6 +34,8 @@ dead-reckoned (docs/design.md, Units and frames), so "arrived" is in the estimat
 from __future__ import annotations
 
 import math
+from enum import StrEnum
+from typing import TYPE_CHECKING
 
 from firmware_sim.autopilot.control import (
     D_DEPTH,
@@ -50,6 +52,9 @@ from firmware_sim.autopilot.control import (
     WaterSetpoint,
     wrap_pi,
 )
+
+if TYPE_CHECKING:
+    from firmware_sim.estimation.estimator import Estimate
 
 LEASH_H_M = 3.0
 LEASH_V_M = 1.0
@@ -159,15 +164,36 @@ class Track:
                 v * d[2])
 
 
-# Air phases
-A_IDLE = "idle"  # landed (ground or water), motors off
-A_TAKEOFF = "takeoff"
-A_HOLD = "hold"
-A_TRACK = "track"
-A_LAND = "land"  # approach (if far) then descend
-A_RTL = "rtl"
-A_VEL = "velocity"  # GUIDED: fly a velocity (SET_POSITION_TARGET_*, velocity only)
-A_POSVEL = "posvel"  # GUIDED: a position that moves at a velocity (both given)
+class AirPhase(StrEnum):
+    """What ``AirNav`` is flying. A StrEnum: each compares equal to its value ("hold"), which
+    logs and scripts read."""
+
+    IDLE = "idle"  # landed (ground or water), motors off
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    TRACK = "track"
+    LAND = "land"  # approach (if far) then descend
+    RTL = "rtl"  # RtlStage says where in the return it is
+    VEL = "velocity"  # GUIDED: fly a velocity (SET_POSITION_TARGET_*, velocity only)
+    POSVEL = "posvel"  # GUIDED: a position that moves at a velocity (both given)
+    BRAKE = "brake"  # stopping (then HOLD where it stopped)
+
+
+class RtlStage(StrEnum):
+    """The stages of ``AirPhase.RTL``: climb to the return height, fly home, land there."""
+
+    NONE = ""  # not returning
+    CLIMB = "climb"
+    RETURN = "return"
+    LAND = "land"
+
+
+# The phases as module-level names, which the code here reads: on Python 3.11 an Enum class
+# attribute costs about 0.6 us to look up, a global a tenth of that, and the phases are
+# compared many times per outer step.
+A_IDLE, A_TAKEOFF, A_HOLD, A_TRACK = AirPhase.IDLE, AirPhase.TAKEOFF, AirPhase.HOLD, AirPhase.TRACK
+A_LAND, A_RTL, A_VEL, A_POSVEL = AirPhase.LAND, AirPhase.RTL, AirPhase.VEL, AirPhase.POSVEL
+A_BRAKE = AirPhase.BRAKE
 # Phases that keep their heading target when another begins (no snap to the current heading).
 _STEERED = (A_HOLD, A_TRACK, A_TAKEOFF, A_VEL, A_POSVEL)
 
@@ -175,7 +201,6 @@ _STEERED = (A_HOLD, A_TRACK, A_TAKEOFF, A_VEL, A_POSVEL)
 def expired(now: float, until: float) -> bool:
     """A guided velocity or turn rate given until ``until`` (s) has run out at ``now``."""
     return now >= until
-A_BRAKE = "brake"  # stopping (then A_HOLD where it stopped)
 
 
 def braking(v0: float, decel: float, t: float) -> tuple[float, float]:
@@ -195,7 +220,7 @@ class AirNav:
         self.s = settings
         self.hover_n = hover_thrust_n
         self.sp = AirSetpoint()
-        self.phase = A_IDLE
+        self.phase: AirPhase = A_IDLE
         self.track: Track | None = None
         self.hold_point = (0.0, 0.0, 0.0)
         self.yaw = 0.0
@@ -203,7 +228,7 @@ class AirNav:
         self.takeoff_target = 0.0
         self.land_point: tuple[float, float] | None = None
         self.land_descending = False
-        self.rtl_stage = ""
+        self.rtl_stage: RtlStage = RtlStage.NONE
         self.rtl_home = (0.0, 0.0)
         self.rtl_alt = 0.0
         self._contact_since: float | None = None
@@ -211,8 +236,8 @@ class AirNav:
         self.landed_on_water = False
         self.just_landed = False  # set by update for one call when a landing completes
         self.takeoff_done = False
-        # GUIDED velocity (A_VEL, A_POSVEL): NED m/s, flown until ``vel_until`` (s), when the
-        # vehicle stops unless a new one came (ArduCopter's GUID_TIMEOUT).
+        # GUIDED velocity (A_VEL, A_POSVEL): NED m/s, flown until ``vel_until``
+        # (s), when the vehicle stops unless a new one came (ArduCopter's GUID_TIMEOUT).
         self.vel = (0.0, 0.0, 0.0)
         self.vel_until = -math.inf
         self.posvel_point = (0.0, 0.0, 0.0)
@@ -243,7 +268,7 @@ class AirNav:
         self.landed_on_water = on_water
         self.track = None
 
-    def takeoff(self, est, alt_target: float) -> None:
+    def takeoff(self, est: Estimate, alt_target: float) -> None:
         n, e, _ = est.position_ned_m
         alt = est.altitude_m
         self._stop_turning()
@@ -257,14 +282,14 @@ class AirNav:
         self.track = Track((n, e, alt), (n, e, alt_target), self.s)
         self.hold_point = (n, e, alt_target)
 
-    def stopping_point(self, est) -> tuple[float, float, float]:
+    def stopping_point(self, est: Estimate) -> tuple[float, float, float]:
         n, e, _ = est.position_ned_m
         vn, ve, vd = est.velocity_ned_m_s
         a = max(self.s.accel, 0.5)
         return (n + vn * abs(vn) / (2 * a), e + ve * abs(ve) / (2 * a),
                 est.altitude_m - vd * abs(vd) / (2 * a))
 
-    def _reference_now(self, est) -> tuple[float, float, float]:
+    def _reference_now(self, est: Estimate) -> tuple[float, float, float]:
         """Where a new leg starts: the current reference if one is flying, else the stopping
         point."""
         if self.phase in (A_TRACK, A_TAKEOFF) and self.track is not None:
@@ -276,7 +301,7 @@ class AirNav:
             return self.posvel_point
         return self.stopping_point(est)
 
-    def hold(self, est, point: tuple[float, float, float] | None = None) -> None:
+    def hold(self, est: Estimate, point: tuple[float, float, float] | None = None) -> None:
         if self.landed:
             self.idle()
             return
@@ -287,7 +312,7 @@ class AirNav:
         self.phase = A_HOLD
         self.track = None
 
-    def brake(self, est) -> None:
+    def brake(self, est: Estimate) -> None:
         """Stop as hard as the tilt limit allows, heading held, then hold where it stopped
         (BRAKE); landed: motors off."""
         if self.landed:
@@ -300,7 +325,7 @@ class AirNav:
         self.phase = A_BRAKE
         self.track = None
 
-    def goto(self, est, n: float, e: float, alt: float) -> None:
+    def goto(self, est: Estimate, n: float, e: float, alt: float) -> None:
         start = self._reference_now(est)
         if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
@@ -308,7 +333,7 @@ class AirNav:
         self.track = Track(start, (n, e, alt), self.s)
         self.phase = A_TRACK
 
-    def velocity(self, est, vel_ned: tuple[float, float, float], until: float) -> None:
+    def velocity(self, est: Estimate, vel_ned: tuple[float, float, float], until: float) -> None:
         """GUIDED: fly ``vel_ned`` (NED m/s) until ``until`` (s), then stop and hold."""
         if self.phase not in _STEERED:
             self.yaw = est.euler_rad[2]
@@ -318,8 +343,8 @@ class AirNav:
         self.track = None
         self.phase = A_VEL
 
-    def posvel(self, est, point: tuple[float, float, float], vel_ned: tuple[float, float, float],
-               until: float) -> None:
+    def posvel(self, est: Estimate, point: tuple[float, float, float],
+               vel_ned: tuple[float, float, float], until: float) -> None:
         """GUIDED: a position (north, east m; altitude above home m) that moves at ``vel_ned``
         (NED m/s), the velocity being the controller's feed-forward (ArduCopter's posvel
         target), until ``until`` (s); then it holds where the point got to."""
@@ -342,7 +367,7 @@ class AirNav:
         (after ``set_yaw``: from that yaw, ArduCopter's angle-and-rate) until ``until`` (s)."""
         self._yaw_rate, self._yaw_rate_until = rate, until
 
-    def land(self, est, point: tuple[float, float] | None = None) -> None:
+    def land(self, est: Estimate, point: tuple[float, float] | None = None) -> None:
         if self.landed:
             self.idle()
             return
@@ -364,7 +389,7 @@ class AirNav:
         self._contact_since = None
         self._descent = -est.velocity_ned_m_s[2]
 
-    def rtl(self, est, home: tuple[float, float], rtl_alt: float) -> None:
+    def rtl(self, est: Estimate, home: tuple[float, float], rtl_alt: float) -> None:
         if self.landed:
             self.idle()
             return
@@ -377,10 +402,10 @@ class AirNav:
         start = self._reference_now(est)
         self.phase = A_RTL
         if self.rtl_alt > alt + 0.5:
-            self.rtl_stage = "climb"
+            self.rtl_stage = RtlStage.CLIMB
             self.track = Track(start, (start[0], start[1], self.rtl_alt), self.s)
         else:
-            self.rtl_stage = "return"
+            self.rtl_stage = RtlStage.RETURN
             self.track = Track(start, (home[0], home[1], max(start[2], self.rtl_alt - 0.5)),
                                self.s)
 
@@ -392,9 +417,9 @@ class AirNav:
     @property
     def landing(self) -> bool:
         return (self.phase == A_LAND and self.land_descending) or \
-            (self.phase == A_RTL and self.rtl_stage == "land")
+            (self.phase == A_RTL and self.rtl_stage == RtlStage.LAND)
 
-    def arrived(self, est, radius_m: float) -> bool:
+    def arrived(self, est: Estimate, radius_m: float) -> bool:
         """The leg's reference is at its end and the vehicle within ``radius_m`` of it (and
         WP_ALT_TOL_M of its height)."""
         if self.phase == A_HOLD:
@@ -408,7 +433,7 @@ class AirNav:
             WP_ALT_TOL_M
 
     # -- the tick ---------------------------------------------------------------------------
-    def update(self, est, dt: float, now: float, thrust_n: float) -> None:
+    def update(self, est: Estimate, dt: float, now: float, thrust_n: float) -> None:
         sp = self.sp
         s = self.s
         self.just_landed = False
@@ -451,19 +476,19 @@ class AirNav:
             return
         if phase == A_RTL:
             self._follow(est, dt)
-            if self.rtl_stage == "climb" and self.track is not None and self.track.done:
+            if self.rtl_stage == RtlStage.CLIMB and self.track is not None and self.track.done:
                 start = self.track.end
-                self.rtl_stage = "return"
+                self.rtl_stage = RtlStage.RETURN
                 self.track = Track(start, (self.rtl_home[0], self.rtl_home[1], start[2]), s)
-            elif self.rtl_stage == "return" and self.track is not None and self.track.done:
+            elif self.rtl_stage == RtlStage.RETURN and self.track is not None and self.track.done:
                 n, e, _ = est.position_ned_m
                 if math.hypot(self.rtl_home[0] - n, self.rtl_home[1] - e) < 2.0:
-                    self.rtl_stage = "land"
+                    self.rtl_stage = RtlStage.LAND
                     self.land_point = self.rtl_home
                     self.track = None
                     self._contact_since = None
                     self._descent = -est.velocity_ned_m_s[2]
-            if self.rtl_stage == "land":
+            if self.rtl_stage == RtlStage.LAND:
                 self._descend(est, dt, now, thrust_n)
             return
         if phase == A_LAND:
@@ -487,9 +512,9 @@ class AirNav:
             else:
                 self.yaw = wrap_pi(self.yaw + self._yaw_rate * dt)
 
-    def _fly_velocity(self, est, dt: float, with_point: bool) -> None:
-        """A_VEL: the velocity alone (velocity and climb-rate loops); A_POSVEL: the moving
-        point with the velocity as feed-forward. The speed limits are raised to what was
+    def _fly_velocity(self, est: Estimate, dt: float, with_point: bool) -> None:
+        """A_VEL: the velocity alone (velocity and climb-rate loops); A_POSVEL:
+        the moving point with the velocity as feed-forward. The speed limits are raised to what was
         asked (it was checked against the vehicle's limits), so it is flown, not capped."""
         sp = self.sp
         vn, ve, vd = self.vel
@@ -504,7 +529,7 @@ class AirNav:
         n, e, alt = n + vn * dt, e + ve * dt, alt - vd * dt
         self.posvel_point = (n, e, alt)
         sp.n, sp.e, sp.alt = n, e, alt
-    def _brake(self, est, dt: float) -> None:
+    def _brake(self, est: Estimate, dt: float) -> None:
         """The stop: horizontal velocity reference zero (the velocity loop alone, so nothing
         pulls the vehicle back to a point it overran), the altitude on its stopping
         reference; at rest, A_HOLD where it is."""
@@ -524,7 +549,7 @@ class AirNav:
             self.phase = A_HOLD
             sp.h_mode, sp.n, sp.e = H_POS, n, e
 
-    def _follow(self, est, dt: float) -> None:
+    def _follow(self, est: Estimate, dt: float) -> None:
         sp = self.sp
         tr = self.track
         if tr is None:
@@ -536,7 +561,7 @@ class AirNav:
         tr.step(dt, leashed)
         sp.n, sp.e, sp.alt, sp.vn, sp.ve, sp.climb = tr.reference()
 
-    def _descend(self, est, dt: float, now: float, thrust_n: float) -> None:
+    def _descend(self, est: Estimate, dt: float, now: float, thrust_n: float) -> None:
         sp, s = self.sp, self.s
         lp = self.land_point
         if lp is not None:
@@ -564,12 +589,18 @@ class AirNav:
             self._contact_since = None
 
 
-# Water phases
-W_FLOAT = "float"  # thrusters off
-W_HOLD = "hold"
-W_GOTO = "goto"
-W_SURFACE = "surface"
-W_PILOT = "pilot"  # AQUA_DEPTH_HOLD / AQUA_MANUAL: set by the autopilot from the sticks
+class WaterPhase(StrEnum):
+    """What ``WaterNav`` is doing (a StrEnum, as ``AirPhase``)."""
+
+    FLOAT = "float"  # thrusters off (or, where it sinks, the surface held on the heave)
+    HOLD = "hold"
+    GOTO = "goto"
+    SURFACE = "surface"
+    PILOT = "pilot"  # AQUA_DEPTH_HOLD / AQUA_MANUAL: set by the autopilot from the sticks
+
+
+W_FLOAT, W_HOLD, W_GOTO = WaterPhase.FLOAT, WaterPhase.HOLD, WaterPhase.GOTO
+W_SURFACE, W_PILOT = WaterPhase.SURFACE, WaterPhase.PILOT
 
 
 def surface_hold_depth_m(hull_semi_z_m: float, buoyancy_centre_height_m: float) -> float:
@@ -586,14 +617,14 @@ class WaterNav:
     """The aquatic phases (module docstring). ``update`` fills ``sp`` for the controller.
 
     ``surface_depth_m``: None for a vehicle that floats in its liquid ("at the surface" =
-    heave thruster off); else the depth the depth PID holds instead of floating (W_FLOAT and
-    every depth-0 target)."""
+    heave thruster off); else the depth the depth PID holds instead of floating
+    (W_FLOAT and every depth-0 target)."""
 
     def __init__(self, settings: NavSettings) -> None:
         self.s = settings
         self.sp = WaterSetpoint()
         self.surface_depth_m: float | None = None
-        self.phase = W_FLOAT
+        self.phase: WaterPhase = W_FLOAT
         self.target = (0.0, 0.0, 0.0)  # north, east, depth (m, + down)
         self.radius = 1.0
         self.given_speed: float | None = None  # a leg's own surge speed; None: AQUA_SPEED
@@ -611,13 +642,13 @@ class WaterNav:
     def float_(self) -> None:
         self.phase = W_FLOAT
 
-    def _start(self, est) -> None:
+    def _start(self, est: Estimate) -> None:
         if self.phase in (W_FLOAT, W_PILOT):
             self.depth_cmd = max(est.depth_m, 0.0)
             self.heading = est.euler_rad[2]
             self._stopped = True
 
-    def goto(self, est, n: float, e: float, depth: float, speed: float | None = None,
+    def goto(self, est: Estimate, n: float, e: float, depth: float, speed: float | None = None,
              radius: float = 1.0) -> None:
         pn, pe, _ = est.position_ned_m
         # The leg's line starts at the previous target, as ArduPilot's legs do (so a drift
@@ -632,13 +663,14 @@ class WaterNav:
         pn, pe, _ = est.position_ned_m
         self._stopped = math.hypot(n - pn, e - pe) < STOP_RADIUS_M
 
-    def hold(self, est, point: tuple[float, float, float] | None = None) -> None:
+    def hold(self, est: Estimate, point: tuple[float, float, float] | None = None) -> None:
         self._start(est)
         if point is None:
             n, e, _ = est.position_ned_m
             depth = est.depth_m if est.depth_m > SURFACE_HOLD_DEPTH_M else 0.0
-            if self.phase == W_GOTO or self.phase == W_HOLD:
-                depth = self.target[2] if self.phase == W_HOLD else max(self.depth_cmd, 0.0)
+            if self.phase in (W_GOTO, W_HOLD):
+                depth = self.target[2] if self.phase == W_HOLD else \
+                    max(self.depth_cmd, 0.0)
             point = (n, e, depth)
         self.target = (point[0], point[1], max(point[2], 0.0))
         self.given_speed = None
@@ -651,17 +683,17 @@ class WaterNav:
         no sway thruster)."""
         self.heading = heading
 
-    def surface(self, est) -> None:
+    def surface(self, est: Estimate) -> None:
         self._start(est)
         n, e, _ = est.position_ned_m
         self.target = (n, e, 0.0)
         self.phase = W_SURFACE
 
-    def pilot(self, est) -> None:
+    def pilot(self, est: Estimate) -> None:
         self._start(est)
         self.phase = W_PILOT
 
-    def arrived(self, est, radius_m: float, depth_tol_m: float) -> bool:
+    def arrived(self, est: Estimate, radius_m: float, depth_tol_m: float) -> bool:
         n, e, depth = self.target
         pn, pe, _ = est.position_ned_m
         if math.hypot(n - pn, e - pe) > radius_m:
@@ -670,7 +702,7 @@ class WaterNav:
             return est.depth_m < SURFACE_HOLD_DEPTH_M + depth_tol_m
         return abs(est.depth_m - depth) <= depth_tol_m
 
-    def update(self, est, dt: float) -> None:
+    def update(self, est: Estimate, dt: float) -> None:
         sp, s = self.sp, self.s
         phase = self.phase
         if phase == W_PILOT:
