@@ -49,8 +49,10 @@ def test_fluid_only_where_the_plan_has_water(tmp_path: Path,
 
 def test_resume_after_a_kill_runs_every_trial_once(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    # Two trials, one worker: killed once the first is recorded, so the second is flown
+    # (or being flown) when the kill comes; the resume flies it, and only it.
     out = tmp_path / "c"
-    argv = ["campaign", "smoke", "--trials", "4", "--seed", "3", "--workers", "1",
+    argv = ["campaign", "smoke", "--trials", "2", "--seed", "3", "--workers", "1",
             "--vary", "current_speed_m_s=0:0.2", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "gcs", *argv], env=env, cwd=ROOT,
@@ -68,7 +70,7 @@ def test_resume_after_a_kill_runs_every_trial_once(tmp_path: Path,
         os.killpg(proc.pid, signal.SIGKILL)  # the campaign and its worker, mid-trial
         proc.wait()
     before = read_records(out)
-    assert 1 <= len(before) < 4
+    assert len(before) == 1
     with records.open("ab") as f:  # as if the kill had cut a record's write short
         f.write(b'{"attempt":1,"campaign_seed":3,"trial":')
     # Another seed is another campaign: refused, nothing touched.
@@ -77,7 +79,7 @@ def test_resume_after_a_kill_runs_every_trial_once(tmp_path: Path,
     assert "not the same campaign: the seed (was 3)" in capsys.readouterr().err
     assert main([*argv, "--resume"]) == 0
     lines = [json.loads(x) for x in records.read_text().splitlines()]
-    assert sorted(x["trial"] for x in lines) == [0, 1, 2, 3]  # each exactly once
+    assert sorted(x["trial"] for x in lines) == [0, 1]  # each exactly once
     after = {r.trial: r for r in read_records(out)}
     for r in before:  # what the killed run recorded is kept as it was
         assert after[r.trial] == r

@@ -28,6 +28,17 @@ def two_workers(tmp_path_factory: pytest.TempPathFactory) -> list[TrialRecord]:
     return result.records
 
 
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory: pytest.TempPathFactory) -> list[TrialRecord]:
+    """The same campaign on one worker, which is killed for real (``os._exit``) as it takes
+    trial 1 (the first time only): a fresh worker flies trial 1 again, then trial 2."""
+    out = tmp_path_factory.mktemp("c1") / "campaign"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(DIE_ON_TRIAL_ENV, "1")  # the workers, spawned here, inherit it
+        return run_campaign("smoke", trials=TRIALS, seed=7, vary=VARY, workers=1,
+                            out=out).records
+
+
 def test_parse_vary_errors_are_one_line() -> None:
     for bad, words in [("bogus=1", "unknown key"), ("mass=1.1:0.9", "above its high end"),
                        ("mass=x:1", "not a number"), ("fluid=lava", "unknown fluid"),
@@ -64,9 +75,12 @@ def test_draw_is_a_function_of_seed_and_trial() -> None:
     assert nominal.aerial_pack_factor == nominal.mass_factor == 1.0
 
 
-def test_two_workers_match_one(two_workers: list[TrialRecord], tmp_path: Path) -> None:
-    one = run_campaign("smoke", trials=TRIALS, seed=7, vary=VARY, workers=1,
-                       out=tmp_path / "c1").records
+# Its set-up flies both campaigns (six flights, two at a time, and a worker's restart): about
+# 40 s on an idle 2-core machine, more beside the rest of make test, past the 120 s per test.
+@pytest.mark.timeout(300)
+def test_two_workers_match_one(two_workers: list[TrialRecord],
+                               one_worker: list[TrialRecord]) -> None:
+    one = one_worker
     assert [r.deterministic_part() for r in one] == [r.deterministic_part() for r in two_workers]
     assert [r.trial for r in one] == list(range(TRIALS))
     assert all(r.outcome == "success" for r in one), [r.reason for r in one]
@@ -75,23 +89,25 @@ def test_two_workers_match_one(two_workers: list[TrialRecord], tmp_path: Path) -
         assert r.sim_s and all(s is not None and s > 0 for s in r.phase_sim_s)
         assert set(r.energy_used_mah) == set(r.energy_margin_mah) == {"aerial", "aquatic"}
         assert all(v is not None for v in r.min_link_margin_db.values())
-        assert set(r.dark_s) == {"2g4", "40m"} and r.attempt == 1 and r.wall_s > 0
+        assert set(r.dark_s) == {"2g4", "40m"} and r.wall_s > 0
+    assert [r.attempt for r in two_workers] == [1] * TRIALS
 
 
 def test_a_dead_worker_loses_only_its_trial(two_workers: list[TrialRecord],
+                                            one_worker: list[TrialRecord],
                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    # one_worker's worker died as it took trial 1: that trial alone was flown again, by a
+    # fresh worker, and came out as the undisturbed campaign's; trials 0 and 2 flew once.
+    assert [r.trial for r in one_worker] == list(range(TRIALS))
+    assert [r.attempt for r in one_worker] == [1, 2, 1]
+    assert one_worker[1].outcome == "success", one_worker[1].reason
+    assert one_worker[1].deterministic_part() == two_workers[1].deterministic_part()
     spec = parse_vary(VARY)
     import missions
     plan = str(missions.resolve_plan("smoke").resolve())
-    tasks = [TrialTask(plan, 7, i, spec) for i in range(2)]
-    monkeypatch.setenv(DIE_ON_TRIAL_ENV, "1")  # the worker of trial 1 dies, first time only
-    got: list[TrialRecord] = []
-    LocalEngine(workers=1).run(tasks[1:], got.append)
-    assert len(got) == 1 and got[0].trial == 1 and got[0].attempt == 2
-    assert got[0].deterministic_part() == two_workers[1].deterministic_part()
     monkeypatch.setenv(DIE_ON_TRIAL_ENV, "0:always")  # dies on both attempts
     twice: list[TrialRecord] = []
-    LocalEngine(workers=1).run(tasks[:1], twice.append)
+    LocalEngine(workers=1).run([TrialTask(plan, 7, 0, spec)], twice.append)
     assert len(twice) == 1 and twice[0].outcome == "infrastructure"
     assert "died on each of 2 attempts" in (twice[0].reason or "")
     assert twice[0].conditions == two_workers[0].conditions

@@ -32,9 +32,9 @@ from gcs.campaign.trial import DIE_ON_TRIAL_ENV, TrialTask
 
 VARY = ["current_speed_m_s=0:0.3", "current_dir_deg=0:360", "aerial_pack=0.9:1.0",
         "mass=0.98:1.02", "faults_per_min=0:2"]
-TRIALS = 4
+TRIALS = 3
 SEED = 11
-DIES_ONCE = 2  # the trial whose first Ray worker dies
+DIES_ONCE = 1  # the trial whose first Ray worker dies (0 and 2 fly once)
 # Nothing leaves the machine: Ray on loopback only (gcs.campaign.ray_engine), no usage stats.
 QUIET_RAY = {LOOPBACK_ENV: "0", "RAY_USAGE_STATS_ENABLED": "0"}
 # The module's set-up flies the local campaign and starts the head (about 20 s on an idle

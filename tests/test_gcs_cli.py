@@ -1,18 +1,26 @@
 """``amphib-gcs`` upload, download, status and check against a real SITL; the ground
-station's state on zenoh; two vehicles flown at once."""
+station's state on zenoh; two vehicles flown at once. ``main(argv)`` in this process (as the
+entry point calls it) for the short commands, the real command for ``fly``."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import io
 import json
+import logging
 import subprocess
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
+
+import pytest
 
 import missions
 from firmware_sim.testing import SitlProcess
 from gcs import GroundStation, fly
+from gcs.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
@@ -21,6 +29,25 @@ SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
 def _gcs(*args: str, timeout: float = 90) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "gcs", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=ROOT)
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """``main`` sets the root logger up (once per program, as every command line does): put
+    it back for the tests after."""
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    yield
+    root.handlers[:], root.level = saved
+
+
+def _main(*args: str) -> subprocess.CompletedProcess[str]:
+    """``amphib-gcs ARGS`` in this process: its exit code and what it wrote on each stream."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(["amphib-gcs", *args], code, out.getvalue(),
+                                       err.getvalue())
 
 
 def _connect(sitl: SitlProcess, names: tuple[str, ...] = ("wired",)) -> list[str]:
@@ -32,37 +59,37 @@ def _connect(sitl: SitlProcess, names: tuple[str, ...] = ("wired",)) -> list[str
 
 def test_upload_download_and_status(tmp_path: Path) -> None:
     with SitlProcess(tmp_path / "state", speedup=4, zenoh=False) as sitl:
-        up = _gcs("upload", str(SMOKE), "--phase", "1", *_connect(sitl, ("2g4",)))
+        up = _main("upload", str(SMOKE), "--phase", "1", *_connect(sitl, ("2g4",)))
         assert up.returncode == 0, up.stderr
         assert "uploaded 4 items to vehicle 1 and verified them" in up.stdout
         wpl = tmp_path / "held.waypoints"
-        down = _gcs("download", str(wpl), *_connect(sitl, ("40m",)))
+        down = _main("download", str(wpl), *_connect(sitl, ("40m",)))
         assert down.returncode == 0, down.stderr
         held = missions.mission_items(wpl)
         assert held == missions.to_missions(missions.load(SMOKE))[1].items
         # The .plan written by download goes back up as it came.
         qgc = tmp_path / "held.plan"
-        assert _gcs("download", str(qgc), *_connect(sitl)).returncode == 0
-        assert _gcs("upload", str(qgc), *_connect(sitl)).returncode == 0
-        status = _gcs("status", "--json", "--listen", "1", *_connect(sitl, ("wired", "2g4")))
+        assert _main("download", str(qgc), *_connect(sitl)).returncode == 0
+        assert _main("upload", str(qgc), *_connect(sitl)).returncode == 0
+        status = _main("status", "--json", "--listen", "1", *_connect(sitl, ("wired", "2g4")))
         assert status.returncode == 0, status.stderr
         data = json.loads(status.stdout)
         assert data["vehicle"]["sysid"] == 1 and data["vehicle"]["medium"] == "GROUND"
         assert data["links"]["wired"]["up"] and data["links"]["2g4"]["up"]
-        text = _gcs("status", "--listen", "0.5", *_connect(sitl))
+        text = _main("status", "--listen", "0.5", *_connect(sitl))
         assert text.returncode == 0 and "vehicle 1: STABILIZE, disarmed, GROUND" in text.stdout
 
 
 def test_check_predicts_the_links_without_a_vehicle() -> None:
-    done = _gcs("check", str(ROOT / "missions" / "plans" / "bridge_inspection.toml"), "--json")
+    done = _main("check", str(ROOT / "missions" / "plans" / "bridge_inspection.toml"), "--json")
     assert done.returncode == 0, done.stderr
     data = json.loads(done.stdout)
     assert [p["medium"] for p in data["phases"]] == ["aerial", "aquatic", "aerial"]
     dark = [d for d in data["dark_periods"] if d["band"] == "2g4"]
     assert dark and all(d["duration_s"] > 0 for d in dark)
-    text = _gcs("check", str(SMOKE))
+    text = _main("check", str(SMOKE))
     assert text.returncode == 0 and "2g4" in text.stdout
-    missing = _gcs("check", "nope.toml")
+    missing = _main("check", "nope.toml")
     assert missing.returncode != 0 and "nope.toml" in missing.stderr
     assert "Traceback" not in missing.stderr
 

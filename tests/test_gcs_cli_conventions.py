@@ -4,9 +4,13 @@ and ``fly --json`` as JSON lines streamed while it flies, the summary last."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import logging
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,6 +25,16 @@ SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
 def _gcs(*args: str, cwd: Path = ROOT, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "gcs", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=cwd)
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """``main`` sets the root logger up (once per program, as every command line does): put
+    it back for the tests after."""
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    yield
+    root.handlers[:], root.level = saved
 
 
 def _nobody() -> list[str]:
@@ -104,16 +118,38 @@ def test_version_and_help() -> None:
     assert "-v, --verbose" in helped.stdout and "-q, --quiet" in helped.stdout
 
 
-def test_ready_plans_by_name(tmp_path: Path) -> None:
-    by_name = _gcs("check", "smoke", "--json", cwd=tmp_path)
-    by_path = _gcs("check", str(SMOKE), "--json", cwd=tmp_path)
-    assert by_name.returncode == 0, by_name.stderr
-    assert json.loads(by_name.stdout) == json.loads(by_path.stdout)
+@pytest.fixture(scope="module")
+def quiet_fly_of_mine(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, str]:
+    """``amphib-gcs fly smoke.toml --lockstep -q`` (main(argv) in this process) from a directory
+    holding a smoke.toml of its own, whose plan is named 'mine': (exit code, stdout, stderr).
+    One flight, read by two tests."""
+    where = tmp_path_factory.mktemp("mine")
+    (where / "smoke.toml").write_text(SMOKE.read_text().replace('name = "smoke"',
+                                                                'name = "mine"', 1))
+    out, err = io.StringIO(), io.StringIO()
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    try:
+        with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out), \
+                contextlib.redirect_stderr(err):
+            mp.chdir(where)
+            code = main(["fly", "smoke.toml", "--lockstep", "-q"])
+    finally:
+        root.handlers[:], root.level = saved
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_ready_plans_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                             monkeypatch: pytest.MonkeyPatch,
+                             quiet_fly_of_mine: tuple[int, str, str]) -> None:
+    monkeypatch.chdir(tmp_path)  # main(argv) in this process, from there
+    assert main(["check", "smoke", "--json"]) == 0, capsys.readouterr().err
+    by_name = capsys.readouterr().out
+    assert main(["check", str(SMOKE), "--json"]) == 0
+    assert json.loads(by_name) == json.loads(capsys.readouterr().out)
     # A file of that name in the working directory wins over the ready plan.
-    (tmp_path / "smoke.toml").write_text(SMOKE.read_text().replace('name = "smoke"',
-                                                                   'name = "mine"', 1))
-    mine = _gcs("fly", "smoke.toml", "--lockstep", "-q", cwd=tmp_path)
-    assert mine.returncode == 0 and "plan 'mine'" in mine.stdout, mine.stderr
+    code, out, err = quiet_fly_of_mine
+    assert code == 0 and "plan 'mine'" in out, err
 
 
 def test_fly_json_streams_one_event_a_line_and_the_summary_last(tmp_path: Path) -> None:
@@ -150,26 +186,31 @@ def test_fly_json_streams_one_event_a_line_and_the_summary_last(tmp_path: Path) 
     assert "amphib-gcs: INFO: lockstep, seed 0:" in err
 
 
-def test_quiet_fly_prints_the_summary_only(tmp_path: Path) -> None:
-    done = _gcs("fly", "smoke", "--lockstep", "-q", cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith("plan 'smoke' on vehicle 1: completed")
-    assert " s step " not in done.stdout and done.stderr == ""
+def test_quiet_fly_prints_the_summary_only(quiet_fly_of_mine: tuple[int, str, str]) -> None:
+    # the fly of quiet_fly_of_mine: -q leaves the summary only, nothing on stderr
+    code, out, err = quiet_fly_of_mine
+    assert code == 0, err
+    assert out.startswith("plan 'mine' on vehicle 1: completed")
+    assert " s step " not in out and err == ""
 
 
-def test_a_plan_that_does_not_fit_the_vehicle_is_refused_with_2(tmp_path: Path) -> None:
+def test_a_plan_that_does_not_fit_the_vehicle_is_refused_with_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
     # The vehicle's aerial pack is smaller than the one the plan's budget assumed: pre-flight
     # refuses before anything is sent; the summary says so, and the one line on stderr.
+    monkeypatch.chdir(tmp_path)  # main(argv) in this process, from there
     out = tmp_path / "out"
-    done = _gcs("fly", "smoke", "--lockstep", "--param", "lipo_capacity_mah=300", "--out",
-                str(out), cwd=tmp_path)
-    assert done.returncode == 2, done.stdout + done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and "assumes a 400 mAh aerial pack" in lines[0], done.stderr
-    assert "has 300 mAh (BATT_CAPACITY)" in lines[0] and "Traceback" not in done.stderr
+    code = main(["fly", "smoke", "--lockstep", "--param", "lipo_capacity_mah=300", "--out",
+                 str(out)])
+    stdout, stderr = capsys.readouterr()
+    assert code == 2, stdout + stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "assumes a 400 mAh aerial pack" in lines[0], stderr
+    assert "has 300 mAh (BATT_CAPACITY)" in lines[0] and "Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["refused"] and not summary["ok"] and summary["phases"] == []
-    assert "uploaded" not in done.stdout
+    assert "uploaded" not in stdout
 
 
 def test_main_in_process_logs_to_the_stderr_of_the_moment(capsys: pytest.CaptureFixture[str]

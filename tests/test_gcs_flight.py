@@ -9,8 +9,10 @@ through, as a ground station in the field does.
 from __future__ import annotations
 
 import asyncio
+import logging
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,7 @@ import pytest
 import missions
 from firmware_sim.testing import SitlProcess, free_udp_port
 from gcs import Sequencer, SequencerEvent, fly, lockstep
+from gcs.cli import main as gcs_main
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
@@ -149,9 +152,22 @@ def test_a_sitl_at_10x_is_flown_with_no_extra_option(tmp_path: Path) -> None:
         assert (out / f"{name}.tlog").stat().st_size > 10_000
 
 
-def _gcs(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "gcs", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
+@pytest.fixture
+def gcs_cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+            ) -> Iterator:
+    """``amphib-gcs ARGS`` as ``main(argv)`` in this process (as the entry point calls it,
+    from the repository): (exit code, stderr). The real command is run by
+    test_a_sitl_at_10x_is_flown_with_no_extra_option; the root logger is put back after."""
+    monkeypatch.chdir(ROOT)
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+
+    def run(*args: str) -> tuple[int, str]:
+        code = gcs_main(list(args))
+        return code, capsys.readouterr().err
+
+    yield run
+    root.handlers[:], root.level = saved
 
 
 @pytest.mark.parametrize(("args", "code", "says"), [
@@ -163,23 +179,24 @@ def _gcs(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
     (("download", "mission.kml"), 2, "mission.kml"),
     (("frobnicate",), 2, "invalid choice"),
 ])
-def test_cli_mistakes_are_one_line(args: tuple[str, ...], code: int, says: str) -> None:
-    done = _gcs(*args)
-    assert done.returncode == code, done.stderr
-    assert says in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert "Traceback" not in done.stderr
+def test_cli_mistakes_are_one_line(args: tuple[str, ...], code: int, says: str,
+                                   gcs_cli) -> None:
+    returned, err = gcs_cli(*args)
+    assert returned == code, err
+    assert says in err and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err
 
 
-def test_cli_invalid_plan_and_missing_vehicle(tmp_path: Path) -> None:
+def test_cli_invalid_plan_and_missing_vehicle(tmp_path: Path, gcs_cli) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(SMOKE.read_text().replace('alt_m = 1.0', 'alt_m = "high"', 1))
-    done = _gcs("fly", str(bad), "--no-zenoh")
-    assert done.returncode == 2 and "bad.toml" in done.stderr and "alt_m" in done.stderr
-    assert "Traceback" not in done.stderr
+    code, err = gcs_cli("fly", str(bad), "--no-zenoh")
+    assert code == 2 and "bad.toml" in err and "alt_m" in err
+    assert "Traceback" not in err
     port = free_udp_port()
-    done = _gcs("status", "--connect", f"wired=udpin:127.0.0.1:{port}", "--timeout", "1")
-    assert done.returncode == 1
-    assert "no heartbeat from any vehicle within 1 s" in done.stderr, done.stderr
+    code, err = gcs_cli("status", "--connect", f"wired=udpin:127.0.0.1:{port}", "--timeout", "1")
+    assert code == 1
+    assert "no heartbeat from any vehicle within 1 s" in err, err
 
 
 def test_example_script_flies_the_smoke_plan(tmp_path: Path) -> None:

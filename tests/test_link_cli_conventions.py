@@ -5,13 +5,16 @@ and ``-v``/``-q`` on every command."""
 from __future__ import annotations
 
 import json
+import logging
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from firmware_sim.testing import free_tcp_port, free_udp_port
+from link_models.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,6 +27,16 @@ def _link(*args: str) -> subprocess.CompletedProcess[str]:
 def _nowhere() -> list[str]:
     """A zenoh endpoint on a free loopback port: nothing answers there."""
     return ["--zenoh-connect", f"tcp/127.0.0.1:{free_tcp_port()}", "--timeout", "0.5"]
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """``main`` sets the root logger up (once per program, as every command line does): put
+    it back for the tests after."""
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    yield
+    root.handlers[:], root.level = saved
 
 
 MISTAKES = [
@@ -47,43 +60,60 @@ MISTAKES = [
 @pytest.mark.parametrize(("args", "code", "says"), MISTAKES,
                          ids=[" ".join(a) or "(none)" for a, _c, _s in MISTAKES])
 def test_every_command_says_a_mistake_in_one_line_with_the_right_code(
-        args: tuple[str, ...], code: int, says: str) -> None:
+        args: tuple[str, ...], code: int, says: str,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # In this process (main(argv), as the entry point calls it): a process per case cost a
+    # second of imports each; test_the_entry_point_is_the_same_main runs the real one.
     argv: list[str] = []
     for a in args:
         argv += _nowhere() if a == "*nowhere" else [a]
-    done = _link(*argv)
-    assert done.returncode == code, (done.returncode, done.stdout, done.stderr)
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and says in lines[0], done.stderr
-    assert lines[0].startswith("amphib-link") and "Traceback" not in done.stderr
-    assert done.stdout == ""
+    returned = main(argv)
+    out, err = capsys.readouterr()
+    assert returned == code, (returned, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], err
+    assert lines[0].startswith("amphib-link") and "Traceback" not in err
+    assert out == ""
 
 
-def test_version_and_the_standard_options_on_every_command() -> None:
+def test_the_entry_point_is_the_same_main() -> None:
+    # a mistake through the real command (python -m link_models), as a user's shell sees it
+    done = _link("budget", "--band", "5g")
+    assert done.returncode == 2 and done.stdout == "", done
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr, done.stderr
+    assert done.stderr.startswith("amphib-link") and "--band: unknown band '5g'" in done.stderr
+
+
+def test_version_and_the_standard_options_on_every_command(
+        capsys: pytest.CaptureFixture[str]) -> None:
     done = _link("--version")
     assert done.returncode == 0 and done.stdout.startswith("amphib-link "), done
     for command in ("budget", "relay", "fault", "status"):
-        helped = _link(command, "--help")
-        assert helped.returncode == 0, helped.stderr
-        assert "-v, --verbose" in helped.stdout and "-q, --quiet" in helped.stdout, command
+        with pytest.raises(SystemExit) as exited:  # argparse's --help: printed, then exit 0
+            main([command, "--help"])
+        assert exited.value.code == 0, command
+        helped = capsys.readouterr().out
+        assert "-v, --verbose" in helped and "-q, --quiet" in helped, command
 
 
-def test_budget_succeeds_with_v_or_q_before_or_after_the_command() -> None:
-    plain = _link("budget", "--band", "40m", "--json")
-    assert plain.returncode == 0, plain.stderr
+def test_budget_succeeds_with_v_or_q_before_or_after_the_command(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["budget", "--band", "40m", "--json"]) == 0
+    plain = capsys.readouterr().out
     for args in (("-q", "budget", "--band", "40m", "--json"),
                  ("budget", "--band", "40m", "--json", "-v")):
-        done = _link(*args)
-        assert done.returncode == 0 and json.loads(done.stdout) == json.loads(plain.stdout)
+        assert main(list(args)) == 0, args
+        assert json.loads(capsys.readouterr().out) == json.loads(plain)
 
 
-def test_relay_on_a_port_in_use_is_an_input_mistake() -> None:
+def test_relay_on_a_port_in_use_is_an_input_mistake(capsys: pytest.CaptureFixture[str]) -> None:
     import socket
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(("127.0.0.1", 0))
         port = taken.getsockname()[1]
-        done = _link("relay", "--band", "2g4", "--vehicle", f"udpin:127.0.0.1:{port}",
-                     "--ground", f"udpout:127.0.0.1:{free_udp_port()}")
-    assert done.returncode == 2, done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+        code = main(["relay", "--band", "2g4", "--vehicle", f"udpin:127.0.0.1:{port}",
+                     "--ground", f"udpout:127.0.0.1:{free_udp_port()}"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err

@@ -1,10 +1,14 @@
-"""``amphib-link fault`` and ``amphib-link status`` as subprocesses against a real SITL over
-zenoh: inject, see it in status (and in the counters), clear; refusals, a missing SITL and
-usage mistakes are one line and a non-zero exit."""
+"""``amphib-link fault`` and ``amphib-link status`` against a real SITL over zenoh: inject, see
+it in status (and in the counters), clear; refusals, a missing SITL and usage mistakes are one
+line and a non-zero exit. The commands run as ``main(argv)`` in this process (as the entry
+point calls it; a process each cost a second of imports), one through the real command."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import logging
 import socket
 import subprocess
 import sys
@@ -14,6 +18,7 @@ from collections.abc import Iterator
 import pytest
 
 from firmware_sim.testing import SitlProcess
+from link_models.cli import main
 from link_models.zenoh_session import ZENOH_BASE_PORT
 
 
@@ -23,9 +28,23 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlProcess]:
         yield proc
 
 
-def link(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "link_models", *args], capture_output=True,
-                          text=True, timeout=timeout, check=False)
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """``main`` sets the root logger up (once per program, as every command line does): put
+    it back for the tests after."""
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    yield
+    root.handlers[:], root.level = saved
+
+
+def link(*args: str) -> subprocess.CompletedProcess[str]:
+    """``amphib-link ARGS`` in this process: its exit code and what it wrote on each stream."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(["amphib-link", *args], code, out.getvalue(),
+                                       err.getvalue())
 
 
 def at(sitl: SitlProcess) -> list[str]:
@@ -42,6 +61,16 @@ def one_line_error(r: subprocess.CompletedProcess[str], code: int, text: str) ->
     assert r.returncode == code, (r.stdout, r.stderr)
     err = r.stderr.strip()
     assert text in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_the_entry_point_is_the_same_main(sitl: SitlProcess) -> None:
+    # status through the real command (python -m link_models), as a user's shell runs it
+    r = subprocess.run([sys.executable, "-m", "link_models", "status", *at(sitl), "--json"],
+                       capture_output=True, text=True, timeout=60, check=False)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    reply = json.loads(r.stdout)
+    assert sorted(x["band"] for x in reply) == ["2g4", "40m"]
+    assert all(x["sysid"] == sitl.sysid for x in reply)
 
 
 def test_fault_then_status_then_clear(sitl: SitlProcess) -> None:

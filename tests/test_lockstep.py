@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,6 +22,7 @@ import pytest
 import missions
 from firmware_sim.sitl.vehicle import SitlConfig
 from gcs import lockstep
+from gcs.cli import main as gcs_main
 from gcs.tlog import read_tlog
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,6 +110,18 @@ def _gcs(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
                           timeout=300, cwd=cwd)
 
 
+@pytest.fixture
+def in_process(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[None]:
+    """``amphib-gcs``'s ``main(argv)`` in this process (as the entry point calls it), in
+    ``tmp_path``; the root logger it sets up is put back after. The refusals need no process
+    of their own: test_cli_lockstep_flies_writes_and_says_its_clock runs the real command."""
+    monkeypatch.chdir(tmp_path)
+    root = logging.getLogger()
+    saved = (list(root.handlers), root.level)
+    yield
+    root.handlers[:], root.level = saved
+
+
 def test_cli_lockstep_flies_writes_and_says_its_clock(tmp_path: Path) -> None:
     out = tmp_path / "out"
     done = _gcs("fly", str(SMOKE), "--lockstep", "--seed", "2", "--out", str(out),
@@ -130,18 +145,20 @@ def test_cli_lockstep_flies_writes_and_says_its_clock(tmp_path: Path) -> None:
     (("--param", "lipo_capacity_mah=-5"), "lipo_capacity_mah"),
     (("--gps", "galileo"), "--gps 'galileo': choose from"),
 ])
-def test_cli_lockstep_refuses_what_it_cannot_honour_in_one_line(tmp_path: Path,
-                                                                args: tuple[str, ...],
-                                                                says: str) -> None:
+def test_cli_lockstep_refuses_what_it_cannot_honour_in_one_line(
+        tmp_path: Path, args: tuple[str, ...], says: str, in_process: None,
+        capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
-    done = _gcs("fly", str(SMOKE), "--lockstep", "--out", str(out), *args, cwd=tmp_path)
-    assert done.returncode == 2, done.stdout + done.stderr
-    assert says in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert "Traceback" not in done.stderr and done.stdout == ""
+    code = gcs_main(["fly", str(SMOKE), "--lockstep", "--out", str(out), *args])
+    stdout, stderr = capsys.readouterr()
+    assert code == 2, stdout + stderr
+    assert says in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    assert "Traceback" not in stderr and stdout == ""
     assert not out.exists()  # nothing started
 
 
-def test_cli_lockstep_refuses_a_plan_it_cannot_fly(tmp_path: Path) -> None:
+def test_cli_lockstep_refuses_a_plan_it_cannot_fly(tmp_path: Path, in_process: None,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
     away = tmp_path / "away.toml"
     away.write_text(SMOKE.read_text().replace('[start]\n', '[start]\nnorth_m = -2.0\n'
                                               'east_m = 0.0\n', 1))
@@ -150,10 +167,11 @@ def test_cli_lockstep_refuses_a_plan_it_cannot_fly(tmp_path: Path) -> None:
     for plan, says in ((tmp_path / "nope.toml", "nope.toml: no such file"),
                        (broken, "alt_m"),
                        (away, "lockstep starts the vehicle at home")):
-        done = _gcs("fly", str(plan), "--lockstep", cwd=tmp_path)
-        assert done.returncode == 2, (plan, done.stdout, done.stderr)
-        assert says in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
-        assert done.stdout == ""
+        code = gcs_main(["fly", str(plan), "--lockstep"])
+        stdout, stderr = capsys.readouterr()
+        assert code == 2, (plan, stdout, stderr)
+        assert says in stderr and len(stderr.strip().splitlines()) == 1, stderr
+        assert stdout == "" and "Traceback" not in stderr
     one = missions.load(SMOKE)
     two = replace(one, vehicles=(*one.vehicles, replace(one.vehicles[0], sysid=2)))
     with pytest.raises(lockstep.LockstepError, match="lockstep flies one vehicle"):

@@ -2,21 +2,35 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 
 import pytest
 from pymavlink import mavutil
 
+from firmware_sim import cli
 from firmware_sim.testing import SitlProcess, free_udp_port
 
 
 def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "firmware_sim", *args], capture_output=True,
                           text=True, timeout=timeout)
+
+
+@pytest.fixture
+def _restore_logging() -> Iterator[None]:
+    """``cli.main`` sets the root and ``amphib-sitl`` loggers up (once per program, as every
+    command line does); put them back for the tests after."""
+    root, sitl = logging.getLogger(), logging.getLogger("amphib-sitl")
+    saved = (list(root.handlers), root.level, list(sitl.handlers), sitl.level, sitl.propagate)
+    yield
+    root.handlers[:], root.level = saved[0], saved[1]
+    sitl.handlers[:], sitl.level, sitl.propagate = saved[2], saved[3], saved[4]
 
 
 @pytest.mark.parametrize(("args", "message"), [
@@ -28,12 +42,16 @@ def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[s
     (["--out", "3g=127.0.0.1:1"], "expected LINK=HOST:PORT"),
     (["--param", "mass_kg=-1"], "parameter mass_kg: -1 kg is out of range"),
 ])
-def test_bad_options_are_one_clear_line_and_exit_2(args, message):
-    out = run_cli(*args, "--duration", "1")
-    assert out.returncode == 2
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], out.stderr
-    assert "Traceback" not in out.stderr
+def test_bad_options_are_one_clear_line_and_exit_2(args, message, _restore_logging,
+                                                   capsys: pytest.CaptureFixture[str]):
+    # main(argv) in this process, as the entry point calls it (the processes below run the
+    # real command): nothing starts, so nothing is left running here.
+    code = cli.main(["--no-zenoh", *args, "--duration", "1"])
+    out, err = capsys.readouterr()
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
+    assert "Traceback" not in err and out == ""
 
 
 def test_a_port_already_in_use_is_one_clear_line():

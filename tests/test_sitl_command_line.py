@@ -58,6 +58,7 @@ BAD = [
     (["--instance", "two"], "argument --instance: invalid int value: 'two'"),
     (["--frobnicate"], "unrecognized arguments: --frobnicate"),
     (["frobnicate"], "invalid choice: 'frobnicate'"),
+    (["--world", "/"], "--world /: is a directory, nor a ready plan"),
     # the subcommands
     (["model-report", "--param", "mass_kg=-1"], "parameter mass_kg: -1 kg is out of range"),
     (["model-report", "--param", "mass_kg"], "--param 'mass_kg': expected NAME=VALUE"),
@@ -66,6 +67,7 @@ BAD = [
     (["control-report", "--param", "nope=1"], "parameter nope: unknown name"),
     (["demo", "--water", "none"], "demo's scenarios are in water"),
     (["demo", "--param", "mass_kg=heavy"], "mass_kg"),
+    (["demo", "--bogus"], "unrecognized arguments: --bogus"),
 ]
 
 
@@ -84,10 +86,12 @@ def test_every_bad_input_is_one_line_and_exit_2(argv: list[str], says: str,
 
 
 def test_a_bad_input_as_a_process_is_one_line_and_exit_2() -> None:
-    for argv in (["--water", "lava"], ["demo", "--bogus"], ["--world", "/"]):
-        done = _sitl(*argv)
-        assert done.returncode == EXIT_USAGE, done.stderr
-        assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+    # the table above through the real command (python -m firmware_sim), once
+    done = _sitl("--water", "lava")
+    assert done.returncode == EXIT_USAGE, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+    assert done.stderr.startswith("amphib-sitl: error: ") and "'lava'" in done.stderr
+    assert done.stdout == ""
 
 
 def test_quiet_runs_silent_and_very_verbose_adds_the_diagnostics() -> None:
@@ -103,9 +107,10 @@ def test_quiet_runs_silent_and_very_verbose_adds_the_diagnostics() -> None:
     assert any(ln.startswith("amphib-sitl: claimed: sysid 1 to 2g4 127.0.0.1:") for ln in extra)
 
 
-def test_subcommands_succeed_with_exit_0() -> None:
-    done = _sitl("model-report", "--json", "-q")
-    assert done.returncode == EXIT_OK and "rotor_speeds_rad_s" in json.loads(done.stdout)["inputs"]
+def test_subcommands_succeed_with_exit_0(capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli.main(["model-report", "--json", "-q"])
+    out, err = capsys.readouterr()
+    assert code == EXIT_OK and "rotor_speeds_rad_s" in json.loads(out)["inputs"], err
 
 
 # -- one SITL per instance -----------------------------------------------------------------------
