@@ -126,16 +126,18 @@ class LocalEngine:
                     # The worker died holding its task: a fresh one, and the task again.
                     task = w.task
                     code = w.process.exitcode
+                    w.task = None
                     w.conn.close()
                     w.process.join()
-                    pool[i] = self._start()
                     if task.attempt < MAX_ATTEMPTS:
                         pending.appendleft(replace(task, attempt=task.attempt + 1))
                     else:
                         on_record(infrastructure_record(
                             task, f"its worker died on each of {MAX_ATTEMPTS} attempts "
                             f"(last exit code {code})"))
-                    self._give(pool[i], pending)
+                    if pending:  # a fresh worker only when there is a trial for it
+                        pool[i] = self._start()
+                        self._give(pool[i], pending)
         finally:
             for w in pool:
                 self._stop(w)
