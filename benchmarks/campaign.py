@@ -36,7 +36,7 @@ VARY = ["current_speed_m_s=0:0.3", "current_dir_deg=0:360", "aerial_pack=0.9:1.0
 SEED = 3
 SMOKE_TRIALS = 4  # timed in process, after one warm-up
 BRIDGE_TRIALS = 2
-ENGINE_TRIALS = 10  # per engine run: 5 rounds of 2 workers
+ENGINE_TRIALS = 20  # per engine run: 10 rounds of 2 workers (a campaign is hundreds)
 
 
 CALIBRATION_LOOPS = 12_000_000  # about 1.5 s of one core here
