@@ -1,11 +1,15 @@
 """Testing helpers shipped with the API (as trio ships its memory streams and mock clock):
-a manual clock, and an in-memory MAVLink link that really encodes and decodes every frame.
+a manual clock, an in-memory MAVLink link that really encodes and decodes every frame, and a
+command line run through its ``main`` in the test's own process.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import subprocess
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 
 from protocols.base import encode, mavlink
 
@@ -62,3 +66,14 @@ class MemoryLink:
                 if msg.get_type() != "BAD_DATA":
                     out.append(msg)
         return out
+
+
+def run_main(main: Callable[[Sequence[str]], int], prog: str, *args: str
+             ) -> subprocess.CompletedProcess[str]:
+    """``prog ARGS`` through its ``main(argv)`` in this process: its exit code and what it
+    wrote on each stream, as ``subprocess.run(..., capture_output=True, text=True)`` gives
+    them for the installed command (a table of cases without a process each)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess([prog, *args], code, out.getvalue(), err.getvalue())

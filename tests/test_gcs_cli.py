@@ -5,22 +5,17 @@ entry point calls it) for the short commands, the real command for ``fly``."""
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import io
 import json
-import logging
 import subprocess
 import sys
 import threading
-from collections.abc import Iterator
 from pathlib import Path
-
-import pytest
 
 import missions
 from firmware_sim.testing import SitlProcess
 from gcs import GroundStation, fly
 from gcs.cli import main
+from protocols.testing import run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "missions" / "plans" / "smoke.toml"
@@ -31,23 +26,11 @@ def _gcs(*args: str, timeout: float = 90) -> subprocess.CompletedProcess[str]:
                           timeout=timeout, cwd=ROOT)
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """``main`` sets the root logger up (once per program, as every command line does): put
-    it back for the tests after."""
-    root = logging.getLogger()
-    saved = (list(root.handlers), root.level)
-    yield
-    root.handlers[:], root.level = saved
 
 
 def _main(*args: str) -> subprocess.CompletedProcess[str]:
-    """``amphib-gcs ARGS`` in this process: its exit code and what it wrote on each stream."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(list(args))
-    return subprocess.CompletedProcess(["amphib-gcs", *args], code, out.getvalue(),
-                                       err.getvalue())
+    """``amphib-gcs ARGS`` in this process (``protocols.testing.run_main``)."""
+    return run_main(main, "amphib-gcs", *args)
 
 
 def _connect(sitl: SitlProcess, names: tuple[str, ...] = ("wired",)) -> list[str]:

@@ -10,7 +10,6 @@ import json
 import logging
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -27,14 +26,6 @@ def _gcs(*args: str, cwd: Path = ROOT, timeout: float = 120) -> subprocess.Compl
                           timeout=timeout, cwd=cwd)
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """``main`` sets the root logger up (once per program, as every command line does): put
-    it back for the tests after."""
-    root = logging.getLogger()
-    saved = (list(root.handlers), root.level)
-    yield
-    root.handlers[:], root.level = saved
 
 
 def _nobody() -> list[str]:

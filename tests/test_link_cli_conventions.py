@@ -5,10 +5,8 @@ and ``-v``/``-q`` on every command."""
 from __future__ import annotations
 
 import json
-import logging
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -29,14 +27,6 @@ def _nowhere() -> list[str]:
     return ["--zenoh-connect", f"tcp/127.0.0.1:{free_tcp_port()}", "--timeout", "0.5"]
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """``main`` sets the root logger up (once per program, as every command line does): put
-    it back for the tests after."""
-    root = logging.getLogger()
-    saved = (list(root.handlers), root.level)
-    yield
-    root.handlers[:], root.level = saved
 
 
 MISTAKES = [

@@ -5,10 +5,7 @@ point calls it; a process each cost a second of imports), one through the real c
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
-import logging
 import socket
 import subprocess
 import sys
@@ -20,6 +17,7 @@ import pytest
 from firmware_sim.testing import SitlProcess
 from link_models.cli import main
 from link_models.zenoh_session import ZENOH_BASE_PORT
+from protocols.testing import run_main
 
 
 @pytest.fixture(scope="module")
@@ -28,23 +26,11 @@ def sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SitlProcess]:
         yield proc
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """``main`` sets the root logger up (once per program, as every command line does): put
-    it back for the tests after."""
-    root = logging.getLogger()
-    saved = (list(root.handlers), root.level)
-    yield
-    root.handlers[:], root.level = saved
 
 
 def link(*args: str) -> subprocess.CompletedProcess[str]:
-    """``amphib-link ARGS`` in this process: its exit code and what it wrote on each stream."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(list(args))
-    return subprocess.CompletedProcess(["amphib-link", *args], code, out.getvalue(),
-                                       err.getvalue())
+    """``amphib-link ARGS`` in this process (``protocols.testing.run_main``)."""
+    return run_main(main, "amphib-link", *args)
 
 
 def at(sitl: SitlProcess) -> list[str]:

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import logging
 import math
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 
 import pytest
 from pymavlink import mavutil
@@ -22,15 +20,6 @@ def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[s
                           text=True, timeout=timeout)
 
 
-@pytest.fixture
-def _restore_logging() -> Iterator[None]:
-    """``cli.main`` sets the root and ``amphib-sitl`` loggers up (once per program, as every
-    command line does); put them back for the tests after."""
-    root, sitl = logging.getLogger(), logging.getLogger("amphib-sitl")
-    saved = (list(root.handlers), root.level, list(sitl.handlers), sitl.level, sitl.propagate)
-    yield
-    root.handlers[:], root.level = saved[0], saved[1]
-    sitl.handlers[:], sitl.level, sitl.propagate = saved[2], saved[3], saved[4]
 
 
 @pytest.mark.parametrize(("args", "message"), [

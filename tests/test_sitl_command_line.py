@@ -6,10 +6,8 @@ start (two real processes), with nothing half-started."""
 from __future__ import annotations
 
 import json
-import logging
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,15 +29,6 @@ def _own_ports() -> list[str]:
     return [a for link in LINKS for a in ("--out", f"{link}=127.0.0.1:{free_udp_port()}")]
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """``cli.main`` sets the root and ``amphib-sitl`` loggers up (once per program, as every
-    command line here does); put them back for the tests after."""
-    root, sitl = logging.getLogger(), logging.getLogger("amphib-sitl")
-    saved = (list(root.handlers), root.level, list(sitl.handlers), sitl.level, sitl.propagate)
-    yield
-    root.handlers[:], root.level = saved[0], saved[1]
-    sitl.handlers[:], sitl.level, sitl.propagate = saved[2], saved[3], saved[4]
 
 
 def test_version_is_the_distributions() -> None:
