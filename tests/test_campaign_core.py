@@ -3,6 +3,8 @@ workers against one), a worker killed for real, and the replay of a trial's tlog
 
 from __future__ import annotations
 
+import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -128,6 +130,18 @@ def test_replay_gives_the_campaigns_tlog_bytes(two_workers: list[TrialRecord],
             (tmp_path / "replay" / name).read_bytes()
     with pytest.raises(CampaignUsageError, match="trials 0 to 2"):
         replay(campaign, 3, tmp_path / "other")
+    # The checkout the campaign ran in is gone: the ready plan with the same bytes flies.
+    moved = tmp_path / "moved"
+    shutil.copytree(campaign, moved, ignore=shutil.ignore_patterns("tlogs", "replay"))
+    meta = json.loads((moved / "campaign.json").read_text())
+    meta["plan_path"] = str(tmp_path / "gone" / "smoke.toml")
+    (moved / "campaign.json").write_text(json.dumps(meta))
+    assert replay(moved, 2, tmp_path / "again").deterministic_part() == \
+        record.deterministic_part()
+    meta["plan_sha256"] = "0" * 64  # bytes no plan has: one clear refusal
+    (moved / "campaign.json").write_text(json.dumps(meta))
+    with pytest.raises(CampaignUsageError, match="no ready plan has its bytes"):
+        replay(moved, 2, tmp_path / "never")
 
 
 def test_store_keeps_whole_lines_only(tmp_path: Path) -> None:

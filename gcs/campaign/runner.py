@@ -161,18 +161,31 @@ def run_campaign(plan: str | Path, *, trials: int, out: str | Path, seed: int = 
     return CampaignResult(directory, meta, [done[i] for i in range(trials)], ran)
 
 
+def _campaign_plan(meta: CampaignMeta) -> Path:
+    """The plan file with the campaign's bytes: where the campaign read it, or, when that file
+    is gone or changed (a checkout moved or deleted), the ready plan with the same SHA-256."""
+    path = Path(meta.plan_path)
+    if path.exists() and plan_sha256(path) == meta.plan_sha256:
+        return path
+    from missions.ready import ready_plans
+
+    for ready in ready_plans().values():
+        if plan_sha256(ready) == meta.plan_sha256:
+            return ready
+    raise CampaignUsageError(f"{path}: the plan is gone or changed since the campaign (its "
+                             "sha256 differs) and no ready plan has its bytes")
+
+
 def replay(directory: str | Path, trial: int, out: str | Path | None = None) -> TrialRecord:
     """Fly trial ``trial`` of the campaign in ``directory`` again, its tlogs into ``out``
-    (default ``DIR/replay/trial-NNNNN``); its record (not stored)."""
+    (default ``DIR/replay/trial-NNNNN``); its record (not stored). The plan is the file the
+    campaign read, or the ready plan with its bytes (``_campaign_plan``)."""
     directory = Path(directory)
     meta = read_meta(directory)
     if not 0 <= trial < meta.trials:
         raise CampaignUsageError(f"--trial {trial}: the campaign has trials 0 to "
                                  f"{meta.trials - 1}")
-    path = Path(meta.plan_path)
-    if not path.exists() or plan_sha256(path) != meta.plan_sha256:
-        raise CampaignUsageError(f"{path}: the plan is gone or changed since the campaign "
-                                 "(its sha256 differs)")
+    path = _campaign_plan(meta)
     target = Path(out) if out is not None else directory / "replay" / f"trial-{trial:05d}"
     if target.exists() and any(target.iterdir()):
         raise CampaignUsageError(f"--out {target}: not empty")
