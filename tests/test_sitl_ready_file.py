@@ -46,8 +46,7 @@ def test_the_ready_file_names_the_live_sockets_and_goes_when_the_sitl_stops(
             s.settimeout(10.0)
             mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
             host, port = r.vehicle["wired"]
-            s.sendto(mav.heartbeat_encode(6, 8, 0, 0, 0).pack(mav),
-                     ("127.0.0.1" if host == "0.0.0.0" else host, port))
+            s.sendto(mav.heartbeat_encode(6, 8, 0, 0, 0).pack(mav), (host, port))
             data, sender = s.recvfrom(4096)
             assert sender[1] == port and data[:1] == b"\xfd"  # MAVLink 2, from that socket
     finally:

@@ -8,7 +8,7 @@ nothing::
 
     {"format": "amphib-sitl-ready", "version": 1, "pid": 4242, "sysid": 1, "instance": 0,
      "speedup": 1.0,                                  # or "max"
-     "links": {"2g4": {"vehicle": ["0.0.0.0", 41234], "ground": ["127.0.0.1", 14550]}, ...},
+     "links": {"2g4": {"vehicle": ["127.0.0.1", 41234], "ground": ["127.0.0.1", 14550]}, ...},
      "zenoh": ["tcp/127.0.0.1:7450"]}                 # or null: no simulation plane
 
 ``vehicle`` is the vehicle's own socket for the link, ``ground`` where it sends.
