@@ -167,9 +167,80 @@ DERIVED: tuple[str, ...] = (
     "hull_semi_z_m",  # from the ellipsoid volume 4/3 π a b c
 )
 
-VehicleParams = NamedTuple(
-    "VehicleParams", [(s.name, float) for s in SPECS] + [(d, float) for d in DERIVED]
-)
+class VehicleParams(NamedTuple):
+    """SPECS then DERIVED, in their order, all floats (the compiled physics indexes them).
+
+    Written out so that a type checker sees every field; the check below keeps the two lists
+    and this class one.
+    """
+
+    mass_kg: float  # kg
+    arm_length_m: float  # m
+    lift_constant: float  # N s^2
+    drag_constant: float  # N m s^2
+    rotor_inertia: float  # kg m^2
+    central_radius_m: float  # m
+    rotor_spin_13: float  # 1
+    motor_time_constant_s: float  # s
+    rotor_speed_max_rad_s: float  # rad/s
+    rotor_height_m: float  # m
+    rotor_wet_band_m: float  # m
+    aero_drag_linear: float  # N s/m
+    aero_drag_angular: float  # N m s
+    motor_efficiency: float  # 1
+    aerial_avionics_current_a: float  # A
+    hull_volume_m3: float  # m^3
+    hull_length_m: float  # m
+    hull_width_m: float  # m
+    buoyancy_centre_height_m: float  # m
+    added_mass_x_kg: float  # kg
+    added_mass_y_kg: float  # kg
+    added_mass_z_kg: float  # kg
+    added_inertia_x: float  # kg m^2
+    added_inertia_y: float  # kg m^2
+    added_inertia_z: float  # kg m^2
+    damping_linear_x: float  # N s/m
+    damping_linear_y: float  # N s/m
+    damping_linear_z: float  # N s/m
+    damping_quadratic_x: float  # kg/m
+    damping_quadratic_y: float  # kg/m
+    damping_quadratic_z: float  # kg/m
+    damping_angular_linear: float  # N m s
+    damping_angular_quadratic: float  # N m s^2
+    heave_thrust_max_n: float  # N
+    rear_thrust_max_n: float  # N
+    thruster_time_constant_s: float  # s
+    heave_thruster_x_m: float  # m
+    heave_thruster_z_m: float  # m
+    rear_thruster_x_m: float  # m
+    rear_thruster_y_m: float  # m
+    rear_thruster_z_m: float  # m
+    thruster_wet_band_m: float  # m
+    thruster_prop_diameter_m: float  # m
+    thruster_efficiency: float  # 1
+    aquatic_avionics_current_a: float  # A
+    gear_half_span_m: float  # m
+    gear_height_m: float  # m
+    contact_stiffness_n_m: float  # N/m
+    contact_damping_n_s_m: float  # N s/m
+    friction_coefficient: float  # 1
+    friction_slip_speed_m_s: float  # m/s
+    collision_radius_m: float  # m
+    lipo_capacity_mah: float  # mAh
+    lipo_internal_resistance_ohm: float  # ohm
+    nimh_capacity_mah: float  # mAh
+    nimh_internal_resistance_ohm: float  # ohm
+    # derived
+    ixx: float
+    iyy: float
+    izz: float
+    hull_semi_x_m: float
+    hull_semi_y_m: float
+    hull_semi_z_m: float
+
+
+if VehicleParams._fields != tuple(s.name for s in SPECS) + DERIVED:  # pragma: no cover
+    raise ImportError("VehicleParams's fields must be SPECS then DERIVED, in order")
 
 SPEC_BY_NAME: dict[str, Spec] = {s.name: s for s in SPECS}
 
