@@ -23,7 +23,8 @@ them from Python.
 
 ``aot`` declares the exported signature as ``"arg, arg, ... -> result"`` with the tokens of
 ``ARGUMENTS`` (``W`` is ``WorldParams``; ``P``, ``VehicleParams``, is registered by the
-firmware with ``register_argument``); results are numba type expressions over the same names.
+firmware with ``register_argument``); results are numba type expressions over the same names
+(``none``: the kernel returns nothing).
 AOT arguments are checked and converted before the call (float64, C-contiguous, right
 dimension): the extension itself would read any buffer it is given as the declared type.
 """

@@ -1,6 +1,11 @@
 """The runtime controllers: the cascades of ``docs/control.md`` with the gains of
-``control.design.design_gains``, in plain floats for speed (the autopilot runs at 400 Hz inside
-a SITL that must keep 25x real time).
+``control.design.design_gains``. The 400 Hz laws are the compiled kernels of
+``firmware_sim.fastloop.control`` (the autopilot runs at 400 Hz inside a SITL that must keep
+25x real time, and the fused fast loop calls the same kernels from compiled code); these
+classes hold their state and constants in the kernels' float64 arrays (``state``, ``consts``,
+``WaterSetpoint.array``; layouts in ``fastloop.control``) and show the entries as attributes.
+The arrays are allocated once: write into them, never rebind them (the PIDs and the mixer
+hold views of them).
 
 Air (``AerialController``), NED world, FRD body, SI units:
 
@@ -25,34 +30,228 @@ force's direction is kept and the NiMH never browns out (ArduSub's MOT_BAT_CURR_
 thrusters' outputs the same way, from their predicted current).
 
 ``Pid`` is ``control.pid.pid_update``'s law exactly (two-degree-of-freedom PID, prefilter,
-derivative on the filtered measurement, conditional integration, clamps) with its state kept in
-the object instead of a new frozen dataclass per call; the tests check the two agree to the
-last bit. Every loop is started at the current reference and measurement when it engages.
+derivative on the filtered measurement, conditional integration, clamps: the kernel
+``fastloop.control.pid_update``) with its state kept in an array instead of a new frozen
+dataclass per call; the tests check the two agree to the last bit. Every loop is started at
+the current reference and measurement when it engages.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
 
 import numpy as np
 
 from firmware_sim.control.design import AutopilotGains, LoopGains
 from firmware_sim.control.mixer import allocation_matrix, max_thrust, rear_arm
+from firmware_sim.fastloop.control import (
+    A_CLIMB_RATE,
+    A_CLIMB_REF,
+    A_PITCH_RATE,
+    A_PITCH_REF,
+    A_ROLL_RATE,
+    A_ROLL_REF,
+    A_THRUST_DIRECT,
+    A_THRUST_N,
+    A_VEL_FWD,
+    A_VEL_RIGHT,
+    A_YAW_RATE,
+    A_YAW_RATE_REF,
+    AIR_CONSTS_SIZE,
+    AIR_STATE_SIZE,
+    G_B,
+    G_DERIV,
+    G_FF,
+    G_KD,
+    G_KI,
+    G_KP,
+    G_LIM,
+    G_N,
+    G_OMAX,
+    G_OMIN,
+    G_PREFILTER,
+    G_Z,
+    KA_CLIMB_RATE,
+    KA_HOVER_N,
+    KA_KP_PITCH,
+    KA_KP_ROLL,
+    KA_MIXER,
+    KA_PITCH_RATE,
+    KA_RATE_RP_MAX,
+    KA_ROLL_RATE,
+    KA_THRUST_MAX,
+    KA_VEL_FWD,
+    KA_VEL_RIGHT,
+    KA_YAW_RATE,
+    KW_ARM,
+    KW_DEPTH,
+    KW_HEADING,
+    KW_HEAVE_MAX,
+    KW_NEUTRAL_N,
+    KW_POWER,
+    KW_REAR_MAX,
+    KW_SINKS,
+    KW_SURGE,
+    MIX_INV4K,
+    MIX_RP,
+    MIX_SIZE,
+    MIX_SPAN,
+    MIX_WMAX,
+    MIX_YAW,
+    OUT_SIZE,
+    PID_GAINS_SIZE,
+    PID_INTEGRAL,
+    PID_R_LP,
+    PID_STATE_SIZE,
+    PID_Y_LP,
+    SETPOINT_SIZE,
+    SP_D_MODE,
+    SP_DEPTH,
+    SP_HD_MODE,
+    SP_HEADING,
+    SP_HEAVE_N,
+    SP_S_MODE,
+    SP_SPEED,
+    SP_SURGE_N,
+    SP_YAW_NM,
+    W_DEPTH,
+    W_HEADING,
+    W_MODES,
+    W_OUTPUT,
+    W_POWER_LIMIT,
+    W_POWER_SCALE,
+    W_PSI_LAST,
+    W_PSI_UNW,
+    W_SURGE,
+    WATER_CONSTS_SIZE,
+    WATER_STATE_SIZE,
+    Array,
+    air_inner,
+    air_mix,
+    pid_reset,
+    pid_update,
+    power_limited,
+    thruster_power_w,
+    water_step,
+)
+from firmware_sim.fastloop.control import D_DEPTH as D_DEPTH
+from firmware_sim.fastloop.control import D_FORCE as D_FORCE
+from firmware_sim.fastloop.control import HD_HEADING as HD_HEADING
+from firmware_sim.fastloop.control import HD_MOMENT as HD_MOMENT
+from firmware_sim.fastloop.control import S_FORCE as S_FORCE
+from firmware_sim.fastloop.control import S_SPEED as S_SPEED
+from firmware_sim.fastloop.control import SUBMERGED_FF_DEPTH_M as SUBMERGED_FF_DEPTH_M
+from firmware_sim.fastloop.control import mix_water_fast as mix_water_fast
 from firmware_sim.vehicle.params import VehicleParams
 from world.geo import wrap_pi
 
 if TYPE_CHECKING:
     from firmware_sim.estimation.estimator import Estimate
 
+V = TypeVar("V")
+
+
+class _Entry(Generic[V]):
+    """An attribute kept at ``index`` of the owner's float64 array ``array`` (where the kernels
+    read or write it); ``load`` and ``store`` convert between the attribute and the float."""
+
+    __slots__ = ("array", "index")
+
+    def __init__(self, array: str, index: int) -> None:
+        self.array = array
+        self.index = index
+
+    def load(self, x: float) -> V:
+        raise NotImplementedError
+
+    def store(self, value: V) -> float:
+        raise NotImplementedError
+
+    @overload
+    def __get__(self, obj: None, owner: type[Any] | None = None) -> _Entry[V]: ...
+
+    @overload
+    def __get__(self, obj: object, owner: type[Any] | None = None) -> V: ...
+
+    def __get__(self, obj: object | None, owner: type[Any] | None = None) -> V | _Entry[V]:
+        if obj is None:
+            return self
+        return self.load(float(getattr(obj, self.array)[self.index]))
+
+    def __set__(self, obj: object, value: V) -> None:
+        getattr(obj, self.array)[self.index] = self.store(value)
+
+
+class _Float(_Entry[float]):
+    def load(self, x: float) -> float:
+        return x
+
+    def store(self, value: float) -> float:
+        return value
+
+
+class _Optional(_Entry["float | None"]):
+    """None is NaN in the array."""
+
+    def load(self, x: float) -> float | None:
+        return None if math.isnan(x) else x
+
+    def store(self, value: float | None) -> float:
+        return math.nan if value is None else value
+
+
+class _Flag(_Entry[bool]):
+    def load(self, x: float) -> bool:
+        return x != 0.0
+
+    def store(self, value: bool) -> float:
+        return 1.0 if value else 0.0
+
+
+class _Mode(_Entry[int]):
+    def load(self, x: float) -> int:
+        return int(x)
+
+    def store(self, value: int) -> float:
+        return float(value)
+
+
+def _none_nan(x: float | None) -> float:
+    return math.nan if x is None else x
+
 
 class Pid:
-    """One loop of ``control.pid``'s PID with mutable state (see the module docstring)."""
+    """One loop of ``control.pid``'s PID with mutable state (see the module docstring): its
+    state at ``state[off:off + PID_STATE_SIZE]`` and its gains at
+    ``consts[goff:goff + PID_GAINS_SIZE]`` (its own small arrays unless given a controller's)."""
 
-    __slots__ = ("_a_d", "_a_r", "_dt", "b", "deriv", "ff", "integral", "kd", "ki", "kp",
-                 "lim", "n", "omax", "omin", "prefilter", "r_lp", "y_lp", "z")
+    __slots__ = ("_g", "_s", "consts", "goff", "off", "state")
 
-    def __init__(self, g: LoopGains) -> None:
+    kp = _Float("_g", G_KP)
+    ki = _Float("_g", G_KI)
+    kd = _Float("_g", G_KD)
+    b = _Float("_g", G_B)
+    z = _Float("_g", G_Z)
+    n = _Float("_g", G_N)
+    omin = _Float("_g", G_OMIN)
+    omax = _Float("_g", G_OMAX)
+    lim = _Float("_g", G_LIM)
+    ff = _Float("_g", G_FF)
+    prefilter = _Flag("_g", G_PREFILTER)
+    deriv = _Flag("_g", G_DERIV)
+    integral = _Float("_s", PID_INTEGRAL)
+    r_lp = _Optional("_s", PID_R_LP)
+    y_lp = _Optional("_s", PID_Y_LP)
+
+    def __init__(self, g: LoopGains, state: Array | None = None, off: int = 0,
+                 consts: Array | None = None, goff: int = 0) -> None:
+        self.state = np.zeros(PID_STATE_SIZE) if state is None else state
+        self.off = off
+        self.consts = np.zeros(PID_GAINS_SIZE) if consts is None else consts
+        self.goff = goff
+        self._s = self.state[off:off + PID_STATE_SIZE]
+        self._g = self.consts[goff:goff + PID_GAINS_SIZE]
         self.kp, self.ki, self.kd = float(g.kp), float(g.ki), float(g.kd)
         self.b, self.z, self.n = (float(g.reference_weight), float(g.reference_filter_rad_s),
                                   float(g.derivative_filter_rad_s))
@@ -60,127 +259,43 @@ class Pid:
         self.lim, self.ff = float(g.integrator_limit), float(g.feedforward)
         self.prefilter = self.b < 1.0 and self.z > 0.0
         self.deriv = bool(self.kd and self.n)
-        self.integral = 0.0
-        self.r_lp: float | None = None
-        self.y_lp: float | None = None
-        self._dt = -1.0
-        self._a_r = self._a_d = 0.0
+        self._s[:] = (0.0, math.nan, math.nan, -1.0, 0.0, 0.0)
 
     def reset(self, reference: float | None = None, measurement: float | None = None,
               integral: float = 0.0) -> None:
         """Restart the loop at ``reference`` and ``measurement`` (None: at the first update's)."""
-        self.integral = integral
-        self.r_lp = reference
-        self.y_lp = measurement
+        pid_reset(self.state, self.off, _none_nan(reference), _none_nan(measurement), integral)
 
     def update(self, reference: float, measurement: float, dt: float,
                feedforward: float | None = None) -> float:
         """The command for this step (``pid_update`` with this object as its state)."""
-        if dt != self._dt:
-            self._dt = dt
-            self._a_r = 1.0 - math.exp(-self.z * dt)
-            self._a_d = 1.0 - math.exp(-self.n * dt)
-        ff = self.ff if feedforward is None else feedforward
-        r_f = reference
-        if self.prefilter:
-            r_lp = self.r_lp
-            r_lp = reference if r_lp is None else r_lp + self._a_r * (reference - r_lp)
-            self.r_lp = r_lp
-            r_f = self.b * reference + (1.0 - self.b) * r_lp
-        derivative = 0.0
-        if self.deriv:
-            prev = self.y_lp
-            if prev is None:
-                prev = measurement
-            y_lp = prev + self._a_d * (measurement - prev)
-            derivative = (y_lp - prev) / dt
-            self.y_lp = y_lp
-        error = r_f - measurement
-        fixed = ff + self.kp * error - self.kd * derivative
-        integral = self.integral
-        if self.ki:
-            lim = self.lim
-            cand = integral + self.ki * error * dt
-            if cand > lim:
-                cand = lim
-            elif cand < -lim:
-                cand = -lim
-            out = fixed + cand
-            if not ((out > self.omax and cand > integral) or
-                    (out < self.omin and cand < integral)):
-                integral = cand
-                self.integral = cand
-        cmd = fixed + integral
-        if cmd > self.omax:
-            return self.omax
-        if cmd < self.omin:
-            return self.omin
-        return cmd
+        return pid_update(self.state, self.off, self.consts, self.goff, reference, measurement,
+                          dt, math.nan if feedforward is None else feedforward)
 
 
 class AirMixer:
-    """``control.mixer.mix_air`` in floats, with the allocation matrix inverted once."""
+    """``control.mixer.mix_air`` (the kernel ``air_mix``), with the allocation matrix inverted
+    once; its constants at ``consts[off:off + MIX_SIZE]``."""
 
-    __slots__ = ("_c_rp", "_inv4k", "_span", "_wmax", "_yaw")
+    __slots__ = ("consts", "off")
 
-    def __init__(self, p: VehicleParams) -> None:
+    def __init__(self, p: VehicleParams, consts: Array | None = None, off: int = 0) -> None:
+        self.consts = np.zeros(MIX_SIZE) if consts is None else consts
+        self.off = off
+        m = self.consts[off:off + MIX_SIZE]
         minv = np.linalg.inv(allocation_matrix(p))
-        self._c_rp = tuple((float(minv[i, 1]), float(minv[i, 2])) for i in range(4))
-        self._yaw = tuple(float(minv[i, 3]) for i in range(4))
-        self._span = float(p.rotor_speed_max_rad_s) ** 2
-        self._inv4k = 1.0 / (4.0 * float(p.lift_constant))
-        self._wmax = float(p.rotor_speed_max_rad_s)
+        for i in range(4):
+            m[MIX_RP + 2 * i] = float(minv[i, 1])
+            m[MIX_RP + 2 * i + 1] = float(minv[i, 2])
+            m[MIX_YAW + i] = float(minv[i, 3])
+        m[MIX_SPAN] = float(p.rotor_speed_max_rad_s) ** 2
+        m[MIX_INV4K] = 1.0 / (4.0 * float(p.lift_constant))
+        m[MIX_WMAX] = float(p.rotor_speed_max_rad_s)
 
     def mix(self, thrust_n: float, tx: float, ty: float, tz: float
             ) -> tuple[float, float, float, float]:
         """Rotor commands (0..1) for collective T (N) and body torque (N m); see mix_air."""
-        span = self._span
-        rp = [a * tx + b * ty for a, b in self._c_rp]
-        lo, hi = min(rp), max(rp)
-        spread = hi - lo
-        if spread > span:
-            s = span / spread
-            rp = [v * s for v in rp]
-        yaw = [c * tz for c in self._yaw]
-        alpha = 1.0
-        for i in range(4):
-            yi, ri = yaw[i], rp[i]
-            for j in range(4):
-                dy = yi - yaw[j]
-                if dy > 0.0:
-                    a = (span - (ri - rp[j])) / dy
-                    if a < alpha:
-                        alpha = a
-        if alpha < 0.0:
-            alpha = 0.0
-        diff = [rp[i] + alpha * yaw[i] for i in range(4)]
-        dmin, dmax = min(diff), max(diff)
-        col = thrust_n * self._inv4k
-        if col < -dmin:
-            col = -dmin
-        if col > span - dmax:
-            col = span - dmax
-        wmax = self._wmax
-        out = []
-        for d in diff:
-            w2 = col + d
-            if w2 < 0.0:
-                w2 = 0.0
-            elif w2 > span:
-                w2 = span
-            out.append(math.sqrt(w2) / wmax)
-        return out[0], out[1], out[2], out[3]
-
-
-def mix_water_fast(heave_n: float, surge_n: float, yaw_nm: float, heave_max_n: float,
-                   rear_max_n: float, arm_m: float) -> tuple[float, float, float]:
-    """``control.mixer.mix_water`` in floats: (heave, rear left, rear right) in -1..1."""
-    diff = yaw_nm / (2.0 * arm_m)
-    diff = min(max(diff, -rear_max_n), rear_max_n)
-    head = rear_max_n - abs(diff)
-    common = min(max(surge_n / 2.0, -head), head)
-    heave = min(max(heave_n / heave_max_n, -1.0), 1.0)
-    return heave, (common + diff) / rear_max_n, (common - diff) / rear_max_n
+        return air_mix(self.consts, self.off, thrust_n, tx, ty, tz)
 
 
 # --- air ------------------------------------------------------------------------------------
@@ -220,17 +335,37 @@ class AirSetpoint:
 
 
 class AerialController:
-    """The aerial cascade (module docstring)."""
+    """The aerial cascade (module docstring). ``state`` (``fastloop.control.A_*``) holds the
+    inner loops' references, the last collective and the six PIDs' states; ``consts``
+    (``KA_*``) the PIDs' gains, the inner loops' constants and the mixer's; ``out`` the last
+    vehicle input ``inner`` computed."""
+
+    kp_roll = _Float("consts", KA_KP_ROLL)  # 1/s
+    kp_pitch = _Float("consts", KA_KP_PITCH)
+    rate_rp_max = _Float("consts", KA_RATE_RP_MAX)  # rad/s
+    hover_n = _Float("consts", KA_HOVER_N)
+    thrust_max = _Float("consts", KA_THRUST_MAX)
+    roll_ref = _Float("state", A_ROLL_REF)  # rad
+    pitch_ref = _Float("state", A_PITCH_REF)
+    yaw_rate_ref = _Float("state", A_YAW_RATE_REF)  # rad/s
+    climb_ref = _Float("state", A_CLIMB_REF)  # m/s, + up
+    thrust_direct = _Optional("state", A_THRUST_DIRECT)  # N
+    thrust_n = _Float("state", A_THRUST_N)  # last collective commanded (N)
 
     def __init__(self, gains: AutopilotGains, p: VehicleParams) -> None:
         g = gains
         self.gains = g
-        self.roll_rate = Pid(g.roll_rate)
-        self.pitch_rate = Pid(g.pitch_rate)
-        self.yaw_rate = Pid(g.yaw_rate)
-        self.climb_rate = Pid(g.climb_rate)
-        self.vel_fwd = Pid(g.velocity_forward)
-        self.vel_right = Pid(g.velocity_right)
+        self.state: Array = np.zeros(AIR_STATE_SIZE)
+        self.consts: Array = np.zeros(AIR_CONSTS_SIZE)
+        self.out: Array = np.zeros(OUT_SIZE)
+        s, k = self.state, self.consts
+        self.roll_rate = Pid(g.roll_rate, s, A_ROLL_RATE, k, KA_ROLL_RATE)
+        self.pitch_rate = Pid(g.pitch_rate, s, A_PITCH_RATE, k, KA_PITCH_RATE)
+        self.yaw_rate = Pid(g.yaw_rate, s, A_YAW_RATE, k, KA_YAW_RATE)
+        self.climb_rate = Pid(g.climb_rate, s, A_CLIMB_RATE, k, KA_CLIMB_RATE)
+        self.vel_fwd = Pid(g.velocity_forward, s, A_VEL_FWD, k, KA_VEL_FWD)
+        self.vel_right = Pid(g.velocity_right, s, A_VEL_RIGHT, k, KA_VEL_RIGHT)
+        # The outer loops' constants stay Python floats: ``outer`` runs in Python.
         self.fwd_sign = float(g.velocity_forward.command_sign)
         self.right_sign = float(g.velocity_right.command_sign)
         self.kp_roll, self.kp_pitch = float(g.roll_angle.kp), float(g.pitch_angle.kp)
@@ -242,13 +377,13 @@ class AerialController:
         self.rate_yaw_max = float(g.yaw_angle.output_max)
         self.hover_n = float(g.hover_thrust_n)
         self.thrust_max = float(max_thrust(p))
-        self.mixer = AirMixer(p)
+        self.mixer = AirMixer(p, k, KA_MIXER)
         # references for inner
         self.roll_ref = self.pitch_ref = 0.0
         self.yaw_rate_ref = 0.0
         self.climb_ref = 0.0
-        self.thrust_direct: float | None = None
-        self.thrust_n = 0.0  # last collective commanded (N)
+        self.thrust_direct = None
+        self.thrust_n = 0.0
         self.engaged = False
 
     def engage(self, est: Estimate) -> None:
@@ -326,53 +461,35 @@ class AerialController:
         """Attitude, rates, climb rate and the mixer: the four rotor commands (0..1)."""
         phi, theta, _ = est.euler_rad
         p, q, r = est.rates_body_rad_s
-        lim = self.rate_rp_max
-        p_ref = min(max(self.kp_roll * (self.roll_ref - phi), -lim), lim)
-        q_ref = min(max(self.kp_pitch * (self.pitch_ref - theta), -lim), lim)
-        tx = self.roll_rate.update(p_ref, p, dt)
-        ty = self.pitch_rate.update(q_ref, q, dt)
-        tz = self.yaw_rate.update(self.yaw_rate_ref, r, dt)
-        cos_tilt = math.cos(phi) * math.cos(theta)
-        if cos_tilt < 0.5:
-            cos_tilt = 0.5
-        if self.thrust_direct is not None:
-            collective = self.thrust_direct
-        else:
-            collective = self.climb_rate.update(self.climb_ref, -est.velocity_ned_m_s[2], dt,
-                                                self.hover_n)
-        thrust = min(collective / cos_tilt, self.thrust_max)
-        self.thrust_n = thrust
-        return self.mixer.mix(thrust, tx, ty, tz)
+        out = self.out
+        air_inner(self.state, self.consts, phi, theta, p, q, r, -est.velocity_ned_m_s[2], dt,
+                  out)
+        u1, u2, u3, u4, _, _, _ = out.tolist()
+        return u1, u2, u3, u4
 
 
 # --- water ----------------------------------------------------------------------------------
 
-D_DEPTH = 0  # hold depth_ref with the depth PID
-D_FORCE = 1  # heave force given (AQUA_MANUAL, surfacing near the top)
-HD_HEADING = 0
-HD_MOMENT = 1
-S_SPEED = 0
-S_FORCE = 1
-SUBMERGED_FF_DEPTH_M = 0.08  # full buoyancy feed-forward below this centre-of-mass depth
-
 
 class WaterSetpoint:
     """What the aquatic controller is asked to do. Depth m (+ down), heading rad, speed m/s,
-    forces N (heave + down, surge + forward), yaw moment N m (+ nose right)."""
+    forces N (heave + down, surge + forward), yaw moment N m (+ nose right). Kept in ``array``
+    (``fastloop.control.SP_*``), which ``water_step`` reads; the modes as floats there."""
 
-    __slots__ = (
-        "d_mode",
-        "depth",
-        "hd_mode",
-        "heading",
-        "heave_n",
-        "s_mode",
-        "speed",
-        "surge_n",
-        "yaw_nm",
-    )
+    __slots__ = ("array",)
+
+    d_mode = _Mode("array", SP_D_MODE)
+    depth = _Float("array", SP_DEPTH)
+    heave_n = _Float("array", SP_HEAVE_N)
+    hd_mode = _Mode("array", SP_HD_MODE)
+    heading = _Float("array", SP_HEADING)
+    yaw_nm = _Float("array", SP_YAW_NM)
+    s_mode = _Mode("array", SP_S_MODE)
+    speed = _Float("array", SP_SPEED)
+    surge_n = _Float("array", SP_SURGE_N)
 
     def __init__(self) -> None:
+        self.array: Array = np.zeros(SETPOINT_SIZE)
         self.d_mode = D_FORCE
         self.depth = 0.0
         self.heave_n = 0.0
@@ -392,11 +509,17 @@ class ThrusterPowerModel:
     a thruster in the fluid is momentum theory's |T|^1.5 / sqrt(2 rho A), divided by the
     thrusters' efficiency: P = sum c_i |u_i|^1.5. Fully wet thrusters are assumed (at the
     surface a thruster half out of the water draws less: the limit is then conservative).
+    ``coeffs`` holds (c_heave, c_rear) (its own array unless given a controller's view).
     """
 
-    __slots__ = ("c_heave", "c_rear")
+    __slots__ = ("coeffs",)
 
-    def __init__(self, p: VehicleParams, density_kg_m3: float) -> None:
+    c_heave = _Float("coeffs", 0)
+    c_rear = _Float("coeffs", 1)
+
+    def __init__(self, p: VehicleParams, density_kg_m3: float,
+                 coeffs: Array | None = None) -> None:
+        self.coeffs = np.zeros(2) if coeffs is None else coeffs
         area = math.pi * p.thruster_prop_diameter_m ** 2 / 4.0
         k = 1.0 / (math.sqrt(2.0 * density_kg_m3 * area) * p.thruster_efficiency)
         self.c_heave = k * p.heave_thrust_max_n ** 1.5
@@ -404,29 +527,42 @@ class ThrusterPowerModel:
 
     def power_w(self, heave: float, left: float, right: float) -> float:
         """Predicted electrical power (W) of the commands (each -1..1)."""
-        return (self.c_heave * abs(heave) ** 1.5
-                + self.c_rear * (abs(left) ** 1.5 + abs(right) ** 1.5))
+        return thruster_power_w(heave, left, right, self.c_heave, self.c_rear)
 
     def scale_to(self, out: tuple[float, float, float], limit_w: float
                  ) -> tuple[tuple[float, float, float], float]:
         """The commands scaled by one factor s <= 1 so their power is at most ``limit_w``
         (P(s u) = s^1.5 P(u)), and s."""
-        power = self.power_w(*out)
-        if power <= limit_w:
-            return out, 1.0
-        s = (limit_w / power) ** (2.0 / 3.0) if limit_w > 0.0 else 0.0
-        return (out[0] * s, out[1] * s, out[2] * s), s
+        h, left, right, s = power_limited(*out, self.c_heave, self.c_rear, limit_w)
+        return (h, left, right), s
 
 
 class AquaticController:
     """Depth, heading and surge loops, the aquatic mixer and the battery power limit (module
-    docstring)."""
+    docstring). ``state`` (``fastloop.control.W_*``) holds the unwrapped heading, the last
+    modes, the power limit and scale, the last output and the three PIDs' states; ``consts``
+    (``KW_*``) the PIDs' gains, the feed-forward, the mixer's and the power model's constants;
+    ``out`` the last vehicle input ``step`` computed."""
+
+    neutral_n = _Float("consts", KW_NEUTRAL_N)
+    sinks = _Flag("consts", KW_SINKS)
+    heave_max = _Float("consts", KW_HEAVE_MAX)
+    rear_max = _Float("consts", KW_REAR_MAX)
+    arm = _Float("consts", KW_ARM)
+    _psi_last = _Float("state", W_PSI_LAST)
+    _psi_unw = _Float("state", W_PSI_UNW)
+    power_limit_w = _Float("state", W_POWER_LIMIT)  # the thrusters' electrical power limit (W)
+    power_scale = _Float("state", W_POWER_SCALE)  # the last step's scale factor (1: not limited)
 
     def __init__(self, gains: AutopilotGains, p: VehicleParams, neutral_heave_n: float,
                  density_kg_m3: float = 1000.0) -> None:
-        self.depth = Pid(gains.depth)
-        self.heading = Pid(gains.heading)
-        self.surge = Pid(gains.surge)
+        self.state: Array = np.zeros(WATER_STATE_SIZE)
+        self.consts: Array = np.zeros(WATER_CONSTS_SIZE)
+        self.out: Array = np.zeros(OUT_SIZE)
+        s, k = self.state, self.consts
+        self.depth = Pid(gains.depth, s, W_DEPTH, k, KW_DEPTH)
+        self.heading = Pid(gains.heading, s, W_HEADING, k, KW_HEADING)
+        self.surge = Pid(gains.surge, s, W_SURGE, k, KW_SURGE)
         self.neutral_n = float(neutral_heave_n)
         self.heave_max = float(p.heave_thrust_max_n)
         self.rear_max = float(p.rear_thrust_max_n)
@@ -435,9 +571,9 @@ class AquaticController:
         self._psi_unw = 0.0
         self._modes = (-1, -1, -1)
         self.output = (0.0, 0.0, 0.0)
-        self.power_model = ThrusterPowerModel(p, density_kg_m3)
-        self.power_limit_w = math.inf  # the thrusters' electrical power limit (W)
-        self.power_scale = 1.0  # the last step's scale factor (1: not limited)
+        self.power_model = ThrusterPowerModel(p, density_kg_m3, k[KW_POWER:KW_POWER + 2])
+        self.power_limit_w = math.inf
+        self.power_scale = 1.0
         # Heavier than the liquid: the fully submerged feed-forward at every depth. Near the
         # surface, where such a vehicle is held, the buoyancy of the hull's immersed part
         # falls steeply as it rises: a feed-forward cancelling it exactly would also cancel
@@ -445,48 +581,35 @@ class AquaticController:
         # integrator trims the few tenths of a newton left.
         self.sinks = self.neutral_n < 0.0
 
+    @property
+    def _modes(self) -> tuple[int, int, int]:
+        """The last step's (d_mode, hd_mode, s_mode); -1: none yet."""
+        d, hd, s = self.state[W_MODES:W_MODES + 3].tolist()
+        return int(d), int(hd), int(s)
+
+    @_modes.setter
+    def _modes(self, modes: tuple[int, int, int]) -> None:
+        self.state[W_MODES:W_MODES + 3] = modes
+
+    @property
+    def output(self) -> tuple[float, float, float]:
+        """The last thruster commands (heave, rear left, rear right), each -1..1."""
+        h, left, right = self.state[W_OUTPUT:W_OUTPUT + 3].tolist()
+        return h, left, right
+
+    @output.setter
+    def output(self, value: tuple[float, float, float]) -> None:
+        self.state[W_OUTPUT:W_OUTPUT + 3] = value
+
     def engage(self, est: Estimate) -> None:
         self._psi_last = self._psi_unw = est.euler_rad[2]
         self._modes = (-1, -1, -1)
 
     def step(self, sp: WaterSetpoint, est: Estimate, dt: float) -> tuple[float, float, float]:
         """Thruster commands (heave, rear left, rear right), each -1..1."""
-        psi = est.euler_rad[2]
-        self._psi_unw += wrap_pi(psi - self._psi_last)
-        self._psi_last = psi
-        depth = est.depth_m
         vn, ve, _ = est.velocity_ned_m_s
-        c, s = math.cos(psi), math.sin(psi)
-        u = c * vn + s * ve
-        modes = (sp.d_mode, sp.hd_mode, sp.s_mode)
-        if modes != self._modes:  # a loop engages: start it where the vehicle is
-            old = self._modes
-            if sp.d_mode == D_DEPTH and old[0] != D_DEPTH:
-                self.depth.reset(depth, depth)
-            if sp.hd_mode == HD_HEADING and old[1] != HD_HEADING:
-                self.heading.reset(self._psi_unw, self._psi_unw)
-            if sp.s_mode == S_SPEED and old[2] != S_SPEED:
-                self.surge.reset(u, u)
-            self._modes = modes
-        if sp.d_mode == D_DEPTH:
-            if self.sinks:
-                ff = self.neutral_n
-            else:
-                frac = depth / SUBMERGED_FF_DEPTH_M
-                ff = self.neutral_n * (1.0 if frac > 1.0 else (frac if frac > 0.0 else 0.0))
-            heave = self.depth.update(sp.depth, depth, dt, ff)
-        else:
-            heave = sp.heave_n
-        if sp.hd_mode == HD_HEADING:
-            yaw = self.heading.update(self._psi_unw + wrap_pi(sp.heading - psi),
-                                      self._psi_unw, dt)
-        else:
-            yaw = sp.yaw_nm
-        surge = self.surge.update(sp.speed, u, dt) if sp.s_mode == S_SPEED else sp.surge_n
-        out = mix_water_fast(heave, surge, yaw, self.heave_max, self.rear_max, self.arm)
-        if self.power_limit_w < math.inf:
-            out, self.power_scale = self.power_model.scale_to(out, self.power_limit_w)
-        else:
-            self.power_scale = 1.0
-        self.output = out
-        return out
+        out = self.out
+        water_step(self.state, self.consts, sp.array, est.euler_rad[2], est.depth_m, vn, ve, dt,
+                   out)
+        _, _, _, _, h, left, right = out.tolist()
+        return h, left, right

@@ -32,6 +32,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 def load_kernel_modules() -> dict[str, kernels.Kernel[..., Any]]:
     """Import every module that defines kernels; the registry of all kernels."""
+    import firmware_sim.fastloop.control
     import firmware_sim.vehicle.contact
     import firmware_sim.vehicle.dynamics
     import firmware_sim.vehicle.hydro
@@ -83,7 +84,7 @@ def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
         "f8": types.float64, "i8": types.int64, "b1": types.boolean,
         "a1": types.float64[::1], "a2": types.float64[:, ::1],
         "P": typeof(DEFAULT_PARAMS), "W": typeof(World().compiled()),
-        "Tuple": types.Tuple, "UniTuple": types.UniTuple,
+        "Tuple": types.Tuple, "UniTuple": types.UniTuple, "none": types.none,
     }
     args, result = signature
     return eval(result, {"__builtins__": {}}, names)(*(names[a] for a in args))
