@@ -1,7 +1,9 @@
 """The autopilot's 400 Hz controllers: the cost of one ``AerialController.inner`` and one
-``AquaticController.step`` called from Python, and, when ``firmware_sim.fastloop.control``
-exists, of ``air_inner`` and ``water_step`` called 1000 times inside a numba-compiled loop (what
-the fused fast loop pays per step). Not part of ``python -m benchmarks``:
+``AquaticController.step`` called from Python (the kernels, through the AOT extension when it
+is built), the same for the pure-Python controllers they replaced (the reference copy in
+``tests/test_fastloop_control.py``), and of ``air_inner`` and ``water_step`` called 1000 times
+inside a numba-compiled loop (what the fused fast loop pays per step). Not part of
+``python -m benchmarks``:
 
     python -m benchmarks.fast_control
 
@@ -12,7 +14,6 @@ their full work (prefilter, derivative, integration).
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import statistics
 import time
@@ -27,9 +28,15 @@ from firmware_sim.autopilot.control import (
     AquaticController,
     WaterSetpoint,
 )
-from firmware_sim.control import gains_cache
+from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimate
+from firmware_sim.vehicle import kernels
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
+from tests.test_fastloop_control import (
+    RefAerialController,
+    RefAquaticController,
+    RefWaterSetpoint,
+)
 
 N_CALLS = 20_000
 REPEATS = 5
@@ -56,11 +63,12 @@ def _estimate(k: int) -> Estimate:
                     dead_reckoning=False, in_water=True)
 
 
-def run() -> dict[str, float]:
-    gains = gains_cache.lookup(P, None)
-    assert gains is not None, "no cached gains for these sources"
+def _from_python(aerial: Any, aquatic: Any, setpoint: Any) -> tuple[float, float, Any, Any,
+                                                                      Any]:
+    """(µs per inner, µs per step, the controllers, the setpoint)."""
+    gains = design_gains(P)
     ests = [_estimate(k) for k in range(100)]
-    air = AerialController(gains, P)
+    air = aerial(gains, P)
     air.engage(ests[0])
     air.roll_ref, air.pitch_ref, air.climb_ref, air.yaw_rate_ref = 0.05, -0.03, 0.2, 0.1
 
@@ -69,10 +77,10 @@ def run() -> dict[str, float]:
         for k in range(N_CALLS):
             inner(ests[k % 100], DT)
 
-    water = AquaticController(gains, P, 0.5, 1000.0)
+    water = aquatic(gains, P, 0.5, 1000.0)
     water.engage(ests[0])
     water.power_limit_w = 3.0
-    sp = WaterSetpoint()
+    sp = setpoint()
     sp.d_mode, sp.depth, sp.hd_mode, sp.heading, sp.s_mode, sp.speed = (
         D_DEPTH, 1.5, HD_HEADING, 1.0, S_SPEED, 0.3)
 
@@ -81,10 +89,21 @@ def run() -> dict[str, float]:
         for k in range(N_CALLS):
             step(sp, ests[k % 100], DT)
 
-    results = {"air_inner_from_python_us": _median_us(air_python, N_CALLS),
-               "water_step_from_python_us": _median_us(water_python, N_CALLS)}
-    if importlib.util.find_spec("firmware_sim.fastloop.control") is not None:
-        results.update(_compiled(air, water, sp))
+    return (_median_us(air_python, N_CALLS), _median_us(water_python, N_CALLS), air, water,
+            sp)
+
+
+def run() -> dict[str, float]:
+    air_us, water_us, *_ = _from_python(RefAerialController, RefAquaticController,
+                                        RefWaterSetpoint)
+    results = {"python_controllers_air_inner_us": air_us,
+               "python_controllers_water_step_us": water_us}
+    air_us, water_us, air, water, sp = _from_python(AerialController, AquaticController,
+                                                    WaterSetpoint)
+    how = "aot" if kernels.aot_module() is not None else "jit"
+    results[f"kernels_air_inner_from_python_{how}_us"] = air_us
+    results[f"kernels_water_step_from_python_{how}_us"] = water_us
+    results.update(_compiled(air, water, sp))
     return results
 
 
@@ -128,7 +147,7 @@ def _compiled(air: Any, water: Any, sp: Any) -> dict[str, float]:
 
 def main() -> None:
     for name, value in run().items():
-        print(f"{name:<32} {value:8.3f} us")
+        print(f"{name:<42} {value:8.3f} us")
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib.util
 import json
 import math
@@ -23,8 +24,10 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from firmware_sim.autopilot.control import AerialController, AquaticController, WaterSetpoint
 from firmware_sim.control import gains_cache
-from firmware_sim.control.design import AutopilotGains, _design
+from firmware_sim.control.design import AutopilotGains, _design, design_gains
+from firmware_sim.fastloop import control as fc
 from firmware_sim.testing import SitlProcess
 from firmware_sim.vehicle import aot, kernels
 from firmware_sim.vehicle.dynamics import derivative, evaluate
@@ -83,6 +86,9 @@ def _both(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
 
 def _same(a: Any, b: Any) -> None:
     """Equal to rounding (in practice bit for bit: one source, one LLVM)."""
+    if a is None or b is None:
+        assert a is None and b is None
+        return
     if isinstance(a, tuple):
         assert isinstance(b, tuple) and len(a) == len(b)
         for x, y in zip(a, b, strict=True):
@@ -166,6 +172,61 @@ def test_aot_terrain_and_rotations_equal_jit(built):
         _same(*_both(rotate_back, r, v))
 
 
+def _on_copies(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
+    """``_both`` with each compilation on its own copies of the array arguments, and those
+    arrays after the call (the controllers' kernels update their state arrays in place)."""
+    compiled = k.aot
+    assert compiled is not None, f"{k.name} has no AOT export"
+    a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+    j = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+    ra, rj = compiled(*a), k.jit(*j)
+    return ((ra, tuple(x for x in a if isinstance(x, np.ndarray))),
+            (rj, tuple(x for x in j if isinstance(x, np.ndarray))))
+
+
+@functools.cache
+def _controllers() -> tuple[AerialController, AquaticController]:
+    g = design_gains(P)
+    return AerialController(g, P), AquaticController(g, P, NEUTRAL, 998.2)
+
+
+def _control_examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
+    """Arguments for the controllers' kernels (``fastloop.control``): the controllers' arrays
+    with random references, modes and PID states."""
+    air, water = _controllers()
+    a_state, a_consts = air.state.copy(), air.consts.copy()
+    a_state[fc.A_ROLL_REF:fc.A_THRUST_DIRECT] = rng.normal(0.0, 0.3, 4)
+    a_state[fc.A_THRUST_DIRECT] = rng.choice([math.nan, 3.0])
+    pid = rng.normal(0.0, 0.5, fc.PID_STATE_SIZE)
+    pid[fc.PID_R_LP] = rng.choice([math.nan, pid[fc.PID_R_LP]])
+    pid[fc.PID_DT] = rng.choice([-1.0, DT])
+    goff = fc.PID_GAINS_SIZE * int(rng.integers(6))  # the gains of one of the aerial PIDs
+    sp = WaterSetpoint()
+    sp.d_mode, sp.hd_mode, sp.s_mode = (int(m) for m in rng.integers(2, size=3))
+    sp.depth, sp.heading, sp.speed, sp.heave_n, sp.surge_n, sp.yaw_nm = rng.normal(0, 1, 6)
+    w_state = water.state.copy()
+    w_state[fc.W_POWER_LIMIT] = rng.choice([math.inf, 0.5, 3.0])
+    w_state[fc.W_PSI_UNW] = rng.uniform(-10.0, 10.0)
+    u = tuple(float(x) for x in rng.uniform(-1.0, 1.0, 3))
+    c = (float(water.consts[fc.KW_POWER]), float(water.consts[fc.KW_POWER + 1]))
+    return {
+        "pid_update": (pid, 0, a_consts, fc.KA_ROLL_RATE + goff, *rng.normal(0, 1, 2),
+                       float(rng.choice([DT, 0.02])), float(rng.choice([math.nan, 0.3]))),
+        "pid_reset": (pid, 0, float(rng.normal()), float(rng.choice([math.nan, 0.1])), 0.2),
+        "air_mix": (a_consts, fc.KA_MIXER, float(rng.uniform(0.0, 12.0)),
+                    *rng.normal(0.0, [0.1, 0.1, 0.05])),
+        "air_inner": (a_state, a_consts, *rng.normal(0.0, 0.3, 5), float(rng.normal()), DT,
+                      np.zeros(fc.OUT_SIZE)),
+        "mix_water_fast": (*rng.normal(0.0, [1.0, 0.6, 0.03]), P.heave_thrust_max_n,
+                           P.rear_thrust_max_n, P.rear_thruster_y_m),
+        "thruster_power_w": (*u, *c),
+        "power_limited": (*u, *c, float(rng.choice([0.0, 0.5, 100.0]))),
+        "water_step": (w_state, water.consts.copy(), sp.array, float(rng.uniform(-3.0, 3.0)),
+                       float(rng.uniform(-0.1, 3.0)), *rng.normal(0.0, 0.5, 2), DT,
+                       np.zeros(fc.OUT_SIZE)),
+    }
+
+
 def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
     """Arguments for every exported kernel (random, within each one's meaning)."""
     _, x, u, world = CASES[rng.integers(len(CASES))]
@@ -198,6 +259,7 @@ def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
         "rotor_thrusts": (omega, P), "total_thrust": (omega, P),
         "rotor_torques": (omega, rng.standard_normal(4) * 100.0, rng.uniform(0, 1, 4), P),
         "omega_gamma": (omega,), "gyroscopic_torque": (v, omega, P),
+        **_control_examples(rng),
     }
 
 
@@ -213,7 +275,7 @@ def test_every_aot_export_equals_jit(built, name):
     k = kernels.REGISTRY[name]
     rng = np.random.default_rng(sum(map(ord, name)))
     for _ in range(10):
-        _same(*_both(k, *_examples(rng)[name]))
+        _same(*_on_copies(k, *_examples(rng)[name]))
 
 
 def test_every_export_is_built_and_called_through_its_checks(built):
