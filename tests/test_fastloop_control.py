@@ -715,6 +715,18 @@ def test_aquatic_controller_is_the_python_one_to_the_bit(compiled: str, seed: in
     assert list(got.out[:4]) == [0.0, 0.0, 0.0, 0.0]
 
 
+def test_min_max_and_clamp_are_pythons_on_ties_zeros_and_nan() -> None:
+    specials = [0.0, -0.0, 1.0, -1.0, math.inf, -math.inf, math.nan, 5e-324]
+    for a in specials:
+        for b in specials:
+            assert _bits(fc._pmin(a, b)) == _bits(min(a, b)), (a, b)
+            assert _bits(fc._pmax(a, b)) == _bits(max(a, b)), (a, b)
+            for hi in specials:
+                assert _bits(fc._pclamp(a, b, hi)) == _bits(min(max(a, b), hi)), (a, b, hi)
+    v = (0.0, -0.0, math.nan, -1.0)
+    assert _bits(fc._min4(v), fc._max4(v)) == _bits(min(v), max(v))
+
+
 def test_wrap_angle_is_wrap_pi_to_the_bit() -> None:
     rng = np.random.default_rng(5)
     angles = [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 1e-300,

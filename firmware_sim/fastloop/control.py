@@ -7,8 +7,9 @@ fused fast loop (``fastloop.loop``) calls the same kernels from compiled code be
 ticks. The arithmetic is that of the former pure-Python controllers, operation for operation
 and in the same order (numba without fastmath does IEEE arithmetic as CPython does, and takes
 ``exp``, ``cos``, ``sin``, ``sqrt`` and ``pow`` from the same libm), so the results
-are the same to the last bit; Python's ``min``/``max`` are written out (``_pmin``, ``_pmax``)
-because their choice on ties and NaN is part of that.
+are the same to the last bit. Python's ``min``/``max`` are written out (``_pmin``, ``_pmax``):
+their choice on ties (0.0 and -0.0) and NaN is part of that, and is then Python's by
+construction rather than by how numba happens to implement its builtins.
 
 Units and frames are the controllers': NED world, FRD body, SI units (m, m/s, rad, rad/s, N,
 N m); rotor commands 0..1, thruster commands -1..1. None is NaN in the arrays; modes and flags
