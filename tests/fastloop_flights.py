@@ -21,7 +21,7 @@ from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.vehicle.hydrostatics import floating_equilibrium
 from firmware_sim.vehicle.params import DEFAULT_PARAMS
-from protocols.base import mavlink as M
+from protocols.base import mavlink
 from protocols.command import CommandOutcome
 from protocols.mission import MissionItem
 from world.geo import DEFAULT_HOME as HOME
@@ -29,6 +29,7 @@ from world.geo import DEFAULT_HOME as HOME
 DATA = Path(__file__).parent / "data" / "fastloop_flights.npz"
 RECORD_PERIOD_S = 0.5
 FLOAT_Z = floating_equilibrium(DEFAULT_PARAMS, 1000.0).centre_of_mass_depth_m
+M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 

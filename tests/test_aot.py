@@ -25,6 +25,7 @@ from pymavlink import mavutil
 
 from firmware_sim.control import gains_cache
 from firmware_sim.control.design import AutopilotGains, _design
+from firmware_sim.fastloop import plant
 from firmware_sim.testing import SitlProcess
 from firmware_sim.vehicle import aot, kernels
 from firmware_sim.vehicle.dynamics import derivative, evaluate
@@ -76,9 +77,21 @@ def built() -> None:
 
 
 def _both(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
+    """The AOT and JIT results, each called on its own copy of the array arguments; a kernel
+    that writes into its arguments (the fast loop's) returns them too, to compare."""
     compiled = k.aot
     assert compiled is not None, f"{k.name} has no AOT export"
-    return compiled(*args), k.jit(*args)
+    a_args = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    j_args = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    a, j = compiled(*a_args), k.jit(*j_args)
+    if not k.name.startswith(IN_PLACE):
+        return a, j
+    arrays = [i for i, v in enumerate(args) if isinstance(v, np.ndarray)]
+    return (a, *(a_args[i] for i in arrays)), (j, *(j_args[i] for i in arrays))
+
+
+# Kernels that write into their array arguments (by name prefix).
+IN_PLACE = ("plant_",)
 
 
 def _same(a: Any, b: Any) -> None:
@@ -198,7 +211,20 @@ def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
         "rotor_thrusts": (omega, P), "total_thrust": (omega, P),
         "rotor_torques": (omega, rng.standard_normal(4) * 100.0, rng.uniform(0, 1, 4), P),
         "omega_gamma": (omega,), "gyroscopic_torque": (v, omega, P),
+        "plant_step": (x, *evaluate(x, u, P, w), u, _clock(rng), P, w),
     }
+
+
+def _clock(rng: np.random.Generator) -> np.ndarray:
+    """A fast-loop plant clock part way through a battery period."""
+    clock = np.zeros(plant.N_CLOCK)
+    clock[plant.C_TIME] = rng.uniform(0.0, 100.0)
+    clock[plant.C_BATTERY_S] = rng.choice([0.0, 0.0175])
+    clock[plant.C_AERIAL_J] = rng.uniform(0.0, 5.0)
+    clock[plant.C_DT] = DT
+    clock[plant.C_MOTOR_EFFICIENCY] = P.motor_efficiency
+    clock[plant.C_BATTERY_PERIOD] = 0.02
+    return clock
 
 
 EXPORTS = sorted(_examples(np.random.default_rng(0)))
@@ -353,7 +379,7 @@ def test_gains_round_trip_through_json():
 
 def test_parameters_the_cache_ignores_do_not_change_the_design():
     # No source the design runs reads them ...
-    sources = [ROOT / rel for rel in gains_cache.SOURCES + kernels.SOURCES
+    sources = [ROOT / rel for rel in gains_cache.SOURCES + kernels.PHYSICS_SOURCES
                if rel != "firmware_sim/control/gains_cache.py"]
     for name in gains_cache.BATTERY_ONLY:
         for path in sources:

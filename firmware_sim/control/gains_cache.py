@@ -53,9 +53,9 @@ BATTERY_ONLY = ("motor_efficiency", "aerial_avionics_current_a", "thruster_effic
 
 @functools.cache
 def sources_hash() -> str:
-    """Hash of the design's sources and of the kernels' (``kernels.source_hash``)."""
+    """Hash of the design's sources and of the physics' (``kernels.physics_hash``)."""
     root = Path(__file__).resolve().parent.parent.parent
-    digest = hashlib.sha256(kernels.source_hash().encode())
+    digest = hashlib.sha256(kernels.physics_hash().encode())
     for rel in SOURCES:
         digest.update(b"\0" + rel.encode() + b"\0")
         digest.update((root / rel).read_bytes())

@@ -31,16 +31,10 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 
 def load_kernel_modules() -> dict[str, kernels.Kernel[..., Any]]:
-    """Import every module that defines kernels; the registry of all kernels."""
-    import firmware_sim.vehicle.contact
-    import firmware_sim.vehicle.dynamics
-    import firmware_sim.vehicle.hydro
-    import firmware_sim.vehicle.integrator
-    import firmware_sim.vehicle.rigid_body
-    import firmware_sim.vehicle.rotation
-    import firmware_sim.vehicle.rotors  # noqa: F401
-    import world.terrain  # noqa: F401
-
+    """Import every module of ``kernels.SOURCES`` (the files the build's hash covers, so a
+    kernel module is listed once); the registry of all kernels."""
+    for rel in kernels.SOURCES:
+        importlib.import_module(rel.removesuffix(".py").replace("/", "."))
     return dict(kernels.REGISTRY)
 
 

@@ -37,7 +37,8 @@ from world.kernels import (
     use_aot,
 )
 
-__all__ = ["MODE_ENV", "REGISTRY", "SOURCES", "AotUnavailableError", "Kernel", "aot_module",
+__all__ = ["FAST_LOOP_SOURCES", "MODE_ENV", "PHYSICS_SOURCES", "REGISTRY", "SOURCES",
+           "AotUnavailableError", "Kernel", "aot_module",
            "aot_module_name", "kernel", "mode", "prange", "source_hash"]
 
 AOT_PREFIX = "_aot_kernels_"
@@ -46,11 +47,15 @@ PACKAGE = "firmware_sim.vehicle"
 # Every file the compiled kernels depend on, relative to the directory holding the firmware_sim
 # and world packages: the kernel modules, the state layout, the decorator and the builder. Of
 # the parameter tuples the kernels take, only their layout matters (``layout``), not the rest
-# of params.py and world.py.
-SOURCES = (
-    "world/kernels.py",
+# of params.py and world.py. The physics' files are the model the control design linearizes
+# (``control.gains_cache`` hashes them); the fast loop's are the firmware's compiled loop; the
+# build's are this file and the builder.
+BUILD_SOURCES = (
     "firmware_sim/vehicle/kernels.py",
     "firmware_sim/vehicle/aot.py",
+)
+PHYSICS_SOURCES = (
+    "world/kernels.py",
     "firmware_sim/vehicle/state.py",
     "firmware_sim/vehicle/rotation.py",
     "firmware_sim/vehicle/rotors.py",
@@ -61,6 +66,10 @@ SOURCES = (
     "firmware_sim/vehicle/integrator.py",
     "world/terrain.py",
 )
+FAST_LOOP_SOURCES = (
+    "firmware_sim/fastloop/plant.py",
+)
+SOURCES = BUILD_SOURCES + PHYSICS_SOURCES + FAST_LOOP_SOURCES
 
 
 def layout() -> str:
@@ -75,9 +84,19 @@ def layout() -> str:
 def source_hash() -> str:
     """Hash of ``SOURCES`` and ``layout()``: the AOT module built from them is
     ``AOT_PREFIX + source_hash()``."""
+    return _hash(SOURCES)
+
+
+@functools.cache
+def physics_hash() -> str:
+    """Hash of ``PHYSICS_SOURCES`` and ``layout()``: what the control design depends on."""
+    return _hash(PHYSICS_SOURCES)
+
+
+def _hash(sources: tuple[str, ...]) -> str:
     root = Path(__file__).resolve().parent.parent.parent
     digest = hashlib.sha256(layout().encode())
-    for rel in SOURCES:
+    for rel in sources:
         digest.update(b"\0" + rel.encode() + b"\0")
         digest.update((root / rel).read_bytes())
     return digest.hexdigest()[:16]

@@ -6,14 +6,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from firmware_sim.vehicle import battery
-from firmware_sim.vehicle.dynamics import (
-    D_ROTOR_SHAFT_POWER,
-    D_THRUSTER_THRUST,
-    D_THRUSTER_WET,
-    evaluate,
+from firmware_sim.fastloop.plant import (
+    C_AERIAL_J,
+    C_BATTERY_PERIOD,
+    C_BATTERY_S,
+    C_DT,
+    C_MOTOR_EFFICIENCY,
+    C_TIME,
+    N_CLOCK,
+    plant_step,
 )
-from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ, step_evaluate
+from firmware_sim.vehicle import battery
+from firmware_sim.vehicle.dynamics import D_THRUSTER_THRUST, D_THRUSTER_WET, evaluate
+from firmware_sim.vehicle.integrator import DEFAULT_RATE_HZ
 from firmware_sim.vehicle.medium import classify
 from firmware_sim.vehicle.params import VehicleParams
 from firmware_sim.vehicle.state import N_INPUT, make_state
@@ -35,16 +40,22 @@ class VehicleSim:
         self.world_params = world.compiled()
         self._weight_n = params.mass_kg * world.gravity_m_s2
         self.state = make_state() if state is None else np.array(state, dtype=np.float64)
-        self.time_s = 0.0
+        self.clock = np.zeros(N_CLOCK)
+        self.clock[C_DT] = self.dt_s
+        self.clock[C_MOTOR_EFFICIENCY] = params.motor_efficiency
+        self.clock[C_BATTERY_PERIOD] = BATTERY_PERIOD_S
         self.aerial = battery.aerial_battery(params)
         self.aquatic = battery.aquatic_battery(params)
         self.input = np.zeros(N_INPUT)
-        self._aerial_j = self._battery_s = 0.0
         self.xdot, self.diag = evaluate(self.state, self.input, params, self.world_params)
         self.aerial_reading = battery.discharge(self.aerial, 0.0, 0.0)[1]
         self.aquatic_reading = battery.discharge(self.aquatic, 0.0, 0.0)[1]
         self._thrusters = battery.ThrusterLoad(params, self.world_params.fluid_density)
-        self._motor_efficiency = params.motor_efficiency
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time of ``state`` (s)."""
+        return float(self.clock[C_TIME])
 
     @property
     def medium(self) -> Medium:
@@ -55,30 +66,30 @@ class VehicleSim:
         """Advance one step with input ``u`` held (see ``state`` for its layout).
 
         One evaluation of the dynamics per step serves the diagnostics, the batteries and the
-        IMU's ẋ. The batteries are charged every BATTERY_PERIOD_S with the mean power drawn
-        over that period (a battery monitor samples at 10-50 Hz; their state moves slowly)."""
-        p = self.params
-        self.input = np.asarray(u, dtype=np.float64)
-        self.state, self.xdot, self.diag = step_evaluate(self.state, self.input, self.dt_s, p,
-                                                         self.world_params)
-        self.time_s += self.dt_s
-        diag = self.diag
-        # The rotors' power changes within a step (30 ms motors): average it; the thrusters'
-        # (100 ms) is sampled once per period.
-        # battery.aerial_motor_power_w, term for term
-        shaft = diag.item(D_ROTOR_SHAFT_POWER)
-        self._aerial_j += (shaft if shaft > 0.0 else 0.0) / self._motor_efficiency * self.dt_s
-        self._battery_s += self.dt_s
-        if self._battery_s >= BATTERY_PERIOD_S - 1e-12:
-            span = self._battery_s
-            aquatic_w = self._thrusters.power_w(
-                diag[D_THRUSTER_THRUST:D_THRUSTER_THRUST + 3].tolist(),
-                diag[D_THRUSTER_WET:D_THRUSTER_WET + 3].tolist())
-            self.aerial, self.aerial_reading = battery.discharge(
-                self.aerial, self._aerial_j / span, span, current_a=p.aerial_avionics_current_a)
-            self.aquatic, self.aquatic_reading = battery.discharge(
-                self.aquatic, aquatic_w, span, current_a=p.aquatic_avionics_current_a)
-            self._aerial_j = self._battery_s = 0.0
+        IMU's ẋ (``fastloop.plant.plant_step``). The batteries are charged every
+        BATTERY_PERIOD_S with the mean power drawn over that period."""
+        self.input = np.array(u, dtype=np.float64)
+        # New arrays each step: a caller may keep the last state, ẋ or diagnostics.
+        self.state, self.xdot, self.diag = self.state.copy(), self.xdot.copy(), self.diag.copy()
+        if plant_step(self.state, self.xdot, self.diag, self.input, self.clock, self.params,
+                      self.world_params):
+            self.discharge()
+
+    def discharge(self) -> None:
+        """Draw the period's energy from both batteries (the aerial from the rotors' energy
+        counted step by step, the aquatic from the thrusters' power now) and restart it."""
+        p, clock, diag = self.params, self.clock, self.diag
+        span = float(clock[C_BATTERY_S])
+        # The thrusters' power (100 ms) is sampled once per period.
+        aquatic_w = self._thrusters.power_w(
+            diag[D_THRUSTER_THRUST:D_THRUSTER_THRUST + 3].tolist(),
+            diag[D_THRUSTER_WET:D_THRUSTER_WET + 3].tolist())
+        self.aerial, self.aerial_reading = battery.discharge(
+            self.aerial, float(clock[C_AERIAL_J]) / span, span,
+            current_a=p.aerial_avionics_current_a)
+        self.aquatic, self.aquatic_reading = battery.discharge(
+            self.aquatic, aquatic_w, span, current_a=p.aquatic_avionics_current_a)
+        clock[C_AERIAL_J] = clock[C_BATTERY_S] = 0.0
 
 
 def standing_state(params: VehicleParams, world: World, north_m: float = 0.0,
