@@ -100,6 +100,17 @@ OUTER_DT_S = 1.0 / OUTER_RATE_HZ
 PARAM_EVERY = 5  # outer ticks between parameter / battery refreshes (10 Hz)
 INNER_DT_S = 1.0 / 400.0
 _ZEROS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def inner_dt(last_now: float | None, now: float) -> float:
+    """The inner loops' time step from the last step's time: the difference (the steps'
+    times carry their rounding), or INNER_DT_S at the first step or after a jump."""
+    dt = INNER_DT_S if last_now is None else now - last_now
+    if not 1e-5 < dt < 0.1:
+        dt = INNER_DT_S
+    return dt
+
+
 # At 400 Hz: globals, not Enum class attributes (about 0.6 us a lookup on Python 3.11)
 _AIR, _WATER = Drive.AIR, Drive.WATER
 
@@ -327,25 +338,7 @@ class Autopilot:
     def update(self, est: Estimate, batteries: Sequence[BatteryReading], now: float
                ) -> np.ndarray:
         """One 400 Hz step: the seven inputs for ``VehicleSim.step`` (see vehicle.state)."""
-        last = self._last_now
-        dt = INNER_DT_S if last is None else now - last
-        if not 1e-5 < dt < 0.1:
-            dt = INNER_DT_S
-        self._last_now = now
-        self.now = now
-        self.est = est
-        self._readings = batteries
-        if self._first_est_s is None:
-            self._first_est_s = now
-        if now >= self._next_outer - 1e-9:
-            odt = OUTER_DT_S if self._last_outer is None else now - self._last_outer
-            if not 1e-5 < odt < 0.5:
-                odt = OUTER_DT_S
-            self._last_outer = now
-            self._next_outer = self._next_outer + OUTER_DT_S
-            if self._next_outer <= now:
-                self._next_outer = now + OUTER_DT_S
-            self._outer(est, now, odt)
+        dt = self.tick(est, batteries, now)
         drive = self.drive
         if drive is _AIR:
             u1, u2, u3, u4 = self.air_ctrl.inner(est, dt)
@@ -357,6 +350,46 @@ class Autopilot:
             u = _ZEROS
         self._u = u
         return np.array(u)
+
+    def tick(self, est: Estimate, batteries: Sequence[BatteryReading], now: float) -> float:
+        """A step's bookkeeping and, every 20 ms of ``now``, the outer layer; the inner
+        loops' time step (s). The fused fast loop (``fastloop.loop``) calls this at its ticks
+        and runs the inner loops compiled, with the same time step (``inner_dt``)."""
+        dt = inner_dt(self._last_now, now)
+        self._last_now = now
+        self.now = now
+        self.est = est
+        self._readings = batteries
+        if self._first_est_s is None:
+            self._first_est_s = now
+        if self.outer_due(now):
+            odt = OUTER_DT_S if self._last_outer is None else now - self._last_outer
+            if not 1e-5 < odt < 0.5:
+                odt = OUTER_DT_S
+            self._last_outer = now
+            self._next_outer = self._next_outer + OUTER_DT_S
+            if self._next_outer <= now:
+                self._next_outer = now + OUTER_DT_S
+            self._outer(est, now, odt)
+        return dt
+
+    def outer_due(self, now: float) -> bool:
+        """Whether a step at ``now`` runs the outer layer."""
+        return now >= self._next_outer - 1e-9
+
+    @property
+    def next_outer_s(self) -> float:
+        """When the outer layer runs next (its step is the first at or after this, to 1 ns)."""
+        return self._next_outer
+
+    @property
+    def last_step_s(self) -> float | None:
+        """The time of the last step (``update`` or ``tick``), None before the first."""
+        return self._last_now
+
+    @last_step_s.setter
+    def last_step_s(self, now: float) -> None:
+        self._last_now = now
 
     def _outer(self, est: Estimate, now: float, dt: float) -> None:
         self._outer_count += 1
