@@ -357,11 +357,7 @@ class Autopilot:
         and runs the inner loops compiled, with the same time step (``inner_dt``)."""
         dt = inner_dt(self._last_now, now)
         self._last_now = now
-        self.now = now
-        self.est = est
-        self._readings = batteries
-        if self._first_est_s is None:
-            self._first_est_s = now
+        self.observe(est, batteries, now)
         if self.outer_due(now):
             odt = OUTER_DT_S if self._last_outer is None else now - self._last_outer
             if not 1e-5 < odt < 0.5:
@@ -372,6 +368,15 @@ class Autopilot:
                 self._next_outer = now + OUTER_DT_S
             self._outer(est, now, odt)
         return dt
+
+    def observe(self, est: Estimate, batteries: Sequence[BatteryReading], now: float) -> None:
+        """What a step tells the autopilot: the time, the estimate, the batteries' readings
+        (``tick`` at every step; the fused loop after a run, for its last step)."""
+        self.now = now
+        self.est = est
+        self._readings = batteries
+        if self._first_est_s is None:
+            self._first_est_s = now
 
     def outer_due(self, now: float) -> bool:
         """Whether a step at ``now`` runs the outer layer."""

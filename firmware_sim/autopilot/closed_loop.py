@@ -9,6 +9,14 @@ for tests, benchmarks and scripted scenarios (the SITL does the same with its li
 Each step is the SITL's order: sensors sample the truth, the estimator updates with the input
 being held, the autopilot computes the next input from the estimate (never the truth), the
 physics steps. ``heartbeat_links`` get a GCS heartbeat every second of simulated time.
+
+The steps run fused (``fastloop.loop``): Python does a step's slow work (the slow sensors and
+their measurement updates, the autopilot's 50 Hz outer layer, heartbeats, the batteries) only
+at the steps where some is due, and one compiled call runs every step in between. ``run``,
+``run_steps`` and ``run_until`` without ``each`` run so; ``step`` and ``each`` callbacks see
+every step, and the flight is the same to the last bit either way. Between ticks the Python
+objects hold what they held at the last tick; after a run, ``estimate``, the autopilot's
+estimate and time, and the batteries are those of its last step.
 """
 
 from __future__ import annotations
@@ -21,16 +29,36 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_sim.autopilot.autopilot import Autopilot
+from firmware_sim.autopilot.flight import Drive
 from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimator, EstimatorParams
+from firmware_sim.fastloop.estimation import estimator_finish, estimator_predict, imu_sample
+from firmware_sim.fastloop.loop import (
+    DRIVE_AIR,
+    DRIVE_NONE,
+    DRIVE_WATER,
+    R_DRIVE,
+    R_DUE,
+    R_IMU_NEXT,
+    R_IMU_PERIOD,
+    R_LAST_NOW,
+    R_N_MAX,
+    R_STOP,
+    STOP_BATTERY,
+    new_run_array,
+)
 from firmware_sim.sensors.suite import SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
 from world.geo import DEFAULT_HOME, Home
 from world.world import World
+
+
+DRIVES = {Drive.NONE: DRIVE_NONE, Drive.AIR: DRIVE_AIR, Drive.WATER: DRIVE_WATER}
+MAX_RUN_STEPS = 400  # steps of one fused run at most (the IMU's draws are reserved for them)
 
 
 @dataclass
@@ -49,6 +77,7 @@ class ClosedLoop:
     ap_time_s: float = 0.0
     ap_calls: int = 0
     _next_hb: float = 0.0
+    _r: np.ndarray = field(default_factory=lambda: new_run_array())
     last_gps: object = None
     last_depth: object = None
 
@@ -90,24 +119,91 @@ class ClosedLoop:
         return -float(self.sim.state[2])
 
     def step(self) -> None:
-        sim = self.sim
+        """One step."""
+        self.run_steps(1)
+
+    def run_steps(self, n: int, due_s: float = math.inf) -> int:
+        """``n`` steps, fused between ticks; ``due_s``: a time at which the caller has work
+        of its own, the run ends before the step that reaches it (the SITL's link service).
+        Returns the steps run."""
+        done = 0
+        while done < n:
+            self._tick()
+            done += self._run(n - done, due_s)
+            if self.sim.time_s + 1e-9 >= due_s:
+                break
+        self._settle()
+        return done
+
+    def _tick(self) -> None:
+        """The step's slow work at the step's time: A, B, C and D of ``fastloop.loop``."""
+        sim, est, ap = self.sim, self.estimator, self.ap
         now = sim.time_s
         if self.heartbeat_links and now + 1e-9 >= self._next_hb:
             for link in self.heartbeat_links:
-                self.ap.gcs_heartbeat(link, now)
+                ap.gcs_heartbeat(link, now)
             self._next_hb = now + 1.0
-        samples = self.sensors.sample(sim.state, sim.xdot, sim.diag, sim.world_params, now)
+        x, xdot, w = sim.state, sim.xdot, sim.world_params
+        samples = self.sensors.sample_slow(x, xdot, sim.diag, w, now)
         if samples.gps is not None:
             self.last_gps = samples.gps
         if samples.depth is not None:
             self.last_depth = samples.depth
-        self.estimate = e = self.estimator.update(samples, self.u, sim.dt_s)
+        imu = self.sensors.imu
+        if self.sensors.imu_schedule.due(now):
+            imu.reserve(1)
+            imu_sample(imu.state, imu.consts, imu.noise, est.imu, x, xdot, w.gravity, now)
+        dt = sim.dt_s
+        if est.begin_step(samples):
+            estimator_predict(est.state, est.consts, est.imu, dt, now)
+            est.measure(samples)
+            estimator_finish(est.state, est.consts, self.u, dt, now)
+        self.estimate = e = est.current()
         t0 = time.perf_counter()
-        self.u = self.ap.update(e, (sim.aerial_reading, sim.aquatic_reading), now)
+        ap.tick(e, (sim.aerial_reading, sim.aquatic_reading), now)
         self.ap_time_s += time.perf_counter() - t0
         self.ap_calls += 1
-        sim.step(self.u)
-        self.events.extend(self.ap.take_events())
+        self.events.extend(ap.take_events())
+
+    def _due_s(self) -> float:
+        """When Python next has work (the next tick's time, to 1 ns)."""
+        due = min(self.sensors.slow_next_s, self.ap.next_outer_s)
+        if self.heartbeat_links:
+            due = min(due, self._next_hb)
+        return due
+
+    def _run(self, n: int, due_s: float = math.inf) -> int:
+        """``fastloop.loop.run_fast`` from the tick just done: at most ``n`` steps, none
+        reaching ``due_s`` or the next tick."""
+        sim, est, ap, imu = self.sim, self.estimator, self.ap, self.sensors.imu
+        R = self._r
+        n = min(n, MAX_RUN_STEPS)
+        R[R_N_MAX] = n
+        R[R_DUE] = min(self._due_s(), due_s)
+        last = ap.last_step_s
+        R[R_LAST_NOW] = math.nan if last is None else last
+        R[R_DRIVE] = DRIVES[ap.drive]
+        sched = self.sensors.imu_schedule
+        R[R_IMU_NEXT] = -math.inf if sched.next_s is None else sched.next_s
+        R[R_IMU_PERIOD] = sched.period_s
+        imu.reserve(n)
+        # Fresh arrays for each run: a caller may keep the last state, input or ẋ.
+        x, xdot, diag, u = sim.state.copy(), sim.xdot.copy(), sim.diag.copy(), self.u.copy()
+        air, water = ap.air_ctrl, ap.water_ctrl
+        steps = run_fast(R, x, xdot, diag, u, sim.clock, imu.state, imu.consts, imu.noise,
+                         est.imu, est.state, est.consts, air.state, air.consts, water.state,
+                         water.consts, ap.water.sp.array, sim.params, sim.world_params)
+        sim.state, sim.xdot, sim.diag, sim.input, self.u = x, xdot, diag, u, u
+        ap.last_step_s = float(R[R_LAST_NOW])
+        sched.next_s = float(R[R_IMU_NEXT])
+        if R[R_STOP] == STOP_BATTERY:
+            sim.discharge()
+        return int(steps)
+
+    def _settle(self) -> None:
+        """After a run: the estimate, and what the autopilot holds of it, of the last step."""
+        self.estimate = e = self.estimator.current()
+        self.ap.observe(e, (self.sim.aerial_reading, self.sim.aquatic_reading), e.time_s)
 
     def take_events(self) -> list:
         """The events gathered since the last call, oldest first, and forget them (the SITL
@@ -116,15 +212,20 @@ class ClosedLoop:
         return out
 
     def run(self, seconds: float, each: Callable[[ClosedLoop], None] | None = None) -> None:
-        for _ in range(round(seconds / self.sim.dt_s)):
+        """``seconds`` of simulated time; ``each(loop)`` after every step if given."""
+        steps = round(seconds / self.sim.dt_s)
+        if each is None:
+            self.run_steps(steps)
+            return
+        for _ in range(steps):
             self.step()
-            if each is not None:
-                each(self)
+            each(self)
 
     def run_until(self, done: Callable[[], bool], timeout_s: float,
                   each: Callable[[ClosedLoop], None] | None = None) -> float:
         """Step until ``done()``; the simulated time it took. TimeoutError after
-        ``timeout_s`` (with the last STATUSTEXTs, to see why)."""
+        ``timeout_s`` (with the last STATUSTEXTs, to see why). Without ``each``, ``done`` is
+        asked at every tick (what the autopilot decides changes only there), not every step."""
         t0 = self.now
         while not done():
             if self.now - t0 > timeout_s:
@@ -132,8 +233,12 @@ class ClosedLoop:
                 raise TimeoutError(f"not done after {timeout_s:g} s (t = {self.now:.2f} s, "
                                    f"mode {self.ap.mode.name}, medium {self.ap.medium.name}); "
                                    f"last texts: {texts}")
-            self.step()
-            if each is not None:
+            if each is None:
+                self._tick()
+                self._run(MAX_RUN_STEPS)
+                self._settle()
+            else:
+                self.step()
                 each(self)
         return self.now - t0
 

@@ -130,6 +130,36 @@ class SensorSuite:
                               s_mag.next_s)
         return out
 
+    def sample_slow(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray,
+                    world: World | WorldParams, t: float) -> Samples:
+        """The samples of the slow sensors (all but the IMU) due at ``t``: what ``sample``
+        gives without its IMU sample. The fused fast loop reads the IMU in compiled code, on
+        the IMU's schedule (``imu_schedule``)."""
+        if t + _EPS_S < self._slow_next:
+            return Samples(t)
+        w = self._world_params(world)
+        _, s_gps, s_baro, s_depth, s_mag = self._sched
+        out = Samples(
+            t, None,
+            self.gps.sample(x, xdot, diag, w, t) if s_gps.due(t) else None,
+            self.baro.sample(x, xdot, diag, w, t) if s_baro.due(t) else None,
+            self.depth.sample(x, xdot, diag, w, t) if s_depth.due(t) else None,
+            self.compass.sample(x, xdot, diag, w, t) if s_mag.due(t) else None,
+        )
+        self._slow_next = min(s_gps.next_s, s_baro.next_s, s_depth.next_s,  # type: ignore
+                              s_mag.next_s)
+        return out
+
+    @property
+    def slow_next_s(self) -> float:
+        """When the next slow sensor is due (-inf before the first call)."""
+        return self._slow_next
+
+    @property
+    def imu_schedule(self) -> _Schedule:
+        """The IMU's schedule (its ``next_s``, None before the first sample, and period)."""
+        return self._sched[0]
+
     def sample_vehicle(self, sim) -> Samples:
         """The samples due now from a ``VehicleSim``: its state, the ẋ and diagnostics it
         keeps from its last step (evaluated here if it has none), its time."""
