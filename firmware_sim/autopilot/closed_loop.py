@@ -48,6 +48,7 @@ from firmware_sim.fastloop.loop import (
     R_STOP,
     STOP_BATTERY,
     new_run_array,
+    run_fast,
 )
 from firmware_sim.sensors.suite import SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
@@ -55,7 +56,6 @@ from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
 from world.geo import DEFAULT_HOME, Home
 from world.world import World
-
 
 DRIVES = {Drive.NONE: DRIVE_NONE, Drive.AIR: DRIVE_AIR, Drive.WATER: DRIVE_WATER}
 MAX_RUN_STEPS = 400  # steps of one fused run at most (the IMU's draws are reserved for them)
