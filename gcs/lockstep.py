@@ -179,8 +179,7 @@ class Lockstep:
             raise LockstepTimeoutError(f"lockstep: still running after {max_sim_s:g} s of "
                                        "simulated time")
         sitl = self.sitl
-        for _ in range(COMMS_DIVIDER):
-            sitl.step()
+        sitl.advance()
 
 
 def run(main: Callable[[Lockstep], Awaitable[T]], config: SitlConfig | None = None, *,

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 from firmware_sim.sitl import console, ready_file
 from firmware_sim.sitl.pacing import SLOW_FRACTION, Pacer
 from firmware_sim.sitl.udp import Address, PortInUseError
-from firmware_sim.sitl.vehicle import COMMS_DIVIDER, Sitl, SitlConfig, build_sitl
+from firmware_sim.sitl.vehicle import Sitl, SitlConfig, build_sitl
 from protocols.base import mavlink
 from protocols.command import statustext_message
 from world import site
@@ -128,8 +128,7 @@ def run(config: SitlConfig, duration_s: float | None = None,
             ready_file.write(ready, readiness(sitl, plane))
         while not stop and (duration_s is None or sitl.time_s < duration_s):
             sitl.observe_wall_clock(time.time_ns() // 1000)  # the signing timestamp's floor
-            for _ in range(COMMS_DIVIDER):
-                sitl.step()
+            sitl.advance()
             if plane is not None:
                 plane.service(sitl.time_s)
             lag = pacer.check(sitl.time_s, time.monotonic())

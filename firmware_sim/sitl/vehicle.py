@@ -336,6 +336,15 @@ class Sitl:
         if self._steps % COMMS_DIVIDER == 0:
             self.service_links()
 
+    def advance(self) -> None:
+        """The steps up to the next link service, fused (``ClosedLoop.run_steps``), then the
+        service: what ``step`` does over as many calls, in one."""
+        todo = COMMS_DIVIDER - self._steps % COMMS_DIVIDER
+        self.loop.run_steps(todo)
+        self.time_s = self.sim.time_s
+        self._steps += todo
+        self.service_links()
+
     # -- MAVLink ---------------------------------------------------------------------------
     def queue(self, ep: MavEndpoint, msgs: list) -> None:
         self._outbox[ep.name].extend(msgs)
