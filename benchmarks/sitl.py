@@ -31,13 +31,15 @@ for s in sinks.values():
     s.bind(("127.0.0.1", 0))
 sitl = build_sitl(SitlConfig(outs={l: Address("127.0.0.1", s.getsockname()[1])
                              for l, s in sinks.items()}))
-for _ in range(800):
-    sitl.step()
-steps = 400 * 60
+while sitl.time_s < 2.0:
+    sitl.advance()
 t0 = time.perf_counter()
-for i in range(steps):
-    sitl.step()
-    if i % 400 == 0:
+start = sitl.time_s
+i = 0
+while sitl.time_s < start + 60.0 - 1e-9:
+    sitl.advance()  # the steps to the next link service, fused, and the service
+    i += 1
+    if i % 100 == 0:
         for s in sinks.values():
             s.setblocking(False)
             try:
@@ -46,9 +48,10 @@ for i in range(steps):
             except BlockingIOError:
                 pass
 wall = time.perf_counter() - t0
+steps = round((sitl.time_s - start) * 400)
 from firmware_sim.vehicle import kernels
 physics = "aot" if kernels.aot_module() is not None else "jit"
-print(json.dumps({"speedup": 60.0 / wall, "step_us": wall / steps * 1e6, "physics": physics}))
+print(json.dumps({"speedup": (sitl.time_s - start) / wall, "step_us": wall / steps * 1e6, "physics": physics}))
 """
 
 
