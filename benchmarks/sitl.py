@@ -51,7 +51,8 @@ wall = time.perf_counter() - t0
 steps = round((sitl.time_s - start) * 400)
 from firmware_sim.vehicle import kernels
 physics = "aot" if kernels.aot_module() is not None else "jit"
-print(json.dumps({"speedup": (sitl.time_s - start) / wall, "step_us": wall / steps * 1e6, "physics": physics}))
+print(json.dumps({"speedup": (sitl.time_s - start) / wall, "step_us": wall / steps * 1e6,
+                  "physics": physics}))
 """
 
 
