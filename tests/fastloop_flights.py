@@ -47,6 +47,11 @@ def _ok(outcome: CommandOutcome) -> None:
         raise AssertionError(outcome.reason)
 
 
+# Set to a callback to fly every step through ``ClosedLoop.step`` (``run``'s ``each``) instead
+# of the fused runs: the flights must be the same either way.
+EACH: list[Callable[[ClosedLoop], None] | None] = [None]
+
+
 class Recorder:
     """Runs a loop in spans and keeps its truth state every RECORD_PERIOD_S."""
 
@@ -60,7 +65,7 @@ class Recorder:
 
     def run(self, seconds: float) -> None:
         for _ in range(round(seconds / RECORD_PERIOD_S)):
-            self.loop.run(RECORD_PERIOD_S)
+            self.loop.run(RECORD_PERIOD_S, EACH[0])
             self.rows.append(self._row())
 
     def array(self) -> np.ndarray:

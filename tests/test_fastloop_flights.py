@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests import fastloop_flights
 from tests.fastloop_flights import COLUMNS, DATA, FLIGHTS
 
 
@@ -27,3 +28,16 @@ def test_the_flight_is_flown_as_pinned(pinned: dict[str, np.ndarray], name: str)
     first = int(np.argmax(diff > 0.0)) if (diff > 0.0).any() else None
     assert first is None, (f"{name}: differs from t = {want[first, 0]:.1f} s on, by up to "
                            f"{diff.max():.3g}")
+
+
+def test_step_by_step_flies_the_fused_flight(pinned: dict[str, np.ndarray]) -> None:
+    """Every step through ``ClosedLoop.step`` (a callback after each, as tests use), not fused
+    runs: the same takeoff from the water, to the last bit."""
+    seen = []
+    fastloop_flights.EACH[0] = lambda lp: seen.append(lp.now)
+    try:
+        got = FLIGHTS["takeoff_from_water"]()
+    finally:
+        fastloop_flights.EACH[0] = None
+    assert np.array_equal(got, pinned["takeoff_from_water"])
+    assert len(seen) == round(got[-1, 0] * 400)
