@@ -136,7 +136,7 @@ def mav_result_name(result: int) -> str:
     if result in _RESULT_FALLBACK_NAMES:
         return _RESULT_FALLBACK_NAMES[result]
     if entry is not None and not entry.name.endswith("ENUM_END"):
-        return entry.name
+        return str(entry.name)
     return f"MAV_RESULT_{result}"
 
 
@@ -144,7 +144,7 @@ def mav_cmd_name(command: int) -> str:
     """``MAV_CMD_COMPONENT_ARM_DISARM`` for 400; ``MAV_CMD_31999`` for an unknown id."""
     entry = mavlink.enums["MAV_CMD"].get(command)
     if entry is not None and not entry.name.endswith("ENUM_END"):
-        return entry.name
+        return str(entry.name)
     return f"MAV_CMD_{command}"
 
 
@@ -354,10 +354,18 @@ class CommandRequest:
                 current=msg.current,
                 autocontinue=msg.autocontinue,
             )
-        params = tuple(float(getattr(msg, f"param{i}")) for i in range(1, 8))
+        params = (
+            float(msg.param1),
+            float(msg.param2),
+            float(msg.param3),
+            float(msg.param4),
+            float(msg.param5),
+            float(msg.param6),
+            float(msg.param7),
+        )
         return cls(
             command=msg.command,
-            params=params,  # type: ignore[arg-type]  # seven, by construction
+            params=params,
             sender=sender,
             target=target,
             confirmation=msg.confirmation,
@@ -436,8 +444,8 @@ class CommandOutcome:
 def _severity_for(result: int) -> int:
     # A refusal is something the operator must act on; an accepted command's remark is news.
     if result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
-        return mavlink.MAV_SEVERITY_INFO
-    return mavlink.MAV_SEVERITY_WARNING
+        return int(mavlink.MAV_SEVERITY_INFO)
+    return int(mavlink.MAV_SEVERITY_WARNING)
 
 
 def _sane_outcome(outcome: object) -> CommandOutcome | None:
@@ -729,7 +737,7 @@ class CommandResult:
     @property
     def ok(self) -> bool:
         """True when the vehicle accepted (and, for a long command, completed) it."""
-        return self.result == mavlink.MAV_RESULT_ACCEPTED
+        return bool(self.result == mavlink.MAV_RESULT_ACCEPTED)
 
     @property
     def error(self) -> str | None:
@@ -915,8 +923,8 @@ class CommandClient:
         kind = msg.get_type()
         if kind == "STATUSTEXT":
             if msg.get_srcSystem() == self.target.system:
-                for pending in self._in_flight.values():
-                    pending.texts.add(msg)
+                for waiting in self._in_flight.values():
+                    waiting.texts.add(msg)
             return []
         if kind != "COMMAND_ACK":
             return []

@@ -29,8 +29,8 @@ _NEEDS = {
 }
 
 
-def _command_frames(rng: random.Random, sysid: int) -> list[M.MAVLink_message]:
-    out: list[M.MAVLink_message] = []
+def _command_frames(rng: random.Random, sysid: int) -> list[mavlink.MAVLink_message]:
+    out: list[mavlink.MAVLink_message] = []
     for cmd, needed in _NEEDS.items():
         params = [rng.uniform(-1e3, 1e3) for _ in range(7)]
         params[needed - 1] = rng.choice(_ODD)
@@ -47,7 +47,7 @@ def _command_frames(rng: random.Random, sysid: int) -> list[M.MAVLink_message]:
     return out
 
 
-def _other_frames(rng: random.Random, sysid: int) -> list[M.MAVLink_message]:
+def _other_frames(rng: random.Random, sysid: int) -> list[mavlink.MAVLink_message]:
     other = sysid + 1
     big = (1e38, -1e38)
     return [

@@ -12,6 +12,7 @@ import math
 import struct
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, fields
+from typing import TypeAlias
 
 from protocols.base import Peer, RemoteProtocolError, mavlink
 
@@ -35,7 +36,8 @@ __all__ = [
     "validate_item",
 ]
 
-Msg = mavlink.MAVLink_message
+# pymavlink ships no types: a message is Any, named for the reader.
+Msg: TypeAlias = mavlink.MAVLink_message
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
@@ -490,7 +492,7 @@ def command_name(command: int) -> str:
     entry = mavlink.enums["MAV_CMD"].get(command)
     if entry is None or entry.name.endswith("ENUM_END"):
         return f"command {command}"
-    return entry.name.removeprefix("MAV_CMD_")
+    return str(entry.name).removeprefix("MAV_CMD_")
 
 
 @dataclass(frozen=True)

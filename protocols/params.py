@@ -133,7 +133,7 @@ def to_wire(value: float, param_type: int, bytewise: bool) -> float:
     lo, hi = INT_PARAM_RANGES[param_type]
     if not lo <= value <= hi:
         return value  # out of range: sent as it is, for the vehicle to refuse
-    return struct.unpack("<f", struct.pack(fmt, int(value)))[0]
+    return float(struct.unpack("<f", struct.pack(fmt, int(value)))[0])
 
 
 def f32(value: float) -> float:
@@ -141,7 +141,7 @@ def f32(value: float) -> float:
 
     Finite values beyond float32's range become ±inf, as a C cast would."""
     try:
-        return struct.unpack("<f", struct.pack("<f", value))[0]
+        return float(struct.unpack("<f", struct.pack("<f", value))[0])
     except OverflowError:
         return math.copysign(math.inf, value)
 
@@ -180,7 +180,7 @@ def param_type_name(param_type: int) -> str:
     entry = mavlink.enums["MAV_PARAM_TYPE"].get(param_type)
     if entry is None or entry.name.endswith("ENUM_END"):
         return f"type {param_type}"
-    return entry.name.removeprefix("MAV_PARAM_TYPE_")
+    return str(entry.name).removeprefix("MAV_PARAM_TYPE_")
 
 
 def _fmt(value: float) -> str:
@@ -890,7 +890,9 @@ class ParamClient:
 
     def _match_read(self, name: str, value: float, ptype: int, index: int | None) -> None:
         for key in (name, index):
-            op = self._reads.pop(key, None) if key is not None else None
+            if key is None:
+                continue
+            op = self._reads.pop(key, None)
             if op is not None:
                 self._results.append(ParamReadResult(key, name, value, ptype, index, op.attempts))
 
