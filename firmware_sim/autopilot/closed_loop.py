@@ -17,20 +17,26 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
 from firmware_sim.autopilot.autopilot import Autopilot
+from firmware_sim.autopilot.events import Event
 from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.control.design import design_gains
-from firmware_sim.estimation.estimator import Estimator, EstimatorParams
+from firmware_sim.estimation.estimator import Estimate, Estimator, EstimatorParams
+from firmware_sim.sensors.depth import DepthSample
+from firmware_sim.sensors.gps import GpsSample
 from firmware_sim.sensors.suite import SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
 from world.geo import DEFAULT_HOME, Home
 from world.world import World
+
+_E = TypeVar("_E")
 
 
 @dataclass
@@ -43,14 +49,14 @@ class ClosedLoop:
     ap: Autopilot
     params: ParamTable
     heartbeat_links: set[str] = field(default_factory=lambda: {"2g4", "40m", "wired"})
-    events: list = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
     u: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    estimate: object = None
+    estimate: Estimate | None = None
     ap_time_s: float = 0.0
     ap_calls: int = 0
     _next_hb: float = 0.0
-    last_gps: object = None
-    last_depth: object = None
+    last_gps: GpsSample | None = None
+    last_depth: DepthSample | None = None
 
     @classmethod
     def start(cls, position_ned: tuple[float, float, float] | None = None,
@@ -109,7 +115,7 @@ class ClosedLoop:
         sim.step(self.u)
         self.events.extend(self.ap.take_events())
 
-    def take_events(self) -> list:
+    def take_events(self) -> list[Event]:
         """The events gathered since the last call, oldest first, and forget them (the SITL
         drains them every step; tests that want the whole history read ``events``)."""
         out, self.events = self.events, []
@@ -145,7 +151,7 @@ class ClosedLoop:
     def texts(self) -> list[str]:
         return [e.text for e in self.events if hasattr(e, "text")]
 
-    def of_type(self, kind: type) -> list:
+    def of_type(self, kind: type[_E]) -> list[_E]:
         return [e for e in self.events if isinstance(e, kind)]
 
 

@@ -404,8 +404,9 @@ class ThrusterPowerModel:
 
     def power_w(self, heave: float, left: float, right: float) -> float:
         """Predicted electrical power (W) of the commands (each -1..1)."""
-        return (self.c_heave * abs(heave) ** 1.5
-                + self.c_rear * (abs(left) ** 1.5 + abs(right) ** 1.5))
+        # float ** float is typed Any (a negative base gives a complex); these bases are not.
+        return float(self.c_heave * abs(heave) ** 1.5
+                     + self.c_rear * (abs(left) ** 1.5 + abs(right) ** 1.5))
 
     def scale_to(self, out: tuple[float, float, float], limit_w: float
                  ) -> tuple[tuple[float, float, float], float]:

@@ -13,6 +13,27 @@ from dataclasses import dataclass
 from protocols.base import mavlink
 from protocols.vocabulary import CurrentChanged
 
+# CurrentChanged is defined with the protocol vocabulary (the mission server raises it too) and
+# is one of the autopilot's events as well.
+__all__ = [
+    "CRITICAL",
+    "EMERGENCY",
+    "INFO",
+    "NOTICE",
+    "WARNING",
+    "ArmedChanged",
+    "CameraTriggered",
+    "CurrentChanged",
+    "Event",
+    "FailsafeCleared",
+    "FailsafeTriggered",
+    "ItemReached",
+    "MissionFinished",
+    "ModeChanged",
+    "PayloadAction",
+    "StatusText",
+]
+
 EMERGENCY = mavlink.MAV_SEVERITY_EMERGENCY
 CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
 WARNING = mavlink.MAV_SEVERITY_WARNING

@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from firmware_sim.autopilot.modes import Mode
 from firmware_sim.autopilot.params import (
@@ -77,6 +78,9 @@ from firmware_sim.autopilot.params import (
     FS_GCS_RTL_OR_CONTINUE,
 )
 from protocols.vocabulary import Medium
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.battery import BatteryReading
 
 RES_TIME_CONSTANT_S = 30.0  # memory of the resistance fit
 RES_MIN_EXCITATION_A2 = 0.01  # Σ ΔI² needed before the fit is used (A²)
@@ -220,9 +224,9 @@ class BatteryMonitor:
         e = self.resting_v - constant_current_a * r
         return e * e / (4.0 * r) if e > 0.0 else 0.0
 
-    def update(self, reading, s: BatterySettings, now: float) -> tuple[int, int] | None:
-        """Take one reading (``vehicle.battery.BatteryReading``); (old, new) level when it
-        changes, else None."""
+    def update(self, reading: BatteryReading, s: BatterySettings, now: float
+               ) -> tuple[int, int] | None:
+        """Take one reading; (old, new) level when it changes, else None."""
         v, i = float(reading.voltage_v), float(reading.current_a)
         self._resistance(v, i, now)
         self.voltage_v, self.current_a = v, i

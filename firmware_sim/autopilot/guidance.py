@@ -50,8 +50,8 @@ from firmware_sim.autopilot.control import (
     V_RATE,
     AirSetpoint,
     WaterSetpoint,
-    wrap_pi,
 )
+from world.geo import wrap_pi
 
 if TYPE_CHECKING:
     from firmware_sim.estimation.estimator import Estimate

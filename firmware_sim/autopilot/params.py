@@ -46,7 +46,7 @@ BATT2_CRT_MAH 6 (5 %, half a minute: surfacing from 3 m takes 12 s).
 from __future__ import annotations
 
 from firmware_sim.autopilot.param_store import ParamSpec
-from firmware_sim.vehicle.battery import LIPO_1S, NIMH_3S
+from firmware_sim.vehicle.battery import LIPO_1S, NIMH_3S, Chemistry
 from firmware_sim.vehicle.params import DEFAULT_PARAMS
 from protocols.base import mavlink
 
@@ -78,7 +78,7 @@ _ACT_TEXT = ("0: warn only, 1: LAND in air / AQUA_SURFACE in water, 2: RTL in ai
              "AQUA_SURFACE in water")
 
 
-def _battery(prefix: str, n: int, chem, capacity_mah: float, voltsrc: int, system: str,
+def _battery(prefix: str, n: int, chem: Chemistry, capacity_mah: float, voltsrc: int, system: str,
              low_mah: float = 0, crt_mah: float = 0) -> list[ParamSpec]:
     return [
         ParamSpec(f"{prefix}_CAPACITY", capacity_mah, INT32, 0, 100000,

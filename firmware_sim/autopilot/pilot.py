@@ -17,10 +17,10 @@ from firmware_sim.autopilot.control import (
     V_ALT,
     V_THRUST,
     Y_ANGLE,
-    wrap_pi,
 )
 from firmware_sim.autopilot.modes import MODES, Mode
 from protocols.command import CommandOutcome
+from world.geo import wrap_pi
 
 if TYPE_CHECKING:
     from firmware_sim.autopilot.autopilot import Autopilot

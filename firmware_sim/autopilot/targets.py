@@ -153,7 +153,7 @@ def _finite(values: tuple[float, ...], name: str) -> None:
         raise TargetError(f"{name} not finite")
 
 
-def _read_mask(msg) -> tuple[bool, bool, bool, bool]:
+def _read_mask(msg: mavlink.MAVLink_message) -> tuple[bool, bool, bool, bool]:
     """(position, velocity, yaw, yaw rate) used, from ``msg.type_mask``; acceleration and
     force refused unless zero (module docstring)."""
     mask = int(msg.type_mask)
@@ -171,7 +171,7 @@ def _read_mask(msg) -> tuple[bool, bool, bool, bool]:
     return use_pos, use_vel, use_yaw, use_rate
 
 
-def _yaws(msg, use_yaw: bool, use_rate: bool, heading: float = 0.0
+def _yaws(msg: mavlink.MAVLink_message, use_yaw: bool, use_rate: bool, heading: float = 0.0
           ) -> tuple[float | None, float | None]:
     yaw = rate = None
     if use_yaw:
@@ -183,7 +183,7 @@ def _yaws(msg, use_yaw: bool, use_rate: bool, heading: float = 0.0
     return yaw, rate
 
 
-def global_int_target(msg, home: Home) -> GuidedTarget:
+def global_int_target(msg: mavlink.MAVLink_message, home: Home) -> GuidedTarget:
     """SET_POSITION_TARGET_GLOBAL_INT as a target; ``home``: the NED origin (its altitude is
     the AMSL of "above home"). The frame matters only when the position is used: velocities
     are NED in every global frame."""
@@ -208,8 +208,8 @@ def _turn(north: float, east: float, heading: float) -> tuple[float, float]:
     return c * north - s * east, s * north + c * east
 
 
-def local_ned_target(msg, here_ned_m: tuple[float, float, float], heading_rad: float
-                     ) -> GuidedTarget:
+def local_ned_target(msg: mavlink.MAVLink_message, here_ned_m: tuple[float, float, float],
+                     heading_rad: float) -> GuidedTarget:
     """SET_POSITION_TARGET_LOCAL_NED as a target; ``here_ned_m`` and ``heading_rad``: the
     vehicle's estimated position (NED m from the origin) and heading, for the offset and body
     frames (module docstring)."""
