@@ -98,11 +98,11 @@ def decode_datagram(data: bytes, parser: mavlink.MAVLink, table: StreamTable | N
         msg = None
         if length is not None and i + length <= n:
             msg = _decode_one(parser, data[i:i + length])
-        if msg is None:
+        if length is None or msg is None:  # msg is None whenever length is
             out.bad += 1
             i = _next_marker(data, i + 1)  # resynchronise inside the datagram
             continue
-        i += length  # type: ignore[operator]  # length is set whenever msg is
+        i += length
         _judge(out, msg, table, commit)
     return out
 

@@ -173,7 +173,18 @@ class Autopilot:
 
     @property
     def battery_settings(self) -> tuple[BatterySettings, BatterySettings]:
-        return self._batt_settings
+        s = self._batt_settings
+        if s is None:
+            raise RuntimeError("battery settings read before the parameters were loaded")
+        return s
+
+    def require_est(self) -> Estimate:
+        """The latest estimate, for what runs only once there is one (armed, flying, a
+        command that checked ``est``)."""
+        est = self.est
+        if est is None:
+            raise RuntimeError("no estimate yet: the autopilot has not been updated")
+        return est
 
     @property
     def first_estimate_s(self) -> float | None:
@@ -253,14 +264,14 @@ class Autopilot:
     def system_status(self) -> int:
         """MAV_STATE."""
         if self.est is None:
-            return M.MAV_STATE_BOOT
+            return int(M.MAV_STATE_BOOT)
         if not self._settled():
-            return M.MAV_STATE_CALIBRATING
+            return int(M.MAV_STATE_CALIBRATING)
         if not self.armed:
-            return M.MAV_STATE_STANDBY
+            return int(M.MAV_STATE_STANDBY)
         if self.failsafes.critical:
-            return M.MAV_STATE_CRITICAL
-        return M.MAV_STATE_ACTIVE
+            return int(M.MAV_STATE_CRITICAL)
+        return int(M.MAV_STATE_ACTIVE)
 
     @property
     def prearm_checks_enabled(self) -> bool:
@@ -405,11 +416,14 @@ class Autopilot:
         p["PILOT_SPEED_UP"] /= 100.0
         p["PILOT_SPEED_DN"] /= 100.0
         timer = p["BATT_LOW_TIMER"]
-        self._batt_settings = tuple(
-            BatterySettings(p[f"{k}_LOW_VOLT"], p[f"{k}_CRT_VOLT"], p[f"{k}_LOW_MAH"],
-                            p[f"{k}_CRT_MAH"], p[f"{k}_CAPACITY"], int(p[f"{k}_FS_VOLTSRC"]),
-                            timer, int(p[f"{k}_FS_LOW_ACT"]), int(p[f"{k}_FS_CRT_ACT"]))
-            for k in ("BATT", "BATT2"))
+
+        def battery(k: str) -> BatterySettings:
+            return BatterySettings(p[f"{k}_LOW_VOLT"], p[f"{k}_CRT_VOLT"], p[f"{k}_LOW_MAH"],
+                                   p[f"{k}_CRT_MAH"], p[f"{k}_CAPACITY"],
+                                   int(p[f"{k}_FS_VOLTSRC"]), timer, int(p[f"{k}_FS_LOW_ACT"]),
+                                   int(p[f"{k}_FS_CRT_ACT"]))
+
+        self._batt_settings = (battery("BATT"), battery("BATT2"))
 
     def setting(self, name: str) -> float:
         """Mission-executor settings in SI."""
@@ -593,7 +607,7 @@ class Autopilot:
         self.arm_disarm.disarm_now(reason)
 
     def start_takeoff(self, alt_m: float) -> None:
-        est = self.est
+        est = self.require_est()
         self.lift_off()
         self.air.takeoff(est, alt_m)
         self.emit(StatusText(INFO, f"Takeoff to {alt_m:.1f} m"))

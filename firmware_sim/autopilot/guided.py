@@ -49,9 +49,8 @@ class Guided:
 
     def target_ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         """(lat, lon) as NED from home; NaN: where the vehicle is."""
-        est = self.ap.est
         if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
-            n, e, _ = est.position_ned_m
+            n, e, _ = self.ap.require_est().position_ned_m
             return n, e
         return self.ap.item_ned(lat_deg, lon_deg)
 
@@ -74,7 +73,7 @@ class Guided:
         if math.isnan(alt_m):
             air = self.ap.air
             held = air.phase == guidance.AirPhase.HOLD
-            return (air.hold_point[2] if held else self.ap.est.altitude_m), None
+            return (air.hold_point[2] if held else self.ap.require_est().altitude_m), None
         if alt_m < 0.0:
             return math.nan, "alt < 0 (AQUA_GUIDED)"
         if alt_m > ALT_MAX_M:
@@ -90,7 +89,7 @@ class Guided:
         if why is not None:
             return CommandOutcome.denied(f"{what}: {why}")
         n, e = self.target_ne(lat_deg, lon_deg)
-        self.ap.air.goto(self.ap.est, n, e, alt_m)
+        self.ap.air.goto(self.ap.require_est(), n, e, alt_m)
         return CommandOutcome.accepted()
 
     def _water_depth(self, alt_m: float) -> tuple[float, str | None]:
@@ -101,7 +100,7 @@ class Guided:
         if math.isnan(alt_m):
             return (ap.water.target[2] if ap.water.phase in (
                 guidance.WaterPhase.GOTO, guidance.WaterPhase.HOLD)
-                else max(ap.est.depth_m, 0.0)), None
+                else max(ap.require_est().depth_m, 0.0)), None
         if alt_m > 0.0:
             return math.nan, "alt > 0 in AQUA_GUIDED"
         limit = ap.params_si["AQUA_DEPTH_MAX"]
@@ -170,7 +169,7 @@ class Guided:
     def _fly_target(self, position: tuple[float, float, float] | None, target: GuidedTarget,
                     until: float) -> None:
         """Apply a checked GUIDED target (its altitude resolved in ``position``)."""
-        est, air = self.ap.est, self.ap.air
+        est, air = self.ap.require_est(), self.ap.air
         if position is not None and target.velocity is not None:
             air.posvel(est, position, target.velocity, until)
         elif position is not None:

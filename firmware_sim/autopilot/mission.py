@@ -35,16 +35,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from firmware_sim.autopilot import events as ev
-from firmware_sim.autopilot.guidance import A_HOLD
+from firmware_sim.autopilot.guidance import A_HOLD, AirNav, WaterNav
 from firmware_sim.autopilot.modes import WATER
 from protocols.base import mavlink
 from protocols.mission import DIALECT_COMMANDS, MissionItem
 from protocols.mission import command_name as dialect_command_name
 from protocols.vocabulary import Medium, is_nav
 from world.geo import wrap_pi
+
+if TYPE_CHECKING:
+    from firmware_sim.estimation.estimator import Estimate
 
 M = mavlink
 NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
@@ -119,15 +122,20 @@ def fit(text: str, limit: int = 50) -> str:
 
 
 class MissionHost(Protocol):
-    """What the executor needs from the autopilot."""
+    """What the executor needs from the autopilot (it reads these, never sets them)."""
 
-    now: float
-    est: object
-    medium: Medium
-    air: object  # guidance.AirNav
-    water: object  # guidance.WaterNav
-    finite_jumps_only: bool
-
+    @property
+    def now(self) -> float: ...
+    @property
+    def est(self) -> Estimate | None: ...
+    @property
+    def medium(self) -> Medium: ...
+    @property
+    def air(self) -> AirNav: ...
+    @property
+    def water(self) -> WaterNav: ...
+    @property
+    def finite_jumps_only(self) -> bool: ...
     @property
     def family(self) -> str: ...
     def item_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]: ...
@@ -141,9 +149,18 @@ class MissionHost(Protocol):
     def change_speed_kind(self, kind: float, speed_m_s: float) -> str | None: ...
     def set_home_ne(self, north_m: float, east_m: float) -> None: ...
     def fence_enable(self, setting: int) -> None: ...
-    def emit(self, event) -> None: ...
+    def emit(self, event: ev.Event) -> None: ...
     def mission_stopped(self, text: str) -> None: ...
     def mission_finished(self) -> None: ...
+
+
+def _estimate(host: MissionHost) -> Estimate:
+    """The host's estimate: the executor runs only in AUTO / AQUA_AUTO, armed, so after the
+    autopilot's first update."""
+    est = host.est
+    if est is None:
+        raise RuntimeError("the mission executor ran before the first estimate")
+    return est
 
 
 class UnflyableError(Exception):
@@ -204,14 +221,14 @@ class MissionExecutor:
     def state(self) -> int:
         """MISSION_STATE for MISSION_CURRENT."""
         if not self.has_items:
-            return M.MISSION_STATE_NO_MISSION
+            return int(M.MISSION_STATE_NO_MISSION)
         if self.complete:
-            return M.MISSION_STATE_COMPLETE
+            return int(M.MISSION_STATE_COMPLETE)
         if self.running:
-            return M.MISSION_STATE_ACTIVE
+            return int(M.MISSION_STATE_ACTIVE)
         if self.started:
-            return M.MISSION_STATE_PAUSED
-        return M.MISSION_STATE_NOT_STARTED
+            return int(M.MISSION_STATE_PAUSED)
+        return int(M.MISSION_STATE_NOT_STARTED)
 
     def load(self, items: list[MissionItem]) -> None:
         """Replace the mission (items in seq order 0..n-1; item 0 is home)."""
@@ -395,7 +412,7 @@ class MissionExecutor:
                 host.emit(ev.StatusText(ev.WARNING, fit(f"Item {seq} {note}")))
         elif cmd == M.MAV_CMD_DO_SET_HOME:
             if p1 == 1 or (item.x == 0 and item.y == 0):
-                n, e, _ = host.est.position_ned_m
+                n, e, _ = _estimate(host).position_ned_m
             else:
                 n, e = host.item_ned(item.lat_deg, item.lon_deg)
             host.set_home_ne(n, e)
@@ -421,7 +438,7 @@ class MissionExecutor:
                 self._trigger(host, seq)
         elif cmd == M.MAV_CMD_DO_SET_CAM_TRIGG_DIST:
             self._trigger_m = max(0.0, p1)
-            n, e, _ = host.est.position_ned_m
+            n, e, _ = _estimate(host).position_ned_m
             self._trigger_from = (n, e)
             if self._trigger_m > 0.0 and item.param3 == 1:
                 self._trigger(host, seq)
@@ -437,8 +454,9 @@ class MissionExecutor:
 
     def _trigger(self, host: MissionHost, seq: int) -> None:
         self.images += 1
-        n, e, _ = host.est.position_ned_m
-        host.emit(ev.CameraTriggered(seq, self.images, n, e, host.est.altitude_m))
+        est = _estimate(host)
+        n, e, _ = est.position_ned_m
+        host.emit(ev.CameraTriggered(seq, self.images, n, e, est.altitude_m))
 
     def _roi(self, host: MissionHost, item: MissionItem) -> None:
         cmd = item.command
@@ -494,12 +512,12 @@ class MissionExecutor:
             target = self._target_ne()
             if target is None:
                 return True
-            n, e, _ = host.est.position_ned_m
+            n, e, _ = _estimate(host).position_ned_m
             return math.hypot(target[0] - n, target[1] - e) <= p1
         assert cond.yaw_target is not None
         if abs(wrap_pi(self._yaw_now(host) - cond.yaw_target)) > 1e-6:
             return False  # still turning the setpoint
-        yaw = host.est.euler_rad[2]
+        yaw = _estimate(host).euler_rad[2]
         if abs(math.degrees(wrap_pi(yaw - cond.yaw_target))) <= YAW_REACHED_DEG:
             self._yaw_hold = cond.yaw_target
             return True
@@ -512,7 +530,7 @@ class MissionExecutor:
 
     # -- heading: CONDITION_YAW's turn, the ROI, and the camera spacing -----------------
     def _steer(self, host: MissionHost) -> None:
-        est = host.est
+        est = _estimate(host)
         water = host.family == WATER
         cond = self._condition
         last, self._last_steer = self._last_steer, host.now
@@ -548,8 +566,8 @@ class MissionExecutor:
 
     # -- navigation items ---------------------------------------------------------------
     def _position(self, host: MissionHost, item: MissionItem
-                  ) -> tuple[float | None, float | None, float]:
-        """(north, east, altitude above home) of the item; north/east None for "here"."""
+                  ) -> tuple[tuple[float, float] | None, float]:
+        """((north, east), altitude above home) of the item; (north, east) None for "here"."""
         if item.frame in RELATIVE_FRAMES:
             alt = float(item.z)
         elif item.frame in AMSL_FRAMES:
@@ -558,9 +576,8 @@ class MissionExecutor:
             raise UnflyableError(fit(f"Item {item.seq} {command_name(item.command)}: frame "
                                 f"{item.frame} unsupported; stopped"))
         if item.x == 0 and item.y == 0:
-            return None, None, alt
-        n, e = host.item_ned(item.lat_deg, item.lon_deg)
-        return n, e, alt
+            return None, alt
+        return host.item_ned(item.lat_deg, item.lon_deg), alt
 
     def _begin(self, host: MissionHost, item: MissionItem) -> None:
         self._t0 = host.now
@@ -598,7 +615,7 @@ class MissionExecutor:
                 for k in range(count + 1)]
 
     def _begin_air(self, host: MissionHost, item: MissionItem) -> None:
-        cmd, est, air = item.command, host.est, host.air
+        cmd, est, air = item.command, _estimate(host), host.air
         if host.medium == Medium.SUBMERGED:
             raise self._cannot(item, "can't fly under water")
         if cmd == NAV_DELAY:
@@ -608,10 +625,10 @@ class MissionExecutor:
         if cmd == NAV_RETURN_TO_LAUNCH:
             air.rtl(est, host.rtl_point, host.setting("rtl_alt"))
             return
-        n, e, alt = self._position(host, item)
+        ne, alt = self._position(host, item)
         pn, pe, _ = est.position_ned_m
         if cmd == NAV_LAND:
-            air.land(est, None if n is None else (n, e))
+            air.land(est, ne)
             return
         if cmd == NAV_TAKEOFF:
             if alt <= 0.0:
@@ -633,9 +650,10 @@ class MissionExecutor:
             raise self._cannot(item, "z<0 needs AQUA_AUTO")
         if air.landed:
             raise self._cannot(item, "needs takeoff first")
-        if n is None:
+        if ne is None:
             held = air.phase == A_HOLD
-            n, e = (air.hold_point[0], air.hold_point[1]) if held else (pn, pe)
+            ne = (air.hold_point[0], air.hold_point[1]) if held else (pn, pe)
+        n, e = ne
         if cmd in (NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_LOITER_TURNS) and alt == 0.0:
             alt = est.altitude_m
         r = float(item.param2) if cmd == NAV_WAYPOINT and item.param2 > 0 else \
@@ -649,14 +667,14 @@ class MissionExecutor:
         air.goto(est, n, e, alt)
 
     def _begin_water(self, host: MissionHost, item: MissionItem) -> None:
-        cmd, est, water = item.command, host.est, host.water
+        cmd, est, water = item.command, _estimate(host), host.water
         if cmd in (NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH):
             where = "under water" if host.medium == Medium.SUBMERGED else "in AQUA_AUTO"
             raise self._cannot(item, f"can't fly {where}")
         if cmd == NAV_DELAY:
             water.hold(est)
             return
-        n, e, alt = self._position(host, item)
+        ne, alt = self._position(host, item)
         if alt > 0.0:
             raise self._cannot(item, "z>0 needs AUTO")
         depth = -alt
@@ -664,8 +682,7 @@ class MissionExecutor:
         if limit > 0.0 and depth > limit:
             raise self._cannot(item, "below AQUA_DEPTH_MAX")
         pn, pe, _ = est.position_ned_m
-        if n is None:
-            n, e = pn, pe
+        n, e = (pn, pe) if ne is None else ne
         r = float(item.param2) if cmd == NAV_WAYPOINT and item.param2 > 0 else \
             host.setting("aqua_radius")
         self._radius = r
@@ -683,13 +700,13 @@ class MissionExecutor:
         n, e = self._circle.pop(0)
         assert self._point is not None
         if host.family == WATER:
-            host.water.goto(host.est, n, e, self._point[2], radius=self._radius)
+            host.water.goto(_estimate(host), n, e, self._point[2], radius=self._radius)
         else:
-            host.air.goto(host.est, n, e, self._point[2])
+            host.air.goto(_estimate(host), n, e, self._point[2])
         return True
 
     def _verify(self, host: MissionHost, item: MissionItem) -> bool:
-        cmd, est, now = item.command, host.est, host.now
+        cmd, est, now = item.command, _estimate(host), host.now
         if cmd == NAV_DELAY:
             return now - self._t0 >= self._hold_s
         if host.family == WATER:
