@@ -155,8 +155,8 @@ class MissionHost(Protocol):
 
 
 def _estimate(host: MissionHost) -> Estimate:
-    """The host's estimate: the executor runs only in AUTO / AQUA_AUTO, armed, so after the
-    autopilot's first update."""
+    """The host's estimate: the executor is stepped by the autopilot's outer loop, which runs
+    on an estimate, so None here is a bug."""
     est = host.est
     if est is None:
         raise RuntimeError("the mission executor ran before the first estimate")
