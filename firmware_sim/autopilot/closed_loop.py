@@ -83,6 +83,7 @@ class ClosedLoop:
     ap_calls: int = 0
     _next_hb: float = 0.0
     _r: np.ndarray = field(default_factory=lambda: new_run_array())
+    _before_tick: float | None = None
     last_gps: GpsSample | None = None
     last_depth: DepthSample | None = None
 
@@ -164,6 +165,9 @@ class ClosedLoop:
             est.measure(samples)
             estimator_finish(est.state, est.consts, self.u, dt, now)
         self.estimate = e = est.current()
+        # The inner loops of this step run compiled, with the time step tick worked out from
+        # the step before (``_run`` hands that step's time to the kernel).
+        self._before_tick = ap.last_step_s
         t0 = time.perf_counter()
         ap.tick(e, (sim.aerial_reading, sim.aquatic_reading), now)
         self.ap_time_s += time.perf_counter() - t0
@@ -185,7 +189,7 @@ class ClosedLoop:
         n = min(n, MAX_RUN_STEPS)
         R[R_N_MAX] = n
         R[R_DUE] = min(self._due_s(), due_s)
-        last = ap.last_step_s
+        last = self._before_tick
         R[R_LAST_NOW] = math.nan if last is None else last
         R[R_DRIVE] = DRIVES[ap.drive]
         sched = self.sensors.imu_schedule
