@@ -16,8 +16,10 @@
 - The same errors drive the gyro-bias integrator (k_i), clamped to ±``bias_limit``.
 
 The gyro is integrated with the mean of the previous and current bias-corrected rates
-(trapezoid) and the quaternion renormalised each step. Everything is plain float arithmetic:
-about 5 µs per step in CPython.
+(trapezoid) and the quaternion renormalised each step. The update is a compiled kernel over the
+filter's state array (``fastloop.estimation.attitude_update``, which the fused fast loop calls
+too); the alignment, the compass hook and the GPS tilt reference, which run at the slow
+sensors' rates, are Python on the same array.
 """
 
 from __future__ import annotations
@@ -25,10 +27,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from firmware_sim.fastloop import estimation as fe
+from firmware_sim.fastloop.estimation import euler_from_quat
 from firmware_sim.sensors.compass import tilt_compensated_heading
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
+
+__all__ = ["AttitudeFilter", "AttitudeParams", "VelocityReference", "euler_from_quat",
+           "quat_from_euler", "tilt_from_accel"]
 
 
 @dataclass(frozen=True)
@@ -48,15 +57,6 @@ class AttitudeParams:
     declination_rad: float = 0.0
 
 
-def euler_from_quat(w: float, x: float, y: float, z: float) -> Vec3:
-    """ZYX Euler angles (roll, pitch, yaw) in rad of a unit quaternion body → world."""
-    s = 2.0 * (w * y - z * x)
-    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-            math.asin(s),
-            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
 def quat_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
     cr, sr = math.cos(roll / 2.0), math.sin(roll / 2.0)
     cp, sp = math.cos(pitch / 2.0), math.sin(pitch / 2.0)
@@ -72,35 +72,76 @@ def tilt_from_accel(accel: Vec3) -> tuple[float, float]:
 
 
 class AttitudeFilter:
-    """The filter's state: quaternion (w, x, y, z) body → world and the gyro bias (rad/s)."""
+    """The filter's state: quaternion (w, x, y, z) body → world and the gyro bias (rad/s).
 
-    __slots__ = ("_boost_until", "_g0", "_g1", "_g2", "_gps_e", "_gps_until", "_mag_e",
-                 "_t", "aligned", "bias", "params", "q")
+    The state and the constants the update reads are float64 arrays (layouts
+    ``fastloop.estimation.ATT_*`` and ``ATTK_*``): its own, or views into an estimator's
+    (``state``, ``consts``), which the compiled update ``attitude_update`` works on."""
 
-    def __init__(self, params: AttitudeParams | None = None) -> None:
-        self.params = params or AttitudeParams()
-        self.q: Quat = (1.0, 0.0, 0.0, 0.0)
-        self.bias: list[float] = [0.0, 0.0, 0.0]
-        self.aligned = False
-        self._mag_e: Vec3 = (0.0, 0.0, 0.0)  # compass correction direction × error (rad)
-        self._g0 = self._g1 = self._g2 = 0.0  # previous corrected rate
-        self._gps_e: Vec3 = (0.0, 0.0, 0.0)  # GPS-referenced tilt error, body axes
-        self._gps_until = -math.inf
-        self._boost_until = -math.inf
-        self._t = 0.0
+    __slots__ = ("_k", "_s", "params")
+
+    def __init__(self, params: AttitudeParams | None = None, state: np.ndarray | None = None,
+                 consts: np.ndarray | None = None) -> None:
+        self.params = p = params or AttitudeParams()
+        self._s = s = np.empty(fe.ATT_N) if state is None else state
+        self._k = k = np.empty(fe.ATTK_N) if consts is None else consts
+        s[:] = 0.0
+        s[fe.ATT_Q] = 1.0
+        s[fe.ATT_GPS_UNTIL] = -math.inf
+        s[fe.ATT_BOOST_UNTIL] = -math.inf
+        k[fe.ATTK_ACCEL_KP] = p.accel_kp
+        k[fe.ATTK_MAG_KP] = p.mag_kp
+        k[fe.ATTK_BIAS_KI] = p.bias_ki
+        k[fe.ATTK_ACCEL_GATE] = p.accel_gate
+        k[fe.ATTK_STARTUP_GAIN] = p.startup_gain
+        k[fe.ATTK_BIAS_LIMIT] = p.bias_limit_rad_s
+        k[fe.ATTK_GRAVITY] = p.gravity_m_s2
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state array (``fastloop.estimation.ATT_*``)."""
+        return self._s
+
+    @property
+    def consts(self) -> np.ndarray:
+        """The constants array (``fastloop.estimation.ATTK_*``)."""
+        return self._k
+
+    @property
+    def q(self) -> Quat:
+        w, x, y, z = self._s[fe.ATT_Q:fe.ATT_Q + 4].tolist()
+        return w, x, y, z
+
+    @q.setter
+    def q(self, value: Quat) -> None:
+        self._s[fe.ATT_Q:fe.ATT_Q + 4] = value
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The gyro bias estimate (rad/s): a view, writable."""
+        return self._s[fe.ATT_BIAS:fe.ATT_BIAS + 3]
+
+    @property
+    def aligned(self) -> bool:
+        return bool(self._s[fe.ATT_ALIGNED])
+
+    @aligned.setter
+    def aligned(self, value: bool) -> None:
+        self._s[fe.ATT_ALIGNED] = 1.0 if value else 0.0
 
     def align(self, accel: Vec3, field_body: Vec3 | None, yaw_rad: float = 0.0,
               time_s: float = 0.0) -> None:
         """Start at ``time_s`` from the accelerometer's tilt and the compass heading (or
         ``yaw_rad`` without a compass sample); the gains are boosted for ``startup_s``."""
-        self._t = time_s
+        s = self._s
+        s[fe.ATT_T] = time_s
         roll, pitch = tilt_from_accel(accel)
         if field_body is not None:
             yaw_rad = tilt_compensated_heading(field_body, roll, pitch,
                                                self.params.declination_rad)
         self.q = quat_from_euler(roll, pitch, yaw_rad)
         self.aligned = True
-        self._boost_until = self._t + self.params.startup_s
+        s[fe.ATT_BOOST_UNTIL] = time_s + self.params.startup_s
 
     def gps_tilt_error(self, error_world: Vec3, time_s: float) -> None:
         """Take a tilt error measured against GPS velocity (world axes, rad, see
@@ -108,17 +149,17 @@ class AttitudeFilter:
         w, x, y, z = self.q
         ex, ey, ez = error_world
         # e_body = -R̂ᵀ e_world
-        self._gps_e = (
+        self._s[fe.ATT_GPS_E:fe.ATT_GPS_E + 3] = (
             -((1.0 - 2.0 * (y * y + z * z)) * ex + 2.0 * (x * y + w * z) * ey
               + 2.0 * (x * z - w * y) * ez),
             -(2.0 * (x * y - w * z) * ex + (1.0 - 2.0 * (x * x + z * z)) * ey
               + 2.0 * (y * z + w * x) * ez),
             -(2.0 * (x * z + w * y) * ex + 2.0 * (y * z - w * x) * ey
               + (1.0 - 2.0 * (x * x + y * y)) * ez))
-        self._gps_until = time_s + self.params.gps_timeout_s
+        self._s[fe.ATT_GPS_UNTIL] = time_s + self.params.gps_timeout_s
 
     def gps_lost(self) -> None:
-        self._gps_until = -math.inf
+        fe.attitude_gps_lost(self._s)
 
     def compass(self, field_body: Vec3) -> None:
         """Take a compass sample: recompute the yaw correction held until the next one."""
@@ -128,8 +169,9 @@ class AttitudeFilter:
             + 2.0 * (x * z + w * y) * mz
         he = 2.0 * (x * y + w * z) * mx + (1.0 - 2.0 * (x * x + z * z)) * my \
             + 2.0 * (y * z - w * x) * mz
+        me = fe.ATT_MAG_E
         if hn * hn + he * he < 1e-12:
-            self._mag_e = (0.0, 0.0, 0.0)
+            self._s[me:me + 3] = 0.0
             return
         err = math.atan2(he, hn) - self.params.declination_rad
         if err > math.pi:
@@ -137,60 +179,19 @@ class AttitudeFilter:
         elif err < -math.pi:
             err += 2.0 * math.pi
         # rotation about world down by -err, in body axes: -err R̂ᵀ ẑ
-        self._mag_e = (-err * 2.0 * (x * z - w * y), -err * 2.0 * (y * z + w * x),
-                       -err * (1.0 - 2.0 * (x * x + y * y)))
+        self._s[me:me + 3] = (-err * 2.0 * (x * z - w * y), -err * 2.0 * (y * z + w * x),
+                              -err * (1.0 - 2.0 * (x * x + y * y)))
 
     def update(self, gyro: Vec3, accel: Vec3, dt_s: float, time_s: float) -> None:
         """Advance by ``dt_s`` to ``time_s`` with an IMU sample (rad/s, m/s², body FRD)."""
-        p = self.params
-        self._t = time_s
-        if not self.aligned:
-            self._g0, self._g1, self._g2 = (gyro[0] - self.bias[0], gyro[1] - self.bias[1],
-                                            gyro[2] - self.bias[2])
-            return
-        w, x, y, z = self.q
-        b = self.bias
-        if time_s <= self._gps_until:
-            ex, ey, ez = self._gps_e
-        else:
-            fx, fy, fz = accel
-            # estimated up in body axes: -(third row of R)
-            vx = -2.0 * (x * z - w * y)
-            vy = -2.0 * (y * z + w * x)
-            vz = -(1.0 - 2.0 * (x * x + y * y))
-            ex = ey = ez = 0.0
-            n = math.sqrt(fx * fx + fy * fy + fz * fz)
-            if n > 0.0:
-                g = p.gravity_m_s2
-                wa = 1.0 - abs(n - g) / (p.accel_gate * g)
-                if wa > 0.0:
-                    k = wa / n
-                    ax, ay, az = fx * k, fy * k, fz * k
-                    ex, ey, ez = ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx
-        me = self._mag_e
-        kp, km, ki = p.accel_kp, p.mag_kp, p.bias_ki * dt_s
-        if time_s < self._boost_until:
-            kp, km, ki = kp * p.startup_gain, km * p.startup_gain, ki * p.startup_gain
-        lim = p.bias_limit_rad_s
-        for i, e in enumerate((ex + me[0], ey + me[1], ez + me[2])):
-            bi = b[i] - ki * e
-            b[i] = lim if bi > lim else (-lim if bi < -lim else bi)
-        g0 = gyro[0] - b[0]
-        g1 = gyro[1] - b[1]
-        g2 = gyro[2] - b[2]
-        h = 0.25 * dt_s  # ½ · mean of the two rates · dt
-        p0 = h * (g0 + self._g0) + 0.5 * dt_s * (kp * ex + km * me[0])
-        p1 = h * (g1 + self._g1) + 0.5 * dt_s * (kp * ey + km * me[1])
-        p2 = h * (g2 + self._g2) + 0.5 * dt_s * (kp * ez + km * me[2])
-        self._g0, self._g1, self._g2 = g0, g1, g2
-        w, x, y, z = (w - x * p0 - y * p1 - z * p2, x + w * p0 + y * p2 - z * p1,
-                      y + w * p1 + z * p0 - x * p2, z + w * p2 + x * p1 - y * p0)
-        n = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-        self.q = (w * n, x * n, y * n, z * n)
+        fe.attitude_update(self._s, self._k, gyro[0], gyro[1], gyro[2],
+                           accel[0], accel[1], accel[2], dt_s, time_s)
 
     def rates(self) -> Vec3:
         """The latest bias-corrected body rates (rad/s)."""
-        return self._g0, self._g1, self._g2
+        r = fe.ATT_RATES
+        g0, g1, g2 = self._s[r:r + 3].tolist()
+        return g0, g1, g2
 
 
 class VelocityReference:

@@ -21,7 +21,9 @@
   When the fix returns the large variance makes the first GPS updates pull the estimate onto
   the GPS at once.
 
-Pure: the state lives in the object; no I/O, no clock (time comes from the samples and dt_s).
+Pure: the state lives in the object (one float64 array, which the fused fast loop's compiled
+kernels work on: ``fastloop.estimation``); no I/O, no clock (time comes from the samples and
+dt_s).
 """
 
 from __future__ import annotations
@@ -32,17 +34,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from firmware_sim.estimation.attitude import (
-    AttitudeFilter,
-    AttitudeParams,
-    VelocityReference,
-    euler_from_quat,
-)
+from firmware_sim.estimation.attitude import AttitudeFilter, AttitudeParams, VelocityReference
 from firmware_sim.estimation.kalman import Axis
 from firmware_sim.estimation.surge import SurgeModel, SurgeParams
+from firmware_sim.fastloop import estimation as fe
+from firmware_sim.sensors.gps import GpsSample
 from firmware_sim.sensors.suite import Samples, SensorParams
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
-from firmware_sim.vehicle.state import U_REAR_LEFT, U_REAR_RIGHT
 from world.geo import DEFAULT_HOME, Home
 
 Vec3 = tuple[float, float, float]
@@ -130,94 +128,98 @@ class Estimate(NamedTuple):
         return self.home.ned_to_geodetic(*self.position_ned_m)
 
 
+_NO_INPUT = np.empty(0)  # estimator_finish's "no command": no dead-reckoning model
+
+
 class Estimator:
-    """Attitude and position filters with their bookkeeping."""
+    """Attitude and position filters with their bookkeeping.
+
+    The state is one float64 array, ``state``, and the constants another, ``consts`` (layouts
+    ``fastloop.estimation.E_*`` and ``K_*``); ``attitude``, ``axes`` and ``surge`` are views
+    into them. A step is ``begin_step`` (Python: alignment, compass hook), the compiled
+    ``estimator_predict``, ``measure`` (Python: depth, barometer, GPS) and the compiled
+    ``estimator_finish``: ``update`` runs them in turn, the fused fast loop runs the compiled
+    ones for a run of steps and the Python ones at the ticks between."""
 
     def __init__(self, params: EstimatorParams | None = None, home: Home = DEFAULT_HOME,
                  initial_position_ned_m: Vec3 | None = None) -> None:
         self.params = p = params or EstimatorParams()
         self.home = home
-        self.attitude = AttitudeFilter(p.attitude)
+        self.state = E = np.zeros(fe.E_N)
+        self.consts = K = np.zeros(fe.K_N)
+        self.attitude = AttitudeFilter(p.attitude, E[fe.E_ATT:fe.E_ATT + fe.ATT_N],
+                                       K[fe.K_ATT:fe.K_ATT + fe.ATTK_N])
         self._vref = VelocityReference(p.attitude.gps_window_s)
-        self._f_cum = [0.0, 0.0, 0.0]  # ∫ R̂ f dt, world (m/s)
         vb = p.initial_bias_sigma_m_s2 ** 2
-        self.axes = (Axis(var_b=vb), Axis(var_b=vb), Axis(var_b=vb))
-        self.surge = SurgeModel(p.surge)
-        self._qa = p.accel_noise_m_s2_rt_hz ** 2
-        self._qb = p.accel_bias_walk_m_s2_rt_s ** 2
-        self._pending_s = 0.0
-        self._h_init = False
-        self._v_init = False
+        self.axes = tuple(Axis(var_b=vb, state=E[i:i + fe.AX_N])
+                          for i in (fe.E_AX_N, fe.E_AX_E, fe.E_AX_D))
+        self.surge = SurgeModel(p.surge, state=E[fe.E_SURGE:fe.E_SURGE + fe.SG_N],
+                                consts=K[fe.K_SURGE:fe.K_SURGE + fe.SGK_N])
+        K[fe.K_GRAVITY] = p.gravity_m_s2
+        K[fe.K_QA] = p.accel_noise_m_s2_rt_hz ** 2
+        K[fe.K_QB] = p.accel_bias_walk_m_s2_rt_s ** 2
+        K[fe.K_COV_PERIOD] = p.cov_period_s
+        K[fe.K_GPS_TIMEOUT] = p.gps_timeout_s
+        K[fe.K_DR_DRIFT] = p.dr_drift_m_s
+        K[fe.K_DR_DRIFT_FRACTION] = p.dr_drift_fraction
+        K[fe.K_MODEL_PERIOD] = p.model_period_s
+        K[fe.K_MODEL_VAR] = p.model_velocity_sigma_m_s ** 2
+        K[fe.K_GATE] = p.gate_sigma
+        K[fe.K_GATE_RESET] = p.gate_reset_count
         if initial_position_ned_m is not None:
             n, e, d = initial_position_ned_m
             for ax, v in zip(self.axes, (n, e, d), strict=True):
                 ax.reset_position(v, 1.0)
-            self._h_init = self._v_init = True
-        self._accel: Vec3 = (0.0, 0.0, -p.gravity_m_s2)
-        self._gyro: Vec3 = (0.0, 0.0, 0.0)
-        self._a_prev: Vec3 | None = None
-        self._last_fix_s = -math.inf
-        self._gps_h_var = p.gps_position_sigma_m ** 2
-        self._gps_eph_m = 0.0
-        self._in_water = False
-        self._dr = False
-        self._dr_sigma = 0.0
-        self._dr_sigma_step = 0.0
-        self._model_due_s = 0.0
-        self._last_height_s = -math.inf
-        self._last_baro_s: float | None = None
-        self._baro_offset = 0.0
-        self._time_s = 0.0
-        self._r: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+            E[fe.E_H_INIT] = E[fe.E_V_INIT] = 1.0
+        E[fe.E_ACCEL + 2] = -p.gravity_m_s2
+        E[fe.E_LAST_FIX] = -math.inf
+        E[fe.E_GPS_H_VAR] = p.gps_position_sigma_m ** 2
+        E[fe.E_LAST_HEIGHT] = -math.inf
+        E[fe.E_LAST_BARO] = math.nan
+        E[fe.E_R] = E[fe.E_R + 4] = E[fe.E_R + 8] = 1.0
+        # the IMU sample held (imu.out's layout): refreshed by each sample, kept without one
+        self.imu = self.state[fe.E_ACCEL:fe.E_ACCEL + fe.IMU_N_OUT].copy()
 
     # --- the hot path --------------------------------------------------------------------
 
     def update(self, samples: Samples, u: np.ndarray | None, dt_s: float) -> Estimate:
         """Advance by ``dt_s`` with the samples of this step and the input ``u`` being held
         (``u`` may be None: no dead-reckoning model then)."""
-        p = self.params
-        att = self.attitude
         t = samples.time_s
-        self._time_s = t
+        if not self.begin_step(samples):
+            return self._estimate()
+        fe.estimator_predict(self.state, self.consts, self.imu, dt_s, t)
+        self.measure(samples)
+        fe.estimator_finish(self.state, self.consts, _NO_INPUT if u is None else u, dt_s, t)
+        return self._estimate()
+
+    def begin_step(self, samples: Samples) -> bool:
+        """The step's start in Python: its time, the IMU sample into ``imu``, the alignment
+        if not aligned yet, the compass hook. False if there is nothing to predict (not
+        aligned and no IMU sample to align with)."""
+        att = self.attitude
+        self.state[fe.E_TIME] = samples.time_s
         imu = samples.imu
         if imu is not None:
-            self._accel, self._gyro = imu.accel_m_s2, imu.gyro_rad_s
+            a, g = fe.IMU_ACCEL, fe.IMU_GYRO
+            self.imu[a:a + 3] = imu.accel_m_s2
+            self.imu[g:g + 3] = imu.gyro_rad_s
         mag = samples.compass
         if not att.aligned:
             if imu is None:
-                return self._estimate()
-            att.align(self._accel, None if mag is None else mag.field_body_ut,
-                      self.home.heading_rad, t)
+                return False
+            a = fe.IMU_ACCEL
+            accel = self.imu[a:a + 3].tolist()
+            att.align((accel[0], accel[1], accel[2]),
+                      None if mag is None else mag.field_body_ut, self.home.heading_rad,
+                      samples.time_s)
         if mag is not None:
             att.compass(mag.field_body_ut)
-        att.update(self._gyro, self._accel, dt_s, t)
+        return True
 
-        # rotation body -> world of the new attitude
-        w, x, y, z = att.q
-        xx, yy, zz = x * x, y * y, z * z
-        xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-        r = (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
-             2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
-             2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))
-        self._r = r
-        fx, fy, fz = self._accel
-        a = (r[0] * fx + r[1] * fy + r[2] * fz,
-             r[3] * fx + r[4] * fy + r[5] * fz,
-             r[6] * fx + r[7] * fy + r[8] * fz + p.gravity_m_s2)
-        a_prev = self._a_prev or a
-        self._a_prev = a
-        fc = self._f_cum
-        g = p.gravity_m_s2
-        fc[0] += 0.5 * (a[0] + a_prev[0]) * dt_s
-        fc[1] += 0.5 * (a[1] + a_prev[1]) * dt_s
-        fc[2] += (0.5 * (a[2] + a_prev[2]) - g) * dt_s
-        h = 0.5 * dt_s
-        for i, ax in enumerate(self.axes):
-            acc = h * (a[i] + a_prev[i]) - ax.b * dt_s
-            ax.p += (ax.v + 0.5 * acc) * dt_s
-            ax.v += acc
-        self._pending_s += dt_s
-
+    def measure(self, samples: Samples) -> None:
+        """The slow sensors' measurement updates of the step (after ``estimator_predict``,
+        before ``estimator_finish``)."""
         if samples.depth is not None:
             self._depth(samples.depth.depth_m)
         if samples.baro is not None and samples.baro.valid:
@@ -227,90 +229,68 @@ class Estimator:
             if gps.fix_type >= 3:
                 self._gps(gps)
             else:
-                self._last_fix_s = -math.inf  # the receiver says so: no waiting for a timeout
-        gps_ok = t - self._last_fix_s <= p.gps_timeout_s
-        if not gps_ok and not self._dr:
-            self._enter_dr()
-            self._vref.clear()
-            att.gps_lost()
-        self._dr = not gps_ok
-        if self._dr and self._in_water:
-            if u is None:  # no command, no model: only the drift bound
-                self._dr_sigma_step = p.dr_drift_m_s
-            else:
-                speed = self.surge.step(float(u[U_REAR_LEFT]), float(u[U_REAR_RIGHT]), dt_s)
-                self._dr_sigma_step = p.dr_drift_m_s + p.dr_drift_fraction * abs(speed)
-                if t + 1e-9 >= self._model_due_s:
-                    self._model_due_s = t + p.model_period_s
-                    self._model_velocity(speed)
-        if self._pending_s >= p.cov_period_s:
-            self._propagate()
-        return self._estimate()
+                # the receiver says so: no waiting for a timeout
+                self.state[fe.E_LAST_FIX] = -math.inf
 
     # --- measurements --------------------------------------------------------------------
 
     def _propagate(self) -> None:
-        T = self._pending_s
-        if T <= 0.0:
-            return
-        self._pending_s = 0.0
-        qa, qb = self._qa, self._qb
-        n, e, d = self.axes
-        n.propagate(T, qa, qb)
-        e.propagate(T, qa, qb)
-        d.propagate(T, qa, qb)
-        if self._dr and self._in_water:
-            s0 = self._dr_sigma
-            s1 = s0 + self._dr_sigma_step * T
-            self._dr_sigma = s1
-            grow = s1 * s1 - s0 * s0
-            n.P00 += grow
-            e.P00 += grow
+        fe.estimator_propagate(self.state, self.consts)
+
+    def _rotation(self) -> list[float]:
+        return self.state[fe.E_R:fe.E_R + 9].tolist()
 
     def _depth(self, depth_m: float) -> None:
         p = self.params
-        self._in_water = depth_m > p.in_water_depth_m
-        if not self._in_water:
+        E = self.state
+        in_water = depth_m > p.in_water_depth_m
+        E[fe.E_IN_WATER] = 1.0 if in_water else 0.0
+        if not in_water:
             return
-        r = self._r
+        r = self._rotation()
         bx, by, bz = p.depth_port_body_m
         z_cg = depth_m - (r[6] * bx + r[7] * by + r[8] * bz)
         d = self.axes[2]
-        self._last_height_s = self._time_s
-        if not self._v_init:
+        E[fe.E_LAST_HEIGHT] = E[fe.E_TIME]
+        if not E[fe.E_V_INIT]:
             d.reset_position(z_cg, p.depth_sigma_m ** 2)
-            self._v_init = True
+            E[fe.E_V_INIT] = 1.0
             return
         self._propagate()
         d.update_position(z_cg, p.depth_sigma_m ** 2, p.gate_sigma, p.gate_reset_count)
 
     def _baro(self, altitude_m: float) -> None:
         p = self.params
-        r = self._r
+        E = self.state
+        r = self._rotation()
         bx, by, bz = p.baro_port_body_m
         lever = r[6] * bx + r[7] * by + r[8] * bz
         d = self.axes[2]
-        if self._in_water:
+        now = float(E[fe.E_TIME])
+        if E[fe.E_IN_WATER]:
             # floating: the depth sensor holds z; learn the barometer's offset against it
-            if self._v_init and self._last_baro_s is not None:
-                dt = self._time_s - self._last_baro_s
+            last = float(E[fe.E_LAST_BARO])
+            if E[fe.E_V_INIT] and not math.isnan(last):
+                dt = now - last
                 k = min(1.0, dt / p.baro_offset_time_constant_s)
-                self._baro_offset += k * (altitude_m + d.p + lever - self._baro_offset)
-            self._last_baro_s = self._time_s
+                offset = float(E[fe.E_BARO_OFFSET])
+                E[fe.E_BARO_OFFSET] = offset + k * (altitude_m + d.p + lever - offset)
+            E[fe.E_LAST_BARO] = now
             return
-        self._last_baro_s = self._time_s
-        self._last_height_s = self._time_s
-        z_cg = -(altitude_m - self._baro_offset) - lever
-        if not self._v_init:
+        E[fe.E_LAST_BARO] = now
+        E[fe.E_LAST_HEIGHT] = now
+        z_cg = -(altitude_m - float(E[fe.E_BARO_OFFSET])) - lever
+        if not E[fe.E_V_INIT]:
             d.reset_position(z_cg, p.baro_sigma_m ** 2)
-            self._v_init = True
+            E[fe.E_V_INIT] = 1.0
             return
         self._propagate()
         d.update_position(z_cg, p.baro_sigma_m ** 2, p.gate_sigma, p.gate_reset_count)
 
-    def _gps(self, gps) -> None:
+    def _gps(self, gps: GpsSample) -> None:
         p = self.params
-        r = self._r
+        E = self.state
+        r = self._rotation()
         n_ant, e_ant, d_ant = self.home.geodetic_to_ned(gps.lat_deg, gps.lon_deg, gps.alt_m)
         bx, by, bz = p.gps_antenna_body_m
         pn = n_ant - (r[0] * bx + r[1] * by + r[2] * bz)
@@ -323,18 +303,18 @@ class Estimator:
         vd = gps.vel_ned_m_s[2] - (r[6] * cx + r[7] * cy + r[8] * cz)
         n, e, d = self.axes
         pos_var = max(p.gps_position_sigma_m ** 2, 0.5 * (gps.h_acc_m or 0.0) ** 2)
-        self._gps_h_var = pos_var
+        E[fe.E_GPS_H_VAR] = pos_var
         vel_var = p.gps_velocity_sigma_m_s ** 2
-        if not self._h_init:
+        if not E[fe.E_H_INIT]:
             n.reset_position(pn, pos_var)
             e.reset_position(pe, pos_var)
             n.reset_velocity(vn, vel_var)
             e.reset_velocity(ve, vel_var)
             d.reset_velocity(vd, p.gps_vertical_velocity_sigma_m_s ** 2)
-            if not self._v_init:
+            if not E[fe.E_V_INIT]:
                 d.reset_position(pd, p.gps_vertical_sigma_m ** 2)
-                self._v_init = True
-            self._h_init = True
+                E[fe.E_V_INIT] = 1.0
+            E[fe.E_H_INIT] = 1.0
         else:
             self._propagate()
             g, k = p.gate_sigma, p.gate_reset_count
@@ -343,37 +323,20 @@ class Estimator:
             n.update_velocity(vn, vel_var, g, k)
             e.update_velocity(ve, vel_var, g, k)
             d.update_velocity(vd, p.gps_vertical_velocity_sigma_m_s ** 2, g, k)
-            if self._time_s - self._last_height_s > 1.0:  # no baro or depth height
+            if float(E[fe.E_TIME]) - float(E[fe.E_LAST_HEIGHT]) > 1.0:  # no baro or depth
                 d.update_position(pd, p.gps_vertical_sigma_m ** 2, g, k)
-        tilt = self._vref.push(gps.time_s, (vn, ve, vd), tuple(self._f_cum), p.gravity_m_s2)
+        if E[fe.E_VREF_CLEAR]:
+            # dead reckoning began since the last fix (estimator_finish flags it; the
+            # reference is read only here, so clearing it now is clearing it then)
+            self._vref.clear()
+            E[fe.E_VREF_CLEAR] = 0.0
+        f = E[fe.E_F_CUM:fe.E_F_CUM + 3].tolist()
+        tilt = self._vref.push(gps.time_s, (vn, ve, vd), (f[0], f[1], f[2]), p.gravity_m_s2)
         if tilt is not None:
             self.attitude.gps_tilt_error(tilt, gps.time_s)
-        self._last_fix_s = gps.time_s
-        self._gps_eph_m = gps.h_acc_m or 0.0
-        self._dr_sigma = 0.0
-
-    def _enter_dr(self) -> None:
-        """GPS just lost: floor the horizontal variance at the receiver's own accuracy and
-        start the surge model from the current speed along the heading."""
-        self._propagate()
-        n, e, d = self.axes
-        n.P00 = max(n.P00, self._gps_h_var)
-        e.P00 = max(e.P00, self._gps_h_var)
-        r = self._r
-        self.surge.speed_m_s = r[0] * n.v + r[3] * e.v + r[6] * d.v
-        self.surge.thrust_n = 0.0
-        self._dr_sigma = 0.0
-        self._dr_sigma_step = 0.0
-        self._model_due_s = self._time_s
-
-    def _model_velocity(self, speed: float) -> None:
-        p = self.params
-        r = self._r
-        self._propagate()
-        var = p.model_velocity_sigma_m_s ** 2
-        n, e, _ = self.axes
-        n.update_velocity(r[0] * speed, var, p.gate_sigma, p.gate_reset_count)
-        e.update_velocity(r[3] * speed, var, p.gate_sigma, p.gate_reset_count)
+        E[fe.E_LAST_FIX] = gps.time_s
+        E[fe.E_GPS_EPH] = gps.h_acc_m or 0.0
+        E[fe.E_DR_SIGMA] = 0.0
 
     # --- output --------------------------------------------------------------------------
 
@@ -383,20 +346,24 @@ class Estimator:
         return self._estimate()
 
     def _estimate(self) -> Estimate:
-        n, e, d = self.axes
-        q = self.attitude.q
-        gps_ok = not self._dr and self._h_init
-        eph = math.sqrt(max(0.0, n.P00) + max(0.0, e.P00))
-        if gps_ok and eph < self._gps_eph_m:
-            eph = self._gps_eph_m  # never better than the receiver says it is
+        s = self.state.tolist()
+        q = s[fe.E_Q], s[fe.E_Q + 1], s[fe.E_Q + 2], s[fe.E_Q + 3]
+        dr = s[fe.E_DR] != 0.0
+        gps_ok = not dr and s[fe.E_H_INIT] != 0.0
+        eph = math.sqrt(max(0.0, s[fe.E_AX_N + fe.AX_P00]) + max(0.0, s[fe.E_AX_E + fe.AX_P00]))
+        if gps_ok and eph < s[fe.E_GPS_EPH]:
+            eph = s[fe.E_GPS_EPH]  # never better than the receiver says it is
+        pd = s[fe.E_POS_D]
         return Estimate(
-            self._time_s, (n.p, e.p, d.p), (n.v, e.v, d.v), q, euler_from_quat(*q),
-            self.attitude.rates(), -d.p, d.p, eph, math.sqrt(max(0.0, d.P00)),
-            gps_ok, self._dr, self._in_water, self.home)
+            s[fe.E_TIME], (s[fe.E_POS_N], s[fe.E_POS_E], pd),
+            (s[fe.E_VEL_N], s[fe.E_VEL_E], s[fe.E_VEL_D]), q, fe.euler_from_quat(*q),
+            (s[fe.E_RATES], s[fe.E_RATES + 1], s[fe.E_RATES + 2]), -pd, pd, eph,
+            math.sqrt(max(0.0, s[fe.E_AX_D + fe.AX_P00])), gps_ok, dr,
+            s[fe.E_IN_WATER] != 0.0, self.home)
 
     @property
     def gyro_bias_rad_s(self) -> Vec3:
-        b = self.attitude.bias
+        b = self.attitude.bias.tolist()
         return b[0], b[1], b[2]
 
     @property

@@ -18,88 +18,79 @@ an innovation gate; a run of rejected measurements resets the axis to them.
 
 from __future__ import annotations
 
+import numpy as np
+
+from firmware_sim.fastloop import estimation as fe
+
+
+def _entry(index: int, doc: str) -> property:
+    def get(self: Axis) -> float:
+        return float(self._s[index])
+
+    def put(self: Axis, value: float) -> None:
+        self._s[index] = value
+
+    return property(get, put, doc=doc)
+
 
 class Axis:
-    """State and symmetric covariance (six entries) of one axis."""
+    """State and symmetric covariance (six entries) of one axis, in a float64 array (layout
+    ``fastloop.estimation.AX_*``): its own, or a view into an estimator's state (``state``).
+    The filter's arithmetic is the compiled kernels ``axis_propagate``,
+    ``axis_update_position`` and ``axis_update_velocity``, which the estimator's kernels
+    call too."""
 
-    __slots__ = ("P00", "P01", "P02", "P11", "P12", "P22", "b", "p", "rejected", "v")
+    __slots__ = ("_s",)
+
+    p = _entry(fe.AX_P, "position (m)")
+    v = _entry(fe.AX_V, "velocity (m/s)")
+    b = _entry(fe.AX_B, "accelerometer bias (m/s²)")
+    P00 = _entry(fe.AX_P00, "covariance entry")
+    P01 = _entry(fe.AX_P01, "covariance entry")
+    P02 = _entry(fe.AX_P02, "covariance entry")
+    P11 = _entry(fe.AX_P11, "covariance entry")
+    P12 = _entry(fe.AX_P12, "covariance entry")
+    P22 = _entry(fe.AX_P22, "covariance entry")
 
     def __init__(self, p: float = 0.0, v: float = 0.0, var_p: float = 1e4, var_v: float = 1e2,
-                 var_b: float = 0.01) -> None:
-        self.p, self.v, self.b = p, v, 0.0
-        self.P00, self.P01, self.P02 = var_p, 0.0, 0.0
-        self.P11, self.P12, self.P22 = var_v, 0.0, var_b
-        self.rejected = 0
+                 var_b: float = 0.01, state: np.ndarray | None = None) -> None:
+        self._s = s = np.empty(fe.AX_N) if state is None else state
+        s[:] = 0.0
+        s[fe.AX_P], s[fe.AX_V] = p, v
+        s[fe.AX_P00], s[fe.AX_P11], s[fe.AX_P22] = var_p, var_v, var_b
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state array (``fastloop.estimation.AX_*``)."""
+        return self._s
+
+    @property
+    def rejected(self) -> int:
+        """Measurements rejected in a row."""
+        return int(self._s[fe.AX_REJECTED])
+
+    @rejected.setter
+    def rejected(self, value: int) -> None:
+        self._s[fe.AX_REJECTED] = value
 
     def propagate(self, T: float, qa: float, qb: float) -> None:
         """Covariance over the span T (s): P ← F P Fᵀ + Q."""
-        a, b, c = self.P00, self.P01, self.P02
-        d, e, f = self.P11, self.P12, self.P22
-        h = 0.5 * T * T
-        fp00 = a + T * b - h * c
-        fp01 = b + T * d - h * e
-        fp02 = c + T * e - h * f
-        fp11 = d - T * e
-        fp12 = e - T * f
-        T2 = T * T
-        T3 = T2 * T
-        self.P00 = fp00 + T * fp01 - h * fp02 + qa * T3 / 3.0 + qb * T3 * T2 / 20.0
-        self.P01 = fp01 - T * fp02 + qa * h + qb * T2 * T2 / 8.0
-        self.P02 = fp02 - qb * T3 / 6.0
-        self.P11 = fp11 - T * fp12 + qa * T + qb * T3 / 3.0
-        self.P12 = fp12 - qb * h
-        self.P22 = f + qb * T
+        fe.axis_propagate(self._s, T, qa, qb)
 
     def update_position(self, z: float, var: float, gate: float, reset_after: int) -> bool:
         """Fuse a position measurement of variance ``var``; False if gated out."""
-        s = self.P00 + var
-        inn = z - self.p
-        if inn * inn > gate * gate * s:
-            self.rejected += 1
-            if self.rejected < reset_after:
-                return False
-            self.p = z
-            self.P00, self.P01, self.P02 = var, 0.0, 0.0
-            self.rejected = 0
-            return True
-        self.rejected = 0
-        self._correct(self.P00, self.P01, self.P02, s, inn)
-        return True
+        return fe.axis_update_position(self._s, z, var, gate, float(reset_after)) != 0.0
 
     def update_velocity(self, z: float, var: float, gate: float, reset_after: int) -> bool:
         """Fuse a velocity measurement of variance ``var``; False if gated out."""
-        s = self.P11 + var
-        inn = z - self.v
-        if inn * inn > gate * gate * s:
-            self.rejected += 1
-            if self.rejected < reset_after:
-                return False
-            self.v = z
-            self.P11, self.P01, self.P12 = var, 0.0, 0.0
-            self.rejected = 0
-            return True
-        self.rejected = 0
-        self._correct(self.P01, self.P11, self.P12, s, inn)
-        return True
-
-    def _correct(self, h0: float, h1: float, h2: float, s: float, inn: float) -> None:
-        """The scalar Kalman correction for a measurement whose covariance column with the
-        state is (h0, h1, h2), innovation variance ``s`` and innovation ``inn``."""
-        k0, k1, k2 = h0 / s, h1 / s, h2 / s
-        self.p += k0 * inn
-        self.v += k1 * inn
-        self.b += k2 * inn
-        self.P00 -= k0 * h0
-        self.P01 -= k0 * h1
-        self.P02 -= k0 * h2
-        self.P11 -= k1 * h1
-        self.P12 -= k1 * h2
-        self.P22 -= k2 * h2
+        return fe.axis_update_velocity(self._s, z, var, gate, float(reset_after)) != 0.0
 
     def reset_position(self, z: float, var: float) -> None:
-        self.p = z
-        self.P00, self.P01, self.P02 = var, 0.0, 0.0
+        s = self._s
+        s[fe.AX_P] = z
+        s[fe.AX_P00], s[fe.AX_P01], s[fe.AX_P02] = var, 0.0, 0.0
 
     def reset_velocity(self, z: float, var: float) -> None:
-        self.v = z
-        self.P11, self.P01, self.P12 = var, 0.0, 0.0
+        s = self._s
+        s[fe.AX_V] = z
+        s[fe.AX_P11], s[fe.AX_P01], s[fe.AX_P12] = var, 0.0, 0.0

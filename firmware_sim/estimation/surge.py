@@ -15,6 +15,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from firmware_sim.fastloop import estimation as fe
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 
 
@@ -42,23 +45,42 @@ class SurgeParams:
 
 
 class SurgeModel:
-    """The model's state: combined rear thrust (N) and surge speed through the water (m/s)."""
+    """The model's state: combined rear thrust (N) and surge speed through the water (m/s),
+    in a float64 array (``fastloop.estimation.SG_*``; its own, or a view into an estimator's
+    state), stepped by the compiled ``surge_step`` with the constants array
+    (``fastloop.estimation.SGK_*``)."""
 
-    __slots__ = ("params", "speed_m_s", "thrust_n")
+    __slots__ = ("_k", "_s", "params")
 
-    def __init__(self, params: SurgeParams, speed_m_s: float = 0.0) -> None:
+    def __init__(self, params: SurgeParams, speed_m_s: float = 0.0,
+                 state: np.ndarray | None = None, consts: np.ndarray | None = None) -> None:
         self.params = params
-        self.thrust_n = 0.0
-        self.speed_m_s = speed_m_s
+        self._s = s = np.empty(fe.SG_N) if state is None else state
+        self._k = k = np.empty(fe.SGK_N) if consts is None else consts
+        s[fe.SG_THRUST] = 0.0
+        s[fe.SG_SPEED] = speed_m_s
+        k[fe.SGK_MASS] = params.mass_kg
+        k[fe.SGK_DAMPING_LINEAR] = params.damping_linear_n_s_m
+        k[fe.SGK_DAMPING_QUADRATIC] = params.damping_quadratic_kg_m
+        k[fe.SGK_REAR_THRUST_MAX] = params.rear_thrust_max_n
+        k[fe.SGK_TIME_CONSTANT] = params.thruster_time_constant_s
+
+    @property
+    def thrust_n(self) -> float:
+        return float(self._s[fe.SG_THRUST])
+
+    @thrust_n.setter
+    def thrust_n(self, value: float) -> None:
+        self._s[fe.SG_THRUST] = value
+
+    @property
+    def speed_m_s(self) -> float:
+        return float(self._s[fe.SG_SPEED])
+
+    @speed_m_s.setter
+    def speed_m_s(self, value: float) -> None:
+        self._s[fe.SG_SPEED] = value
 
     def step(self, u_left: float, u_right: float, dt_s: float) -> float:
         """Advance by dt_s with the two rear commands (−1..1); returns the speed."""
-        p = self.params
-        ul = 1.0 if u_left > 1.0 else (-1.0 if u_left < -1.0 else u_left)
-        ur = 1.0 if u_right > 1.0 else (-1.0 if u_right < -1.0 else u_right)
-        self.thrust_n += ((ul + ur) * p.rear_thrust_max_n - self.thrust_n) \
-            * min(1.0, dt_s / p.thruster_time_constant_s)
-        u = self.speed_m_s
-        drag = p.damping_linear_n_s_m * u + p.damping_quadratic_kg_m * u * abs(u)
-        self.speed_m_s = u + (self.thrust_n - drag) / p.mass_kg * dt_s
-        return self.speed_m_s
+        return fe.surge_step(self._s, self._k, u_left, u_right, dt_s)

@@ -27,13 +27,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from firmware_sim.sensors.noise import NormalStream
-from firmware_sim.sensors.truth import Vec3, quaternion_rotation
-from firmware_sim.vehicle.state import QUAT, VEL
+from firmware_sim.fastloop import estimation as fe
+from firmware_sim.sensors.noise import BLOCK
+from firmware_sim.sensors.truth import Vec3
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 G0 = 9.80665
 
@@ -72,64 +75,67 @@ class ImuSample(NamedTuple):
 
 
 class Imu:
-    """The IMU over the truth, with its own random stream."""
+    """The IMU over the truth, with its own random stream.
+
+    The sample is the compiled ``fastloop.estimation.imu_sample`` over float64 arrays (the
+    fused fast loop calls it too): ``state`` (true biases, last sample time, the read index
+    into ``noise``), ``consts``, ``noise`` (standard normals from the seeded generator,
+    refilled by ``reserve``) and ``out`` (the last sample). The draws are those of a
+    ``NormalStream`` on the generator: the first six give the turn-on biases, then twelve per
+    sample, in blocks of ``noise.BLOCK``."""
 
     def __init__(self, params: ImuParams, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"expected a seeded numpy.random.Generator, got {type(rng).__name__}")
         self.params = params
-        self._noise = NormalStream(rng)
-        n = self._noise.take(6)
+        self._rng = rng
+        self.noise = rng.standard_normal(BLOCK)
+        n = self.noise[:6].tolist()
         gb, ab = params.gyro_bias_sigma_rad_s, params.accel_bias_sigma_m_s2
-        self._gyro_bias = [gb * n[0], gb * n[1], gb * n[2]]
-        self._accel_bias = [ab * n[3], ab * n[4], ab * n[5]]
-        self._last_t: float | None = None
-        self._gs = params.gyro_sigma_rad_s
-        self._as = params.accel_sigma_m_s2
+        self.state = np.empty(fe.IMU_N_STATE)
+        self.state[fe.IMU_GYRO_BIAS:fe.IMU_GYRO_BIAS + 3] = (gb * n[0], gb * n[1], gb * n[2])
+        self.state[fe.IMU_ACCEL_BIAS:fe.IMU_ACCEL_BIAS + 3] = (ab * n[3], ab * n[4], ab * n[5])
+        self.state[fe.IMU_LAST_T] = math.nan
+        self.state[fe.IMU_NOISE_I] = 6
+        self.consts = np.empty(fe.IMU_N_CONSTS)
+        k = self.consts
+        k[fe.IMUK_GYRO_SIGMA] = params.gyro_sigma_rad_s
+        k[fe.IMUK_ACCEL_SIGMA] = params.accel_sigma_m_s2
+        k[fe.IMUK_GYRO_WALK] = params.gyro_bias_walk_rad_s_rt_s
+        k[fe.IMUK_ACCEL_WALK] = params.accel_bias_walk_m_s2_rt_s
+        k[fe.IMUK_GYRO_RANGE] = params.gyro_range_rad_s
+        k[fe.IMUK_ACCEL_RANGE] = params.accel_range_m_s2
+        self.out = np.zeros(fe.IMU_N_OUT)
+
+    def reserve(self, n_samples: int) -> None:
+        """Make sure ``noise`` holds the draws of the next ``n_samples`` samples (before a
+        compiled run of them). The unread draws are kept and new ones appended from the
+        generator, at least a block at a time: the sequence is the same however it is cut."""
+        need = fe.IMU_DRAWS * n_samples
+        i = int(self.state[fe.IMU_NOISE_I])
+        left = self.noise.shape[0] - i
+        if need <= left:
+            return
+        fresh = self._rng.standard_normal(max(BLOCK, need - left))
+        self.noise = np.concatenate((self.noise[i:], fresh))
+        self.state[fe.IMU_NOISE_I] = 0
 
     @property
     def gyro_bias_rad_s(self) -> Vec3:
         """The current true gyro bias (for tests and truth logs)."""
-        b = self._gyro_bias
+        b = self.state[fe.IMU_GYRO_BIAS:fe.IMU_GYRO_BIAS + 3].tolist()
         return b[0], b[1], b[2]
 
     @property
     def accel_bias_m_s2(self) -> Vec3:
         """The current true accelerometer bias."""
-        b = self._accel_bias
+        b = self.state[fe.IMU_ACCEL_BIAS:fe.IMU_ACCEL_BIAS + 3].tolist()
         return b[0], b[1], b[2]
 
-    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w, t: float
-               ) -> ImuSample:
+    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w: WorldParams,
+               t: float) -> ImuSample:
         """Read the IMU at time ``t`` (s) from the truth; ``w`` is the compiled world."""
-        p = self.params
-        n = self._noise.take(12)
-        gb, ab = self._gyro_bias, self._accel_bias
-        if self._last_t is not None and t > self._last_t:
-            rt = math.sqrt(t - self._last_t)
-            kg, ka = p.gyro_bias_walk_rad_s_rt_s * rt, p.accel_bias_walk_m_s2_rt_s * rt
-            for i in range(3):
-                gb[i] += kg * n[6 + i]
-                ab[i] += ka * n[9 + i]
-        self._last_t = t
-        # The truth's floats at once (one conversion, not one per quantity), then what
-        # truth.specific_force_body and body_rates compute, term for term.
-        s = x.tolist()
-        r = quaternion_rotation(s[QUAT], s[QUAT + 1], s[QUAT + 2], s[QUAT + 3])
-        u, v, w_, rp, rq, rr = s[VEL:VEL + 6]
-        du, dv, dw = xdot[VEL:VEL + 3].tolist()
-        g = w.gravity
-        f = (du + rq * w_ - rr * v - g * r[6],
-             dv + rr * u - rp * w_ - g * r[7],
-             dw + rp * v - rq * u - g * r[8])
-        gs, as_ = self._gs, self._as
-        gl, al = p.gyro_range_rad_s, p.accel_range_m_s2
-        gyro = (_clip(rp + gb[0] + gs * n[0], gl),
-                _clip(rq + gb[1] + gs * n[1], gl),
-                _clip(rr + gb[2] + gs * n[2], gl))
-        accel = (_clip(f[0] + ab[0] + as_ * n[3], al),
-                 _clip(f[1] + ab[1] + as_ * n[4], al),
-                 _clip(f[2] + ab[2] + as_ * n[5], al))
-        return ImuSample(t, accel, gyro)
-
-
-def _clip(v: float, limit: float) -> float:
-    return limit if v > limit else (-limit if v < -limit else v)
+        self.reserve(1)
+        fe.imu_sample(self.state, self.consts, self.noise, self.out, x, xdot, w.gravity, t)
+        o = self.out.tolist()
+        return ImuSample(t, (o[0], o[1], o[2]), (o[3], o[4], o[5]))

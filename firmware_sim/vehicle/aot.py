@@ -32,6 +32,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 def load_kernel_modules() -> dict[str, kernels.Kernel[..., Any]]:
     """Import every module that defines kernels; the registry of all kernels."""
+    import firmware_sim.fastloop.estimation
     import firmware_sim.vehicle.contact
     import firmware_sim.vehicle.dynamics
     import firmware_sim.vehicle.hydro

@@ -60,6 +60,7 @@ SOURCES = (
     "firmware_sim/vehicle/dynamics.py",
     "firmware_sim/vehicle/integrator.py",
     "world/terrain.py",
+    "firmware_sim/fastloop/estimation.py",
 )
 
 
