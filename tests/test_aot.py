@@ -76,9 +76,15 @@ def built() -> None:
 
 
 def _both(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
+    """The AOT and the JIT results, each with the array arguments after the call (the
+    estimator's kernels write their state arrays), each call on its own copies."""
     compiled = k.aot
     assert compiled is not None, f"{k.name} has no AOT export"
-    return compiled(*args), k.jit(*args)
+    a = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
+    j = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
+    result_a, result_j = compiled(*a), k.jit(*j)
+    return ((result_a, *(v for v in a if isinstance(v, np.ndarray))),
+            (result_j, *(v for v in j if isinstance(v, np.ndarray))))
 
 
 def _same(a: Any, b: Any) -> None:
@@ -194,10 +200,51 @@ def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
         "hull_immersion": (pos, r, bool(rng.integers(2)), P),
         "thruster_wetness": (pos, r, bool(rng.integers(2)), P),
         "cross": (v, v2), "angular_acceleration": (v, 0.01 * v2, omega, P),
+        **_estimation_examples(rng, x, q),
         "world_acceleration": (r, float(rng.uniform(0.0, 10.0)), 9.80665, P.mass_kg),
         "rotor_thrusts": (omega, P), "total_thrust": (omega, P),
         "rotor_torques": (omega, rng.standard_normal(4) * 100.0, rng.uniform(0, 1, 4), P),
         "omega_gamma": (omega,), "gyroscopic_torque": (v, omega, P),
+    }
+
+
+def _estimation_examples(rng: np.random.Generator, x: np.ndarray, q: np.ndarray
+                         ) -> dict[str, tuple[Any, ...]]:
+    """Arguments for the IMU's and the estimator's kernels (``fastloop.estimation``): the
+    arrays of a real IMU and estimator a few steps after alignment."""
+    from firmware_sim.estimation.estimator import Estimator
+    from firmware_sim.fastloop import estimation as fe
+    from firmware_sim.sensors.suite import SensorSuite
+
+    suite = SensorSuite(np.random.default_rng(int(rng.integers(1000))))
+    est = Estimator(home=suite.home)
+    w = dry_land().compiled()
+    xdot = np.zeros_like(x)
+    for k in range(int(rng.integers(1, 40))):
+        est.update(suite.sample(x, xdot, x, w, k / 400.0), make_input(), 0.0025)
+    imu = suite.imu
+    imu.reserve(1)
+    E, K = est.state, est.consts
+    att = E[fe.E_ATT:fe.E_ATT + fe.ATT_N]
+    axis = E[fe.E_AX_N:fe.E_AX_N + fe.AX_N]
+    gyro, accel = rng.normal(0.0, 0.5, 3), rng.normal((0.0, 0.0, -9.8), 2.0)
+    z, var = float(rng.normal(0.0, 2.0)), float(rng.uniform(0.01, 3.0))
+    return {
+        "imu_sample": (imu.state.copy(), imu.consts, imu.noise, np.zeros(fe.IMU_N_OUT), x,
+                       rng.normal(0.0, 3.0, x.size), 9.80665, 0.0025 * rng.integers(1, 9)),
+        "estimator_predict": (E.copy(), K, est.imu, 0.0025, float(E[fe.E_TIME]) + 0.0025),
+        "estimator_finish": (E.copy(), K, make_input(rear_left=0.5), 0.0025,
+                             float(E[fe.E_TIME]) + float(rng.uniform(0.0, 2.0))),
+        "estimator_propagate": (E.copy(), K),
+        "attitude_update": (att.copy(), K[fe.K_ATT:fe.K_ATT + fe.ATTK_N], *gyro, *accel,
+                            0.0025, float(E[fe.E_TIME]) + 0.0025),
+        "attitude_gps_lost": (att.copy(),),
+        "axis_propagate": (axis.copy(), float(rng.uniform(0.0, 0.1)), 0.0025, 1e-4),
+        "axis_update_position": (axis.copy(), z, var, 5.0, 10.0),
+        "axis_update_velocity": (axis.copy(), z, var, 1.0, 2.0),
+        "surge_step": (np.array([1.0, 0.3]), K[fe.K_SURGE:fe.K_SURGE + fe.SGK_N],
+                       *rng.uniform(-1.2, 1.2, 2), 0.0025),
+        "euler_from_quat": tuple(q.tolist()),
     }
 
 
