@@ -238,7 +238,8 @@ class Estimator:
         fe.estimator_propagate(self.state, self.consts)
 
     def _rotation(self) -> list[float]:
-        return self.state[fe.E_R:fe.E_R + 9].tolist()
+        r: list[float] = self.state[fe.E_R:fe.E_R + 9].tolist()
+        return r
 
     def _depth(self, depth_m: float) -> None:
         p = self.params
@@ -290,17 +291,20 @@ class Estimator:
     def _gps(self, gps: GpsSample) -> None:
         p = self.params
         E = self.state
+        lat, lon, alt, vel = gps.lat_deg, gps.lon_deg, gps.alt_m, gps.vel_ned_m_s
+        if lat is None or lon is None or alt is None or vel is None:
+            raise ValueError(f"GPS sample of fix type {gps.fix_type} without a position")
         r = self._rotation()
-        n_ant, e_ant, d_ant = self.home.geodetic_to_ned(gps.lat_deg, gps.lon_deg, gps.alt_m)
+        n_ant, e_ant, d_ant = self.home.geodetic_to_ned(lat, lon, alt)
         bx, by, bz = p.gps_antenna_body_m
         pn = n_ant - (r[0] * bx + r[1] * by + r[2] * bz)
         pe = e_ant - (r[3] * bx + r[4] * by + r[5] * bz)
         pd = d_ant - (r[6] * bx + r[7] * by + r[8] * bz)
         gx, gy, gz = self.attitude.rates()
         cx, cy, cz = gy * bz - gz * by, gz * bx - gx * bz, gx * by - gy * bx  # ω × r
-        vn = gps.vel_ned_m_s[0] - (r[0] * cx + r[1] * cy + r[2] * cz)
-        ve = gps.vel_ned_m_s[1] - (r[3] * cx + r[4] * cy + r[5] * cz)
-        vd = gps.vel_ned_m_s[2] - (r[6] * cx + r[7] * cy + r[8] * cz)
+        vn = vel[0] - (r[0] * cx + r[1] * cy + r[2] * cz)
+        ve = vel[1] - (r[3] * cx + r[4] * cy + r[5] * cz)
+        vd = vel[2] - (r[6] * cx + r[7] * cy + r[8] * cz)
         n, e, d = self.axes
         pos_var = max(p.gps_position_sigma_m ** 2, 0.5 * (gps.h_acc_m or 0.0) ** 2)
         E[fe.E_GPS_H_VAR] = pos_var

@@ -416,7 +416,7 @@ def surge_step(S: np.ndarray, K: np.ndarray, u_left: float, u_right: float, dt_s
     u = S[SG_SPEED]
     drag = K[SGK_DAMPING_LINEAR] * u + K[SGK_DAMPING_QUADRATIC] * u * abs(u)
     S[SG_SPEED] = u + (S[SG_THRUST] - drag) / K[SGK_MASS] * dt_s
-    return S[SG_SPEED]
+    return float(S[SG_SPEED])
 
 
 # --- the estimator --------------------------------------------------------------------------
@@ -440,7 +440,7 @@ def estimator_propagate(E: np.ndarray, K: np.ndarray) -> float:
         grow = s1 * s1 - s0 * s0
         E[E_AX_N + AX_P00] += grow
         E[E_AX_E + AX_P00] += grow
-    return T
+    return float(T)
 
 
 @kernel(aot="a1, a1, a1, f8, f8 -> f8")
@@ -472,10 +472,7 @@ def estimator_predict(E: np.ndarray, K: np.ndarray, imu: np.ndarray, dt_s: float
     a = (r0 * fx + r1 * fy + r2 * fz,
          r3 * fx + r4 * fy + r5 * fz,
          r6 * fx + r7 * fy + r8 * fz + g)
-    if E[E_HAS_A_PREV] != 0.0:
-        a_prev = (E[E_A_PREV], E[E_A_PREV + 1], E[E_A_PREV + 2])
-    else:
-        a_prev = a
+    a_prev = (E[E_A_PREV], E[E_A_PREV + 1], E[E_A_PREV + 2]) if E[E_HAS_A_PREV] != 0.0 else a
     E[E_A_PREV], E[E_A_PREV + 1], E[E_A_PREV + 2] = a
     E[E_HAS_A_PREV] = 1.0
     E[E_F_CUM] += 0.5 * (a[0] + a_prev[0]) * dt_s
@@ -548,4 +545,4 @@ def estimator_finish(E: np.ndarray, K: np.ndarray, u: np.ndarray, dt_s: float, t
                 estimator_model_velocity(E, K, speed)
     if E[E_PENDING] >= K[K_COV_PERIOD]:
         estimator_propagate(E, K)
-    return E[E_DR]
+    return float(E[E_DR])
