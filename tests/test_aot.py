@@ -25,6 +25,7 @@ from pymavlink import mavutil
 
 from firmware_sim.control import gains_cache
 from firmware_sim.control.design import AutopilotGains, _design
+from firmware_sim.fastloop import plant
 from firmware_sim.testing import SitlProcess
 from firmware_sim.vehicle import aot, kernels
 from firmware_sim.vehicle.dynamics import derivative, evaluate
@@ -76,15 +77,21 @@ def built() -> None:
 
 
 def _both(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
-    """The AOT and the JIT results, each with the array arguments after the call (the
-    estimator's kernels write their state arrays), each call on its own copies."""
+    """The AOT and JIT results, each called on its own copy of the array arguments; a kernel
+    that writes into its arguments (the fast loop's) returns them too, to compare."""
     compiled = k.aot
     assert compiled is not None, f"{k.name} has no AOT export"
-    a = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
-    j = [v.copy() if isinstance(v, np.ndarray) else v for v in args]
-    result_a, result_j = compiled(*a), k.jit(*j)
-    return ((result_a, *(v for v in a if isinstance(v, np.ndarray))),
-            (result_j, *(v for v in j if isinstance(v, np.ndarray))))
+    a_args = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    j_args = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    a, j = compiled(*a_args), k.jit(*j_args)
+    if not k.name.startswith(IN_PLACE):
+        return a, j
+    arrays = [i for i, v in enumerate(args) if isinstance(v, np.ndarray)]
+    return (a, *(a_args[i] for i in arrays)), (j, *(j_args[i] for i in arrays))
+
+
+# Kernels that write into their array arguments (by name prefix).
+IN_PLACE = ("plant_", "imu_", "estimator_", "attitude_", "axis_", "surge_")
 
 
 def _same(a: Any, b: Any) -> None:
@@ -205,6 +212,7 @@ def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
         "rotor_thrusts": (omega, P), "total_thrust": (omega, P),
         "rotor_torques": (omega, rng.standard_normal(4) * 100.0, rng.uniform(0, 1, 4), P),
         "omega_gamma": (omega,), "gyroscopic_torque": (v, omega, P),
+        "plant_step": (x, *evaluate(x, u, P, w), u, _clock(rng), P, w),
     }
 
 
@@ -246,6 +254,18 @@ def _estimation_examples(rng: np.random.Generator, x: np.ndarray, q: np.ndarray
                        *rng.uniform(-1.2, 1.2, 2), 0.0025),
         "euler_from_quat": tuple(q.tolist()),
     }
+
+
+def _clock(rng: np.random.Generator) -> np.ndarray:
+    """A fast-loop plant clock part way through a battery period."""
+    clock = np.zeros(plant.N_CLOCK)
+    clock[plant.C_TIME] = rng.uniform(0.0, 100.0)
+    clock[plant.C_BATTERY_S] = rng.choice([0.0, 0.0175])
+    clock[plant.C_AERIAL_J] = rng.uniform(0.0, 5.0)
+    clock[plant.C_DT] = DT
+    clock[plant.C_MOTOR_EFFICIENCY] = P.motor_efficiency
+    clock[plant.C_BATTERY_PERIOD] = 0.02
+    return clock
 
 
 EXPORTS = sorted(_examples(np.random.default_rng(0)))
@@ -400,7 +420,7 @@ def test_gains_round_trip_through_json():
 
 def test_parameters_the_cache_ignores_do_not_change_the_design():
     # No source the design runs reads them ...
-    sources = [ROOT / rel for rel in gains_cache.SOURCES + kernels.SOURCES
+    sources = [ROOT / rel for rel in gains_cache.SOURCES + kernels.PHYSICS_SOURCES
                if rel != "firmware_sim/control/gains_cache.py"]
     for name in gains_cache.BATTERY_ONLY:
         for path in sources:

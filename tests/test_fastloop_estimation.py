@@ -62,28 +62,42 @@ class Flight:
     truth the sensors sampled."""
 
     initial_position: tuple[float, float, float]
-    steps: list[tuple[Samples, np.ndarray, float]] = field(default_factory=list)
+    seed: int
+    loop: ClosedLoop
+    samples: list[Samples] = field(default_factory=list)
+    inputs: list[np.ndarray] = field(default_factory=list)  # u held over each step
     estimates: list[Estimate] = field(default_factory=list)
     truth: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = field(default_factory=list)
-    seed: int = 1
-    loop: Any = None
+
+    @property
+    def steps(self) -> list[tuple[Samples, np.ndarray, float]]:
+        """(samples, u, dt) of each step, as ``Estimator.update`` takes them."""
+        dt = self.loop.sim.dt_s
+        return [(s, u, dt) for s, u in zip(self.samples, self.inputs, strict=False)]
 
     def each(self, loop: ClosedLoop) -> None:
-        """After each step: the truth the next step's sensors sample."""
+        """After each step: its estimate; the truth and the input of the next step."""
         sim = loop.sim
+        assert loop.estimate is not None
+        self.estimates.append(loop.estimate)
         self.truth.append((sim.state.copy(), sim.xdot.copy(), sim.diag.copy(), sim.time_s))
+        self.inputs.append(loop.u.copy())
 
 
 class RecordingEstimator(Estimator):
-    """The estimator, keeping its inputs and outputs."""
+    """The estimator, keeping each step's samples (the IMU's as ``imu_sample`` wrote it into
+    ``imu``: the closed loop samples it in compiled code)."""
 
     flight: Flight
 
-    def update(self, samples: Samples, u: np.ndarray | None, dt_s: float) -> Estimate:
-        e = super().update(samples, u, dt_s)
-        self.flight.steps.append((samples, np.array(u), dt_s))
-        self.flight.estimates.append(e)
-        return e
+    def begin_step(self, samples: Samples) -> bool:
+        t = samples.time_s
+        if samples.imu is None and self.imu[fe.IMU_TIME] == t:
+            o = self.imu.tolist()
+            samples = samples._replace(imu=ImuSample(t, (o[0], o[1], o[2]),
+                                                     (o[3], o[4], o[5])))
+        self.flight.samples.append(samples)
+        return super().begin_step(samples)
 
 
 def _start(position: tuple[float, float, float] | None, seed: int) -> tuple[ClosedLoop, Flight]:
@@ -91,12 +105,14 @@ def _start(position: tuple[float, float, float] | None, seed: int) -> tuple[Clos
         x0 = standing_state(P, World())
         position = (float(x0[0]), float(x0[1]), float(x0[2]))
     loop = ClosedLoop.start(position_ned=position, seed=seed)
-    flight = Flight(position, seed=seed, loop=loop)
+    flight = Flight(position, seed, loop)
     est = RecordingEstimator(loop.estimator.params, loop.estimator.home,
                              initial_position_ned_m=position)
     est.flight = flight
     loop.estimator = est
-    flight.each(loop)
+    sim = loop.sim
+    flight.truth.append((sim.state.copy(), sim.xdot.copy(), sim.diag.copy(), sim.time_s))
+    flight.inputs.append(loop.u.copy())
     return loop, flight
 
 
@@ -174,10 +190,17 @@ def _assert_same(a: list[Estimate], b: list[Estimate]) -> None:
 @pytest.mark.parametrize("name", ["air", "water"])
 def test_closed_loop_estimates_equal_the_reference(name: str, request: pytest.FixtureRequest
                                                    ) -> None:
+    """The closed loop's estimator (the kernels and the Python pieces, as the loop calls
+    them) and ``Estimator.update`` on the recorded samples both give the reference's
+    estimates."""
     flight: Flight = request.getfixturevalue(name)
     est = flight.loop.estimator
+    assert len(flight.estimates) == len(flight.samples) > 400 * 10
     ref = RefEstimator(est.params, est.home, initial_position_ned_m=flight.initial_position)
-    _assert_same(flight.estimates, _replay(flight, ref))
+    want = _replay(flight, ref)
+    _assert_same(flight.estimates, want)
+    again = Estimator(est.params, est.home, initial_position_ned_m=flight.initial_position)
+    _assert_same(_replay(flight, again), want)
     # and the state behind the estimates (what no Estimate field shows)
     assert est.gyro_bias_rad_s == ref.gyro_bias_rad_s
     assert est.accel_bias_world_m_s2 == ref.accel_bias_world_m_s2
@@ -249,10 +272,11 @@ def test_sensor_suite_equals_the_one_with_the_reference_imu(air: Flight) -> None
     w = World().compiled()
     for x, xdot, diag, t in air.truth:
         assert new.sample(x, xdot, diag, w, t) == old.sample(x, xdot, diag, w, t)
-    # and the flight's own samples were those (the same seed, the same truth)
+    # and the closed loop's samples (the IMU's from imu_sample in compiled code, the slow
+    # sensors' from sample_slow) were those: the same seed, the same truth
     again = SensorSuite(np.random.default_rng(air.seed))
-    assert [s for s, _, _ in air.steps] == [again.sample(x, xdot, diag, w, t)
-                                            for x, xdot, diag, t in air.truth[:-1]]
+    assert air.samples == [again.sample(x, xdot, diag, w, t)
+                           for x, xdot, diag, t in air.truth[:-1]]
 
 
 def test_reserve_keeps_the_sequence_whatever_the_cut() -> None:
@@ -331,7 +355,7 @@ def test_a_compiled_run_of_steps_equals_estimator_update(water: Flight) -> None:
         want.append([*e.position_ned_m, *e.velocity_ned_m_s, *e.quaternion,
                      *e.rates_body_rad_s])
     out = np.zeros((n, 13))
-    _fused_run(imu_s, imu.consts, noise, np.zeros(fe.IMU_N_OUT), E, K,
+    _fused_run(imu_s, imu.consts, noise, est.imu.copy(), E, K,
                np.array([truth[k][0] for k in range(k0, k0 + n)]),
                np.array([truth[k][1] for k in range(k0, k0 + n)]),
                np.array([steps[k][1] for k in range(k0, k0 + n)]),

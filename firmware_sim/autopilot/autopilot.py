@@ -100,6 +100,17 @@ OUTER_DT_S = 1.0 / OUTER_RATE_HZ
 PARAM_EVERY = 5  # outer ticks between parameter / battery refreshes (10 Hz)
 INNER_DT_S = 1.0 / 400.0
 _ZEROS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def inner_dt(last_now: float | None, now: float) -> float:
+    """The inner loops' time step from the last step's time: the difference (the steps'
+    times carry their rounding), or INNER_DT_S at the first step or after a jump."""
+    dt = INNER_DT_S if last_now is None else now - last_now
+    if not 1e-5 < dt < 0.1:
+        dt = INNER_DT_S
+    return dt
+
+
 # At 400 Hz: globals, not Enum class attributes (about 0.6 us a lookup on Python 3.11)
 _AIR, _WATER = Drive.AIR, Drive.WATER
 
@@ -173,7 +184,18 @@ class Autopilot:
 
     @property
     def battery_settings(self) -> tuple[BatterySettings, BatterySettings]:
-        return self._batt_settings
+        s = self._batt_settings
+        if s is None:
+            raise RuntimeError("battery settings read before the parameters were loaded")
+        return s
+
+    def require_est(self) -> Estimate:
+        """The latest estimate, for what runs only once there is one (armed, flying, a
+        command that checked ``est``)."""
+        est = self.est
+        if est is None:
+            raise RuntimeError("no estimate yet: the autopilot has not been updated")
+        return est
 
     @property
     def first_estimate_s(self) -> float | None:
@@ -253,14 +275,14 @@ class Autopilot:
     def system_status(self) -> int:
         """MAV_STATE."""
         if self.est is None:
-            return M.MAV_STATE_BOOT
+            return int(M.MAV_STATE_BOOT)
         if not self._settled():
-            return M.MAV_STATE_CALIBRATING
+            return int(M.MAV_STATE_CALIBRATING)
         if not self.armed:
-            return M.MAV_STATE_STANDBY
+            return int(M.MAV_STATE_STANDBY)
         if self.failsafes.critical:
-            return M.MAV_STATE_CRITICAL
-        return M.MAV_STATE_ACTIVE
+            return int(M.MAV_STATE_CRITICAL)
+        return int(M.MAV_STATE_ACTIVE)
 
     @property
     def prearm_checks_enabled(self) -> bool:
@@ -327,25 +349,7 @@ class Autopilot:
     def update(self, est: Estimate, batteries: Sequence[BatteryReading], now: float
                ) -> np.ndarray:
         """One 400 Hz step: the seven inputs for ``VehicleSim.step`` (see vehicle.state)."""
-        last = self._last_now
-        dt = INNER_DT_S if last is None else now - last
-        if not 1e-5 < dt < 0.1:
-            dt = INNER_DT_S
-        self._last_now = now
-        self.now = now
-        self.est = est
-        self._readings = batteries
-        if self._first_est_s is None:
-            self._first_est_s = now
-        if now >= self._next_outer - 1e-9:
-            odt = OUTER_DT_S if self._last_outer is None else now - self._last_outer
-            if not 1e-5 < odt < 0.5:
-                odt = OUTER_DT_S
-            self._last_outer = now
-            self._next_outer = self._next_outer + OUTER_DT_S
-            if self._next_outer <= now:
-                self._next_outer = now + OUTER_DT_S
-            self._outer(est, now, odt)
+        dt = self.tick(est, batteries, now)
         drive = self.drive
         if drive is _AIR:
             u1, u2, u3, u4 = self.air_ctrl.inner(est, dt)
@@ -357,6 +361,51 @@ class Autopilot:
             u = _ZEROS
         self._u = u
         return np.array(u)
+
+    def tick(self, est: Estimate, batteries: Sequence[BatteryReading], now: float) -> float:
+        """A step's bookkeeping and, every 20 ms of ``now``, the outer layer; the inner
+        loops' time step (s). The fused fast loop (``fastloop.loop``) calls this at its ticks
+        and runs the inner loops compiled, with the same time step (``inner_dt``)."""
+        dt = inner_dt(self._last_now, now)
+        self._last_now = now
+        self.observe(est, batteries, now)
+        if self.outer_due(now):
+            odt = OUTER_DT_S if self._last_outer is None else now - self._last_outer
+            if not 1e-5 < odt < 0.5:
+                odt = OUTER_DT_S
+            self._last_outer = now
+            self._next_outer = self._next_outer + OUTER_DT_S
+            if self._next_outer <= now:
+                self._next_outer = now + OUTER_DT_S
+            self._outer(est, now, odt)
+        return dt
+
+    def observe(self, est: Estimate, batteries: Sequence[BatteryReading], now: float) -> None:
+        """What a step tells the autopilot: the time, the estimate, the batteries' readings
+        (``tick`` at every step; the fused loop after a run, for its last step)."""
+        self.now = now
+        self.est = est
+        self._readings = batteries
+        if self._first_est_s is None:
+            self._first_est_s = now
+
+    def outer_due(self, now: float) -> bool:
+        """Whether a step at ``now`` runs the outer layer."""
+        return now >= self._next_outer - 1e-9
+
+    @property
+    def next_outer_s(self) -> float:
+        """When the outer layer runs next (its step is the first at or after this, to 1 ns)."""
+        return self._next_outer
+
+    @property
+    def last_step_s(self) -> float | None:
+        """The time of the last step (``update`` or ``tick``), None before the first."""
+        return self._last_now
+
+    @last_step_s.setter
+    def last_step_s(self, now: float) -> None:
+        self._last_now = now
 
     def _outer(self, est: Estimate, now: float, dt: float) -> None:
         self._outer_count += 1
@@ -405,11 +454,14 @@ class Autopilot:
         p["PILOT_SPEED_UP"] /= 100.0
         p["PILOT_SPEED_DN"] /= 100.0
         timer = p["BATT_LOW_TIMER"]
-        self._batt_settings = tuple(
-            BatterySettings(p[f"{k}_LOW_VOLT"], p[f"{k}_CRT_VOLT"], p[f"{k}_LOW_MAH"],
-                            p[f"{k}_CRT_MAH"], p[f"{k}_CAPACITY"], int(p[f"{k}_FS_VOLTSRC"]),
-                            timer, int(p[f"{k}_FS_LOW_ACT"]), int(p[f"{k}_FS_CRT_ACT"]))
-            for k in ("BATT", "BATT2"))
+
+        def battery(k: str) -> BatterySettings:
+            return BatterySettings(p[f"{k}_LOW_VOLT"], p[f"{k}_CRT_VOLT"], p[f"{k}_LOW_MAH"],
+                                   p[f"{k}_CRT_MAH"], p[f"{k}_CAPACITY"],
+                                   int(p[f"{k}_FS_VOLTSRC"]), timer, int(p[f"{k}_FS_LOW_ACT"]),
+                                   int(p[f"{k}_FS_CRT_ACT"]))
+
+        self._batt_settings = (battery("BATT"), battery("BATT2"))
 
     def setting(self, name: str) -> float:
         """Mission-executor settings in SI."""
@@ -593,7 +645,7 @@ class Autopilot:
         self.arm_disarm.disarm_now(reason)
 
     def start_takeoff(self, alt_m: float) -> None:
-        est = self.est
+        est = self.require_est()
         self.lift_off()
         self.air.takeoff(est, alt_m)
         self.emit(StatusText(INFO, f"Takeoff to {alt_m:.1f} m"))

@@ -177,8 +177,11 @@ class Estimator:
         E[fe.E_LAST_HEIGHT] = -math.inf
         E[fe.E_LAST_BARO] = math.nan
         E[fe.E_R] = E[fe.E_R + 4] = E[fe.E_R + 8] = 1.0
-        # the IMU sample held (imu.out's layout): refreshed by each sample, kept without one
-        self.imu = self.state[fe.E_ACCEL:fe.E_ACCEL + fe.IMU_N_OUT].copy()
+        # The IMU sample held (imu.out's layout), refreshed by each sample and kept without
+        # one: the fused loop's imu_sample writes it, Estimator.update copies samples.imu.
+        self.imu = np.zeros(fe.IMU_N_OUT)
+        self.imu[fe.IMU_ACCEL + 2] = -p.gravity_m_s2
+        self.imu[fe.IMU_TIME] = math.nan
 
     # --- the hot path --------------------------------------------------------------------
 
@@ -194,25 +197,27 @@ class Estimator:
         return self._estimate()
 
     def begin_step(self, samples: Samples) -> bool:
-        """The step's start in Python: its time, the IMU sample into ``imu``, the alignment
-        if not aligned yet, the compass hook. False if there is nothing to predict (not
-        aligned and no IMU sample to align with)."""
+        """The step's start in Python: its time, the IMU sample into ``imu`` (``samples.imu``,
+        or one ``imu_sample`` wrote there at the step's time), the alignment if not aligned
+        yet, the compass hook. False if there is nothing to predict (not aligned and no IMU
+        sample of this step to align with)."""
         att = self.attitude
-        self.state[fe.E_TIME] = samples.time_s
+        t = samples.time_s
+        self.state[fe.E_TIME] = t
         imu = samples.imu
         if imu is not None:
             a, g = fe.IMU_ACCEL, fe.IMU_GYRO
             self.imu[a:a + 3] = imu.accel_m_s2
             self.imu[g:g + 3] = imu.gyro_rad_s
+            self.imu[fe.IMU_TIME] = t
         mag = samples.compass
         if not att.aligned:
-            if imu is None:
+            if imu is None and self.imu[fe.IMU_TIME] != t:  # NaN: never sampled
                 return False
             a = fe.IMU_ACCEL
             accel = self.imu[a:a + 3].tolist()
             att.align((accel[0], accel[1], accel[2]),
-                      None if mag is None else mag.field_body_ut, self.home.heading_rad,
-                      samples.time_s)
+                      None if mag is None else mag.field_body_ut, self.home.heading_rad, t)
         if mag is not None:
             att.compass(mag.field_body_ut)
         return True

@@ -28,8 +28,10 @@ IMU constants ``imu.consts`` (``IMU_N_CONSTS``): white-noise σ per sample of th
 ``IMUK_GYRO_RANGE`` (rad/s) and ``IMUK_ACCEL_RANGE`` (m/s²).
 IMU noise ``imu.noise``: standard normals from the IMU's seeded generator, ``IMU_DRAWS`` per
 sample, read from ``IMU_NOISE_I`` on.
-IMU output ``imu.out`` (``IMU_N_OUT``): specific force (m/s², body FRD) ``IMU_ACCEL`` 3 and
-angular rate (rad/s) ``IMU_GYRO`` 3: the layout ``estimator_predict`` reads its ``imu`` in.
+IMU output ``imu.out`` (``IMU_N_OUT``): specific force (m/s², body FRD) ``IMU_ACCEL`` 3,
+angular rate (rad/s) ``IMU_GYRO`` 3 and the sample's time (s) ``IMU_TIME``: the layout of the
+estimator's held sample ``Estimator.imu`` too, which ``estimator_predict`` reads (and
+``Estimator.begin_step``, which aligns from a sample of the step's time).
 
 Attitude filter (``ATT_N``, at ``E_ATT`` in the estimator's state): quaternion body → world
 (w, x, y, z) ``ATT_Q`` 4, gyro bias (rad/s) ``ATT_BIAS`` 3, aligned flag ``ATT_ALIGNED``, held
@@ -78,7 +80,8 @@ IMU_N_CONSTS = 6
 
 IMU_ACCEL = 0
 IMU_GYRO = 3
-IMU_N_OUT = 6
+IMU_TIME = 6
+IMU_N_OUT = 7
 
 IMU_DRAWS = 12  # white noise gyro 3, accel 3; bias walk gyro 3, accel 3
 
@@ -135,8 +138,8 @@ E_AX_E = E_AX_N + AX_N
 E_AX_D = E_AX_E + AX_N
 E_SURGE = E_AX_D + AX_N
 E_F_CUM = E_SURGE + SG_N  # ∫ R̂ f dt, world (m/s), 3
-E_ACCEL = E_F_CUM + 3  # the IMU sample held (m/s², body), 3, then
-E_GYRO = E_ACCEL + 3  # (rad/s), 3: the layout of imu.out
+E_ACCEL = E_F_CUM + 3  # the IMU sample held (m/s², body), 3
+E_GYRO = E_ACCEL + 3  # (rad/s), 3
 E_A_PREV = E_GYRO + 3  # the previous step's world acceleration (m/s²), 3
 E_HAS_A_PREV = E_A_PREV + 3
 E_PENDING = E_HAS_A_PREV + 1  # time the covariances have not been propagated over (s)
@@ -198,7 +201,8 @@ def imu_sample(S: np.ndarray, K: np.ndarray, noise: np.ndarray, out: np.ndarray,
     """Read the IMU at time ``t`` (s) from the truth (state ``x``, its derivative ``xdot``,
     gravity in m/s²) into ``out``: the bias random walk, the specific force and rates with
     bias and white noise, clipped to full scale. Takes ``IMU_DRAWS`` normals from ``noise``
-    (ValueError if fewer are left: ``Imu.reserve`` refills it). Returns t."""
+    (ValueError if fewer are left: ``Imu.reserve`` refills it). Returns t (also written to
+    ``out[IMU_TIME]``)."""
     i = int(S[IMU_NOISE_I])
     if i + IMU_DRAWS > noise.shape[0]:
         raise ValueError("imu_sample: the noise buffer is used up (Imu.reserve refills it)")
@@ -234,6 +238,7 @@ def imu_sample(S: np.ndarray, K: np.ndarray, noise: np.ndarray, out: np.ndarray,
     out[IMU_ACCEL] = imu_clip(f0 + S[IMU_ACCEL_BIAS] + as_ * noise[i + 3], al)
     out[IMU_ACCEL + 1] = imu_clip(f1 + S[IMU_ACCEL_BIAS + 1] + as_ * noise[i + 4], al)
     out[IMU_ACCEL + 2] = imu_clip(f2 + S[IMU_ACCEL_BIAS + 2] + as_ * noise[i + 5], al)
+    out[IMU_TIME] = t
     return t
 
 
@@ -451,8 +456,9 @@ def estimator_predict(E: np.ndarray, K: np.ndarray, imu: np.ndarray, dt_s: float
     The attitude must be aligned first (``Estimator.begin_step``); unaligned, only the sample
     and the time are taken and 0.0 returned (1.0 otherwise)."""
     E[E_TIME] = t
-    for j in range(IMU_N_OUT):
-        E[E_ACCEL + j] = imu[j]
+    for j in range(3):
+        E[E_ACCEL + j] = imu[IMU_ACCEL + j]
+        E[E_GYRO + j] = imu[IMU_GYRO + j]
     if E[E_ATT + ATT_ALIGNED] == 0.0:
         return 0.0
     fx, fy, fz = E[E_ACCEL], E[E_ACCEL + 1], E[E_ACCEL + 2]
