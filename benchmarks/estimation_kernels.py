@@ -3,12 +3,12 @@
     python -m benchmarks.estimation_kernels          # prints one JSON line
 
 - ``estimator_update_us``: ``Estimator.update`` per call (median and mean) over the replay of
-  a recorded closed-loop flight (afloat, a dive with dead reckoning, a swim): the samples and
-  inputs are recorded once, then replayed into a fresh estimator, each call timed;
+  a recorded open-loop flight (30 s: afloat, a dive with dead reckoning, a swim): the samples
+  and inputs are recorded once, then replayed into a fresh estimator, each call timed;
 - ``imu_sample_us``: ``Imu.sample`` per call over the flight's truth;
 - ``fused_step_us`` (when ``firmware_sim.fastloop.estimation`` exists): ``imu_sample`` +
   ``estimator_predict`` + ``estimator_finish`` per step inside one compiled loop (numba JIT)
-  over 40 000 steps of the dive's truth.
+  over 40 000 steps of the flight's truth, after the flight (dead reckoning).
 
 Run it on main's tree (``PYTHONPATH`` a checkout of main) for the "before" numbers.
 """
@@ -23,38 +23,42 @@ from typing import Any
 
 import numpy as np
 
-from firmware_sim.autopilot.closed_loop import ClosedLoop
-from firmware_sim.autopilot.modes import Mode
-from firmware_sim.estimation.estimator import Estimator
+from firmware_sim.estimation.estimator import Estimator, EstimatorParams
 from firmware_sim.sensors.imu import Imu, ImuParams
-from firmware_sim.vehicle.hydrostatics import floating_equilibrium
+from firmware_sim.sensors.suite import SensorSuite
+from firmware_sim.vehicle.hydrostatics import floating_equilibrium, neutral_heave_thrust_n
 from firmware_sim.vehicle.params import DEFAULT_PARAMS as P
-from protocols.vocabulary import Medium
+from firmware_sim.vehicle.sim import VehicleSim
+from firmware_sim.vehicle.state import make_input, make_state
 from world.world import World
 
 
-def _flight() -> tuple[ClosedLoop, list[Any], list[Any]]:
-    loop = ClosedLoop.start(position_ned=(20.0, 0.0,
-                                          floating_equilibrium(P, 1000.0).centre_of_mass_depth_m))
+def _flight() -> tuple[Any, list[Any], list[Any]]:
+    """An open-loop dive (as tests/test_estimation.py's): afloat 5 s, down with the heave
+    motor, then a swim at depth; the samples and inputs of every step, and the truth."""
+    world = World(current_ned_m_s=(0.0, 0.1, 0.0))
+    x0 = make_state(position_ned=(30.0, 0.0, floating_equilibrium(
+        P, world.fluid.density_kg_m3).centre_of_mass_depth_m), euler_rad=(0.0, 0.0, -1.5))
+    neutral = neutral_heave_thrust_n(P, world.fluid.density_kg_m3) / P.heave_thrust_max_n
+    sim = VehicleSim(P, world, x0)
+    suite = SensorSuite(np.random.default_rng(1))
+    est = Estimator(EstimatorParams.for_vehicle(P, suite.params), suite.home)
     steps: list[Any] = []
     truth: list[Any] = []
-    inner = loop.estimator.update
-
-    def record(samples: Any, u: Any, dt: float) -> Any:
-        steps.append((samples, np.array(u), dt))
-        sim = loop.sim
-        truth.append((sim.state.copy(), sim.xdot.copy(), sim.diag.copy(), sim.time_s))
-        return inner(samples, u, dt)
-
-    loop.estimator.update = record  # type: ignore[method-assign]
-    ap = loop.ap
-    loop.run(3.0)
-    ap.set_mode(Mode.AQUA_GUIDED, loop.now)
-    ap.arm(loop.now)
-    ap.reposition(math.nan, math.nan, -1.0, loop.now)
-    loop.run_until(lambda: ap.medium == Medium.SUBMERGED, 20.0)
-    loop.run(12.0)
-    return loop, steps, truth
+    for _ in range(400 * 30):
+        t = sim.time_s
+        truth.append((sim.state.copy(), sim.xdot.copy(), sim.diag.copy(), t))
+        samples = suite.sample_vehicle(sim)
+        steps.append((samples, sim.input.copy(), sim.dt_s))
+        est.update(samples, sim.input, sim.dt_s)
+        if t < 5.0:
+            u = make_input()
+        elif t < 13.0:
+            u = make_input(heave=1.0)
+        else:
+            u = make_input(heave=neutral, rear_left=1.0, rear_right=0.8)
+        sim.step(u)
+    return est, steps, truth
 
 
 def _per_call_us(calls: list[float]) -> dict[str, float]:
@@ -63,9 +67,9 @@ def _per_call_us(calls: list[float]) -> dict[str, float]:
 
 
 def main() -> None:
-    loop, steps, truth = _flight()
-    params, home = loop.estimator.params, loop.estimator.home
-    pos = tuple(float(v) for v in truth[0][0][:3])
+    flown, steps, truth = _flight()
+    params, home = flown.params, flown.home
+    pos = None
     result: dict[str, Any] = {"steps": len(steps)}
     for _ in range(2):  # the second round is the one kept (the first warms everything up)
         est = Estimator(params, home, initial_position_ned_m=pos)
@@ -75,7 +79,7 @@ def main() -> None:
             est.update(s, u, dt)
             calls.append(time.perf_counter() - t0)
         result["estimator_update_us"] = _per_call_us(calls)
-    w = World().compiled()
+    w = World(current_ned_m_s=(0.0, 0.1, 0.0)).compiled()
     imu = Imu(ImuParams(), np.random.default_rng(1))
     calls = []
     for x, xdot, diag, t in truth:
