@@ -95,7 +95,9 @@ def main() -> None:
         return
     result["kernels"] = "aot" if kernels.aot_module() is not None else "jit"
 
-    @kernels.kernel
+    import numba
+
+    @numba.njit
     def run(imu_s: np.ndarray, imu_k: np.ndarray, noise: np.ndarray, imu_out: np.ndarray,
             E: np.ndarray, K: np.ndarray, xs: np.ndarray, xdots: np.ndarray, us: np.ndarray,
             times: np.ndarray, gravity: float, dt: float) -> float:

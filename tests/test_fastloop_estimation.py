@@ -309,13 +309,13 @@ def test_imu_sample_refuses_an_exhausted_buffer() -> None:
 
 # --- the kernels composed as the fused runner does -------------------------------------------
 
-@kernels.kernel
 def _fused_run(imu_s: np.ndarray, imu_k: np.ndarray, noise: np.ndarray, imu_out: np.ndarray,
                E: np.ndarray, K: np.ndarray, xs: np.ndarray, xdots: np.ndarray,
                us: np.ndarray, times: np.ndarray, gravity: float, dt: float,
                out: np.ndarray) -> float:
     """A run of steps in compiled code, no measurement in it: the IMU, the prediction and the
-    finish, keeping each step's position, velocity, quaternion and rates."""
+    finish, keeping each step's position, velocity, quaternion and rates. (Compiled with
+    numba here, not declared a ``kernel``: the kernel registry holds the project's own.)"""
     for k in range(times.shape[0]):
         fe.imu_sample(imu_s, imu_k, noise, imu_out, xs[k], xdots[k], gravity, times[k])
         fe.estimator_predict(E, K, imu_out, dt, times[k])
@@ -355,7 +355,8 @@ def test_a_compiled_run_of_steps_equals_estimator_update(water: Flight) -> None:
         want.append([*e.position_ned_m, *e.velocity_ned_m_s, *e.quaternion,
                      *e.rates_body_rad_s])
     out = np.zeros((n, 13))
-    _fused_run(imu_s, imu.consts, noise, est.imu.copy(), E, K,
+    import numba
+    numba.njit(_fused_run)(imu_s, imu.consts, noise, est.imu.copy(), E, K,
                np.array([truth[k][0] for k in range(k0, k0 + n)]),
                np.array([truth[k][1] for k in range(k0, k0 + n)]),
                np.array([steps[k][1] for k in range(k0, k0 + n)]),
