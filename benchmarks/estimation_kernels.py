@@ -105,7 +105,7 @@ def main() -> None:
             fe.imu_sample(imu_s, imu_k, noise, imu_out, xs[k], xdots[k], gravity, times[k])
             fe.estimator_predict(E, K, imu_out, dt, times[k])
             fe.estimator_finish(E, K, us[k], dt, times[k])
-        return E[fe.E_POS_N]
+        return float(E[fe.E_POS_N])
 
     n_tr = len(truth)
     n = 40000

@@ -116,6 +116,11 @@ def _start(position: tuple[float, float, float] | None, seed: int) -> tuple[Clos
     return loop, flight
 
 
+def _estimate(loop: ClosedLoop) -> Estimate:
+    assert loop.estimate is not None
+    return loop.estimate
+
+
 def _ok(outcome: Any) -> None:
     assert outcome.result == 0, outcome.reason  # MAV_RESULT_ACCEPTED
 
@@ -130,7 +135,7 @@ def air_flight() -> Flight:
     _ok(ap.arm(loop.now))
     _ok(ap.takeoff(4.0, loop.now))
     loop.run_until(lambda: ap.air.takeoff_done, 15.0, each)
-    n, e, _ = loop.estimate.position_ned_m
+    n, e, _ = _estimate(loop).position_ned_m
     lat, lon, _ = DEFAULT_HOME.ned_to_geodetic(n, e + 6.0, 0.0)
     _ok(ap.reposition(lat, lon, 4.0, loop.now))
     loop.run(6.0, each)
@@ -148,16 +153,16 @@ def water_flight() -> Flight:
     _ok(ap.set_mode(Mode.AQUA_GUIDED, loop.now))
     _ok(ap.arm(loop.now))
     _ok(ap.reposition(math.nan, math.nan, -1.0, loop.now))
-    loop.run_until(lambda: ap.medium == Medium.SUBMERGED and loop.estimate.depth_m > 0.8,
+    loop.run_until(lambda: ap.medium == Medium.SUBMERGED and _estimate(loop).depth_m > 0.8,
                    20.0, each)
     loop.run(2.0, each)
-    assert loop.estimate.dead_reckoning and not loop.estimate.gps_ok
+    assert _estimate(loop).dead_reckoning and not _estimate(loop).gps_ok
     lat, lon, _ = DEFAULT_HOME.ned_to_geodetic(26.0, 0.0, 0.0)
     _ok(ap.reposition(lat, lon, -1.0, loop.now))
     loop.run(8.0, each)
-    assert loop.estimate.dead_reckoning
+    assert _estimate(loop).dead_reckoning
     _ok(ap.set_mode(Mode.AQUA_SURFACE, loop.now))
-    loop.run_until(lambda: loop.estimate.gps_ok, 30.0, each)
+    loop.run_until(lambda: _estimate(loop).gps_ok, 30.0, each)
     loop.run(2.0, each)
     return flight
 
@@ -268,7 +273,9 @@ def test_imu_equals_the_reference_over_a_flight(water: Flight) -> None:
 def test_sensor_suite_equals_the_one_with_the_reference_imu(air: Flight) -> None:
     new, old = SensorSuite(np.random.default_rng(air.seed)), SensorSuite(
         np.random.default_rng(air.seed))
-    old.imu = RefImu(old.params.imu, np.random.default_rng(air.seed).spawn(5)[0])
+    # the suite's IMU's own generator (its first spawned child), driving the reference
+    old.imu = RefImu(old.params.imu,  # type: ignore[assignment]
+                     np.random.default_rng(air.seed).spawn(5)[0])
     w = World().compiled()
     for x, xdot, diag, t in air.truth:
         assert new.sample(x, xdot, diag, w, t) == old.sample(x, xdot, diag, w, t)
@@ -294,7 +301,7 @@ def test_reserve_keeps_the_sequence_whatever_the_cut() -> None:
             fe.imu_sample(many.state, many.consts, many.noise, many.out, x, xdot, w.gravity,
                           k / 400.0)
             o = many.out.tolist()
-            b.append(ImuSample(k / 400.0, tuple(o[0:3]), tuple(o[3:6])))
+            b.append(ImuSample(k / 400.0, (o[0], o[1], o[2]), (o[3], o[4], o[5])))
     assert a == b
 
 
@@ -387,28 +394,28 @@ def test_standalone_filters_equal_the_reference() -> None:
     for ul, ur in rng.uniform(-1.5, 1.5, (400, 2)):
         assert m.step(float(ul), float(ur), 0.0025) == r.step(float(ul), float(ur), 0.0025)
         assert m.thrust_n == r.thrust_n
-    f, g = AttitudeFilter(), RefAttitudeFilter()
-    for filt in (f, g):
+    att, ref = AttitudeFilter(), RefAttitudeFilter()
+    for filt in (att, ref):
         filt.update((0.01, 0.0, 0.0), (0.0, 0.0, -9.8), 0.0025, 0.0)  # unaligned: rates only
         filt.align((0.3, -0.2, -9.7), (20.0, 1.0, 44.0), 0.0, 0.0)
-    assert f.q == g.q and f.rates() == g.rates()
+    assert att.q == ref.q and att.rates() == ref.rates()
     for k in range(1, 3000):
         gyro = tuple(rng.normal(0.0, 0.3, 3))
         accel = tuple(rng.normal((0.0, 0.0, -9.8), 1.0))
         t = k / 400.0
         if k % 8 == 0:
             field_body = tuple(rng.normal((20.0, 0.0, 44.0), 5.0))
-            f.compass(field_body)
-            g.compass(field_body)
+            att.compass(field_body)
+            ref.compass(field_body)
         if k == 1500:
-            f.gps_tilt_error((0.01, -0.02, 0.0), t)
-            g.gps_tilt_error((0.01, -0.02, 0.0), t)
+            att.gps_tilt_error((0.01, -0.02, 0.0), t)
+            ref.gps_tilt_error((0.01, -0.02, 0.0), t)
         if k == 2500:
-            f.gps_lost()
-            g.gps_lost()
-        f.update(gyro, accel, 0.0025, t)
-        g.update(gyro, accel, 0.0025, t)
-        assert f.q == g.q and f.rates() == g.rates() and f.bias.tolist() == list(g.bias)
+            att.gps_lost()
+            ref.gps_lost()
+        att.update(gyro, accel, 0.0025, t)
+        ref.update(gyro, accel, 0.0025, t)
+        assert att.q == ref.q and att.rates() == ref.rates() and att.bias.tolist() == list(ref.bias)
 
 
 def test_euler_from_quat_equals_the_reference() -> None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -84,9 +84,9 @@ class EstimatorParams:
 
     @classmethod
     def for_vehicle(cls, vehicle: VehicleParams = DEFAULT_PARAMS,
-                    sensors: SensorParams | None = None, **changes) -> EstimatorParams:
+                    sensors: SensorParams | None = None, **changes: Any) -> EstimatorParams:
         s = sensors or _DEFAULT_SENSORS
-        base = {
+        base: dict[str, Any] = {
             "gps_antenna_body_m": s.gps.antenna_body_m,
             "baro_port_body_m": s.baro.port_body_m,
             "depth_port_body_m": s.depth.port_body_m,
