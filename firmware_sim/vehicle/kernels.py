@@ -68,6 +68,7 @@ PHYSICS_SOURCES = (
 )
 FAST_LOOP_SOURCES = (
     "firmware_sim/fastloop/plant.py",
+    "firmware_sim/fastloop/estimation.py",
 )
 SOURCES = BUILD_SOURCES + PHYSICS_SOURCES + FAST_LOOP_SOURCES
 
