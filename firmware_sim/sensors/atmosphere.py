@@ -13,12 +13,13 @@ ISA_EXPONENT = 5.255877  # g M / (R L)
 
 def air_pressure_pa(height_m: float, surface_pa: float = SURFACE_PRESSURE_PA) -> float:
     """ISA pressure at ``height_m`` above the surface datum."""
-    return surface_pa * (1.0 - ISA_LAPSE_PER_M * height_m) ** ISA_EXPONENT
+    # float ** float is typed Any (a negative base gives a complex); the base is positive here.
+    return surface_pa * float((1.0 - ISA_LAPSE_PER_M * height_m) ** ISA_EXPONENT)
 
 
 def pressure_altitude_m(pressure_pa: float, surface_pa: float = SURFACE_PRESSURE_PA) -> float:
     """Height above the datum whose ISA pressure is ``pressure_pa`` (inverse of the above)."""
-    return (1.0 - (pressure_pa / surface_pa) ** (1.0 / ISA_EXPONENT)) / ISA_LAPSE_PER_M
+    return (1.0 - float((pressure_pa / surface_pa) ** (1.0 / ISA_EXPONENT))) / ISA_LAPSE_PER_M
 
 
 def water_pressure_pa(depth_m: float, density_kg_m3: float, gravity_m_s2: float,

@@ -16,6 +16,7 @@ When its port is under water the reading (the water pressure at the port) is fla
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from firmware_sim.sensors.atmosphere import (
 )
 from firmware_sim.sensors.noise import NormalStream
 from firmware_sim.sensors.truth import Vec3, point_ned, submerged
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 
 @dataclass(frozen=True)
@@ -66,8 +70,8 @@ class Baro:
     def drift_pa(self) -> float:
         return self._drift_pa
 
-    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w, t: float
-               ) -> BaroSample:
+    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w: WorldParams,
+               t: float) -> BaroSample:
         p = self.params
         n = self._noise.take(2)
         if self._last_t is not None and t > self._last_t:

@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firmware_sim.sensors.noise import NormalStream
 from firmware_sim.sensors.truth import Vec3, rotation
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 
 @dataclass(frozen=True)
@@ -53,8 +57,8 @@ class Compass:
         s = params.hard_iron_sigma_ut
         self.hard_iron_ut: Vec3 = (s * n[0], s * n[1], s * n[2])
 
-    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w, t: float
-               ) -> CompassSample:
+    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w: WorldParams,
+               t: float) -> CompassSample:
         p = self.params
         r = rotation(x)
         mn, me, md = p.field_ned_ut

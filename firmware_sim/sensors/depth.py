@@ -16,6 +16,7 @@ The pressure goes to MAVLink's SCALED_PRESSURE2 (docs/design.md), the depth to t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from firmware_sim.sensors.atmosphere import (
 )
 from firmware_sim.sensors.noise import NormalStream
 from firmware_sim.sensors.truth import Vec3, point_ned, submerged
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 
 @dataclass(frozen=True)
@@ -58,8 +62,8 @@ class DepthSensor:
         self._noise = NormalStream(rng)
         self.offset_pa = params.offset_sigma_pa * self._noise.next()
 
-    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w, t: float
-               ) -> DepthSample:
+    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w: WorldParams,
+               t: float) -> DepthSample:
         p = self.params
         port = point_ned(x, p.port_body_m)
         if submerged(port, w):

@@ -38,12 +38,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firmware_sim.sensors.noise import GaussMarkov, NormalStream
 from firmware_sim.sensors.truth import Vec3, point_ned, point_velocity_ned, rotation, submerged
 from world.geo import DEFAULT_HOME, Home
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 FIX_NONE = 0
 FIX_3D = 3
@@ -152,8 +156,8 @@ class Gps:
         """The current correlated position error (for tests and truth logs)."""
         return self._err[0].value, self._err[1].value, self._err[2].value
 
-    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w, t: float
-               ) -> GpsSample:
+    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w: WorldParams,
+               t: float) -> GpsSample:
         """Read the receiver at time ``t`` (s); ``w`` is the compiled world."""
         p = self.params
         n = self._noise.take(9)

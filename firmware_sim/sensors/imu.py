@@ -27,13 +27,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from firmware_sim.sensors.noise import NormalStream
 from firmware_sim.sensors.truth import Vec3, quaternion_rotation
 from firmware_sim.vehicle.state import QUAT, VEL
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 G0 = 9.80665
 
@@ -97,8 +100,8 @@ class Imu:
         b = self._accel_bias
         return b[0], b[1], b[2]
 
-    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w, t: float
-               ) -> ImuSample:
+    def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, w: WorldParams,
+               t: float) -> ImuSample:
         """Read the IMU at time ``t`` (s) from the truth; ``w`` is the compiled world."""
         p = self.params
         n = self._noise.take(12)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from firmware_sim.sensors.imu import Imu, ImuParams, ImuSample
 from firmware_sim.vehicle.dynamics import evaluate
 from world.geo import DEFAULT_HOME, Home
 from world.world import World, WorldParams
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.sim import VehicleSim
 
 _EPS_S = 1e-9
 
@@ -60,13 +63,11 @@ class _Schedule:
         if not rate_hz > 0.0:
             raise ValueError(f"sensor rate must be positive, got {rate_hz!r} Hz")
         self.period_s = 1.0 / rate_hz
-        self.next_s: float | None = None
+        # -inf: due at the first call, whose re-anchoring below sets the phase to t0.
+        self.next_s = -math.inf
 
     def due(self, t: float) -> bool:
         nxt = self.next_s
-        if nxt is None:
-            self.next_s = t + self.period_s
-            return True
         if t + _EPS_S < nxt:
             return False
         nxt += self.period_s
@@ -97,7 +98,7 @@ class SensorSuite:
         self._sched = (_Schedule(p.imu.rate_hz), _Schedule(p.gps.rate_hz),
                        _Schedule(p.baro.rate_hz), _Schedule(p.depth.rate_hz),
                        _Schedule(p.compass.rate_hz))
-        self._world: object | None = None
+        self._world: World | None = None
         self._compiled: WorldParams | None = None
         # When the next of the slow sensors (all but the IMU) is due: most steps only the
         # IMU is, and asking each of the others costs more than the IMU's own sample.
@@ -106,9 +107,11 @@ class SensorSuite:
     def _world_params(self, world: World | WorldParams) -> WorldParams:
         if isinstance(world, WorldParams):
             return world
-        if world is not self._world:
-            self._world, self._compiled = world, world.compiled()
-        return self._compiled  # type: ignore[return-value]
+        compiled = self._compiled
+        if world is not self._world or compiled is None:
+            compiled = world.compiled()
+            self._world, self._compiled = world, compiled
+        return compiled
 
     def sample(self, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray,
                world: World | WorldParams, t: float) -> Samples:
@@ -126,11 +129,11 @@ class SensorSuite:
             self.depth.sample(x, xdot, diag, w, t) if s_depth.due(t) else None,
             self.compass.sample(x, xdot, diag, w, t) if s_mag.due(t) else None,
         )
-        self._slow_next = min(s_gps.next_s, s_baro.next_s, s_depth.next_s,  # type: ignore
+        self._slow_next = min(s_gps.next_s, s_baro.next_s, s_depth.next_s,
                               s_mag.next_s)
         return out
 
-    def sample_vehicle(self, sim) -> Samples:
+    def sample_vehicle(self, sim: VehicleSim) -> Samples:
         """The samples due now from a ``VehicleSim``: its state, the ẋ and diagnostics it
         keeps from its last step (evaluated here if it has none), its time."""
         w = getattr(sim, "world_params", None) or self._world_params(sim.world)

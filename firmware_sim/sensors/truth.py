@@ -15,11 +15,15 @@ the rotating body frame, hence the ω × V) and R the body → world rotation. A
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firmware_sim.vehicle.state import POS, QUAT, RATE, VEL
 from world.terrain import water_here
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 Vec3 = tuple[float, float, float]
 Rot = tuple[float, float, float, float, float, float, float, float, float]
@@ -27,7 +31,8 @@ Rot = tuple[float, float, float, float, float, float, float, float, float]
 
 def _floats(x: np.ndarray, start: int, count: int) -> list[float]:
     """Plain floats x[start:start + count] (much faster to compute with than numpy scalars)."""
-    return x[start:start + count].tolist()
+    values: list[float] = x[start:start + count].tolist()
+    return values
 
 
 def rotation(x: np.ndarray) -> Rot:
@@ -86,6 +91,6 @@ def point_velocity_ned(x: np.ndarray, r_body: Vec3, r: Rot | None = None) -> Vec
             r[6] * vb[0] + r[7] * vb[1] + r[8] * vb[2])
 
 
-def submerged(point: Vec3, w) -> bool:
+def submerged(point: Vec3, w: WorldParams) -> bool:
     """True when a world point is under the water surface (z > 0 where there is water)."""
     return point[2] > 0.0 and bool(water_here(point[0], point[1], w))

@@ -82,7 +82,9 @@ def numba_signature(signature: tuple[tuple[str, ...], str]) -> Any:
     names: dict[str, Any] = {
         "f8": types.float64, "i8": types.int64, "b1": types.boolean,
         "a1": types.float64[::1], "a2": types.float64[:, ::1],
-        "P": typeof(DEFAULT_PARAMS), "W": typeof(World().compiled()),
+        # numba's typeof and pycc carry no annotations.
+        "P": typeof(DEFAULT_PARAMS),  # type: ignore[no-untyped-call]
+        "W": typeof(World().compiled()),  # type: ignore[no-untyped-call]
         "Tuple": types.Tuple, "UniTuple": types.UniTuple,
     }
     args, result = signature
@@ -101,15 +103,15 @@ def build(force: bool = False, log: Callable[[str], None] = print) -> Path:
         # numba 0.57+ marks pycc "pending deprecation" (its replacement is not released).
         warnings.filterwarnings("ignore", category=NumbaPendingDeprecationWarning,
                                 message=".*'pycc' module is pending deprecation")
-        from numba.pycc import CC
+        from numba.pycc.cc import CC
 
     t0 = time.monotonic()
     name = kernels.aot_module_name()
-    cc = CC(name)
+    cc = CC(name)  # type: ignore[no-untyped-call]
     todo = exported()
     for k in todo:
         assert k.aot_signature is not None
-        cc.export(k.name, numba_signature(k.aot_signature))(k.py_func)
+        cc.export(k.name, numba_signature(k.aot_signature))(k.py_func)  # type: ignore[no-untyped-call]
     with tempfile.TemporaryDirectory(dir=PACKAGE_DIR, prefix=".aot-build-") as tmp:
         cc.output_dir = tmp
         cc.compile()

@@ -356,7 +356,7 @@ def thruster_disc_area_m2(p: VehicleParams) -> float:
 
 def thruster_shaft_power_w(thrust_n: float, fluid_density: float, p: VehicleParams) -> float:
     """Ideal (momentum theory) shaft power of a fully wet thruster at rest, |T|^1.5/sqrt(2ρA)."""
-    return abs(thrust_n) ** 1.5 / math.sqrt(2.0 * fluid_density * thruster_disc_area_m2(p))
+    return float(abs(thrust_n) ** 1.5) / math.sqrt(2.0 * fluid_density * thruster_disc_area_m2(p))
 
 
 def aquatic_motor_power_w(thrusts_effective: Sequence[float] | np.ndarray,

@@ -8,6 +8,7 @@ the land or the river bed, so the vehicle stands on land and rests on the bed, n
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,9 +17,13 @@ from firmware_sim.vehicle.rigid_body import cross
 from firmware_sim.vehicle.rotation import rotate, rotate_back
 from world.terrain import obstacle_force, terrain_elevation
 
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 
 @kernel
-def feet_body(p) -> np.ndarray:
+def feet_body(p: VehicleParams) -> np.ndarray:
     """(4, 3) foot positions in the body frame (m)."""
     s, h = p.gear_half_span_m, p.gear_height_m
     feet = np.empty((4, 3))
@@ -30,7 +35,8 @@ def feet_body(p) -> np.ndarray:
 
 
 @kernel
-def contact_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray, p, w
+def contact_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray,
+                  p: VehicleParams, w: WorldParams
                   ) -> tuple[np.ndarray, np.ndarray, float]:
     """Body-frame force (N) and moment (N m) from the ground and the bridge, and the total
     normal load on the feet (N, world vertical)."""

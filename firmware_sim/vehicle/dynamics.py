@@ -12,6 +12,8 @@ theirs as they leave it (smoothly, over a band), so the state never jumps across
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from firmware_sim.vehicle.contact import contact_loads
@@ -45,6 +47,10 @@ from firmware_sim.vehicle.state import (
 )
 from world.terrain import water_here
 
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 # Indices of the diagnostics vector returned by ``evaluate``.
 D_IMMERSION = 0  # immersed hull volume fraction
 D_ROTOR_AIR = 1  # 1:5, each rotor's aerodynamic effectiveness
@@ -57,7 +63,7 @@ N_DIAG = 14
 
 
 @kernel
-def actuator_rates(x: np.ndarray, u: np.ndarray, p) -> tuple[np.ndarray, np.ndarray]:
+def actuator_rates(x: np.ndarray, u: np.ndarray, p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     """First-order rotor speed and thruster thrust rates, commands clamped to their limits."""
     omega_dot = np.empty(4)
     for i in range(4):
@@ -73,7 +79,8 @@ def actuator_rates(x: np.ndarray, u: np.ndarray, p) -> tuple[np.ndarray, np.ndar
 
 
 @kernel
-def rotor_air_factors(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) -> np.ndarray:
+def rotor_air_factors(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p: VehicleParams
+                      ) -> np.ndarray:
     """Each rotor's aerodynamic effectiveness: 1 in air, 0 with its hub under water."""
     hubs = rotor_positions(p)
     air = np.empty(4)
@@ -84,7 +91,8 @@ def rotor_air_factors(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p)
 
 
 @kernel(aot="a1, a1, P, W -> UniTuple(a1, 2)")
-def evaluate(x: np.ndarray, u: np.ndarray, p, w) -> tuple[np.ndarray, np.ndarray]:
+def evaluate(x: np.ndarray, u: np.ndarray, p: VehicleParams, w: WorldParams
+             ) -> tuple[np.ndarray, np.ndarray]:
     """State derivative ẋ and the diagnostics vector at (x, u)."""
     pos = x[POS:POS + 3]
     q = x[QUAT:QUAT + 4]
@@ -146,7 +154,7 @@ def evaluate(x: np.ndarray, u: np.ndarray, p, w) -> tuple[np.ndarray, np.ndarray
 
 
 @kernel(aot="a1, a1, P, W -> a1")
-def derivative(x: np.ndarray, u: np.ndarray, p, w) -> np.ndarray:
+def derivative(x: np.ndarray, u: np.ndarray, p: VehicleParams, w: WorldParams) -> np.ndarray:
     """ẋ = f(x, u) (see the module docstring)."""
     dx, _ = evaluate(x, u, p, w)
     return dx

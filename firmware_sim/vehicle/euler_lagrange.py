@@ -54,6 +54,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from firmware_sim.vehicle.params import VehicleParams
 
@@ -69,7 +70,7 @@ def _angles(eta: ArrayLike3) -> tuple[float, float, float, float]:
     return math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
 
 
-def w_eta_matrix(eta: ArrayLike3) -> np.ndarray:
+def w_eta_matrix(eta: ArrayLike3) -> npt.NDArray[np.float64]:
     """Eq. 8: W_η, mapping η̇ to the body rates, ν = W_η η̇ (dimensionless, (3, 3))."""
     sf, cf, st, ct = _angles(eta)
     return np.array([
@@ -79,12 +80,12 @@ def w_eta_matrix(eta: ArrayLike3) -> np.ndarray:
     ])
 
 
-def inertia_matrix(p: VehicleParams) -> np.ndarray:
+def inertia_matrix(p: VehicleParams) -> npt.NDArray[np.float64]:
     """I = diag(Ixx, Iyy, Izz) of eqs. 9-11 (kg m²)."""
     return np.diag([p.ixx, p.iyy, p.izz])
 
 
-def jacobian_j(eta: ArrayLike3, p: VehicleParams) -> np.ndarray:
+def jacobian_j(eta: ArrayLike3, p: VehicleParams) -> npt.NDArray[np.float64]:
     """Eq. 27: J(η) = W_ηᵀ I W_η (kg m², (3, 3))."""
     w = w_eta_matrix(eta)
     return w.T @ inertia_matrix(p) @ w
@@ -127,7 +128,9 @@ def jacobian_j_partials(eta: ArrayLike3, p: VehicleParams) -> np.ndarray:
 
 def jacobian_j_dot(eta: ArrayLike3, eta_dot: ArrayLike3, p: VehicleParams) -> np.ndarray:
     """J̇ = Σ_k ∂J/∂η_k η̇_k (kg m²/s, (3, 3))."""
-    return np.einsum("kij,k->ij", jacobian_j_partials(eta, p), np.asarray(eta_dot, dtype=float))
+    j_dot: npt.NDArray[np.float64] = np.einsum(
+        "kij,k->ij", jacobian_j_partials(eta, p), np.asarray(eta_dot, dtype=float))
+    return j_dot
 
 
 def coriolis_c(eta: ArrayLike3, eta_dot: ArrayLike3, p: VehicleParams) -> np.ndarray:
@@ -160,9 +163,9 @@ def coriolis_c_christoffel(eta: ArrayLike3, eta_dot: ArrayLike3, p: VehicleParam
     """C_ij = Σ_k ½ (∂J_ij/∂η_k + ∂J_ik/∂η_j - ∂J_jk/∂η_i) η̇_k (kg m²/s, (3, 3))."""
     dj = jacobian_j_partials(eta, p)  # [k, i, j]
     qd = np.asarray(eta_dot, dtype=float)
-    term_k = np.einsum("kij,k->ij", dj, qd)   # Σ_k ∂_k J_ij η̇_k
-    term_j = np.einsum("jik,k->ij", dj, qd)   # Σ_k ∂_j J_ik η̇_k
-    term_i = np.einsum("ijk,k->ij", dj, qd)   # Σ_k ∂_i J_jk η̇_k
+    term_k: npt.NDArray[np.float64] = np.einsum("kij,k->ij", dj, qd)   # Σ_k ∂_k J_ij η̇_k
+    term_j: npt.NDArray[np.float64] = np.einsum("jik,k->ij", dj, qd)   # Σ_k ∂_j J_ik η̇_k
+    term_i: npt.NDArray[np.float64] = np.einsum("ijk,k->ij", dj, qd)   # Σ_k ∂_i J_jk η̇_k
     return 0.5 * (term_k + term_j - term_i)
 
 

@@ -14,6 +14,7 @@ immersed fraction f = s²(3 - 2s) and the centre of buoyancy are exact for any a
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,15 +23,19 @@ from firmware_sim.vehicle.rigid_body import cross
 from firmware_sim.vehicle.rotation import rotate_back
 from world.terrain import smoothstep
 
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 
 @kernel
-def hull_centre_body(p) -> np.ndarray:
+def hull_centre_body(p: VehicleParams) -> np.ndarray:
     """Hull (and full-immersion buoyancy) centre in the body frame (m)."""
     return np.array([0.0, 0.0, -p.buoyancy_centre_height_m])
 
 
 @kernel(aot="a1, a2, b1, P -> Tuple((f8, a1))")
-def hull_immersion(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p
+def hull_immersion(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p: VehicleParams
                    ) -> tuple[float, np.ndarray]:
     """Immersed volume fraction f in [0, 1] and the centre of buoyancy (body frame, m);
     ``wet_surface`` says whether there is water at the vehicle's horizontal position."""
@@ -63,11 +68,12 @@ def point_wetness(depth: float, band: float, wet_surface: bool) -> float:
 @kernel
 def point_depth(pos: np.ndarray, rotmat: np.ndarray, r_body: np.ndarray) -> float:
     """World z (depth below the surface, m) of a body-fixed point."""
-    return pos[2] + rotmat[2, 0] * r_body[0] + rotmat[2, 1] * r_body[1] + rotmat[2, 2] * r_body[2]
+    return float(pos[2] + rotmat[2, 0] * r_body[0] + rotmat[2, 1] * r_body[1]
+                 + rotmat[2, 2] * r_body[2])
 
 
 @kernel
-def thruster_layout(p) -> tuple[np.ndarray, np.ndarray]:
+def thruster_layout(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     """(3, 3) thruster positions and unit force directions in the body frame: heave (+z),
     rear left and rear right (+x)."""
     pos = np.zeros((3, 3))
@@ -83,7 +89,8 @@ def thruster_layout(p) -> tuple[np.ndarray, np.ndarray]:
 
 
 @kernel(aot="a1, a2, b1, P -> a1")
-def thruster_wetness(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) -> np.ndarray:
+def thruster_wetness(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p: VehicleParams
+                     ) -> np.ndarray:
     """Fraction of each aquatic thruster's force available (0 in air, 1 in water)."""
     layout, _ = thruster_layout(p)
     out = np.empty(3)
@@ -95,7 +102,7 @@ def thruster_wetness(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) 
 
 @kernel
 def hydro_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray,
-                thrusts: np.ndarray, wet_surface: bool, p, w
+                thrusts: np.ndarray, wet_surface: bool, p: VehicleParams, w: WorldParams
                 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """Body-frame force (N), moment (N m) from water, and the immersed fraction.
 
@@ -132,7 +139,7 @@ def hydro_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.nda
 
 
 @kernel
-def added_mass(f: float, p) -> tuple[np.ndarray, np.ndarray]:
+def added_mass(f: float, p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     """Diagonal added mass (kg) and added inertia (kg m²) at immersed fraction f."""
     lin = f * np.array([p.added_mass_x_kg, p.added_mass_y_kg, p.added_mass_z_kg])
     rot = f * np.array([p.added_inertia_x, p.added_inertia_y, p.added_inertia_z])

@@ -5,17 +5,24 @@ The quaternion is renormalised after every step; everything else is plain classi
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from firmware_sim.vehicle.dynamics import derivative, evaluate
 from firmware_sim.vehicle.kernels import kernel, prange
 from firmware_sim.vehicle.state import N_STATE, QUAT
 
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 DEFAULT_RATE_HZ = 400.0
 
 
 @kernel(aot="a1, a1, f8, P, W -> a1")
-def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
+def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, w: WorldParams
+             ) -> np.ndarray:
     """One RK4 step of length dt (s) with input u held constant."""
     k1 = derivative(x, u, p, w)
     k2 = derivative(x + 0.5 * dt * k1, u, p, w)
@@ -24,11 +31,12 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
     out = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     q = out[QUAT:QUAT + 4]
     out[QUAT:QUAT + 4] = q / np.sqrt(np.sum(q * q))
-    return out
+    # mypy's overloads make numpy arithmetic on a Kernel's result Any (its TypeVar's Any).
+    return out  # type: ignore[no-any-return]
 
 
 @kernel(aot="a1, a1, f8, P, W -> UniTuple(a1, 3)")
-def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p, w
+def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, w: WorldParams
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``rk4_step`` then ``evaluate`` at the new state: (x', ẋ(x', u), diagnostics), in one
     call from Python (what ``VehicleSim.step`` needs each step)."""
@@ -38,7 +46,8 @@ def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p, w
 
 
 @kernel(aot="a1, a2, f8, P, W -> a2")
-def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p, w) -> np.ndarray:
+def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p: VehicleParams, w: WorldParams
+             ) -> np.ndarray:
     """Integrate from x0 with inputs[k] held over step k; returns (n + 1, N_STATE) states."""
     n = inputs.shape[0]
     out = np.empty((n + 1, N_STATE))
@@ -51,7 +60,8 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p, w) -> np.ndarray:
 
 
 @kernel(aot="a1, a1, i8, f8, P, W -> a1")
-def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p, w) -> np.ndarray:
+def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p: VehicleParams,
+                      w: WorldParams) -> np.ndarray:
     """Integrate n steps with a constant input; returns only the final state."""
     x = x0.copy()
     for _ in range(n):
@@ -60,7 +70,8 @@ def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p, w) ->
 
 
 @kernel(parallel=True)
-def step_batch(xs: np.ndarray, us: np.ndarray, n: int, dt: float, p, w) -> np.ndarray:
+def step_batch(xs: np.ndarray, us: np.ndarray, n: int, dt: float, p: VehicleParams,
+               w: WorldParams) -> np.ndarray:
     """Advance a batch of vehicles (rows of xs, inputs us) n RK4 steps each, in parallel."""
     out = np.empty_like(xs)
     for i in prange(xs.shape[0]):

@@ -7,10 +7,15 @@ eq. 20: I ν̇ + ν × (I ν) + Γ = τ           (angular, body frame)
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rotors import gyroscopic_torque
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
 
 
 @kernel(aot="a1, a1 -> a1")
@@ -24,17 +29,19 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def inertia_diagonal(p) -> np.ndarray:
+def inertia_diagonal(p: VehicleParams) -> np.ndarray:
     """(Ixx, Iyy, Izz) of eqs. 9-11 (kg m²)."""
     return np.array([p.ixx, p.iyy, p.izz])
 
 
 @kernel(aot="a1, a1, a1, P -> a1")
-def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p) -> np.ndarray:
+def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p: VehicleParams
+                         ) -> np.ndarray:
     """Eq. 21: ν̇ = I⁻¹(-ν × (I ν) - Γ + τ), body rates (rad/s²)."""
     inertia = inertia_diagonal(p)
     rhs = tau - cross(nu, inertia * nu) - gyroscopic_torque(nu, omega, p)
-    return rhs / inertia
+    # mypy's overloads make numpy arithmetic on a Kernel's result Any (its TypeVar's Any).
+    return rhs / inertia  # type: ignore[no-any-return]
 
 
 @kernel(aot="a2, f8, f8, f8 -> a1")

@@ -17,13 +17,19 @@ forward, 2 right, 3 aft, 4 left) and spins with sense s_i about body z: s = (s13
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
 
 from firmware_sim.vehicle.kernels import kernel
 
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+
 
 @kernel
-def rotor_positions(p) -> np.ndarray:
+def rotor_positions(p: VehicleParams) -> np.ndarray:
     """(4, 3) rotor hub positions in the body frame (m)."""
     arm, h = p.arm_length_m, p.rotor_height_m
     r = np.zeros((4, 3))
@@ -37,26 +43,27 @@ def rotor_positions(p) -> np.ndarray:
 
 
 @kernel
-def rotor_spins(p) -> np.ndarray:
+def rotor_spins(p: VehicleParams) -> np.ndarray:
     """Spin sense of each rotor about body z (+1 clockwise seen from above)."""
     s = p.rotor_spin_13
     return np.array([s, -s, s, -s])
 
 
 @kernel(aot="a1, P -> a1")
-def rotor_thrusts(omega: np.ndarray, p) -> np.ndarray:
+def rotor_thrusts(omega: npt.NDArray[np.float64], p: VehicleParams) -> npt.NDArray[np.float64]:
     """Eq. 12: f_i = k ω_i² (N)."""
     return p.lift_constant * omega * omega
 
 
 @kernel(aot="a1, P -> f8")
-def total_thrust(omega: np.ndarray, p) -> float:
+def total_thrust(omega: np.ndarray, p: VehicleParams) -> float:
     """Eq. 15: T = k Σ ω_i² (N), along body -z."""
     return float(np.sum(rotor_thrusts(omega, p)))
 
 
 @kernel(aot="a1, a1, a1, P -> a1")
-def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) -> np.ndarray:
+def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p: VehicleParams
+                  ) -> np.ndarray:
     """Eq. 16 with correct signs: body torque (τ_x, τ_y, τ_z) in FRD (N m)."""
     r = rotor_positions(p)
     s = rotor_spins(p)
@@ -73,11 +80,11 @@ def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) 
 @kernel(aot="a1 -> f8")
 def omega_gamma(omega: np.ndarray) -> float:
     """ω_Γ = ω1 - ω2 + ω3 - ω4 (rad/s)."""
-    return omega[0] - omega[1] + omega[2] - omega[3]
+    return float(omega[0] - omega[1] + omega[2] - omega[3])
 
 
 @kernel(aot="a1, a1, P -> a1")
-def gyroscopic_torque(nu: np.ndarray, omega: np.ndarray, p) -> np.ndarray:
+def gyroscopic_torque(nu: np.ndarray, omega: np.ndarray, p: VehicleParams) -> np.ndarray:
     """Γ = ν × (I_M s13 ω_Γ ẑ), the term that eq. 20 moves to the left-hand side (N m)."""
     h = p.rotor_inertia * p.rotor_spin_13 * omega_gamma(omega)
     g = np.zeros(3)
