@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -332,7 +333,8 @@ def design_worlds(world: World | None) -> tuple[WorldParams, WorldParams]:
     return air.compiled(), water.compiled()
 
 
-def _jacobian(fun, v0: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
+def _jacobian(fun: Callable[[np.ndarray], np.ndarray], v0: np.ndarray, rel_step: float = 1e-6
+              ) -> np.ndarray:
     """Central-difference Jacobian of a vector function."""
     cols = []
     for j in range(v0.size):
@@ -503,7 +505,7 @@ def channel_leak(model: WrenchModel, channel: Channel) -> float:
     back into the channel (should be ~0: then the channel's transfer functions are exact)."""
     A = np.asarray(model.A)
     b = np.asarray(model.B)[:, channel.input_index]
-    reached = set(np.nonzero(np.abs(b) > _ZERO)[0])
+    reached = {int(i) for i in np.nonzero(np.abs(b) > _ZERO)[0]}
     frontier = list(reached)
     while frontier:
         j = frontier.pop()

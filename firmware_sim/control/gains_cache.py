@@ -98,7 +98,7 @@ def encode(value: Any) -> Any:
 
 def decode(cls: Any, data: Any) -> Any:
     """The value of type ``cls`` (a dataclass or a field annotation) that ``encode`` wrote."""
-    if dataclasses.is_dataclass(cls):
+    if isinstance(cls, type) and dataclasses.is_dataclass(cls):
         hints = typing.get_type_hints(cls)
         return cls(**{f.name: decode(hints[f.name], data[f.name])
                       for f in dataclasses.fields(cls)})
@@ -125,7 +125,8 @@ def _load() -> dict[str, Any]:
         return {}
     if data.get("format") != FORMAT or data.get("sources") != sources_hash():
         return {}
-    return data.get("designs", {})
+    designs: dict[str, Any] = data.get("designs", {})
+    return designs
 
 
 def lookup(p: VehicleParams, world: World | None) -> AutopilotGains | None:

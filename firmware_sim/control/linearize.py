@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from firmware_sim.vehicle.dynamics import derivative
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
@@ -140,7 +141,7 @@ def _relative_quat(x0: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def error_derivative(x0: np.ndarray, dz: np.ndarray, u: np.ndarray, p: VehicleParams,
-                     w: WorldParams) -> np.ndarray:
+                     w: WorldParams) -> npt.NDArray[np.float64]:
     """δż at x0 ⊞ δz under input u: exact time derivative of the chart coordinates."""
     x = boxplus(x0, dz)
     xdot = derivative(x, np.asarray(u, dtype=np.float64), p, w)

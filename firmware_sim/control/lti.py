@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 if TYPE_CHECKING:
     from scipy import signal
@@ -50,7 +51,7 @@ class StateSpaceModel:
 
     @property
     def order(self) -> int:
-        return self.A.shape[0]
+        return int(self.A.shape[0])
 
 
 def pade_delay(delay_s: float) -> StateSpaceModel:
@@ -187,7 +188,8 @@ def frequency_response(sys: StateSpaceModel, w: np.ndarray, output: int = 0) -> 
     M = s[:, None, None] * np.eye(n)[None, :, :] - sys.A[None, :, :]
     rhs = np.broadcast_to(sys.B.astype(complex), (len(w), n, 1))
     x = np.linalg.solve(M, rhs)[:, :, 0]
-    return x @ sys.C[output] + sys.D[output, 0]
+    h: npt.NDArray[np.complex128] = x @ sys.C[output] + sys.D[output, 0]
+    return h
 
 
 def evaluate_tf(sys: StateSpaceModel, s: complex, output: int = 0) -> complex:

@@ -29,6 +29,7 @@ heading is what keeps the vehicle on its track; surge can wait).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from firmware_sim.vehicle.params import VehicleParams
 
@@ -48,7 +49,8 @@ def allocation_matrix(p: VehicleParams) -> np.ndarray:
 def rotor_wrench(omega: np.ndarray, p: VehicleParams) -> np.ndarray:
     """(T [N], τx, τy, τz [N m]) produced in air by steady rotor speeds ω (rad/s)."""
     omega = np.asarray(omega, dtype=float)
-    return allocation_matrix(p) @ (omega * omega)
+    wrench: npt.NDArray[np.float64] = allocation_matrix(p) @ (omega * omega)
+    return wrench
 
 
 def hover_rotor_speed(p: VehicleParams, gravity: float) -> float:
@@ -88,7 +90,7 @@ def mix_air(thrust_n: float, torque_nm: np.ndarray, p: VehicleParams) -> np.ndar
     diff = rp + alpha * yaw
     collective = thrust_n / (4.0 * p.lift_constant)
     collective = min(max(collective, -float(np.min(diff))), span - float(np.max(diff)))
-    omega_sq = np.clip(collective + diff, 0.0, span)
+    omega_sq: npt.NDArray[np.float64] = np.clip(collective + diff, 0.0, span)
     return np.sqrt(omega_sq) / p.rotor_speed_max_rad_s
 
 
