@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -40,6 +40,7 @@ from firmware_sim.estimation.attitude import (
 )
 from firmware_sim.estimation.kalman import Axis
 from firmware_sim.estimation.surge import SurgeModel, SurgeParams
+from firmware_sim.sensors.gps import GpsSample
 from firmware_sim.sensors.suite import Samples, SensorParams
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.state import U_REAR_LEFT, U_REAR_RIGHT
@@ -86,9 +87,9 @@ class EstimatorParams:
 
     @classmethod
     def for_vehicle(cls, vehicle: VehicleParams = DEFAULT_PARAMS,
-                    sensors: SensorParams | None = None, **changes) -> EstimatorParams:
+                    sensors: SensorParams | None = None, **changes: Any) -> EstimatorParams:
         s = sensors or _DEFAULT_SENSORS
-        base = {
+        base: dict[str, Any] = {
             "gps_antenna_body_m": s.gps.antenna_body_m,
             "baro_port_body_m": s.baro.port_body_m,
             "depth_port_body_m": s.depth.port_body_m,
@@ -308,19 +309,24 @@ class Estimator:
         self._propagate()
         d.update_position(z_cg, p.baro_sigma_m ** 2, p.gate_sigma, p.gate_reset_count)
 
-    def _gps(self, gps) -> None:
+    def _gps(self, gps: GpsSample) -> None:
+        """Fuse a sample with a 3D fix (which always has a position and a velocity)."""
+        lat, lon, alt, vel = gps.lat_deg, gps.lon_deg, gps.alt_m, gps.vel_ned_m_s
+        if lat is None or lon is None or alt is None or vel is None:
+            raise ValueError(f"GPS sample at t={gps.time_s} s with fix type {gps.fix_type} "
+                             "has no position or velocity")
         p = self.params
         r = self._r
-        n_ant, e_ant, d_ant = self.home.geodetic_to_ned(gps.lat_deg, gps.lon_deg, gps.alt_m)
+        n_ant, e_ant, d_ant = self.home.geodetic_to_ned(lat, lon, alt)
         bx, by, bz = p.gps_antenna_body_m
         pn = n_ant - (r[0] * bx + r[1] * by + r[2] * bz)
         pe = e_ant - (r[3] * bx + r[4] * by + r[5] * bz)
         pd = d_ant - (r[6] * bx + r[7] * by + r[8] * bz)
         gx, gy, gz = self.attitude.rates()
         cx, cy, cz = gy * bz - gz * by, gz * bx - gx * bz, gx * by - gy * bx  # ω × r
-        vn = gps.vel_ned_m_s[0] - (r[0] * cx + r[1] * cy + r[2] * cz)
-        ve = gps.vel_ned_m_s[1] - (r[3] * cx + r[4] * cy + r[5] * cz)
-        vd = gps.vel_ned_m_s[2] - (r[6] * cx + r[7] * cy + r[8] * cz)
+        vn = vel[0] - (r[0] * cx + r[1] * cy + r[2] * cz)
+        ve = vel[1] - (r[3] * cx + r[4] * cy + r[5] * cz)
+        vd = vel[2] - (r[6] * cx + r[7] * cy + r[8] * cz)
         n, e, d = self.axes
         pos_var = max(p.gps_position_sigma_m ** 2, 0.5 * (gps.h_acc_m or 0.0) ** 2)
         self._gps_h_var = pos_var
@@ -345,7 +351,8 @@ class Estimator:
             d.update_velocity(vd, p.gps_vertical_velocity_sigma_m_s ** 2, g, k)
             if self._time_s - self._last_height_s > 1.0:  # no baro or depth height
                 d.update_position(pd, p.gps_vertical_sigma_m ** 2, g, k)
-        tilt = self._vref.push(gps.time_s, (vn, ve, vd), tuple(self._f_cum), p.gravity_m_s2)
+        fc = self._f_cum
+        tilt = self._vref.push(gps.time_s, (vn, ve, vd), (fc[0], fc[1], fc[2]), p.gravity_m_s2)
         if tilt is not None:
             self.attitude.gps_tilt_error(tilt, gps.time_s)
         self._last_fix_s = gps.time_s
