@@ -18,7 +18,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, NoReturn
 
 from firmware_sim.vehicle.params import ParameterError, VehicleParams, build_params
@@ -27,9 +27,15 @@ from world.fluids import UnknownFluidError, fluid
 from world.world import World, dry_land
 
 if TYPE_CHECKING:
+    from firmware_sim.sitl.udp import Address
     from firmware_sim.sitl.vehicle import SitlConfig
     from link_models.budget import GroundAntenna
+    from link_models.zenoh_session import PlaneAuth
     from world.geo import Home
+
+    #: What ``--world PLAN`` yields: (world, home, antennas, None), or (None, None, {}, why).
+    PlanWorld = tuple[World | None, Home | None, dict[str, tuple[GroundAntenna, ...]],
+                      str | None]
 
 #: ``--water none``: no water anywhere (dry land), for the running vehicle only.
 NO_WATER = "none"
@@ -109,11 +115,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_links(items: Sequence[str], option: str) -> dict:
+def _parse_links(items: Sequence[str], option: str) -> dict[str, Address]:
     from firmware_sim.sitl.udp import parse_address
     from protocols.vocabulary import LINKS
 
-    out = {}
+    out: dict[str, Address] = {}
     problems = []
     for item in items:
         link, sep, addr = item.partition("=")
@@ -136,9 +142,7 @@ def _parse_links(items: Sequence[str], option: str) -> dict:
 WORLD_SOURCES = "amphib_sitl.worlds"
 
 
-def _plan_world(arg: str, water: str | None
-                ) -> tuple[World | None, Home | None, dict[str, tuple[GroundAntenna, ...]],
-                           str | None]:
+def _plan_world(arg: str, water: str | None) -> PlanWorld:
     """(world, home, antennas, None) from a plan's [world], [home] and [[antennas]] (a file,
     or a ready plan by name), or (None, None, {}, why): ``missions.sitl_world.plan_world``,
     found through ``WORLD_SOURCES``."""
@@ -147,10 +151,11 @@ def _plan_world(arg: str, water: str | None
     found = entry_points(group=WORLD_SOURCES, name="plan")
     if not found:
         return None, None, {}, "reading a plan needs the missions package, not installed"
-    return next(iter(found)).load()(arg, water)
+    plan_world: Callable[[str, str | None], PlanWorld] = next(iter(found)).load()
+    return plan_world(arg, water)
 
 
-def _run_config(args: argparse.Namespace):
+def _run_config(args: argparse.Namespace) -> SitlConfig:
     from pathlib import Path
 
     from firmware_sim.sitl.vehicle import SitlConfig
@@ -250,7 +255,7 @@ def _run_config(args: argparse.Namespace):
                       zenoh_connect=tuple(args.zenoh_connect), zenoh_auth=zenoh_auth)
 
 
-def _zenoh_auth(args: argparse.Namespace):
+def _zenoh_auth(args: argparse.Namespace) -> PlaneAuth | None:
     """The simulation plane's credentials from the ``--zenoh-*`` options, checked against
     where it listens and connects: off loopback they are required (``UsageError``, one line,
     before anything is opened)."""
@@ -396,7 +401,8 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
                      help="override a vehicle parameter; repeatable")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    def add(name: str, handler, help_: str, water: bool = False) -> argparse.ArgumentParser:
+    def add(name: str, handler: Callable[[argparse.Namespace], int], help_: str,
+            water: bool = False) -> argparse.ArgumentParser:
         cmd = sub.add_parser(name, help=help_, description=help_)
         # -v/-q after the command too; SUPPRESS so that a subcommand's default does not
         # overwrite what was given before it.

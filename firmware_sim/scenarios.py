@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,10 @@ from firmware_sim.vehicle.sim import VehicleSim
 from firmware_sim.vehicle.state import POS, QUAT, VEL, make_input, make_state
 from protocols.vocabulary import Medium
 from world.world import World
+
+if TYPE_CHECKING:
+    from protocols.mission import MissionItem
+    from world.geo import Home
 
 InputFn = Callable[[float], np.ndarray]
 
@@ -170,14 +175,16 @@ def swim(p: VehicleParams = DEFAULT_PARAMS, world: World | None = None,
     return Summary("swim on the surface", lines, tel)
 
 
-def _item(home, seq: int, cmd: int, north: float | None = None, east: float | None = None,
-          z: float = 0.0, p1: float = 0.0):
+def _item(home: Home, seq: int, cmd: int, north: float | None = None,
+          east: float | None = None, z: float = 0.0, p1: float = 0.0) -> MissionItem:
     """A mission item at (north, east) m from home; None: "here" (lat = lon = 0)."""
     from protocols.base import mavlink
     from protocols.mission import MissionItem
 
     x = y = 0
     if north is not None:
+        if east is None:
+            raise ValueError("a mission item at a north needs an east too")
         lat, lon, _ = home.ned_to_geodetic(north, east, 0.0)
         x, y = round(lat * 1e7), round(lon * 1e7)
     return MissionItem(seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, param1=p1, x=x, y=y,
@@ -197,7 +204,7 @@ def amphibious_cycle(p: VehicleParams = DEFAULT_PARAMS, world: World | None = No
     loop = ClosedLoop.start(world=world, vehicle=p)
     ap, home, lines = loop.ap, loop.ap.home, []
 
-    def finished(count: int):
+    def finished(count: int) -> Callable[[], bool]:
         return lambda: len(loop.of_type(MissionFinished)) >= count
 
     def stage(text: str, t0: float) -> None:
@@ -218,7 +225,10 @@ def amphibious_cycle(p: VehicleParams = DEFAULT_PARAMS, world: World | None = No
         loop.run_until(finished(1), 30.0)
         loop.run(1.0)
         stage("AUTO: took off, flew to the river, splashed down", t0)
-        n0, e0, _ = loop.estimate.position_ned_m
+        est = loop.estimate
+        if est is None:  # the loop has run: there is one
+            raise RuntimeError("no estimate after the first flight")
+        n0, e0, _ = est.position_ned_m
         ap.set_mission([_item(home, 0, m.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0),
                         _item(home, 1, m.MAV_CMD_NAV_WAYPOINT, z=-1.5),
                         _item(home, 2, m.MAV_CMD_NAV_WAYPOINT, n0 + 4.0, e0, -1.5),

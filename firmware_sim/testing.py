@@ -25,7 +25,7 @@ import threading
 import time
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 from firmware_sim.sitl import ready_file
 from firmware_sim.sitl.ready_file import Readiness
@@ -42,14 +42,16 @@ def free_udp_port() -> int:
     """A UDP port on 127.0.0.1 that is free right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port
 
 
 def free_tcp_port() -> int:
     """A TCP port on 127.0.0.1 that is free right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port
 
 
 class MemoryPort:
@@ -125,7 +127,7 @@ class SitlProcess:
         session = open_session(connect=[self.zenoh_endpoint],
                                auth=self.zenoh_auth if auth is None else auth)
         if not wait_for_peer(session, 15.0):
-            session.close()
+            session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves it unannotated
             alive = self.proc is not None and self.proc.poll() is None
             raise RuntimeError(f"the SITL's zenoh plane at {self.zenoh_endpoint} did not answer "
                                f"(SITL {'running' if alive else 'exited'}): "
@@ -150,7 +152,7 @@ class SitlProcess:
         self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                      text=True, env=env)
 
-        def drain(stream) -> None:
+        def drain(stream: IO[str]) -> None:
             for line in stream:
                 self.log_lines.append(line.rstrip())
 

@@ -24,7 +24,9 @@ from firmware_sim.autopilot.autopilot import Autopilot
 from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.params import autopilot_param_specs
 from firmware_sim.control.design import design_gains
-from firmware_sim.estimation.estimator import Estimator, EstimatorParams
+from firmware_sim.estimation.estimator import Estimate, Estimator, EstimatorParams
+from firmware_sim.sensors.depth import DepthSample
+from firmware_sim.sensors.gps import GpsSample
 from firmware_sim.sensors.suite import SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
@@ -45,12 +47,12 @@ class ClosedLoop:
     heartbeat_links: set[str] = field(default_factory=lambda: {"2g4", "40m", "wired"})
     events: list = field(default_factory=list)
     u: np.ndarray = field(default_factory=lambda: np.zeros(7))
-    estimate: object = None
+    estimate: Estimate | None = None
     ap_time_s: float = 0.0
     ap_calls: int = 0
     _next_hb: float = 0.0
-    last_gps: object = None
-    last_depth: object = None
+    last_gps: GpsSample | None = None
+    last_depth: DepthSample | None = None
 
     @classmethod
     def start(cls, position_ned: tuple[float, float, float] | None = None,

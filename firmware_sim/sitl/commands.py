@@ -60,6 +60,8 @@ def _relative_alt(sitl: Sitl, req: CommandRequest) -> float:
     z = req.param(7)
     if not req.is_int:
         return z
+    if req.frame is None:  # a COMMAND_INT always has one
+        raise ValueError(f"{req.name}: COMMAND_INT request without a frame")
     return altitude_above_home(int(req.frame), z, sitl.home.alt_m)
 
 
@@ -105,6 +107,8 @@ def _reposition(sitl: Sitl, ep: MavEndpoint, req: CommandRequest, now: float) ->
                               reason="reposition: send it as COMMAND_INT (a frame)")
     try:
         alt = _relative_alt(sitl, req)  # the frame first: x, y mean nothing in another
+        if req.x is None or req.y is None:  # a COMMAND_INT always has them
+            raise ValueError(f"{req.name}: COMMAND_INT request without x, y")
         lat, lon = command_lat_lon(int(req.x), int(req.y))
     except TargetError as exc:
         return _refusal("reposition", exc)

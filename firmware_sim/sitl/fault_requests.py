@@ -187,7 +187,8 @@ def parse_request(payload: bytes, parameters: Mapping[str, str] | None = None) -
 def fault_report(channel: BandChannel, now: float) -> dict[str, Any]:
     """The channel's faults now: ``active`` and ``pending`` (scheduled later), with ids."""
     channel.faults.prune(now)
-    active, pending = [], []
+    active: list[dict[str, Any]] = []
+    pending: list[dict[str, Any]] = []
     for fid, fault in sorted(channel.faults.items()):
         row = {"id": fid, **fault.to_dict()}
         end = fault.end_s

@@ -12,7 +12,7 @@ Requests are answered on the endpoint they came in on, addressed to their sender
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,7 +23,8 @@ from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.autopilot.mission import MISSION_MAX_ITEMS, UPLOAD_COMMANDS
 from firmware_sim.autopilot.param_store import ParamTable
 from firmware_sim.autopilot.targets import TargetError, global_int_target, local_ned_target
-from firmware_sim.sensors.gps import gps_type
+from firmware_sim.estimation.estimator import Estimate
+from firmware_sim.sensors.gps import GpsSample, gps_type
 from firmware_sim.sensors.suite import SensorParams
 from firmware_sim.sitl import commands, ftp, telemetry
 from firmware_sim.sitl.claims import Claims
@@ -40,7 +41,7 @@ from firmware_sim.vehicle.rotation import quat_to_euler, quat_to_rotmat, rotate
 from link_models.budget import GroundAntenna
 from link_models.channel import BandChannel, make_channels
 from protocols.base import Peer, mavlink
-from protocols.vocabulary import LINKS, Medium, ground_port
+from protocols.vocabulary import LINKS, CurrentChanged, Medium, ground_port
 from world.geo import DEFAULT_HOME, Home
 from world.site import default_world
 from world.world import World
@@ -140,7 +141,7 @@ class SitlConfig:
         return Address(self.gcs_host, ground_port(link, self.instance))
 
 
-def _mission_to_dicts(items: tuple[MissionItem, ...]) -> list[dict]:
+def _mission_to_dicts(items: tuple[MissionItem, ...]) -> list[dict[str, Any]]:
     return [{k: getattr(it, k) for k in MissionItem.__dataclass_fields__} for it in items]
 
 
@@ -224,17 +225,17 @@ class Sitl:
         self.autopilot.set_fence(saved_fence)
         self.autopilot.set_rally(saved_rally)
 
-        if seams is None:
-            # Each radio endpoint goes through its band's model; each radio reports
-            # RADIO_STATUS to its own side once a second, as a SiK radio does.
-            seams = make_channels(config.seed, water=config.water, grounds=config.antennas,
-                                  radio_status_interval_s=1.0)
-        self.channels = {link: seam for link, seam in seams.items()
+        # Without seams given, each radio endpoint goes through its band's model; each radio
+        # reports RADIO_STATUS to its own side once a second, as a SiK radio does.
+        link_seams: Mapping[str, LinkSeam] = seams if seams is not None else make_channels(
+            config.seed, water=config.water, grounds=config.antennas,
+            radio_status_interval_s=1.0)
+        self.channels = {link: seam for link, seam in link_seams.items()
                          if isinstance(seam, BandChannel)}
         self._init_signing(wall_epoch_us)
         self.endpoints: dict[str, MavEndpoint] = {
             link: MavEndpoint(link, ports[link], config.sysid, 1,
-                              None if link == "wired" else seams.get(link),
+                              None if link == "wired" else link_seams.get(link),
                               self.signing, 0.0,
                               assumed_period_s=self.autopilot.gcs.assumed_period_s)
             for link in LINKS}
@@ -246,7 +247,8 @@ class Sitl:
                               max_per_tick=WIRED_PARAMS_PER_TICK if link == "wired" else 10)
             for link in self.endpoints}
         self._mission_link = "wired"
-        self._outbox: dict[str, list] = {link: [] for link in self.endpoints}
+        self._outbox: dict[str, list[mavlink.MAVLink_message]] = {
+            link: [] for link in self.endpoints}
         self._target_refusals = RepeatGate()
         # Refusals are logged at a bounded rate: a flood costs a few lines a second.
         self._refusals = LineBudget(self.log)
@@ -312,7 +314,7 @@ class Sitl:
             and now - last <= HOLD_BEATS * max(1.0, gcs.period_s((link, system, component)))
             for (link, system, component), last in gcs.last_by_source.items())
 
-    def _tell_refusal(self, ep: MavEndpoint, key: tuple, line: str, text: str,
+    def _tell_refusal(self, ep: MavEndpoint, key: Hashable, line: str, text: str,
                       now: float) -> None:
         """A refusal that has no ACK to travel in: logged and told in a STATUSTEXT at a
         bounded rate (``LineBudget``), so that a flood neither fills stderr nor the links."""
@@ -325,7 +327,7 @@ class Sitl:
         return int(self.time_s * 1000.0)
 
     @property
-    def estimate(self):
+    def estimate(self) -> Estimate | None:
         return self.loop.estimate
 
     def step(self) -> None:
@@ -337,10 +339,10 @@ class Sitl:
             self.service_links()
 
     # -- MAVLink ---------------------------------------------------------------------------
-    def queue(self, ep: MavEndpoint, msgs: list) -> None:
+    def queue(self, ep: MavEndpoint, msgs: list[mavlink.MAVLink_message]) -> None:
         self._outbox[ep.name].extend(msgs)
 
-    def broadcast(self, msgs: list) -> None:
+    def broadcast(self, msgs: list[mavlink.MAVLink_message]) -> None:
         for link in self._outbox:
             self._outbox[link].extend(msgs)
 
@@ -402,9 +404,9 @@ class Sitl:
             if self._outbox[link]:
                 ep.send(self._outbox[link], now)
                 self._outbox[link] = []
-            channel = self.channels.get(link)
-            if channel is not None and self.param_servers[link].streaming:
-                self._stream_params(ep, channel, now)
+            radio = self.channels.get(link)
+            if radio is not None and self.param_servers[link].streaming:
+                self._stream_params(ep, radio, now)
 
     def _stream_params(self, ep: MavEndpoint, channel: BandChannel, now: float) -> None:
         """The next values of a parameter list over a radio, while its transmit buffer has room
@@ -417,7 +419,7 @@ class Sitl:
                 break
             ep.send(server.tick(now, limit=1), now)
 
-    def _addressed_to_us(self, msg) -> bool:
+    def _addressed_to_us(self, msg: mavlink.MAVLink_message) -> bool:
         """A message without a target is for everyone; one with a target is ours when its
         system is 0 (broadcast) or our sysid, and its component (when it names one) 0 or our
         autopilot's. ArduPilot forwards what is addressed elsewhere and does not act on it.
@@ -428,7 +430,7 @@ class Sitl:
         component = getattr(msg, "target_component", 0)
         return system in (0, self.config.sysid) and component in (0, COMPONENT_ID)
 
-    def _handle(self, ep: MavEndpoint, msg, now: float) -> None:
+    def _handle(self, ep: MavEndpoint, msg: mavlink.MAVLink_message, now: float) -> None:
         kind = msg.get_type()
         if not self._addressed_to_us(msg):
             return
@@ -489,7 +491,8 @@ class Sitl:
         elif kind in TARGET_MESSAGES:
             self._position_target(ep, msg, now)
 
-    def _position_target(self, ep: MavEndpoint, msg, now: float) -> None:
+    def _position_target(self, ep: MavEndpoint, msg: mavlink.MAVLink_message, now: float
+                         ) -> None:
         """SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED (``autopilot.targets``). They have no
         ACK: a refusal is a STATUSTEXT, at most one a second of the sender's time per message
         type and sender (``repeats``), so a bad 50 Hz stream is heard, not flooded."""
@@ -521,7 +524,7 @@ class Sitl:
                      + (f" ({held} more held back)" if held else ""))
             self.broadcast([statustext_message(reason, M.MAV_SEVERITY_WARNING)])
 
-    def _ftp(self, ep: MavEndpoint, msg) -> None:
+    def _ftp(self, ep: MavEndpoint, msg: mavlink.MAVLink_message) -> None:
         """MAVFTP: there is no file system, so every request is answered at once (a NAK
         naming why, ``ftp.reply``); MAVProxy then reads the parameters with
         PARAM_REQUEST_LIST instead of waiting out its FTP timeout."""
@@ -563,9 +566,9 @@ class Sitl:
                     self.broadcast([statustext_message(text, M.MAV_SEVERITY_WARNING)])
         changed = False
         for link, server in self.param_servers.items():
-            for event in server.take_events():
+            for change in server.take_events():
                 changed = True
-                msg = server.value_message(event.name)
+                msg = server.value_message(change.name)
                 for other in self.endpoints:
                     if other != link:
                         self._outbox[other].append(msg)
@@ -600,7 +603,7 @@ class Sitl:
                 self.statustext(event.severity, event.text)
             elif isinstance(event, ap_events.ItemReached):
                 self.broadcast([M.MAVLink_mission_item_reached_message(event.seq)])
-            elif isinstance(event, ap_events.CurrentChanged):
+            elif isinstance(event, CurrentChanged):
                 self.mission.set_current(event.seq)
                 self.broadcast([self._mission_current()])
             elif isinstance(event, ap_events.PayloadAction):
@@ -612,7 +615,10 @@ class Sitl:
     def _camera_feedback(self, event: ap_events.CameraTriggered) -> mavlink.MAVLink_message:
         """CAMERA_FEEDBACK for one image, where the estimate put the vehicle (as ArduPilot)."""
         lat, lon, alt = self.home.ned_to_geodetic(event.north_m, event.east_m, -event.alt_m)
-        roll, pitch, yaw = (math.degrees(a) for a in self.estimate.euler_rad)
+        est = self.estimate
+        if est is None:  # the autopilot, which triggers the camera, runs on an estimate
+            raise RuntimeError("camera triggered before the first estimate")
+        roll, pitch, yaw = (math.degrees(a) for a in est.euler_rad)
         return M.MAVLink_camera_feedback_message(
             self._epoch_us + int(self.time_s * 1e6), self.config.sysid, 0,
             event.image - 1, round(lat * 1e7), round(lon * 1e7), alt, event.alt_m,
@@ -672,7 +678,7 @@ class Sitl:
             "mode": int(self.autopilot.mode),
         }
 
-    def message_now(self, msg_id: int) -> list:
+    def message_now(self, msg_id: int) -> list[mavlink.MAVLink_message]:
         """The message ``msg_id`` as of now (for MAV_CMD_REQUEST_MESSAGE)."""
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [telemetry.autopilot_version(self.config.sysid)]
@@ -691,7 +697,7 @@ class Sitl:
         lat, lon, alt = est.geodetic()
         gps, depth = self.loop.last_gps, self.loop.last_depth
         vn, ve, _ = gps.vel_ned_m_s if gps is not None and gps.vel_ned_m_s else (0.0, 0.0, 0.0)
-        gps_fix = gps is not None and gps.fix_type >= 2 and gps.lat_deg is not None
+        gps_lat, gps_lon, gps_alt, gps_eph, gps_epv = _gps_report(gps)
         batteries = (
             telemetry.BatteryView(sim.aerial_reading.voltage_v, sim.aerial_reading.current_a,
                                   sim.aerial_reading.consumed_mah,
@@ -716,11 +722,8 @@ class Sitl:
             home_alt_amsl_m=home_alt,
             gps_fix_type=gps.fix_type if gps is not None else 0,
             gps_satellites=gps.satellites if gps is not None else 0,
-            gps_lat_deg=gps.lat_deg if gps_fix else 0.0,
-            gps_lon_deg=gps.lon_deg if gps_fix else 0.0,
-            gps_alt_m=gps.alt_m if gps_fix else 0.0,
-            gps_eph_m=(gps.hdop or 0.0) if gps_fix else 0.0,
-            gps_epv_m=(gps.vdop or 0.0) if gps_fix else 0.0,
+            gps_lat_deg=gps_lat, gps_lon_deg=gps_lon, gps_alt_m=gps_alt,
+            gps_eph_m=gps_eph, gps_epv_m=gps_epv,
             gps_speed_m_s=math.hypot(vn, ve),
             gps_course_deg=math.degrees(math.atan2(ve, vn)) % 360.0,
             water_pressure_pa=depth.pressure_pa if depth is not None else 101325.0,
@@ -743,6 +746,15 @@ class Sitl:
         if self.claims is not None:
             self.claims.release()
             self.claims = None
+
+
+def _gps_report(gps: GpsSample | None) -> tuple[float, float, float, float, float]:
+    """(lat, lon, alt, eph, epv) of the receiver's position report: zeros without a fix
+    (a fix of 2D or better always has a position)."""
+    if gps is None or gps.fix_type < 2 or gps.lat_deg is None or gps.lon_deg is None \
+            or gps.alt_m is None:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    return gps.lat_deg, gps.lon_deg, gps.alt_m, gps.hdop or 0.0, gps.vdop or 0.0
 
 
 def build_sitl(config: SitlConfig, *, seams: dict[str, LinkSeam] | None = None,

@@ -68,6 +68,10 @@ from link_models.zenoh_session import (
     truth_key,
 )
 
+# zenoh's stubs (1.x) leave close(), drop() and undeclare() unannotated, type a publisher's
+# matching_status as a bool (it is a MatchingStatus) and Parameters.__iter__ as returning a
+# list (it returns an iterator): the ignores below are those, and only those.
+
 MAX_QUEUED_QUERIES = 64
 MAX_ANSWERS_PER_SERVICE = 16  # x 100 services a simulated second: far above any real use
 MAX_REASON_CHARS = 240
@@ -129,7 +133,7 @@ class ZenohPlane:
         try:
             return cls(sitl, session, owns_session=True, **kwargs)
         except BaseException:
-            session.close()
+            session.close()  # type: ignore[no-untyped-call]
             raise
 
     # -- zenoh's threads -------------------------------------------------------------------
@@ -152,7 +156,7 @@ class ZenohPlane:
             return
         self.refused += 1
         query.reply_err(json.dumps({"ok": False, "sysid": self.sysid, "error": reason}))
-        query.drop()
+        query.drop()  # type: ignore[no-untyped-call]
 
     # -- the simulation thread -------------------------------------------------------------
     def service(self, now: float) -> None:
@@ -170,15 +174,15 @@ class ZenohPlane:
                           f"{type(exc).__name__}: {one_line(str(exc))}")
                 self._refuse_quietly(query, "internal error; nothing applied")
             finally:
-                query.drop()
+                query.drop()  # type: ignore[no-untyped-call]
         if now >= self._next_truth:
             self._next_truth = max(self._next_truth + self._truth_period, now)
-            if self._truth_pub.matching_status.matching:
+            if self._truth_pub.matching_status.matching:  # type: ignore[attr-defined]
                 self._truth_pub.put(json.dumps(self.sitl.truth()))
         if now >= self._next_link:
             self._next_link = max(self._next_link + self._link_period, now)
             for band, pub in self._link_pubs.items():
-                if pub.matching_status.matching:
+                if pub.matching_status.matching:  # type: ignore[attr-defined]
                     state = self.channels[band].link_state(now)
                     state["sysid"] = self.sysid
                     pub.put(json.dumps(state))
@@ -197,7 +201,7 @@ class ZenohPlane:
         key = str(query.key_expr)
         payload = query.payload.to_bytes() if query.payload is not None else b""
         try:
-            params = {k: v for k, v in query.parameters}
+            params = {k: v for k, v in query.parameters}  # type: ignore[attr-defined]
         except Exception:  # parameters zenoh could not split: treat as none
             params = {}
         try:
@@ -211,11 +215,11 @@ class ZenohPlane:
                              f"(bands: {', '.join(self.channels)})", time_s=now)
                 return
             ke = zenoh.KeyExpr(key)
-            for band, channel in self.channels.items():
+            for band, each in self.channels.items():
                 reply_key = fault_key(self.sysid, band)
                 if ke.intersects(zenoh.KeyExpr(reply_key)):
                     body = {"sysid": self.sysid, "band": band,
-                            **apply_request(channel, request, now)}
+                            **apply_request(each, request, now)}
                     query.reply(reply_key, json.dumps(body))
             self.answered += 1
             return
@@ -241,7 +245,7 @@ class ZenohPlane:
         if self._closed:
             return
         self._closed = True
-        self._queryable.undeclare()
+        self._queryable.undeclare()  # type: ignore[no-untyped-call]
         while True:
             try:
                 query = self._requests.get_nowait()
@@ -250,7 +254,7 @@ class ZenohPlane:
             try:
                 self._refuse_quietly(query, "the SITL is stopping")
             finally:
-                query.drop()
-        self._token.undeclare()
+                query.drop()  # type: ignore[no-untyped-call]
+        self._token.undeclare()  # type: ignore[no-untyped-call]
         if self._owns_session:
-            self.session.close()
+            self.session.close()  # type: ignore[no-untyped-call]
