@@ -23,6 +23,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, TYPE_CHECKING
@@ -73,7 +74,8 @@ class MemoryPort:
         out, self.inbox = self.inbox[:limit], self.inbox[limit:]
         return [(d, self.default_peer) if isinstance(d, bytes) else d for d in out]
 
-    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
+    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = (),
+             default: bool = True) -> None:
         self.sent.append(data)
 
     def close(self) -> None:

@@ -396,6 +396,23 @@ def test_each_sensor_runs_at_its_rate() -> None:
     assert np.diff(gps_times) == pytest.approx([0.2] * (len(gps_times) - 1))
 
 
+def test_schedules_start_at_the_first_call_and_re_anchor_when_behind() -> None:
+    x = make_state(position_ned=(0.0, 0.0, -1.0))
+    xdot, diag = _rest_truth(x)
+    suite = SensorSuite(_rng(3))
+    t0, period = 7.3, 1.0 / SensorParams().gps.rate_hz
+    first = suite.sample(x, xdot, diag, LAND_W, t0)
+    assert all(getattr(first, n) is not None for n in ("imu", "gps", "baro", "depth", "compass"))
+    steps = [suite.sample(x, xdot, diag, LAND_W, t0 + k / 400.0) for k in range(1, 401)]
+    gps_times = [t0] + [s.time_s for s in steps if s.gps is not None]
+    assert gps_times == pytest.approx([t0 + k * period for k in range(6)])
+    # Called again only after many periods: due once, then a period from that call.
+    late = t0 + 10.0
+    due = [suite.sample(x, xdot, diag, LAND_W, t).gps is not None
+           for t in (late, late + 0.5 * period, late + period)]
+    assert due == [True, False, True]
+
+
 def test_suite_takes_the_world_or_its_compiled_form() -> None:
     x = make_state(position_ned=(30.0, 0.0, 0.5))
     xdot, diag = _rest_truth(x, RIVER_W)

@@ -11,6 +11,7 @@ import signal
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
 from typing import TYPE_CHECKING
 
 from firmware_sim.sitl import console, ready_file
@@ -100,7 +101,7 @@ def run(config: SitlConfig, duration_s: float | None = None,
     sitl = build_sitl(config, wall_epoch_us=time.time_ns() // 1000, log=log)
     stop = False
 
-    def request_stop(_signum: int, _frame: object) -> None:
+    def request_stop(_signum: int, _frame: FrameType | None) -> None:
         nonlocal stop
         stop = True
 

@@ -624,7 +624,7 @@ class Sitl:
             event.image - 1, round(lat * 1e7), round(lon * 1e7), alt, event.alt_m,
             roll, pitch, yaw, 0.0, M.CAMERA_FEEDBACK_PHOTO, event.image)
 
-    def _mission_current(self) -> Any:
+    def _mission_current(self) -> mavlink.MAVLink_message:
         """MISSION_CURRENT now, with the state the stream reports too."""
         ap = self.autopilot
         return self.mission.current_message(ap.mission_state,

@@ -46,8 +46,8 @@ from __future__ import annotations
 import contextlib
 import json
 import queue
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
 
 import zenoh
 
@@ -88,12 +88,31 @@ def _is_pattern(key: str) -> bool:
     return "*" in key or "$" in key
 
 
+class _VehicleConfig(Protocol):
+    @property
+    def sysid(self) -> int: ...
+
+
+class PlaneVehicle(Protocol):
+    """What the plane reads of its vehicle (a ``Sitl``); a ``log(line)`` method is used when
+    there is one."""
+
+    @property
+    def config(self) -> _VehicleConfig: ...
+
+    @property
+    def channels(self) -> Mapping[str, BandChannel]: ...
+
+    def truth(self) -> dict[str, Any]: ...
+
+
 class ZenohPlane:
     """The simulation plane of one ``Sitl`` on an open zenoh session (see the module
     docstring). Call ``service(now)`` from the simulation loop; ``close()`` at the end."""
 
-    def __init__(self, sitl: Any, session: zenoh.Session, *, truth_rate_hz: float = 10.0,
-                 link_rate_hz: float = 2.0, owns_session: bool = False) -> None:
+    def __init__(self, sitl: PlaneVehicle, session: zenoh.Session, *,
+                 truth_rate_hz: float = 10.0, link_rate_hz: float = 2.0,
+                 owns_session: bool = False) -> None:
         if not (truth_rate_hz > 0.0 and link_rate_hz > 0.0):
             raise ValueError("publication rates must be > 0 Hz")
         self.sitl = sitl
@@ -119,7 +138,7 @@ class ZenohPlane:
                                                     self._on_query)
 
     @classmethod
-    def open(cls, sitl: Any, listen: Sequence[str], connect: Sequence[str] = (),
+    def open(cls, sitl: PlaneVehicle, listen: Sequence[str], connect: Sequence[str] = (),
              auth: PlaneAuth | None = None, **kwargs: Any) -> ZenohPlane:
         """Open a session (``link_models.zenoh_session``: only where told, with ``auth``'s
         credentials and access control) and the plane on it. Raises ``zenoh.ZError`` if zenoh
