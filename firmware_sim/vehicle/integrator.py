@@ -28,11 +28,11 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, w: World
     k2 = derivative(x + 0.5 * dt * k1, u, p, w)
     k3 = derivative(x + 0.5 * dt * k2, u, p, w)
     k4 = derivative(x + dt * k3, u, p, w)
-    out = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    # Typed: numpy's overloads make arithmetic on a Kernel's results Any to mypy.
+    out: np.ndarray = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     q = out[QUAT:QUAT + 4]
     out[QUAT:QUAT + 4] = q / np.sqrt(np.sum(q * q))
-    # mypy's overloads make numpy arithmetic on a Kernel's result Any (its TypeVar's Any).
-    return out  # type: ignore[no-any-return]
+    return out
 
 
 @kernel(aot="a1, a1, f8, P, W -> UniTuple(a1, 3)")

@@ -40,8 +40,9 @@ def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p: 
     """Eq. 21: ν̇ = I⁻¹(-ν × (I ν) - Γ + τ), body rates (rad/s²)."""
     inertia = inertia_diagonal(p)
     rhs = tau - cross(nu, inertia * nu) - gyroscopic_torque(nu, omega, p)
-    # mypy's overloads make numpy arithmetic on a Kernel's result Any (its TypeVar's Any).
-    return rhs / inertia  # type: ignore[no-any-return]
+    # Typed: numpy's overloads make arithmetic on a Kernel's results Any to mypy.
+    nu_dot: np.ndarray = rhs / inertia
+    return nu_dot
 
 
 @kernel(aot="a2, f8, f8, f8 -> a1")
