@@ -193,7 +193,7 @@ class ClosedLoop:
         R[R_LAST_NOW] = math.nan if last is None else last
         R[R_DRIVE] = DRIVES[ap.drive]
         sched = self.sensors.imu_schedule
-        R[R_IMU_NEXT] = -math.inf if sched.next_s is None else sched.next_s
+        R[R_IMU_NEXT] = sched.next_s
         R[R_IMU_PERIOD] = sched.period_s
         imu.reserve(n)
         # Fresh arrays for each run: a caller may keep the last state, input or ẋ.

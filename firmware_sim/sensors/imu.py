@@ -38,6 +38,9 @@ from firmware_sim.sensors.truth import Vec3
 if TYPE_CHECKING:
     from world.world import WorldParams
 
+if TYPE_CHECKING:
+    from world.world import WorldParams
+
 G0 = 9.80665
 
 
