@@ -80,13 +80,10 @@ def imu_due(R: np.ndarray, t: float) -> bool:
     """The IMU's schedule (``sensors.suite``'s, term for term): due at ``t``? Advances it."""
     nxt = R[R_IMU_NEXT]
     period = R[R_IMU_PERIOD]
-    if math.isinf(nxt) and nxt < 0.0:  # never read: due now, then every period
-        R[R_IMU_NEXT] = t + period
-        return True
     if t + _EPS_S < nxt:
         return False
     nxt += period
-    if nxt <= t + _EPS_S:  # fell behind by more than a period: re-anchor
+    if nxt <= t + _EPS_S:  # fell behind by more than a period (or never read): re-anchor
         nxt = t + period
     R[R_IMU_NEXT] = nxt
     return True
