@@ -24,6 +24,7 @@ time step is the difference), which controller drives, the IMU's schedule.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,6 +44,10 @@ from firmware_sim.fastloop.estimation import (
 )
 from firmware_sim.fastloop.plant import C_DT, C_TIME, plant_step
 from firmware_sim.vehicle.kernels import kernel
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
 
 # R[...]
 R_N_MAX = 0  # steps at most in this run
@@ -117,7 +122,7 @@ def run_fast(R: np.ndarray, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray,
              u: np.ndarray, clock: np.ndarray, imu_s: np.ndarray, imu_k: np.ndarray,
              noise: np.ndarray, imu: np.ndarray, E: np.ndarray, EK: np.ndarray,
              AC: np.ndarray, AK: np.ndarray, WC: np.ndarray, WK: np.ndarray,
-             SP: np.ndarray, p, w) -> int:
+             SP: np.ndarray, p: VehicleParams, w: WorldParams) -> int:
     """E of the tick's step, then A, C and E of each step after it, until the budget, a
     battery period or Python's next work (module docstring). Every array is written in
     place; ``imu`` is the estimator's IMU sample (``Estimator.imu``), ``noise`` holds the

@@ -9,11 +9,17 @@ state moves slowly, so their model (``vehicle.battery``) stays plain Python.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from firmware_sim.vehicle.dynamics import D_ROTOR_SHAFT_POWER
 from firmware_sim.vehicle.integrator import step_evaluate
 from firmware_sim.vehicle.kernels import kernel
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
 
 # clock[...]
 C_TIME = 0  # s, simulated time of the state
@@ -27,7 +33,7 @@ N_CLOCK = 6
 
 @kernel(aot="a1, a1, a1, a1, a1, P, W -> b1")
 def plant_step(x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, u: np.ndarray,
-               clock: np.ndarray, p, w) -> bool:
+               clock: np.ndarray, p: VehicleParams, w: WorldParams) -> bool:
     """One physics step of ``clock[C_DT]`` with ``u`` held: ``x``, ``xdot`` (ẋ at the new
     state) and ``diag`` overwritten, the clock and the aerial energy advanced. True when the
     batteries are due to be discharged."""
@@ -42,4 +48,5 @@ def plant_step(x: np.ndarray, xdot: np.ndarray, diag: np.ndarray, u: np.ndarray,
     shaft = nd[D_ROTOR_SHAFT_POWER]
     clock[C_AERIAL_J] += (shaft if shaft > 0.0 else 0.0) / clock[C_MOTOR_EFFICIENCY] * dt
     clock[C_BATTERY_S] += dt
-    return clock[C_BATTERY_S] >= clock[C_BATTERY_PERIOD] - 1e-12
+    due: bool = clock[C_BATTERY_S] >= clock[C_BATTERY_PERIOD] - 1e-12
+    return due
