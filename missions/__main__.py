@@ -78,12 +78,16 @@ def _parser() -> argparse.ArgumentParser:
                "invalid input (validate: a plan with a planning error)")
     add_standard_options(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    medium = {"choices": [m.value for m in Domain], "default": None,
-              "help": "the phase's medium, for a mission file whose medium cannot be inferred"}
+
+    def add_medium(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--medium", choices=[m.value for m in Domain], default=None,
+                       help="the phase's medium, for a mission file whose medium cannot be "
+                            "inferred")
+
     v = sub.add_parser("validate", help="check a plan: its estimate, or its problems (exit 2)")
     v.add_argument("file", metavar="PLAN", help="a plan or mission file, or a ready plan's "
                                                 "name (python -m missions plans)")
-    v.add_argument("--medium", **medium)
+    add_medium(v)
     add_vehicle_options(v)
     c = sub.add_parser("convert", help="convert IN to OUT (OUT's format by its extension); "
                                        "planning problems are warnings")
@@ -91,7 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("target", metavar="OUT")
     c.add_argument("--phase", type=int, default=None, metavar="I",
                    help="write only phase I (to a mission file)")
-    c.add_argument("--medium", **medium)
+    add_medium(c)
     c.add_argument("--local", action="store_true",
                    help="from a mission file: write positions as north/east metres from home")
     add_vehicle_options(c)

@@ -70,8 +70,9 @@ _LOITERS = frozenset({mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LOITER_TURNS,
                       mav.MAV_CMD_NAV_LOITER_UNLIM})
 #: The executor's circle radius for LOITER_TURNS with radius 0 (CIRCLE_RADIUS's default).
 _CIRCLE_RADIUS_M = 5.0
-_SPEED_KEYS = {mav.SPEED_TYPE_AIRSPEED: "speed_m_s", mav.SPEED_TYPE_GROUNDSPEED: "speed_m_s",
-               mav.SPEED_TYPE_CLIMB_SPEED: "up_m_s", mav.SPEED_TYPE_DESCENT_SPEED: "down_m_s"}
+_SPEED_KEYS: dict[int, str] = {
+    mav.SPEED_TYPE_AIRSPEED: "speed_m_s", mav.SPEED_TYPE_GROUNDSPEED: "speed_m_s",
+    mav.SPEED_TYPE_CLIMB_SPEED: "up_m_s", mav.SPEED_TYPE_DESCENT_SPEED: "down_m_s"}
 
 
 # -- names ------------------------------------------------------------------------------------
@@ -97,7 +98,8 @@ def command_text(command: int) -> str | int:
     """"DO_SET_SERVO" for 183; the number itself for a command the dialect lacks."""
     entry = mav.enums["MAV_CMD"].get(command)
     if command in DIALECT_COMMANDS and entry is not None:
-        return entry.name.removeprefix("MAV_CMD_")
+        name: str = entry.name
+        return name.removeprefix("MAV_CMD_")
     return command
 
 
@@ -217,7 +219,10 @@ def planning_item(item: Item, medium: Domain, home: Home, seq_offset: int = 1,
             if z > 0.0:
                 return Loiter(time_s=hold, position=pos, alt_m=z)
             return Loiter(time_s=hold, position=pos, depth_m=0.0 - z)
-        # NAV_WAYPOINT, NAV_SPLINE_WAYPOINT (flown as straight legs); None: "here"
+        # NAV_WAYPOINT, NAV_SPLINE_WAYPOINT (flown as straight legs); None: "here". A plan's
+        # Waypoint always has a position; only this planning view has one at "here", which
+        # the rules and the estimate read as the vehicle's position (Estimator._xy), hence
+        # the ignores: widening Waypoint.position would untype every plan's waypoints.
         if aerial or z > 0.0:
             return Waypoint(position=pos, alt_m=z, hold_s=hold)  # type: ignore[arg-type]
         return Waypoint(position=pos, depth_m=0.0 - z, hold_s=hold)  # type: ignore[arg-type]
@@ -228,7 +233,7 @@ def planning_item(item: Item, medium: Domain, home: Home, seq_offset: int = 1,
     if c == mav.MAV_CMD_DO_CHANGE_SPEED:
         key = _SPEED_KEYS.get(int(p1)) if math.isfinite(p1) else None
         if key is not None and math.isfinite(p2) and p2 > 0:
-            return ChangeSpeed(**{key: p2})
+            return ChangeSpeed.one(key, p2)
         return item  # -1 / -2: no change
     if c == mav.MAV_CMD_DO_JUMP:
         target = jump_index(item, seq_offset, count)

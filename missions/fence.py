@@ -31,6 +31,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from missions.errors import Issue, PathKey, PlanError, format_path
 from missions.estimate import PlanEstimate
@@ -127,7 +128,8 @@ def zone_words(fence: Fence, zone: FencePolygon | FenceCircle) -> str:
 # -- geometry ---------------------------------------------------------------------------------
 
 
-def _polygon_signed(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+def _polygon_signed(poly: npt.NDArray[np.float64],
+                    pts: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Distance of each of ``pts`` (k, 2) to the edge of ``poly`` (m, 2): positive inside."""
     a = poly
     b = np.roll(poly, -1, axis=0)
@@ -144,22 +146,25 @@ def _polygon_signed(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         crossing_e = ae + (pn - an) * (be - ae) / (bn - an)
     inside = (straddles & (pe < crossing_e)).sum(axis=1) % 2 == 1
-    return np.where(inside, distance, -distance)
+    signed: npt.NDArray[np.float64] = np.where(inside, distance, -distance)
+    return signed
 
 
-def _zone_signed(home: Home, zone: FencePolygon | FenceCircle, pts: np.ndarray) -> np.ndarray:
+def _zone_signed(home: Home, zone: FencePolygon | FenceCircle,
+                 pts: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """How far each point is on the allowed side of one zone's edge (negative: breach)."""
     if isinstance(zone, FencePolygon):
         poly = np.array([resolve(home, p) for p in zone.points], dtype=float)
-        inside = _polygon_signed(poly, pts)
+        inside: npt.NDArray[np.float64] = _polygon_signed(poly, pts)
     else:
         c = np.array(resolve(home, zone.center), dtype=float)
         inside = zone.radius_m - np.linalg.norm(pts - c[None], axis=1)
     return inside if zone.inclusion else -inside
 
 
-def clearance_m(fence: Fence, home: Home, pts: np.ndarray | Sequence[tuple[float, float]]
-                ) -> tuple[np.ndarray, np.ndarray]:
+def clearance_m(fence: Fence, home: Home,
+                pts: npt.NDArray[np.float64] | Sequence[tuple[float, float]]
+                ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.intp]]:
     """For each point (north, east m): its clearance (metres inside the fence, negative
     outside; +inf without zones) and the index in ``fence.zones`` of the zone that sets it
     (-1 without zones)."""
@@ -527,8 +532,8 @@ def approach(plan: Plan, est: PlanEstimate) -> FenceApproach | None:
                         leg.item, int(which[k]))
     if best is None:
         return FenceApproach(None, 0.0, 0.0, 0, 0, "", highest, deepest)
-    clear, n, e, phase, item, zone = best
-    return FenceApproach(clear, n, e, phase, item, format_path(zone_path(fence,
+    least, n, e, phase, item, zone = best
+    return FenceApproach(least, n, e, phase, item, format_path(zone_path(fence,
                                                                          fence.zones[zone])),
                          highest, deepest)
 

@@ -37,7 +37,7 @@ from pathlib import Path
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError, Severity
 from missions.limits import MISSION_MAX_ITEMS, too_big
-from missions.model import Domain, Plan
+from missions.model import Domain, Fence, Plan, RallyPoint
 from missions.qgcplan import dumps_qgc_plan, loads_qgc_document, loads_qgc_plan
 from missions.tomlio import dumps_toml, loads_toml
 from missions.translate import PhaseMission, keep_exact, plan_from_items, to_missions
@@ -185,7 +185,8 @@ def reads(text: str, fmt: str, *, source: str | None = None, medium: Domain | No
         report = loads_toml(text, source, adjust=adjust, strict=strict)
         return replace(report, issues=(*warnings, *report.issues)) if warnings else report
     said = list(warnings)
-    fence, rally = None, ()
+    fence: Fence | None = None
+    rally: tuple[RallyPoint, ...] = ()
     if fmt == "wpl":
         wpl = read_wpl(text, source)
         items = wpl.items

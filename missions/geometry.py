@@ -10,9 +10,11 @@ touch the bridge. Water and bed come from the simulator's own compiled terrain f
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from missions.model import Plan, resolve
 from world.fluids import fluid
@@ -27,19 +29,20 @@ _DEFAULT_BRIDGE = World().bridge
 def build_world(plan: Plan) -> World:
     """The simulator world of ``plan`` (preset, fluid, water region, depth, bank, bridge)."""
     spec = plan.world
-    base = {"river": World, "open_water": open_water, "dry_land": dry_land}[spec.preset]()
-    changes: dict[str, object] = {"fluid": fluid(spec.fluid)}
-    if spec.water_polygon is not None:
-        changes["water_polygon_ne"] = tuple(resolve(plan.home, p) for p in spec.water_polygon)
-    if spec.water_depth_m is not None:
-        changes["water_depth_m"] = spec.water_depth_m
-    if spec.bank_width_m is not None:
-        changes["bank_width_m"] = spec.bank_width_m
+    presets: dict[str, Callable[[], World]] = {"river": World, "open_water": open_water,
+                                               "dry_land": dry_land}
+    base = presets[spec.preset]()
     bridge = spec.bridge
     if bridge is None:
         bridge = spec.preset == "river" and spec.water_polygon is None
-    changes["bridge"] = _DEFAULT_BRIDGE if bridge else None
-    return replace(base, **changes)  # type: ignore[arg-type]
+    return replace(
+        base, fluid=fluid(spec.fluid),
+        water_polygon_ne=(base.water_polygon_ne if spec.water_polygon is None
+                          else tuple(resolve(plan.home, p) for p in spec.water_polygon)),
+        water_depth_m=(base.water_depth_m if spec.water_depth_m is None
+                       else spec.water_depth_m),
+        bank_width_m=base.bank_width_m if spec.bank_width_m is None else spec.bank_width_m,
+        bridge=_DEFAULT_BRIDGE if bridge else None)
 
 
 @dataclass(frozen=True)
@@ -115,10 +118,11 @@ class WorldView:
 
 
 def sample_segment(start: tuple[float, float, float], end: tuple[float, float, float],
-                   step_m: float) -> np.ndarray:
+                   step_m: float) -> npt.NDArray[np.float64]:
     """Points every ``step_m`` or closer from ``start`` to ``end`` (both included), (k, 3)."""
-    a, b = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    a = np.asarray(start, dtype=np.float64)
+    b = np.asarray(end, dtype=np.float64)
     length = float(np.linalg.norm(b - a))
     count = max(2, min(20_000, math.ceil(length / step_m) + 1))
-    t = np.linspace(0.0, 1.0, count)[:, None]
+    t: npt.NDArray[np.float64] = np.linspace(0.0, 1.0, count)[:, None]
     return a + t * (b - a)

@@ -230,6 +230,16 @@ class ChangeSpeed:
     down_m_s: float | None = None
     note: str = ""
 
+    @classmethod
+    def one(cls, key: str, value: float) -> ChangeSpeed:
+        """The item changing the one speed named ``key``: "speed_m_s", "up_m_s" or
+        "down_m_s"."""
+        if key not in ("speed_m_s", "up_m_s", "down_m_s"):
+            raise TypeError(f"ChangeSpeed has no speed {key!r}")
+        return cls(speed_m_s=value if key == "speed_m_s" else None,
+                   up_m_s=value if key == "up_m_s" else None,
+                   down_m_s=value if key == "down_m_s" else None)
+
 
 @dataclass(frozen=True, kw_only=True)
 class Delay:

@@ -409,9 +409,9 @@ def _leg(path: _Path, leg: Leg, bands: tuple[str, ...], step_m: float, step_s: f
         t += seg.duration_s
     band_legs = []
     for i, name in enumerate(bands):
-        margins = [s.margin_db[i] for s in samples if s.margin_db[i] is not None]
+        known = [m for m in (s.margin_db[i] for s in samples) if m is not None]
         band_legs.append(BandLeg(
-            name, min(margins) if margins else None, max(margins) if margins else None,
+            name, min(known) if known else None, max(known) if known else None,
             up_s[i], dark_s[i], samples[0].up[i], samples[-1].up[i]))
     return LegPrediction(leg.phase, leg.item, leg.kind, leg.vehicle, leg.start_time_s,
                          leg.duration_s, leg.start, leg.end, tuple(band_legs), tuple(samples))
@@ -493,14 +493,14 @@ def predict(plan: Plan, *, step_m: float = DEFAULT_STEP_M, step_s: float = DEFAU
         for i, name in enumerate(bands):
             dark += _dark_periods(name, vehicle, per_band[i], ends[vehicle])
     out = []
-    for pe, legs in phases:
+    for pe, predicted in phases:
         own_air = sum(leg.aerial_mah for leg in pe.legs)
         own_aqua = sum(leg.aquatic_mah for leg in pe.legs)
         mine = tuple(d for d in dark if d.phase == pe.index and d.vehicle == pe.vehicle)
         out.append(PhasePrediction(
             pe.index, pe.name, pe.medium, pe.vehicle, pe.start_time_s, pe.duration_s, own_air,
             own_aqua, pe.aerial.used_mah, pe.aquatic.used_mah, pe.aerial.usable_mah,
-            pe.aquatic.usable_mah, pe.before, pe.after, legs, mine))
+            pe.aquatic.usable_mah, pe.before, pe.after, predicted, mine))
     near = approach(plan, est)
     return Prediction(plan.metadata.name, plan.world.fluid, bands, spots, step_m, step_s,
                       tuple(out), tuple(dark), tuple(warnings), near,

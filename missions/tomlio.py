@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import datetime as dt
 import difflib
+import enum
 import math
 import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
-from typing import Any
+from typing import Any, Final, TypedDict
 
 from missions.check import Report, check
 from missions.errors import Issue, PathKey, PlanError, Severity
@@ -78,7 +79,21 @@ __all__ = ["WORLD_PRESETS", "dumps_toml", "loads_toml", "parse_document"]
 
 WORLD_PRESETS = ("river", "open_water", "dry_land")
 
-_Missing = object()
+class _MissingType(enum.Enum):
+    """A value present but unusable (its problem already recorded): unlike None, "absent"."""
+
+    MISSING = enum.auto()
+
+
+_Missing: Final = _MissingType.MISSING
+
+
+class _Range(TypedDict, total=False):
+    """The bounds ``_Table.quantity`` takes, kept apart for the items that share them."""
+
+    lo: float
+    hi: float
+    why: str
 
 
 class _Reader:
@@ -208,9 +223,9 @@ class _Table:
         _Missing if unusable."""
         ne = [self.has(f"{b}_m", b) for b in ("north", "east")]
         ll = [self.has(f"{b}_deg", b) for b in ("lat", "lon")]
-        lim = dict(lo=-MAX_OFFSET_M, hi=MAX_OFFSET_M,
-                   why="positions are metres from home, and the local frame is only good "
-                       "within about 10 km")
+        lim: _Range = dict(lo=-MAX_OFFSET_M, hi=MAX_OFFSET_M,
+                           why="positions are metres from home, and the local frame is only "
+                               "good within about 10 km")
         north = self.quantity("north", "m", **lim)
         east = self.quantity("east", "m", **lim)
         lat = self.quantity("lat", "deg", lo=-90.0, hi=90.0, why="latitude")
@@ -624,17 +639,17 @@ def _rally(t: _Table) -> RallyPoint | None:
 
 
 # Per item type: a function reading the item's own keys (``note`` and ``type`` are common).
-_ALT = dict(lo=0.0, hi=10_000.0)
-_DEPTH = dict(lo=0.0, hi=11_000.0)
-_TIME = dict(lo=0.0, hi=86_400.0, why="a day at most")
+_ALT: _Range = dict(lo=0.0, hi=10_000.0)
+_DEPTH: _Range = dict(lo=0.0, hi=11_000.0)
+_TIME: _Range = dict(lo=0.0, hi=86_400.0, why="a day at most")
 
 
-def _item_takeoff(t: _Table) -> Any:
+def _item_takeoff(t: _Table) -> Item | _MissingType:
     alt = t.quantity("alt", "m", required=True, **_ALT)
     return _Missing if alt is _Missing else Takeoff(alt_m=alt)
 
 
-def _item_waypoint(t: _Table) -> Any:
+def _item_waypoint(t: _Table) -> Item | _MissingType:
     pos = t.position(required=True)
     alt = t.quantity("alt", "m", **_ALT)
     depth = t.quantity("depth", "m", **_DEPTH)
@@ -653,8 +668,8 @@ def _item_waypoint(t: _Table) -> Any:
     return Waypoint(position=pos, alt_m=alt, depth_m=depth, hold_s=hold)
 
 
-def _item_loiter(inspect: bool) -> Callable[[_Table], Any]:
-    def read(t: _Table) -> Any:
+def _item_loiter(inspect: bool) -> Callable[[_Table], Item | _MissingType]:
+    def read(t: _Table) -> Item | _MissingType:
         time_s = t.quantity("time", "s", required=True, **_TIME)
         pos = t.position(required=False)
         alt = t.quantity("alt", "m", **_ALT)
@@ -669,28 +684,28 @@ def _item_loiter(inspect: bool) -> Callable[[_Table], Any]:
     return read
 
 
-def _item_land(t: _Table) -> Any:
+def _item_land(t: _Table) -> Item | _MissingType:
     pos = t.position(required=False)
     return _Missing if pos is _Missing else Land(position=pos)
 
 
-def _item_dive(t: _Table) -> Any:
+def _item_dive(t: _Table) -> Item | _MissingType:
     depth = t.quantity("depth", "m", required=True, lo=0.0, hi=11_000.0, lo_open=True,
                        why="a dive goes below the surface")
     pos = t.position(required=False)
     return _Missing if _Missing in (depth, pos) else Dive(depth_m=depth, position=pos)
 
 
-def _item_surface(t: _Table) -> Any:
+def _item_surface(t: _Table) -> Item | _MissingType:
     pos = t.position(required=False)
     return _Missing if pos is _Missing else Surface(position=pos)
 
 
-def _item_rtl(t: _Table) -> Any:
+def _item_rtl(t: _Table) -> Item | _MissingType:
     return ReturnToLaunch()
 
 
-def _item_speed(t: _Table) -> Any:
+def _item_speed(t: _Table) -> Item | _MissingType:
     values = {k: t.quantity(k, "m_s", lo=0.0, hi=100.0, lo_open=True)
               for k in ("speed", "up", "down")}
     if _Missing in values.values():
@@ -706,7 +721,7 @@ def _item_speed(t: _Table) -> Any:
                        down_m_s=values["down"])
 
 
-def _item_delay(t: _Table) -> Any:
+def _item_delay(t: _Table) -> Item | _MissingType:
     time_s = t.quantity("time", "s", required=True, **_TIME)
     return _Missing if time_s is _Missing else Delay(time_s=time_s)
 
@@ -732,18 +747,18 @@ def _frame(t: _Table, default: int) -> Any:
     return number
 
 
-def _item_jump(t: _Table) -> Any:
+def _item_jump(t: _Table) -> Item | _MissingType:
     to = t.integer("to_item", 0, MISSION_MAX_ITEMS - 1, required=True,
                    why="the index of an item of this phase, from 0")
     repeat = t.integer("repeat", -1, 0x7FFF, required=True,
                        why="how many more times: 0 or more, or -1 for ever")
     frame = _frame(t, _MISSION_FRAME)
-    if None in (to, repeat) or frame is _Missing:
+    if to is None or repeat is None or frame is _Missing:
         return _Missing
     return Jump(to_item=to, repeat=repeat, frame=frame)
 
 
-def _item_command(t: _Table) -> Any:
+def _item_command(t: _Table) -> Item | _MissingType:
     from missions.commands import command_choices, command_number, xy_scale
 
     t.known.update(("command", "params", "autocontinue"))
@@ -792,7 +807,8 @@ def _item_command(t: _Table) -> Any:
         t.error("params", f"x and y ({_g(values[4])}, {_g(values[5])}) do not fit the item "
                           "(degrees·1e7 in 32 bits: at most ±214.7°)")
         return _Missing
-    return Command(command=command, frame=frame, params=tuple(values[:4]),  # type: ignore
+    return Command(command=command, frame=frame, params=(values[0], values[1], values[2],
+                                                         values[3]),
                    x=xy[0], y=xy[1], z=values[6], autocontinue=auto)
 
 
@@ -804,7 +820,7 @@ def mav_frame_relative() -> int:
     return number
 
 
-_ITEM_READERS: dict[str, Callable[[_Table], Any]] = {
+_ITEM_READERS: dict[str, Callable[[_Table], Item | _MissingType]] = {
     "takeoff": _item_takeoff,
     "waypoint": _item_waypoint,
     "loiter": _item_loiter(False),
@@ -862,8 +878,8 @@ def _phase(t: _Table, index: int) -> Phase | None:
         else:
             items.append(item)
     t.finish()
-    if (not ok or None in (name, medium, vehicle, description, constraints)
-            or _Missing in (speed, up, down)):
+    if (not ok or name is None or medium is None or vehicle is None or description is None
+            or constraints is None or _Missing in (speed, up, down)):
         return None
     return Phase(
         name=name or "", medium=Domain(medium), items=tuple(items),

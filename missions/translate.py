@@ -186,10 +186,10 @@ def to_missions(plan: Plan) -> tuple[PhaseMission, ...]:
 
 def _item_to_mavlink(home: Home, medium: Domain, item: Item, start: Point, end: Point,
                      seq: int, offset: int = 1) -> list[MissionItem]:
-    def at(point: Point, command: int, z: float, **params: float) -> MissionItem:
+    def at(point: Point, command: int, z: float, param1: float = 0.0) -> MissionItem:
         lat, lon, _ = home.ned_to_geodetic(point.north_m, point.east_m, 0.0)
         return MissionItem(seq=seq, frame=ITEM_FRAME, command=command, x=_e7(lat),
-                           y=_e7(lon), z=z, **params)
+                           y=_e7(lon), z=z, param1=param1)
 
     def vertical(alt: float | None, depth: float | None, default: float) -> float:
         if medium is Domain.AERIAL:
@@ -392,26 +392,28 @@ def _typed(mi: MissionItem, medium: Domain, home: Home,
             return None
     if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
         key = _canonical_speed(mi)
-        return None if key is None else ChangeSpeed(**{key: mi.param2})
+        return None if key is None else ChangeSpeed.one(key, mi.param2)
     if cmd == mav.MAV_CMD_NAV_TAKEOFF:
         return Takeoff(alt_m=z) if mi.param1 == 0.0 else None
     if cmd == mav.MAV_CMD_NAV_WAYPOINT:
-        if position(mi) is None:
+        to = position(mi)
+        if to is None:
             return None  # "here": a Command keeps the 0, 0
         if medium is Domain.AERIAL:
-            return Waypoint(position=position(mi), alt_m=z, hold_s=mi.param1)
+            return Waypoint(position=to, alt_m=z, hold_s=mi.param1)
         if z == 0.0 and last and mi.param1 == 0:
-            return Surface(position=position(mi))
+            return Surface(position=to)
         if z < 0 and here == pos and mi.param1 == 0:
-            return Dive(depth_m=0.0 - z, position=position(mi))
+            return Dive(depth_m=0.0 - z, position=to)
         if z > 0:
             return None
-        return Waypoint(position=position(mi), depth_m=0.0 - z, hold_s=mi.param1)
+        return Waypoint(position=to, depth_m=0.0 - z, hold_s=mi.param1)
     if cmd == mav.MAV_CMD_NAV_LOITER_TIME:
         if medium is Domain.AQUATIC and z > 0:
             return None
-        vertical = {"alt_m": z} if medium is Domain.AERIAL else {"depth_m": 0.0 - z}
-        return Loiter(time_s=mi.param1, position=position(mi), **vertical)
+        if medium is Domain.AERIAL:
+            return Loiter(time_s=mi.param1, position=position(mi), alt_m=z)
+        return Loiter(time_s=mi.param1, position=position(mi), depth_m=0.0 - z)
     if cmd == mav.MAV_CMD_NAV_LAND:
         return Land(position=position(mi)) if z == 0.0 and mi.param1 == 0.0 else None
     if cmd == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:

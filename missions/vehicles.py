@@ -31,11 +31,14 @@ import argparse
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TypeVar
 
 from missions.errors import Issue, PlanError
 from missions.model import Plan
 
 __all__ = ["VehicleOptions", "add_vehicle_options", "load_vehicle_file", "vehicle_options"]
+
+_T = TypeVar("_T")
 
 _KEYS = ("name", "sysid", "max_depth_m", "aerial_battery_mah", "aquatic_battery_mah")
 
@@ -66,7 +69,7 @@ class VehicleOptions:
             return plan
         vehicles = list(plan.vehicles)
         phases = plan.phases
-        given = {k: getattr(self, k) for k in _KEYS if getattr(self, k) is not None}
+        given = any(getattr(self, k) is not None for k in _KEYS)
         if given and vehicles:
             names = [v.name for v in vehicles]
             if self.name is not None and self.name in names:
@@ -79,16 +82,25 @@ class VehicleOptions:
                                        "vehicle file must name the one it is about (name = "
                                        "\"...\")", ("vehicle",), "name", source=self.source)])
             old = vehicles[k]
-            vehicles[k] = replace(old, **given)
+            vehicles[k] = replace(
+                old, name=_or(self.name, old.name), sysid=_or(self.sysid, old.sysid),
+                max_depth_m=_or(self.max_depth_m, old.max_depth_m),
+                aerial_battery_mah=_or(self.aerial_battery_mah, old.aerial_battery_mah),
+                aquatic_battery_mah=_or(self.aquatic_battery_mah, old.aquatic_battery_mah))
             if vehicles[k].name != old.name:  # renamed: the phases that named it follow
                 phases = tuple(replace(p, vehicle=vehicles[k].name)
                                if p.vehicle == old.name else p for p in phases)
-        packs = {k: v for k, v in (("aerial_battery_mah", self.all_aerial_mah),
-                                   ("aquatic_battery_mah", self.all_aquatic_mah))
-                 if v is not None}
-        if packs:
-            vehicles = [replace(v, **packs) for v in vehicles]
+        if self.all_aerial_mah is not None or self.all_aquatic_mah is not None:
+            vehicles = [replace(v, aerial_battery_mah=_or(self.all_aerial_mah,
+                                                          v.aerial_battery_mah),
+                                aquatic_battery_mah=_or(self.all_aquatic_mah,
+                                                        v.aquatic_battery_mah))
+                        for v in vehicles]
         return replace(plan, vehicles=tuple(vehicles), phases=phases)
+
+
+def _or(given: _T | None, kept: _T) -> _T:
+    return kept if given is None else given
 
 
 def load_vehicle_file(path: str | Path) -> VehicleOptions:
