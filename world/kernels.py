@@ -141,7 +141,9 @@ def _world_params(value: Any) -> Any:
         a = getattr(value, name)
         if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == ndim
                 and a.flags.c_contiguous):
-            return value._replace(**{n: _array(d)(getattr(value, n)) for n, d in _WORLD_ARRAYS})
+            fit = {n: _array(d)(getattr(value, n)) for n, d in _WORLD_ARRAYS}
+            return value._replace(water_polygon=fit["water_polygon"], piers=fit["piers"],
+                                  deck=fit["deck"])
     _checked["W"] = value  # fit as it is (its arrays are read-only to the kernels)
     return value
 
@@ -192,7 +194,8 @@ def _checked_call(name: str, fn: Callable[..., Any], params: list[str],
             passed.append(f"_c_{param}({param})")
     source = f"def {name}({', '.join(params)}):\n    return _fn({', '.join(passed)})\n"
     exec(source, scope)  # a wrapper with the kernel's own signature, no *args overhead
-    return scope[name]
+    wrapper: Callable[..., Any] = scope[name]
+    return wrapper
 
 
 # --------------------------------------------------------------------------------------------
@@ -233,7 +236,8 @@ class Kernel(Generic[Args, Result]):
                 raise AotUnavailableError(
                     f"{MODE_ENV}=aot but there is no AOT build of these sources for "
                     f"{self.name}: run python -m firmware_sim.vehicle.aot build")
-        return self.jit
+        jitted: Callable[..., Result] = self.jit  # numba's dispatcher, called as the kernel
+        return jitted
 
     @property
     def aot(self) -> Callable[..., Result] | None:

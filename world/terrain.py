@@ -6,10 +6,14 @@ All positions are NED metres; elevations are metres above the still-water surfac
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from world.kernels import kernel
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
 
 
 @kernel(aot="f8 -> f8")
@@ -46,7 +50,7 @@ def signed_distance_to_water(north: float, east: float, polygon: np.ndarray) -> 
 
 
 @kernel(aot="f8, f8, W -> f8")
-def terrain_elevation(north: float, east: float, w) -> float:
+def terrain_elevation(north: float, east: float, w: WorldParams) -> float:
     """Ground (or bed) elevation above the water surface (m): the bank slopes smoothly from
     the waterline to land_elevation on one side and to -water_depth on the other."""
     d = signed_distance_to_water(north, east, w.water_polygon)
@@ -56,14 +60,14 @@ def terrain_elevation(north: float, east: float, w) -> float:
 
 
 @kernel(aot="f8, f8, W -> b1")
-def water_here(north: float, east: float, w) -> bool:
+def water_here(north: float, east: float, w: WorldParams) -> bool:
     """True where the surface above the point is water."""
     return signed_distance_to_water(north, east, w.water_polygon) > 0.0
 
 
 @kernel(aot="a1, a1, f8, f8, f8, W -> a1")
 def obstacle_force(pos: np.ndarray, vel_world: np.ndarray, radius: float, stiffness: float,
-                   damping: float, w) -> np.ndarray:
+                   damping: float, w: WorldParams) -> np.ndarray:
     """Penalty force (N, world) on a sphere of ``radius`` at ``pos`` from the bridge piers
     (vertical cylinders from the bed to the deck) and the deck slab."""
     force = np.zeros(3)
