@@ -26,7 +26,7 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from link_models import rf
 from link_models.bands import Band
@@ -307,7 +307,7 @@ class Budget:
         ]
         return rows
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         p = self.path
         return {

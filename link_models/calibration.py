@@ -16,6 +16,7 @@ reach in air, floating, under water, in sea water.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from link_models import rf
@@ -99,7 +100,8 @@ def per_at(band: Band | str, geometry: LinkGeometry, water: str | rf.Dielectric 
                for d in dirs)
 
 
-def _first_crossing(f, lo: float, hi: float, steps: int = 400, tol: float = 1e-4) -> float:
+def _first_crossing(f: Callable[[float], float], lo: float, hi: float, steps: int = 400,
+                    tol: float = 1e-4) -> float:
     """Smallest x in [lo, hi] where f(x) - which starts < 0 - reaches 0: a scan, then bisection.
     Returns ``hi`` if it never does, ``lo`` if it already has."""
     if f(lo) >= 0.0:

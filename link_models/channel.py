@@ -186,8 +186,9 @@ class BandChannel:
         self._budget_geometry: LinkGeometry | None = None
         self._budget_time = -math.inf
         shared = _Air()
-        self._dirs = {d: _Direction(d, shared if self.band.half_duplex else _Air())
-                      for d in DIRECTIONS}
+        # by name, as callers give a direction ("down", "up"; _dir says if it is neither)
+        self._dirs: dict[str, _Direction] = {
+            d: _Direction(d, shared if self.band.half_duplex else _Air()) for d in DIRECTIONS}
         self._seq = 0
         self._u: list[float] = []
         self._ui = 0
@@ -235,7 +236,7 @@ class BandChannel:
                 and self.now - self._budget_time < self.refresh_interval_s
                 and g.in_water == self._budget_geometry.in_water):
             return
-        best: tuple[float, int, dict[str, Budget]] | None = None
+        best: tuple[float, int, dict[Direction, Budget]] | None = None
         for i, ground in enumerate(self.grounds):
             p = path_loss(self.band, g, self.medium, ground, self.surface)
             budgets = {d: link_budget(self.band, g, self.medium, d, ground, path=p)

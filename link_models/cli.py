@@ -40,7 +40,7 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
-from typing import NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from protocols.console import (
     EXIT_FAILED,
@@ -49,6 +49,14 @@ from protocols.console import (
     add_standard_options,
     configure_logging,
 )
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from link_models.bands import Band
+    from link_models.budget import Direction, GroundAntenna, LinkGeometry
+    from link_models.rf import Dielectric
+    from link_models.zenoh_session import PlaneAuth
 
 EXIT_PLANE = EXIT_FAILED  # no SITL answered, or it refused the request
 
@@ -121,7 +129,8 @@ def _verbosity_options(p: argparse.ArgumentParser) -> None:
                    help="errors only")
 
 
-def _budget_inputs(args: argparse.Namespace):
+def _budget_inputs(args: argparse.Namespace
+                   ) -> tuple[Band, Dielectric, LinkGeometry, GroundAntenna, Dielectric]:
     from link_models.bands import UnknownBandError, band
     from link_models.budget import GroundAntenna, LinkGeometry
     from link_models.media import UnknownMediumError, medium
@@ -174,7 +183,8 @@ def _cmd_budget(args: argparse.Namespace) -> int:
     from link_models.budget import link_budget
 
     b, m, geometry, ground, surface = _budget_inputs(args)
-    dirs = ("down", "up") if args.direction == "both" else (args.direction,)
+    dirs: tuple[Direction, ...] = ("down", "up") if args.direction == "both" else (
+        args.direction,)
     budgets = [link_budget(b, geometry, m, d, ground, frame_bytes=args.frame_bytes,
                            surface=surface) for d in dirs]
     if args.json:
@@ -199,7 +209,7 @@ def _cmd_budget(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_relay_parser(sub: argparse._SubParsersAction) -> None:
+def _add_relay_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
     r = sub.add_parser("relay", help="relay UDP MAVLink through a band's link model",
                        description="A UDP relay between any MAVLink vehicle and ground station "
                        "that applies a band's link model, with the geometry from the vehicle's "
@@ -270,7 +280,7 @@ def _add_plane_options(p: argparse.ArgumentParser, sysid_help: str) -> None:
     p.add_argument("--json", action="store_true", help="print the SITL's JSON reply")
 
 
-def _add_plane_parsers(sub: argparse._SubParsersAction) -> None:
+def _add_plane_parsers(sub: argparse._SubParsersAction[_Parser]) -> None:
     f = sub.add_parser("fault", help="inject or clear a link fault in a running SITL",
                        description="Inject a fault on one band of a running SITL (through its "
                        "zenoh fault queryable), or clear faults (KIND clear). Durations are "
@@ -322,7 +332,7 @@ class _PlaneError(Exception):
     """No SITL, or a refusal: one line for stderr, exit 1."""
 
 
-def _plane_auth(args: argparse.Namespace, command: str):
+def _plane_auth(args: argparse.Namespace, command: str) -> PlaneAuth | None:
     from link_models.zenoh_session import PlaneAuth, PlaneConfigError
 
     try:
@@ -332,7 +342,7 @@ def _plane_auth(args: argparse.Namespace, command: str):
         raise UsageError(f"amphib-link {command}: {exc}") from None
 
 
-def _open_plane(args: argparse.Namespace, command: str):
+def _open_plane(args: argparse.Namespace, command: str) -> zenoh.Session:
     import zenoh
 
     from link_models.zenoh_session import PlaneConfigError, open_session, wait_for_peer
@@ -347,7 +357,7 @@ def _open_plane(args: argparse.Namespace, command: str):
         raise UsageError(f"amphib-link {command}: cannot open a zenoh session to "
                          f"{', '.join(endpoints)}: {str(exc).split(' at /')[0]}") from None
     if not wait_for_peer(session, min(args.timeout, 2.0)):
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves it bare
         hint = ("" if args.zenoh_connect else
                 f" (is amphib-sitl --instance {args.instance} running?)")
         if auth is None or auth.user is None:
@@ -360,7 +370,7 @@ def _open_plane(args: argparse.Namespace, command: str):
     return session
 
 
-def _fault_body(args: argparse.Namespace) -> dict:
+def _fault_body(args: argparse.Namespace) -> dict[str, Any]:
     from link_models.bands import band
     from link_models.faults import MAX_LEAD_S, FaultError, fault_from_dict
 
@@ -374,7 +384,7 @@ def _fault_body(args: argparse.Namespace) -> dict:
         if args.clear_id is not None and (args.clear_kind or args.direction):
             raise UsageError("amphib-link fault: clear by --id, or by --kind/--direction, "
                              "not both")
-        body: dict = {"op": "clear"}
+        body: dict[str, Any] = {"op": "clear"}
         if args.clear_kind is not None:
             body["kind"] = args.clear_kind
         if args.direction is not None:
@@ -384,7 +394,7 @@ def _fault_body(args: argparse.Namespace) -> dict:
         return body
     if args.clear_kind is not None or args.clear_id is not None:
         raise UsageError("amphib-link fault: --kind and --id go with KIND clear")
-    fields: dict = {"kind": args.kind, "direction": args.direction or "both"}
+    fields: dict[str, Any] = {"kind": args.kind, "direction": args.direction or "both"}
     if args.duration is not None:
         fields["duration_s"] = args.duration
     for _o, field, _m, _h in _MAGNITUDE_OPTIONS:
@@ -404,7 +414,7 @@ def _fault_body(args: argparse.Namespace) -> dict:
     return {"op": "inject", "fault": fault.to_dict()}
 
 
-def _describe_fault(f: dict) -> str:
+def _describe_fault(f: dict[str, Any]) -> str:
     extra = {k: v for k, v in f.items()
              if k not in ("id", "kind", "direction", "start_s", "duration_s", "end_s")}
     until = "until cleared" if f.get("end_s") is None else f"until {f['end_s']:.2f} s"
@@ -412,7 +422,7 @@ def _describe_fault(f: dict) -> str:
     return f"#{f['id']} {f['kind']} ({f['direction']}{mags}) from {f['start_s']:.2f} s {until}"
 
 
-def _faults_lines(reply: dict, indent: str = "  ") -> list[str]:
+def _faults_lines(reply: dict[str, Any], indent: str = "  ") -> list[str]:
     lines = [f"{indent}active: {_describe_fault(f)}" for f in reply.get("active", [])]
     lines += [f"{indent}pending: {_describe_fault(f)}" for f in reply.get("pending", [])]
     return lines or [f"{indent}no faults"]
@@ -432,7 +442,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
         raise _PlaneError(f"amphib-link fault: refused by sysid {sysid}: {exc.reason}") \
             from None
     finally:
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves it bare
     if args.json:
         print(json.dumps(reply, indent=2))
         return 0
@@ -448,7 +458,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     return 0
 
 
-def _state_line(name: str, d: dict) -> str:
+def _state_line(name: str, d: dict[str, Any]) -> str:
     c = d["counters"]
     return (f"  {name:<4} {'up' if d['up'] else 'DOWN':<4}  RSSI {d['rssi_dbm']:7.1f} dBm  "
             f"SNR {d['snr_db']:6.1f} dB  PER {d['per']:.3f}  delivered {c['delivered']}/"
@@ -466,7 +476,7 @@ def _cmd_status(args: argparse.Namespace) -> int:
         key = f"amphib/{'*' if sysid is None else sysid}/link/*/fault"
         replies = [r for r in client.query(key, {"op": "list"}) if r.get("ok") is not False]
     finally:
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves it bare
     if not replies:
         who = "no SITL" if sysid is None else f"no SITL with sysid {sysid}"
         raise _PlaneError(f"amphib-link status: {who} answered on {key}")
@@ -483,7 +493,7 @@ def _cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def _status_lines(r: dict) -> list[str]:
+def _status_lines(r: dict[str, Any]) -> list[str]:
     link = r["link"]
     g = link["geometry"]
     where = f"{g['depth_m']:.2f} m deep" if g["in_water"] else "in air"
@@ -511,7 +521,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, "handler", None) is None:
             raise UsageError("amphib-link: no command given: budget, relay, fault or status "
                              "(amphib-link --help says more)")
-        return args.handler(args)
+        status: int = args.handler(args)
+        return status
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_USAGE

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import MISSING, dataclass, fields, replace
 from typing import Any, ClassVar, Protocol
 
@@ -478,20 +478,25 @@ class _HasFaults(Protocol):
     def remove_fault(self, fault_id: int) -> bool: ...
 
 
-def _resolve(target: Any, band: str | None) -> _HasFaults:
-    if hasattr(target, "add_fault"):
-        return target
+#: What the context managers below take: a channel, or channels by band.
+FaultTarget = _HasFaults | Mapping[str, _HasFaults]
+
+
+def _resolve(target: FaultTarget, band: str | None) -> _HasFaults:
+    # (a channel is no Mapping, so the order of the two tests does not matter)
     if isinstance(target, Mapping):
         if band is None:
             raise FaultError(f"name the band (one of {', '.join(map(str, target))})")
         if band not in target:
             raise FaultError(f"no channel for band {band!r} (have {', '.join(map(str, target))})")
         return target[band]
+    if hasattr(target, "add_fault"):
+        return target
     raise FaultError(f"cannot inject faults into a {type(target).__name__}")
 
 
 @contextmanager
-def injected(target: Any, fault: Fault, band: str | None = None) -> Iterator[int]:
+def injected(target: FaultTarget, fault: Fault, band: str | None = None) -> Iterator[int]:
     """Hold ``fault`` on a channel (or ``target[band]``) for the ``with`` block.
 
     It starts at the channel's current simulated time (unless it has a start) and is removed
@@ -505,38 +510,38 @@ def injected(target: Any, fault: Fault, band: str | None = None) -> Iterator[int
         ch.remove_fault(fid)
 
 
-def blackout(target: Any, band: str | None = None, *, seconds: float | None = None,
-             direction: str = "both") -> Any:
+def blackout(target: FaultTarget, band: str | None = None, *, seconds: float | None = None,
+             direction: str = "both") -> AbstractContextManager[int]:
     """``with blackout(channels, "2g4", seconds=5): ...``: nothing gets through."""
     return injected(target, make_fault("blackout", direction, duration_s=seconds), band)
 
 
-def degrade(target: Any, band: str | None = None, *, seconds: float | None = None,
-            direction: str = "both", **magnitudes: Any) -> Any:
+def degrade(target: FaultTarget, band: str | None = None, *, seconds: float | None = None,
+            direction: str = "both", **magnitudes: Any) -> AbstractContextManager[int]:
     """``with degrade(ch, extra_loss_db=10): ...``."""
     return injected(target, make_fault("degrade", direction, duration_s=seconds, **magnitudes),
                     band)
 
 
-def corrupt(target: Any, band: str | None = None, *, seconds: float | None = None,
-            direction: str = "both", **magnitudes: Any) -> Any:
+def corrupt(target: FaultTarget, band: str | None = None, *, seconds: float | None = None,
+            direction: str = "both", **magnitudes: Any) -> AbstractContextManager[int]:
     return injected(target, make_fault("corrupt", direction, duration_s=seconds, **magnitudes),
                     band)
 
 
-def duplicate(target: Any, band: str | None = None, *, seconds: float | None = None,
-              direction: str = "both", **magnitudes: Any) -> Any:
+def duplicate(target: FaultTarget, band: str | None = None, *, seconds: float | None = None,
+              direction: str = "both", **magnitudes: Any) -> AbstractContextManager[int]:
     return injected(target, make_fault("duplicate", direction, duration_s=seconds, **magnitudes),
                     band)
 
 
-def reorder(target: Any, band: str | None = None, *, seconds: float | None = None,
-            direction: str = "both", **magnitudes: Any) -> Any:
+def reorder(target: FaultTarget, band: str | None = None, *, seconds: float | None = None,
+            direction: str = "both", **magnitudes: Any) -> AbstractContextManager[int]:
     return injected(target, make_fault("reorder", direction, duration_s=seconds, **magnitudes),
                     band)
 
 
-def bandwidth(target: Any, band: str | None = None, *, bit_rate_bps: float,
-              seconds: float | None = None, direction: str = "both") -> Any:
+def bandwidth(target: FaultTarget, band: str | None = None, *, bit_rate_bps: float,
+              seconds: float | None = None, direction: str = "both") -> AbstractContextManager[int]:
     return injected(target, make_fault("bandwidth", direction, duration_s=seconds,
                                   bit_rate_bps=bit_rate_bps), band)

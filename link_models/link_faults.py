@@ -113,4 +113,5 @@ class LinkFaults:
 
     def state(self, band: str) -> dict[str, Any]:
         """The band's live link state (per direction: up, RSSI, SNR, PER, counters)."""
-        return self.client.list(band)["link"]
+        state: dict[str, Any] = self.client.list(band)["link"]
+        return state

@@ -102,7 +102,8 @@ def tighten_timer_slack(slack_ns: int = 1000) -> bool:
         import ctypes
 
         libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(PR_SET_TIMERSLACK, slack_ns, 0, 0, 0) == 0
+        status: int = libc.prctl(PR_SET_TIMERSLACK, slack_ns, 0, 0, 0)
+        return status == 0
     except (OSError, AttributeError):
         return False
 
@@ -114,6 +115,10 @@ def _open(name: str, ep: Endpoint) -> _Side:
         raise EndpointError(f"{name} {ep}: cannot resolve {ep.host!r}: "
                             f"{exc.strerror or exc}") from None
     family, _, _, _, address = infos[0]
+    host, port = address[0], address[1]
+    if not (isinstance(host, str) and isinstance(port, int)):  # AF_INET: always (host, port)
+        raise EndpointError(f"{name} {ep}: {ep.host!r} resolved to {address!r}, not an IPv4 "
+                            "address and port")
     sock = socket.socket(family, socket.SOCK_DGRAM)
     try:
         for opt in (socket.SO_RCVBUF, socket.SO_SNDBUF):
@@ -125,9 +130,9 @@ def _open(name: str, ep: Endpoint) -> _Side:
         else:
             # The ephemeral source on loopback when the peer is there; all interfaces only
             # for a peer the user put elsewhere.
-            loopback = ipaddress.ip_address(address[0]).is_loopback
+            loopback = ipaddress.ip_address(host).is_loopback
             sock.bind(("127.0.0.1" if loopback else "0.0.0.0", 0))
-            peer = address[:2]
+            peer = (host, port)
         sock.setblocking(False)
     except OSError as exc:
         sock.close()
@@ -160,11 +165,13 @@ class UdpRelay:
     @property
     def vehicle_address(self) -> tuple[str, int]:
         """Where the relay's vehicle-side socket is bound."""
-        return self.vehicle.sock.getsockname()[:2]
+        bound: tuple[str, int] = self.vehicle.sock.getsockname()[:2]  # an AF_INET socket
+        return bound
 
     @property
     def ground_address(self) -> tuple[str, int]:
-        return self.ground.sock.getsockname()[:2]
+        bound: tuple[str, int] = self.ground.sock.getsockname()[:2]
+        return bound
 
     def now(self) -> float:
         """Seconds since the relay started (the core's time)."""

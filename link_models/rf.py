@@ -29,7 +29,7 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, ParamSpec, cast
 
 import numpy as np
 
@@ -44,10 +44,13 @@ BOLTZMANN_J_K = 1.380649e-23
 T0_K = 290.0  # the IEEE reference temperature for noise figures
 
 Polarization = Literal["vertical", "horizontal"]
+_P = ParamSpec("_P")
 
 
-def vectorized(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Let a scalar function take numpy arrays (or lists) too, elementwise."""
+def vectorized(fn: Callable[_P, float]) -> Callable[_P, float]:
+    """Let a scalar function take numpy arrays (or lists) too, elementwise. Typed as the
+    scalar function it wraps: the array form is for interactive use and the tests, and the
+    package's own callers pass numbers."""
     vec = np.vectorize(fn, otypes=[float])
 
     @functools.wraps(fn)
@@ -56,7 +59,7 @@ def vectorized(fn: Callable[..., Any]) -> Callable[..., Any]:
             return vec(*args, **kwargs)
         return fn(*args, **kwargs)
 
-    return wrapper
+    return cast("Callable[_P, float]", wrapper)  # for numbers, it is fn
 
 
 def _require(cond: bool, message: str) -> None:

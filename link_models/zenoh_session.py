@@ -26,6 +26,7 @@ for endpoints off loopback. Every session also caps a zenoh message at
 from __future__ import annotations
 
 import abc
+import builtins  # FaultRequester.list shadows list in its class body
 import ipaddress
 import json
 import time
@@ -372,7 +373,10 @@ def _decode_reply(reply: zenoh.Reply) -> tuple[bool, dict[str, Any]]:
     """A reply as (ok, body); a reply that is not a bounded JSON object (whoever answered:
     on an open plane anyone may) is an error body saying so."""
     ok = reply.ok
-    payload = (ok.payload if ok is not None else reply.err.payload).to_bytes()
+    answer = ok if ok is not None else reply.err
+    if answer is None:
+        raise RuntimeError("a zenoh reply with neither a sample nor an error")
+    payload = answer.payload.to_bytes()
     try:
         body = loads_bounded(payload, max_bytes=MAX_REPLY_BYTES, max_depth=MAX_REPLY_DEPTH,
                              what="the reply")
@@ -408,7 +412,7 @@ class FaultRequester(abc.ABC):
         return self.request(band, {"op": "list"})
 
     def clear(self, band: str, kind: str | None = None, direction: str | None = None,
-              ids: list[int] | None = None) -> dict[str, Any]:
+              ids: builtins.list[int] | None = None) -> dict[str, Any]:
         """Remove faults: all, or of a kind / direction, or these ids."""
         body: dict[str, Any] = {"op": "clear"}
         if kind is not None:

@@ -191,7 +191,7 @@ def _fly(task: TrialTask) -> TrialRecord:
 async def _sample_margins(ls: Any, margins: dict[str, float | None]) -> None:
     """Once a second of simulated time: each band's margin from its channel's published
     link state (the worse direction), while its antenna is out of the water."""
-    from link_models.channel import DIRECTIONS
+    from link_models.budget import DIRECTIONS
     while True:
         for band in _BANDS:
             channel = ls.sitl.channels.get(band)
