@@ -157,8 +157,8 @@ def _read(path: Path) -> list[tuple[float, Any]]:
 
 
 def _is_vehicle_heartbeat(msg: Any) -> bool:
-    return (msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1
-            and msg.get_srcSystem() != GCS_SYSID and msg.type != m.MAV_TYPE_GCS)
+    return bool(msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1
+                and msg.get_srcSystem() != GCS_SYSID and msg.type != m.MAV_TYPE_GCS)
 
 
 def _spans(samples: Sequence[tuple[float, int]], names: Mapping[int, str], end_s: float,

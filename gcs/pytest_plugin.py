@@ -162,7 +162,7 @@ def link_faults(sitl: SitlProcess) -> Iterator[LinkFaults]:
     try:
         yield LinkFaults(FaultClient(session, sitl.sysid))
     finally:
-        session.close()
+        session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves it bare
 
 
 class LockstepRunner:

@@ -71,7 +71,7 @@ class TrialRecord:
 
     def deterministic_part(self) -> dict[str, Any]:
         """The record without what depends on the machine (``wall_s``, ``attempt``)."""
-        d = json_ready(self.as_dict())
+        d: dict[str, Any] = json_ready(self.as_dict())  # a dict stays a dict
         del d["wall_s"], d["attempt"]
         return d
 

@@ -93,7 +93,7 @@ def make_engine(engine: str | Engine = "local", *, workers: int | None = None,
         except ImportError as exc:
             raise CampaignUsageError(f"--engine ray needs Ray (pip install -e '.[cluster]'): "
                                      f"{exc}") from None
-        return RayEngine(address=address, workers=workers)  # type: ignore[no-any-return]
+        return RayEngine(address=address, workers=workers)
     raise CampaignUsageError(f"--engine {engine!r}: choose local or ray")
 
 

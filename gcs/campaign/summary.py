@@ -252,7 +252,8 @@ class CampaignSummary:
             del dist["values"]
         d["mission_trials"] = self.mission_trials
         d["rate_text"] = self.rate_text()
-        return json_ready(d)
+        ready: dict[str, Any] = json_ready(d)  # a dict stays a dict
+        return ready
 
 
 def _clip(s: str) -> str:
