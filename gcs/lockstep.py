@@ -40,7 +40,7 @@ import asyncio
 import functools
 import math
 from collections import deque
-from collections.abc import Awaitable, Callable, Iterable, Mapping
+from collections.abc import Awaitable, Callable, Iterable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, TypeVar
@@ -92,8 +92,9 @@ class _VehiclePort:
             got.append(self.others.popleft())
         return got
 
-    def send(self, data: bytes, peers: object = (), default: bool = True) -> None:
-        if default or self.default_peer in peers:  # type: ignore[operator]
+    def send(self, data: bytes, peers: Sequence[tuple[str, int]] = (),
+             default: bool = True) -> None:
+        if default or self.default_peer in peers:
             self.pipe.to_ground(data)  # one ground station at the far end
 
     def close(self) -> None:

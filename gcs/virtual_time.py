@@ -27,8 +27,8 @@ from __future__ import annotations
 import asyncio
 import math
 import selectors
-from collections.abc import Awaitable, Callable
-from typing import TypeVar
+from collections.abc import Callable, Coroutine
+from typing import Any, TypeVar
 
 T = TypeVar("T")
 
@@ -108,7 +108,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
             self._virtual_now += seconds
 
 
-def run_virtual(main: Callable[[], Awaitable[T]], start: float = 0.0) -> T:
+def run_virtual(main: Callable[[], Coroutine[Any, Any, T]], start: float = 0.0) -> T:
     """``asyncio.run(main())`` on a ``VirtualTimeLoop`` starting at ``start``."""
     with asyncio.Runner(loop_factory=lambda: VirtualTimeLoop(start)) as runner:
-        return runner.run(main())  # type: ignore[arg-type]
+        return runner.run(main())

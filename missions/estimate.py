@@ -657,7 +657,7 @@ class _Walker:
             return v.pos.north_m, v.pos.east_m
         return resolve(self.plan.home, position)
 
-    def item(self, pi: int, ij: int, medium: Domain, item: object, v: _Vehicle,
+    def item(self, pi: int, ij: int, medium: Domain, item: Item, v: _Vehicle,
              speeds: dict[str, float]) -> Leg:
         before, start, t0 = v.state, v.pos, v.time_s
         segs: list[Segment] = []
@@ -741,7 +741,7 @@ class _Walker:
         v.aqua_mah += aqua_mah
         m = self.model
         return Leg(
-            phase=pi, item=ij, kind=_kind(item),  # type: ignore[arg-type]
+            phase=pi, item=ij, kind=_kind(item),
             vehicle=v.spec.name, start_time_s=t0, duration_s=duration, segments=tuple(segs),
             aerial_mah=air * m.aerial_current_a / 3.6,
             aquatic_mah=aqua_mah,
