@@ -42,7 +42,7 @@ import sys
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from gcs.cli_output import JsonLines, StageBars
 from gcs.errors import GcsError
@@ -56,6 +56,13 @@ from protocols.console import (
     add_standard_options,
     configure_logging,
 )
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from gcs.sequencer import FlightSummary, SequencerEvent
+    from gcs.vehicle import Vehicle
+    from missions.model import Plan
 
 log = logging.getLogger("amphib-gcs")
 
@@ -214,7 +221,8 @@ def _instance(args: argparse.Namespace) -> int:
     return 0 if args.instance is None else args.instance
 
 
-async def _with_vehicle(args: argparse.Namespace, job: Callable[..., Awaitable[int]],
+async def _with_vehicle(args: argparse.Namespace,
+                        job: Callable[[GroundStation, Vehicle], Awaitable[int]],
                         tlog_dir: Path | None = None) -> int:
     hz = getattr(args, "heartbeat_hz", 1.0)
     async with GroundStation(_links(args), tlog_dir=tlog_dir, signing_key=_signing_key(args),
@@ -233,7 +241,7 @@ def _plan_path(arg: str | Path) -> Path:
     return path
 
 
-def _plan_problems(exc: Any) -> UsageError:
+def _plan_problems(exc: ValueError) -> UsageError:
     """A PlanError as the command line says it: one line per problem, each naming its file
     and line (``FILE:LINE: WHERE: what``), as ``check`` and ``python -m missions`` print them;
     never a cascade joined into one line."""
@@ -243,7 +251,7 @@ def _plan_problems(exc: Any) -> UsageError:
     return UsageError("\n".join(str(issue) for issue in issues))
 
 
-def _load_plan(arg: str | Path, args: argparse.Namespace | None = None) -> Any:
+def _load_plan(arg: str | Path, args: argparse.Namespace | None = None) -> Plan:
     """The plan ``arg`` names, loaded and checked: UsageError (exit 2) if it cannot be.
     ``args``: a command line's --aerial-mah, --aquatic-mah, --vehicle, if it has them."""
     import missions
@@ -279,8 +287,8 @@ def _fly(args: argparse.Namespace) -> int:
     stream = JsonLines() if args.json else None
     bars = StageBars()
 
-    async def job(gs: GroundStation, vehicle: Any) -> int:
-        def on_event(ev: Any) -> None:
+    async def job(gs: GroundStation, vehicle: Vehicle) -> int:
+        def on_event(ev: SequencerEvent) -> None:
             if stream is not None:
                 stream.event(ev)
             if publisher is not None:
@@ -316,7 +324,7 @@ def _progress_lines(args: argparse.Namespace, bars: StageBars) -> Callable[[str]
     return line
 
 
-def _report(args: argparse.Namespace, summary: Any, out: Path | None,
+def _report(args: argparse.Namespace, summary: FlightSummary, out: Path | None,
             stream: JsonLines | None) -> int:
     data = summary.as_dict()
     if out is not None:
@@ -423,7 +431,7 @@ class _StatePublisher:
     """Publishes the ground station's view on ``amphib/gcs/<sysid>/state`` (docs/design.md)
     through the SITL's zenoh endpoint; silent if zenoh is not reachable."""
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: zenoh.Session) -> None:
         self.session = session
 
     @classmethod
@@ -451,7 +459,7 @@ class _StatePublisher:
             return None
         return cls(session)
 
-    def publish(self, vehicle: Any, gs: GroundStation, event: Any) -> None:
+    def publish(self, vehicle: Vehicle, gs: GroundStation, event: SequencerEvent) -> None:
         payload = {"event": event.as_dict(), "vehicle": vehicle.state.summary(),
                    "links": {n: s.as_dict() for n, s in gs.link_states(vehicle.sysid).items()}}
         from link_models.zenoh_session import gcs_state_key
@@ -460,7 +468,7 @@ class _StatePublisher:
 
     def close(self) -> None:
         with contextlib.suppress(Exception):
-            self.session.close()
+            self.session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves it bare
 
 
 def _upload(args: argparse.Namespace) -> int:
@@ -497,7 +505,7 @@ def _upload(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         raise UsageError(f"amphib-gcs: {path}: {exc}") from None
 
-    async def job(gs: GroundStation, vehicle: Any) -> int:
+    async def job(gs: GroundStation, vehicle: Vehicle) -> int:
         bars = StageBars()
         try:
             await vehicle.upload_mission(items, progress=bars)
@@ -522,7 +530,7 @@ def _download(args: argparse.Namespace) -> int:
     if not path.parent.is_dir():
         raise UsageError(f"amphib-gcs: {path}: no such directory {path.parent}")
 
-    async def job(gs: GroundStation, vehicle: Any) -> int:
+    async def job(gs: GroundStation, vehicle: Vehicle) -> int:
         bars = StageBars()
         try:
             items = await vehicle.download_mission(progress=bars)
@@ -540,7 +548,7 @@ def _download(args: argparse.Namespace) -> int:
 
 
 def _params(args: argparse.Namespace) -> int:
-    async def job(gs: GroundStation, vehicle: Any) -> int:
+    async def job(gs: GroundStation, vehicle: Vehicle) -> int:
         bars = StageBars(unit="param")
         try:
             values = await vehicle.fetch_params(progress=bars)
@@ -562,7 +570,7 @@ def _params(args: argparse.Namespace) -> int:
 
 
 def _status(args: argparse.Namespace) -> int:
-    async def job(gs: GroundStation, vehicle: Any) -> int:
+    async def job(gs: GroundStation, vehicle: Vehicle) -> int:
         await gs.sleep(max(0.0, args.listen))
         links = gs.link_states(vehicle.sysid)
         if args.json:

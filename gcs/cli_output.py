@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import json
 import sys
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from protocols.console import Progress, progress
+
+if TYPE_CHECKING:
+    from gcs.sequencer import SequencerEvent
 
 __all__ = ["JsonLines", "StageBars"]
 
@@ -54,7 +57,7 @@ class JsonLines:
         self.stream.write(json.dumps({"type": kind, **data}) + "\n")
         self.stream.flush()
 
-    def event(self, event: Any) -> None:
+    def event(self, event: SequencerEvent) -> None:
         self.write("event", event.as_dict())
 
     def summary(self, data: dict[str, Any]) -> None:

@@ -43,7 +43,7 @@ from gcs.clock import StationClock
 from gcs.errors import GcsError, NoLinkError
 from gcs.link import LinkMonitor, LinkState, best_link
 from gcs.state import REBOOT_BACK_MS
-from gcs.tlog import wall_stamp_us
+from gcs.tlog import TlogWriter, wall_stamp_us
 from gcs.transport import Transport, make_transport
 from gcs.vehicle import Vehicle
 from protocols.base import encode, mavlink
@@ -88,7 +88,7 @@ class _Link:
     parser: mavlink.MAVLink
     encoder: mavlink.MAVLink
     monitor: LinkMonitor
-    tlog: Any = None  # gcs.tlog.TlogWriter
+    tlog: TlogWriter | None = None
     sent: int = 0
     stream: StreamDecoder | None = None  # a byte stream's decoder (TCP); None: datagrams
     rejected: int = 0  # frames dropped: broken, or refused by signing

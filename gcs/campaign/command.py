@@ -15,11 +15,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from gcs.campaign.errors import CampaignError, CampaignUsageError
 from gcs.campaign.record import TrialRecord
 from protocols.console import EXIT_FAILED, EXIT_OK, EXIT_USAGE, progress
+
+_P = TypeVar("_P", bound=argparse.ArgumentParser)
 
 __all__ = ["VARY_HELP", "add_campaign_parser", "campaign_main"]
 
@@ -37,8 +39,8 @@ Example: --vary current_speed_m_s=0:0.4 --vary current_dir_deg=0:360 --vary flui
          --vary aerial_pack=0.9:1.0 --vary mass=0.97:1.03 --vary faults_per_min=0:1"""
 
 
-def add_campaign_parser(sub: Any) -> argparse.ArgumentParser:
-    c: argparse.ArgumentParser = sub.add_parser(
+def add_campaign_parser(sub: argparse._SubParsersAction[_P]) -> _P:
+    c = sub.add_parser(
         "campaign", help="fly a plan many times under drawn conditions; a summary and report",
         description="Fly PLAN --trials times in lockstep, each trial's conditions drawn from "
         "the seed and its index; records to DIR/records.jsonl as each ends, a summary table "

@@ -24,7 +24,7 @@ from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection, wait
-from typing import Any
+from multiprocessing.process import BaseProcess
 
 from gcs.campaign.engine import RecordCallback
 from gcs.campaign.errors import CampaignUsageError
@@ -80,7 +80,7 @@ def _environment(values: dict[str, str]) -> Iterator[None]:
 
 @dataclass
 class _Worker:
-    process: Any  # multiprocessing.process.BaseProcess
+    process: BaseProcess
     conn: Connection
     task: TrialTask | None = None
 

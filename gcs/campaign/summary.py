@@ -31,9 +31,13 @@ import textwrap
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.campaign.record import TrialRecord, json_ready
+
+if TYPE_CHECKING:
+    from missions.model import Plan
+    from missions.predict import Prediction
 
 __all__ = [
     "CampaignSummary",
@@ -98,7 +102,7 @@ class Nominal:
     dark_s: Mapping[str, float]
 
 
-def nominal_from_plan(plan: Any, prediction: Any = None) -> Nominal:
+def nominal_from_plan(plan: Plan, prediction: Prediction | None = None) -> Nominal:
     """``Nominal`` of a ``missions.Plan`` (``prediction``: its ``missions.predict.predict``,
     if already made). The packs' capacities are the plan's vehicle's (lockstep fits those)."""
     from missions.predict import predict

@@ -33,10 +33,15 @@ import os
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.campaign.conditions import Conditions, VarySpec, draw
 from gcs.campaign.record import TrialRecord
+
+if TYPE_CHECKING:  # (imported where used: a worker imports only what its trial needs)
+    from gcs.lockstep import Lockstep
+    from gcs.sequencer import FlightSummary
+    from missions.model import Plan
 
 __all__ = ["DIE_ON_TRIAL_ENV", "TrialTask", "infrastructure_record", "run_trial"]
 
@@ -64,7 +69,7 @@ class TrialTask:
 
 
 @functools.lru_cache(maxsize=4)
-def _plan(path: str) -> Any:
+def _plan(path: str) -> Plan:
     import missions
     return missions.load(path)
 
@@ -125,7 +130,7 @@ def _fitted_mah(declared: float, factor: float) -> int:
     return max(1, round(declared * factor))
 
 
-def _params(plan: Any, conditions: Conditions) -> dict[str, str]:
+def _params(plan: Plan, conditions: Conditions) -> dict[str, str]:
     from firmware_sim.vehicle.params import build_params
     vehicle = plan.vehicles[0] if plan.vehicles else None
     params: dict[str, str] = {}
@@ -160,7 +165,7 @@ def _fly(task: TrialTask) -> TrialRecord:
     vehicle = plan.vehicles[0] if plan.vehicles else None
     margins: dict[str, float | None] = {b: None for b in _BANDS}
 
-    async def main(ls: lockstep.Lockstep) -> Any:
+    async def main(ls: lockstep.Lockstep) -> FlightSummary:
         if vehicle is not None:  # the labels stay what the plan declares (module docstring)
             for _, _, _, label_param, declared in _PACKS:
                 result = ls.sitl.param_table.set(label_param, float(getattr(vehicle, declared)))
@@ -188,7 +193,7 @@ def _fly(task: TrialTask) -> TrialRecord:
     return _from_summary(base, plan, conditions, summary, margins)
 
 
-async def _sample_margins(ls: Any, margins: dict[str, float | None]) -> None:
+async def _sample_margins(ls: Lockstep, margins: dict[str, float | None]) -> None:
     """Once a second of simulated time: each band's margin from its channel's published
     link state (the worse direction), while its antenna is out of the water."""
     from link_models.budget import DIRECTIONS
@@ -207,14 +212,14 @@ async def _sample_margins(ls: Any, margins: dict[str, float | None]) -> None:
         await asyncio.sleep(_MARGIN_PERIOD_S)
 
 
-def _base_record(task: TrialTask, plan: Any, conditions: Conditions) -> TrialRecord:
+def _base_record(task: TrialTask, plan: Plan, conditions: Conditions) -> TrialRecord:
     return TrialRecord(plan=plan.metadata.name, campaign_seed=task.campaign_seed,
                        trial=task.trial, conditions=conditions.as_dict(),
                        faults=[dict(f) for f in conditions.faults], outcome="failure")
 
 
-def _from_summary(base: TrialRecord, plan: Any, conditions: Conditions, summary: Any,
-                  margins: dict[str, float | None]) -> TrialRecord:
+def _from_summary(base: TrialRecord, plan: Plan, conditions: Conditions,
+                  summary: FlightSummary, margins: dict[str, float | None]) -> TrialRecord:
     phase_sim: list[float | None] = [None] * len(plan.phases)
     dark_periods = {b: 0 for b in _BANDS}
     dark_s = {b: 0.0 for b in _BANDS}
