@@ -79,6 +79,7 @@ __all__ = ["WORLD_PRESETS", "dumps_toml", "loads_toml", "parse_document"]
 
 WORLD_PRESETS = ("river", "open_water", "dry_land")
 
+
 class _MissingType(enum.Enum):
     """A value present but unusable (its problem already recorded): unlike None, "absent"."""
 
