@@ -94,8 +94,8 @@ def _both(k: kernels.Kernel[..., Any], *args: Any) -> tuple[Any, Any]:
 
 
 # Kernels that write into their array arguments (by name prefix).
-IN_PLACE = ("plant_", "imu_", "estimator_", "attitude_", "axis_", "surge_", "pid_", "air_inner",
-            "water_step")
+IN_PLACE = ("plant_", "run_", "imu_", "estimator_", "attitude_", "axis_", "surge_", "pid_",
+            "air_inner", "water_step")
 
 
 def _same(a: Any, b: Any) -> None:
@@ -264,6 +264,40 @@ def _examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
         "omega_gamma": (omega,), "gyroscopic_torque": (v, omega, P),
         "plant_step": (x, *evaluate(x, u, P, w), u, _clock(rng), P, w),
         **_control_examples(rng),
+        **_loop_examples(rng),
+    }
+
+
+def _loop_examples(rng: np.random.Generator) -> dict[str, tuple[Any, ...]]:
+    """Arguments for the fused run (``fastloop.loop``): a closed loop's arrays a second or two
+    into a flight, armed in GUIDED (the aerial loops drive) or not, after a tick."""
+    from firmware_sim.autopilot.closed_loop import DRIVES, ClosedLoop
+    from firmware_sim.autopilot.modes import Mode
+    from firmware_sim.fastloop import loop as fl
+
+    lp = ClosedLoop.start(seed=int(rng.integers(1000)))
+    lp.run(1.0 + 0.0025 * int(rng.integers(0, 8)))
+    if rng.integers(2):
+        lp.ap.set_mode(Mode.GUIDED, lp.now)
+        lp.ap.arm(lp.now, force=True)
+        lp.ap.takeoff(2.0, lp.now)
+        lp.run(0.5)
+    lp._tick()
+    R = fl.new_run_array()
+    R[fl.R_N_MAX] = int(rng.integers(1, 20))
+    R[fl.R_DUE] = lp.now + 0.0025 * int(rng.integers(1, 12))
+    R[fl.R_LAST_NOW] = lp.now - 0.0025
+    R[fl.R_DRIVE] = DRIVES[lp.ap.drive]
+    sched = lp.sensors.imu_schedule
+    R[fl.R_IMU_NEXT], R[fl.R_IMU_PERIOD] = sched.next_s, sched.period_s
+    sim, est, ap, imu = lp.sim, lp.estimator, lp.ap, lp.sensors.imu
+    imu.reserve(40)
+    return {
+        "imu_due": (R.copy(), lp.now + 0.0025 * float(rng.integers(-1, 3))),
+        "run_fast": (R, sim.state, sim.xdot, sim.diag, lp.u, sim.clock, imu.state, imu.consts,
+                     imu.noise, est.imu, est.state, est.consts, ap.air_ctrl.state,
+                     ap.air_ctrl.consts, ap.water_ctrl.state, ap.water_ctrl.consts,
+                     ap.water.sp.array, sim.params, sim.world_params),
     }
 
 

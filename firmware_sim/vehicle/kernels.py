@@ -70,6 +70,7 @@ FAST_LOOP_SOURCES = (
     "firmware_sim/fastloop/plant.py",
     "firmware_sim/fastloop/estimation.py",
     "firmware_sim/fastloop/control.py",
+    "firmware_sim/fastloop/loop.py",
 )
 SOURCES = BUILD_SOURCES + PHYSICS_SOURCES + FAST_LOOP_SOURCES
 
