@@ -121,7 +121,7 @@ def record() -> dict[str, np.ndarray]:
 
 
 def main() -> None:
-    np.savez_compressed(DATA, **record())
+    np.savez_compressed(DATA, allow_pickle=False, **record())
     print(f"wrote {DATA} ({DATA.stat().st_size // 1024} KB)")
 
 
