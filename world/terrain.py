@@ -30,8 +30,9 @@ def signed_distance_to_water(north: float, east: float, polygon: np.ndarray) -> 
     best = 1e300
     inside = False
     for i in range(n):
+        j = i + 1 if i + 1 < n else 0  # (i + 1) % n without the division
         ax, ay = polygon[i, 0], polygon[i, 1]
-        bx, by = polygon[(i + 1) % n, 0], polygon[(i + 1) % n, 1]
+        bx, by = polygon[j, 0], polygon[j, 1]
         ex, ey = bx - ax, by - ay
         length2 = ex * ex + ey * ey
         t = 0.0 if length2 == 0.0 else ((north - ax) * ex + (east - ay) * ey) / length2
@@ -61,31 +62,55 @@ def water_here(north: float, east: float, w) -> bool:
     return signed_distance_to_water(north, east, w.water_polygon) > 0.0
 
 
-@kernel(aot="a1, a1, f8, f8, f8, W -> a1")
-def obstacle_force(pos: np.ndarray, vel_world: np.ndarray, radius: float, stiffness: float,
-                   damping: float, w) -> np.ndarray:
-    """Penalty force (N, world) on a sphere of ``radius`` at ``pos`` from the bridge piers
-    (vertical cylinders from the bed to the deck) and the deck slab."""
-    force = np.zeros(3)
+@kernel
+def terrain_ceiling(w) -> float:
+    """A height (m) no computed ``terrain_elevation`` exceeds anywhere: the elevation is
+    land_elevation or -water_depth times a smoothstep in [0, 1] (to within a few ulps, hence
+    the margin), so a point below it in NED (z + ceiling <= 0) is certainly above the ground
+    and needs no polygon query. Infinite (no point is ever spared the query) for a world whose
+    elevation could be NaN or infinite, where skipping the query could change the result."""
+    land, depth, bank = w.land_elevation, w.water_depth, w.bank_width
+    if not (math.isfinite(land) and math.isfinite(depth) and math.isfinite(bank)
+            and bank > 0.0):
+        return math.inf
+    polygon = w.water_polygon
+    for i in range(polygon.shape[0]):
+        if not (math.isfinite(polygon[i, 0]) and math.isfinite(polygon[i, 1])):
+            return math.inf
+    top = max(0.0, max(land, -depth))
+    return top + 1e-6 * top + 1e-9
+
+
+@kernel
+def obstacle_force_tuple(p0: float, p1: float, p2: float, v0: float, v1: float, v2: float,
+                         radius: float, stiffness: float, damping: float, w
+                         ) -> tuple[float, float, float]:
+    """``obstacle_force`` on scalars, its result as a tuple (no arrays for the compiled
+    physics to allocate)."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
     if w.has_deck == 0.0:
-        return force
+        return f0, f1, f2
     deck = w.deck
-    for k in range(w.piers.shape[0]):
-        pn, pe, pr = w.piers[k, 0], w.piers[k, 1], w.piers[k, 2]
-        if pos[2] < deck[4]:
+    piers = w.piers
+    for k in range(piers.shape[0]):
+        pn, pe, pr = piers[k, 0], piers[k, 1], piers[k, 2]
+        if p2 < deck[4]:
             continue  # above the pier top
-        dn, de = pos[0] - pn, pos[1] - pe
+        dn, de = p0 - pn, p1 - pe
         dist = math.sqrt(dn * dn + de * de)
         depth = pr + radius - dist
         if depth > 0.0 and dist > 1e-9:
             nn, ne = dn / dist, de / dist
-            rate = -(vel_world[0] * nn + vel_world[1] * ne)
+            rate = -(v0 * nn + v1 * ne)
             push = max(0.0, stiffness * depth + damping * rate)
-            force[0] += push * nn
-            force[1] += push * ne
+            f0 += push * nn
+            f1 += push * ne
     # Deck: an axis-aligned slab; push out along the axis of least penetration.
-    lo = np.array([deck[0], deck[2] - deck[3], deck[5]])
-    hi = np.array([deck[1], deck[2] + deck[3], deck[4]])
+    pos = (p0, p1, p2)
+    lo = (deck[0], deck[2] - deck[3], deck[5])
+    hi = (deck[1], deck[2] + deck[3], deck[4])
     best_depth = 1e300
     best_axis = -1
     best_sign = 0.0
@@ -93,11 +118,30 @@ def obstacle_force(pos: np.ndarray, vel_world: np.ndarray, radius: float, stiffn
         d_lo = pos[axis] + radius - lo[axis]
         d_hi = hi[axis] - (pos[axis] - radius)
         if d_lo <= 0.0 or d_hi <= 0.0:
-            return force
+            return f0, f1, f2
         if d_lo < best_depth:
             best_depth, best_axis, best_sign = d_lo, axis, -1.0
         if d_hi < best_depth:
             best_depth, best_axis, best_sign = d_hi, axis, 1.0
-    rate = -best_sign * vel_world[best_axis]
-    force[best_axis] += best_sign * max(0.0, stiffness * best_depth + damping * rate)
+    # best_axis stays -1 only with NaNs: index -1 is the last axis, as in an array.
+    if best_axis == 0:
+        f0 += best_sign * max(0.0, stiffness * best_depth + damping * (-best_sign * v0))
+    elif best_axis == 1:
+        f1 += best_sign * max(0.0, stiffness * best_depth + damping * (-best_sign * v1))
+    else:
+        f2 += best_sign * max(0.0, stiffness * best_depth + damping * (-best_sign * v2))
+    return f0, f1, f2
+
+
+@kernel(aot="a1, a1, f8, f8, f8, W -> a1")
+def obstacle_force(pos: np.ndarray, vel_world: np.ndarray, radius: float, stiffness: float,
+                   damping: float, w) -> np.ndarray:
+    """Penalty force (N, world) on a sphere of ``radius`` at ``pos`` from the bridge piers
+    (vertical cylinders from the bed to the deck) and the deck slab."""
+    f0, f1, f2 = obstacle_force_tuple(pos[0], pos[1], pos[2], vel_world[0], vel_world[1],
+                                      vel_world[2], radius, stiffness, damping, w)
+    force = np.empty(3)
+    force[0] = f0
+    force[1] = f1
+    force[2] = f2
     return force

@@ -24,6 +24,13 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @kernel
+def cross_tuple(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
+                ) -> tuple[float, float, float]:
+    """``cross`` on scalars."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@kernel
 def inertia_diagonal(p) -> np.ndarray:
     """(Ixx, Iyy, Izz) of eqs. 9-11 (kg m²)."""
     return np.array([p.ixx, p.iyy, p.izz])

@@ -14,21 +14,33 @@ import numpy as np
 
 from firmware_sim.vehicle.kernels import kernel
 
+#: A rotation matrix as the compiled physics passes it between its kernels: its nine entries,
+#: row by row (a tuple lives in registers; a 3x3 array is an allocation per call).
+Rotmat = tuple[float, float, float, float, float, float, float, float, float]
+
+
+@kernel
+def rotmat_tuple(w: float, x: float, y: float, z: float) -> Rotmat:
+    """``quat_to_rotmat`` of (w, x, y, z), row by row."""
+    return (1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y))
+
 
 @kernel(aot="a1 -> a2")
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Rotation matrix body -> world of the unit quaternion q = (w, x, y, z)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
+    t = rotmat_tuple(q[0], q[1], q[2], q[3])
     r = np.empty((3, 3))
-    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    r[0, 1] = 2.0 * (x * y - w * z)
-    r[0, 2] = 2.0 * (x * z + w * y)
-    r[1, 0] = 2.0 * (x * y + w * z)
-    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    r[1, 2] = 2.0 * (y * z - w * x)
-    r[2, 0] = 2.0 * (x * z - w * y)
-    r[2, 1] = 2.0 * (y * z + w * x)
-    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    for i in range(3):
+        for j in range(3):
+            r[i, j] = t[3 * i + j]
     return r
 
 
@@ -148,6 +160,23 @@ def w_eta_inv_dot(phi: float, theta: float, phi_dot: float, theta_dot: float) ->
     d[2, 1] = phi_dot * cf / ct + theta_dot * sf * st * sec2
     d[2, 2] = -phi_dot * sf / ct + theta_dot * cf * st * sec2
     return d
+
+
+@kernel
+def rotate_tuple(r: Rotmat, v0: float, v1: float, v2: float) -> tuple[float, float, float]:
+    """``rotate`` with the matrix a ``Rotmat``, on scalars."""
+    return (r[0] * v0 + r[1] * v1 + r[2] * v2,
+            r[3] * v0 + r[4] * v1 + r[5] * v2,
+            r[6] * v0 + r[7] * v1 + r[8] * v2)
+
+
+@kernel
+def rotate_back_tuple(r: Rotmat, v0: float, v1: float, v2: float
+                      ) -> tuple[float, float, float]:
+    """``rotate_back`` with the matrix a ``Rotmat``, on scalars."""
+    return (r[0] * v0 + r[3] * v1 + r[6] * v2,
+            r[1] * v0 + r[4] * v1 + r[7] * v2,
+            r[2] * v0 + r[5] * v1 + r[8] * v2)
 
 
 @kernel(aot="a2, a1 -> a1")

@@ -55,18 +55,41 @@ def total_thrust(omega: np.ndarray, p) -> float:
     return float(np.sum(rotor_thrusts(omega, p)))
 
 
+#: Four rotors' values (one per rotor, in order), as the compiled physics passes them.
+Quad = tuple[float, float, float, float]
+
+
+@kernel
+def rotor_torques_tuple(omega: Quad, omega_dot: Quad, air: Quad, p
+                        ) -> tuple[float, float, float]:
+    """``rotor_torques`` on tuples (no arrays to allocate)."""
+    arm, s = p.arm_length_m, p.rotor_spin_13
+    # rotor_positions' x and y, rotor_spins
+    hub_x = (arm, 0.0, -arm, 0.0)
+    hub_y = (0.0, arm, 0.0, -arm)
+    spins = (s, -s, s, -s)
+    tau0 = 0.0
+    tau1 = 0.0
+    tau2 = 0.0
+    for i in range(4):
+        f = p.lift_constant * omega[i] * omega[i] * air[i]
+        tau0 -= hub_y[i] * f
+        tau1 += hub_x[i] * f
+        tau_m = p.drag_constant * omega[i] * omega[i] * air[i] + p.rotor_inertia * omega_dot[i]
+        tau2 -= spins[i] * tau_m
+    return tau0, tau1, tau2
+
+
 @kernel(aot="a1, a1, a1, P -> a1")
 def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) -> np.ndarray:
     """Eq. 16 with correct signs: body torque (τ_x, τ_y, τ_z) in FRD (N m)."""
-    r = rotor_positions(p)
-    s = rotor_spins(p)
-    f = rotor_thrusts(omega, p) * air
-    tau = np.zeros(3)
-    for i in range(4):
-        tau[0] -= r[i, 1] * f[i]
-        tau[1] += r[i, 0] * f[i]
-        tau_m = p.drag_constant * omega[i] * omega[i] * air[i] + p.rotor_inertia * omega_dot[i]
-        tau[2] -= s[i] * tau_m
+    t = rotor_torques_tuple((omega[0], omega[1], omega[2], omega[3]),
+                            (omega_dot[0], omega_dot[1], omega_dot[2], omega_dot[3]),
+                            (air[0], air[1], air[2], air[3]), p)
+    tau = np.empty(3)
+    tau[0] = t[0]
+    tau[1] = t[1]
+    tau[2] = t[2]
     return tau
 
 
