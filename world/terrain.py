@@ -6,10 +6,15 @@ All positions are NED metres; elevations are metres above the still-water surfac
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from world.kernels import kernel
+
+if TYPE_CHECKING:
+    from world.world import WorldParams
+
 
 
 @kernel(aot="f8 -> f8")
@@ -63,7 +68,7 @@ def water_here(north: float, east: float, w) -> bool:
 
 
 @kernel
-def terrain_ceiling(w) -> float:
+def terrain_ceiling(w: WorldParams) -> float:
     """A height (m) no computed ``terrain_elevation`` exceeds anywhere: the elevation is
     land_elevation or -water_depth times a smoothstep in [0, 1] (to within a few ulps, hence
     the margin), so a point below it in NED (z + ceiling <= 0) is certainly above the ground
@@ -83,7 +88,7 @@ def terrain_ceiling(w) -> float:
 
 @kernel
 def obstacle_force_tuple(p0: float, p1: float, p2: float, v0: float, v1: float, v2: float,
-                         radius: float, stiffness: float, damping: float, w
+                         radius: float, stiffness: float, damping: float, w: WorldParams
                          ) -> tuple[float, float, float]:
     """``obstacle_force`` on scalars, its result as a tuple (no arrays for the compiled
     physics to allocate)."""
@@ -135,7 +140,7 @@ def obstacle_force_tuple(p0: float, p1: float, p2: float, v0: float, v1: float, 
 
 @kernel(aot="a1, a1, f8, f8, f8, W -> a1")
 def obstacle_force(pos: np.ndarray, vel_world: np.ndarray, radius: float, stiffness: float,
-                   damping: float, w) -> np.ndarray:
+                   damping: float, w: WorldParams) -> np.ndarray:
     """Penalty force (N, world) on a sphere of ``radius`` at ``pos`` from the bridge piers
     (vertical cylinders from the bed to the deck) and the deck slab."""
     f0, f1, f2 = obstacle_force_tuple(pos[0], pos[1], pos[2], vel_world[0], vel_world[1],

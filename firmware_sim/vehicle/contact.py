@@ -8,6 +8,7 @@ the land or the river bed, so the vehicle stands on land and rests on the bed, n
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,11 @@ from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross_tuple
 from firmware_sim.vehicle.rotation import Rotmat, rotate_back_tuple, rotate_tuple
 from world.terrain import obstacle_force_tuple, terrain_ceiling, terrain_elevation
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 
 Triple = tuple[float, float, float]
 
@@ -33,7 +39,7 @@ def feet_body(p) -> np.ndarray:
 
 @kernel
 def contact_loads_tuple(pos: Triple, r: Rotmat, vel: Triple, nu: Triple, vel_world: Triple,
-                        ceiling: float, p, w
+                        ceiling: float, p: VehicleParams, w: WorldParams
                         ) -> tuple[float, float, float, float, float, float, float]:
     """``contact_loads`` on tuples (force, moment, normal load), with ``vel_world`` the
     velocity in the world frame and ``ceiling`` the world's ``terrain_ceiling``: a foot below
@@ -81,8 +87,8 @@ def contact_loads_tuple(pos: Triple, r: Rotmat, vel: Triple, nu: Triple, vel_wor
 
 
 @kernel
-def contact_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray, p, w
-                  ) -> tuple[np.ndarray, np.ndarray, float]:
+def contact_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray,
+                  p: VehicleParams, w: WorldParams) -> tuple[np.ndarray, np.ndarray, float]:
     """Body-frame force (N) and moment (N m) from the ground and the bridge, and the total
     normal load on the feet (N, world vertical)."""
     r = (rotmat[0, 0], rotmat[0, 1], rotmat[0, 2], rotmat[1, 0], rotmat[1, 1], rotmat[1, 2],

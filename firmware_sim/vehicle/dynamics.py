@@ -13,6 +13,7 @@ theirs as they leave it (smoothly, over a band), so the state never jumps across
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,6 +47,11 @@ from firmware_sim.vehicle.state import (
 )
 from world.terrain import terrain_ceiling, water_here
 
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
+
 # Indices of the diagnostics vector returned by ``evaluate``.
 D_IMMERSION = 0  # immersed hull volume fraction
 D_ROTOR_AIR = 1  # 1:5, each rotor's aerodynamic effectiveness
@@ -58,7 +64,7 @@ N_DIAG = 14
 
 
 @kernel
-def actuator_rates_into(x: np.ndarray, u: np.ndarray, p, dx: np.ndarray) -> None:
+def actuator_rates_into(x: np.ndarray, u: np.ndarray, p: VehicleParams, dx: np.ndarray) -> None:
     """``actuator_rates`` written into the ROTOR and THRUST parts of ``dx``."""
     for i in range(4):
         cmd = min(1.0, max(0.0, u[U_ROTOR + i])) * p.rotor_speed_max_rad_s
@@ -71,7 +77,7 @@ def actuator_rates_into(x: np.ndarray, u: np.ndarray, p, dx: np.ndarray) -> None
 
 
 @kernel
-def actuator_rates(x: np.ndarray, u: np.ndarray, p) -> tuple[np.ndarray, np.ndarray]:
+def actuator_rates(x: np.ndarray, u: np.ndarray, p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     """First-order rotor speed and thruster thrust rates, commands clamped to their limits."""
     dx = np.empty(N_STATE)
     actuator_rates_into(x, u, p, dx)
@@ -96,8 +102,8 @@ def point_depth_tuple(depth: float, r: Rotmat, b0: float, b1: float, b2: float) 
 
 
 @kernel
-def evaluate_into(x: np.ndarray, u: np.ndarray, p, w, dx: np.ndarray, diag: np.ndarray
-                  ) -> None:
+def evaluate_into(x: np.ndarray, u: np.ndarray, p: VehicleParams, w: WorldParams,
+                  dx: np.ndarray, diag: np.ndarray) -> None:
     """``evaluate`` written into ``dx`` (N_STATE) and ``diag`` (N_DIAG), neither of them x.
 
     The same arithmetic as the array expressions it replaced, operation for operation (the
@@ -241,7 +247,8 @@ def evaluate_into(x: np.ndarray, u: np.ndarray, p, w, dx: np.ndarray, diag: np.n
 
 
 @kernel(aot="a1, a1, P, W -> UniTuple(a1, 2)")
-def evaluate(x: np.ndarray, u: np.ndarray, p, w) -> tuple[np.ndarray, np.ndarray]:
+def evaluate(x: np.ndarray, u: np.ndarray, p: VehicleParams, w: WorldParams
+             ) -> tuple[np.ndarray, np.ndarray]:
     """State derivative ẋ and the diagnostics vector at (x, u)."""
     dx = np.empty(N_STATE)
     diag = np.empty(N_DIAG)

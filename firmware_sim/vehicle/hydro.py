@@ -14,6 +14,7 @@ immersed fraction f = s²(3 - 2s) and the centre of buoyancy are exact for any a
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,11 @@ from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross_tuple
 from firmware_sim.vehicle.rotation import Rotmat, rotate_back_tuple
 from world.terrain import smoothstep
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 
 
 @kernel
@@ -30,7 +36,7 @@ def hull_centre_body(p) -> np.ndarray:
 
 
 @kernel
-def hull_cut(depth: float, down0: float, down1: float, down2: float, p
+def hull_cut(depth: float, down0: float, down1: float, down2: float, p: VehicleParams
              ) -> tuple[float, float, float, float, float]:
     """Where the surface cuts the hull of a vehicle at ``depth`` (of the centre of mass, m)
     whose body frame sees world down as ``down``, were there water: (immersed cap height in
@@ -46,8 +52,8 @@ def hull_cut(depth: float, down0: float, down1: float, down2: float, p
 
 
 @kernel
-def hull_buoyancy(height: float, half_height: float, m0: float, m1: float, m2: float, p
-                  ) -> tuple[float, float, float, float]:
+def hull_buoyancy(height: float, half_height: float, m0: float, m1: float, m2: float,
+                  p: VehicleParams) -> tuple[float, float, float, float]:
     """The immersed fraction and the centre of buoyancy (body frame, m) of ``hull_cut``'s cut,
     in water."""
     centre_z = -p.buoyancy_centre_height_m
@@ -63,7 +69,7 @@ def hull_buoyancy(height: float, half_height: float, m0: float, m1: float, m2: f
 
 
 @kernel(aot="a1, a2, b1, P -> Tuple((f8, a1))")
-def hull_immersion(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p
+def hull_immersion(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p: VehicleParams
                    ) -> tuple[float, np.ndarray]:
     """Immersed volume fraction f in [0, 1] and the centre of buoyancy (body frame, m);
     ``wet_surface`` says whether there is water at the vehicle's horizontal position."""
@@ -110,7 +116,7 @@ Triple = tuple[float, float, float]
 
 
 @kernel
-def thruster_layout_tuple(p) -> tuple[tuple[Triple, Triple, Triple],
+def thruster_layout_tuple(p: VehicleParams) -> tuple[tuple[Triple, Triple, Triple],
                                       tuple[Triple, Triple, Triple]]:
     """``thruster_layout`` as tuples of rows."""
     rx, ry, rz = p.rear_thruster_x_m, p.rear_thruster_y_m, p.rear_thruster_z_m
@@ -122,7 +128,7 @@ def thruster_layout_tuple(p) -> tuple[tuple[Triple, Triple, Triple],
 
 
 @kernel
-def thruster_layout(p) -> tuple[np.ndarray, np.ndarray]:
+def thruster_layout(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     """(3, 3) thruster positions and unit force directions in the body frame: heave (+z),
     rear left and rear right (+x)."""
     layout, directions = thruster_layout_tuple(p)
@@ -148,7 +154,7 @@ def thruster_wetness(pos: np.ndarray, rotmat: np.ndarray, wet_surface: bool, p) 
 
 @kernel
 def hydro_loads_tuple(r: Rotmat, vel: Triple, nu: Triple, thrusts: Triple, wet: Triple,
-                      f: float, cob: Triple, p, w
+                      f: float, cob: Triple, p: VehicleParams, w: WorldParams
                       ) -> tuple[float, float, float, float, float, float]:
     """``hydro_loads``' force and moment, given the thrusters' wetness, the immersed fraction
     and the centre of buoyancy, on tuples (no arrays to allocate)."""
@@ -206,7 +212,7 @@ def hydro_loads_tuple(r: Rotmat, vel: Triple, nu: Triple, thrusts: Triple, wet: 
 
 @kernel
 def hydro_loads(pos: np.ndarray, rotmat: np.ndarray, vel: np.ndarray, nu: np.ndarray,
-                thrusts: np.ndarray, wet_surface: bool, p, w
+                thrusts: np.ndarray, wet_surface: bool, p: VehicleParams, w: WorldParams
                 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """Body-frame force (N), moment (N m) from water, and the immersed fraction.
 

@@ -6,12 +6,18 @@ The quaternion is renormalised after every step; everything else is plain classi
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firmware_sim.vehicle.dynamics import N_DIAG, evaluate_into
 from firmware_sim.vehicle.kernels import kernel, prange
 from firmware_sim.vehicle.state import N_STATE, QUAT
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+    from world.world import WorldParams
+
 
 DEFAULT_RATE_HZ = 400.0
 
@@ -23,8 +29,8 @@ def rk4_work() -> np.ndarray:
 
 
 @kernel
-def rk4_into(x: np.ndarray, u: np.ndarray, dt: float, p, w, out: np.ndarray,
-             work: np.ndarray) -> None:
+def rk4_into(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, w: WorldParams,
+             out: np.ndarray, work: np.ndarray) -> None:
     """``rk4_step`` written into ``out`` (not x), with ``work`` from ``rk4_work``: the same
     arithmetic as the array expressions it replaced, element by element."""
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
@@ -52,7 +58,8 @@ def rk4_into(x: np.ndarray, u: np.ndarray, dt: float, p, w, out: np.ndarray,
 
 
 @kernel(aot="a1, a1, f8, P, W -> a1")
-def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
+def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, w: WorldParams
+             ) -> np.ndarray:
     """One RK4 step of length dt (s) with input u held constant."""
     out = np.empty(N_STATE)
     rk4_into(x, u, dt, p, w, out, rk4_work())
@@ -60,7 +67,7 @@ def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p, w) -> np.ndarray:
 
 
 @kernel(aot="a1, a1, f8, P, W -> UniTuple(a1, 3)")
-def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p, w
+def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p: VehicleParams, w: WorldParams
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``rk4_step`` then ``evaluate`` at the new state: (x', ẋ(x', u), diagnostics), in one
     call from Python (what ``VehicleSim.step`` needs each step)."""
@@ -73,7 +80,8 @@ def step_evaluate(x: np.ndarray, u: np.ndarray, dt: float, p, w
 
 
 @kernel(aot="a1, a2, f8, P, W -> a2")
-def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p, w) -> np.ndarray:
+def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p: VehicleParams, w: WorldParams
+             ) -> np.ndarray:
     """Integrate from x0 with inputs[k] held over step k; returns (n + 1, N_STATE) states."""
     n = inputs.shape[0]
     out = np.empty((n + 1, N_STATE))
@@ -85,7 +93,8 @@ def simulate(x0: np.ndarray, inputs: np.ndarray, dt: float, p, w) -> np.ndarray:
 
 
 @kernel(aot="a1, a1, i8, f8, P, W -> a1")
-def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p, w) -> np.ndarray:
+def simulate_constant(x0: np.ndarray, u: np.ndarray, n: int, dt: float, p: VehicleParams,
+                      w: WorldParams) -> np.ndarray:
     """Integrate n steps with a constant input; returns only the final state."""
     x = x0.copy()
     nxt = np.empty(N_STATE)

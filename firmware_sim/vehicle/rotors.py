@@ -17,9 +17,15 @@ forward, 2 right, 3 aft, 4 left) and spins with sense s_i about body z: s = (s13
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from firmware_sim.vehicle.kernels import kernel
+
+if TYPE_CHECKING:
+    from firmware_sim.vehicle.params import VehicleParams
+
 
 
 @kernel
@@ -60,7 +66,7 @@ Quad = tuple[float, float, float, float]
 
 
 @kernel
-def rotor_torques_tuple(omega: Quad, omega_dot: Quad, air: Quad, p
+def rotor_torques_tuple(omega: Quad, omega_dot: Quad, air: Quad, p: VehicleParams
                         ) -> tuple[float, float, float]:
     """``rotor_torques`` on tuples (no arrays to allocate)."""
     arm, s = p.arm_length_m, p.rotor_spin_13
@@ -81,7 +87,8 @@ def rotor_torques_tuple(omega: Quad, omega_dot: Quad, air: Quad, p
 
 
 @kernel(aot="a1, a1, a1, P -> a1")
-def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p) -> np.ndarray:
+def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p: VehicleParams
+                  ) -> np.ndarray:
     """Eq. 16 with correct signs: body torque (τ_x, τ_y, τ_z) in FRD (N m)."""
     t = rotor_torques_tuple((omega[0], omega[1], omega[2], omega[3]),
                             (omega_dot[0], omega_dot[1], omega_dot[2], omega_dot[3]),
