@@ -1,17 +1,21 @@
 """Seeded random states and inputs in air, at the surface, under water, on the ground and
-against the bridge, in the three worlds, and the physics' outputs at them, pinned to the bit.
+against the bridge, in the three worlds and the river with wind and a current, and the
+physics' outputs at them, pinned to the bit.
 
 ``python -m tests.physics_bits`` writes ``tests/data/physics_bits.npz``: for every case the
 SHA-256 (its first DIGEST_BYTES) of ``evaluate``'s and ``step_evaluate``'s output bytes, and
-the full outputs of the first FULL cases of each regime (so a failure shows by how much). It was
-written from the physics as it was before the compiled step was made faster (issue 16), so
-``tests/test_physics_bits.py`` checks that every later version computes the same bits.
+the full outputs of the first FULL cases of each regime (so a failure shows by how much). It
+was written by the physics as it was before the compiled step was made faster (issue 16: run
+from the commit before it), so ``tests/test_physics_bits.py`` checks that every later
+version computes the same bits.
 """
 
 from __future__ import annotations
 
 import hashlib
+import zlib
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +36,13 @@ DIGEST_BYTES = 16  # of each SHA-256: 128 bits are plenty to tell two outputs ap
 # step_evaluate.
 WIDTH = N_STATE + N_DIAG + N_STATE + N_STATE + N_DIAG
 
+def windy_river() -> World:
+    """The river with wind and a current (the other worlds have neither)."""
+    return replace(World(), current_ned_m_s=(0.4, 1.2, -0.05), wind_ned_m_s=(-3.0, 5.5, 0.7))
+
+
 WORLDS: dict[str, Callable[[], World]] = {
-    "river": World, "open_water": open_water, "dry_land": dry_land}
+    "river": World, "open_water": open_water, "dry_land": dry_land, "windy_river": windy_river}
 
 # regime -> (world, north range, east range, down range) of the centre of mass (m). The river
 # runs 3 m to 43 m north; its piers stand at (16, 20) and (30, 20), radius 0.6 m, under a deck
@@ -53,14 +62,17 @@ REGIMES: dict[str, tuple[str, tuple[float, float], tuple[float, float], tuple[fl
     "open_under": ("open_water", (-100.0, 100.0), (-100.0, 100.0), (0.3, 20.0)),
     "dry_air": ("dry_land", (-100.0, 100.0), (-100.0, 100.0), (-30.0, -1.0)),
     "dry_ground": ("dry_land", (-100.0, 100.0), (-100.0, 100.0), (-0.12, 0.05)),
+    "windy_air": ("windy_river", (-20.0, 60.0), (-30.0, 30.0), (-30.0, -1.0)),
+    "windy_surface": ("windy_river", (6.0, 40.0), (-30.0, 15.0), (-0.12, 0.15)),
+    "windy_under": ("windy_river", (6.0, 40.0), (-30.0, 15.0), (0.3, 3.8)),
+    "windy_ground": ("windy_river", (-30.0, 0.0), (-30.0, 30.0), (-0.12, 0.05)),
 }
 
 
 def _cases(regime: str) -> tuple[np.ndarray, np.ndarray]:
     """The regime's (CASES, N_STATE) states and (CASES, N_INPUT) inputs, from its seed."""
     _, north, east, down = REGIMES[regime]
-    index = sorted(REGIMES).index(regime)
-    rng = np.random.default_rng([SEED, index])
+    rng = np.random.default_rng([SEED, zlib.crc32(regime.encode())])
     n = CASES
     x = np.empty((n, N_STATE))
     x[:, 0] = rng.uniform(*north, n)

@@ -1,8 +1,9 @@
 """The physics computes what it computed before the compiled step was made faster (issue 16),
 to the bit: ``evaluate`` and ``step_evaluate`` on thousands of seeded random states and inputs
 in air, at the surface, under water, on the ground and against the bridge, in the three
-worlds, against ``tests/data/physics_bits.npz`` (written by ``python -m tests.physics_bits``).
-Both the kernels as the process runs them (the AOT build when fresh) and numba's JIT."""
+worlds and a windy one, against ``tests/data/physics_bits.npz`` (written by
+``python -m tests.physics_bits``). Both the kernels as the process runs them (the AOT build
+when fresh) and numba's JIT."""
 
 from __future__ import annotations
 
