@@ -26,15 +26,22 @@ Triple = tuple[float, float, float]
 
 
 @kernel
-def feet_body(p) -> np.ndarray:
-    """(4, 3) foot positions in the body frame (m)."""
+def feet_tuple(p: VehicleParams) -> tuple[Triple, Triple, Triple, Triple]:
+    """``feet_body`` as a tuple of rows."""
     s, h = p.gear_half_span_m, p.gear_height_m
-    feet = np.empty((4, 3))
-    for i, (sx, sy) in enumerate(((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))):
-        feet[i, 0] = sx * s
-        feet[i, 1] = sy * s
-        feet[i, 2] = h
-    return feet
+    return (1.0 * s, 1.0 * s, h), (1.0 * s, -1.0 * s, h), (-1.0 * s, -1.0 * s, h), \
+        (-1.0 * s, 1.0 * s, h)
+
+
+@kernel
+def feet_body(p: VehicleParams) -> np.ndarray:
+    """(4, 3) foot positions in the body frame (m)."""
+    feet = feet_tuple(p)
+    out = np.empty((4, 3))
+    for i in range(4):
+        for j in range(3):
+            out[i, j] = feet[i][j]
+    return out
 
 
 @kernel
@@ -44,13 +51,12 @@ def contact_loads_tuple(pos: Triple, r: Rotmat, vel: Triple, nu: Triple, vel_wor
     """``contact_loads`` on tuples (force, moment, normal load), with ``vel_world`` the
     velocity in the world frame and ``ceiling`` the world's ``terrain_ceiling``: a foot below
     it in NED cannot touch, so its terrain query is skipped."""
-    s, h = p.gear_half_span_m, p.gear_height_m
-    signs = ((1.0, 1.0), (1.0, -1.0), (-1.0, -1.0), (-1.0, 1.0))  # feet_body
+    feet = feet_tuple(p)
     f0 = f1 = f2 = 0.0
     m0 = m1 = m2 = 0.0
     normal_total = 0.0
     for i in range(4):
-        r0, r1, r2 = signs[i][0] * s, signs[i][1] * s, h
+        r0, r1, r2 = feet[i]
         offset = rotate_tuple(r, r0, r1, r2)
         foot0, foot1, foot2 = pos[0] + offset[0], pos[1] + offset[1], pos[2] + offset[2]
         # foot2 + ceiling rounds no lower than the penetration below (rounding is monotonic),

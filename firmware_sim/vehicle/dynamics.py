@@ -31,7 +31,7 @@ from firmware_sim.vehicle.hydro import (
 from firmware_sim.vehicle.kernels import kernel
 from firmware_sim.vehicle.rigid_body import cross_tuple
 from firmware_sim.vehicle.rotation import Rotmat, rotate_back_tuple, rotate_tuple, rotmat_tuple
-from firmware_sim.vehicle.rotors import rotor_positions, rotor_torques_tuple
+from firmware_sim.vehicle.rotors import rotor_hubs, rotor_positions, rotor_torques_tuple
 from firmware_sim.vehicle.state import (
     N_STATE,
     POS,
@@ -128,13 +128,12 @@ def evaluate_into(x: np.ndarray, u: np.ndarray, p: VehicleParams, w: WorldParams
     # Whether there is water under the vehicle matters only to a part near the surface: where
     # every rotor hub, thruster and the hull are dry whatever the answer, the polygon is not
     # asked (the answer changes nothing: both ways give the same zeros).
-    arm, hub_z = p.arm_length_m, -p.rotor_height_m
+    hubs = rotor_hubs(p)
     band = p.rotor_wet_band_m
-    rotor_arg = (  # rotor_positions
-        wetness_argument(point_depth_tuple(pos2, r, arm, 0.0, hub_z), band),
-        wetness_argument(point_depth_tuple(pos2, r, 0.0, arm, hub_z), band),
-        wetness_argument(point_depth_tuple(pos2, r, -arm, 0.0, hub_z), band),
-        wetness_argument(point_depth_tuple(pos2, r, 0.0, -arm, hub_z), band))
+    rotor_arg = (wetness_argument(point_depth_tuple(pos2, r, *hubs[0]), band),
+                 wetness_argument(point_depth_tuple(pos2, r, *hubs[1]), band),
+                 wetness_argument(point_depth_tuple(pos2, r, *hubs[2]), band),
+                 wetness_argument(point_depth_tuple(pos2, r, *hubs[3]), band))
     layout, _ = thruster_layout_tuple(p)
     band = p.thruster_wet_band_m
     thruster_arg = (

@@ -27,26 +27,41 @@ if TYPE_CHECKING:
     from firmware_sim.vehicle.params import VehicleParams
 
 
+#: Four rotors' values (one per rotor, in order), as the compiled physics passes them.
+Quad = tuple[float, float, float, float]
+Triple = tuple[float, float, float]
+
 
 @kernel
-def rotor_positions(p) -> np.ndarray:
+def rotor_hubs(p: VehicleParams) -> tuple[Triple, Triple, Triple, Triple]:
+    """``rotor_positions`` as a tuple of rows."""
+    arm, z = p.arm_length_m, -p.rotor_height_m
+    return (arm, 0.0, z), (0.0, arm, z), (-arm, 0.0, z), (0.0, -arm, z)
+
+
+@kernel
+def rotor_spins_tuple(p: VehicleParams) -> Quad:
+    """``rotor_spins`` as a tuple."""
+    s = p.rotor_spin_13
+    return s, -s, s, -s
+
+
+@kernel
+def rotor_positions(p: VehicleParams) -> np.ndarray:
     """(4, 3) rotor hub positions in the body frame (m)."""
-    arm, h = p.arm_length_m, p.rotor_height_m
-    r = np.zeros((4, 3))
-    r[0, 0] = arm
-    r[1, 1] = arm
-    r[2, 0] = -arm
-    r[3, 1] = -arm
+    hubs = rotor_hubs(p)
+    r = np.empty((4, 3))
     for i in range(4):
-        r[i, 2] = -h
+        for j in range(3):
+            r[i, j] = hubs[i][j]
     return r
 
 
 @kernel
-def rotor_spins(p) -> np.ndarray:
+def rotor_spins(p: VehicleParams) -> np.ndarray:
     """Spin sense of each rotor about body z (+1 clockwise seen from above)."""
-    s = p.rotor_spin_13
-    return np.array([s, -s, s, -s])
+    s = rotor_spins_tuple(p)
+    return np.array([s[0], s[1], s[2], s[3]])
 
 
 @kernel(aot="a1, P -> a1")
@@ -61,26 +76,19 @@ def total_thrust(omega: np.ndarray, p) -> float:
     return float(np.sum(rotor_thrusts(omega, p)))
 
 
-#: Four rotors' values (one per rotor, in order), as the compiled physics passes them.
-Quad = tuple[float, float, float, float]
-
-
 @kernel
 def rotor_torques_tuple(omega: Quad, omega_dot: Quad, air: Quad, p: VehicleParams
                         ) -> tuple[float, float, float]:
     """``rotor_torques`` on tuples (no arrays to allocate)."""
-    arm, s = p.arm_length_m, p.rotor_spin_13
-    # rotor_positions' x and y, rotor_spins
-    hub_x = (arm, 0.0, -arm, 0.0)
-    hub_y = (0.0, arm, 0.0, -arm)
-    spins = (s, -s, s, -s)
+    hubs = rotor_hubs(p)
+    spins = rotor_spins_tuple(p)
     tau0 = 0.0
     tau1 = 0.0
     tau2 = 0.0
     for i in range(4):
         f = p.lift_constant * omega[i] * omega[i] * air[i]
-        tau0 -= hub_y[i] * f
-        tau1 += hub_x[i] * f
+        tau0 -= hubs[i][1] * f
+        tau1 += hubs[i][0] * f
         tau_m = p.drag_constant * omega[i] * omega[i] * air[i] + p.rotor_inertia * omega_dot[i]
         tau2 -= spins[i] * tau_m
     return tau0, tau1, tau2
