@@ -29,20 +29,27 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @kernel
+def cross_tuple(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
+                ) -> tuple[float, float, float]:
+    """``cross`` on scalars."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@kernel
 def inertia_diagonal(p: VehicleParams) -> np.ndarray:
     """(Ixx, Iyy, Izz) of eqs. 9-11 (kg m²)."""
     return np.array([p.ixx, p.iyy, p.izz])
 
 
 @kernel(aot="a1, a1, a1, P -> a1")
-def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray, p: VehicleParams
-                         ) -> np.ndarray:
+def angular_acceleration(nu: np.ndarray, tau: np.ndarray, omega: np.ndarray,
+                         p: VehicleParams) -> np.ndarray:
     """Eq. 21: ν̇ = I⁻¹(-ν × (I ν) - Γ + τ), body rates (rad/s²)."""
     inertia = inertia_diagonal(p)
-    rhs = tau - cross(nu, inertia * nu) - gyroscopic_torque(nu, omega, p)
     # Typed: numpy's overloads make arithmetic on a Kernel's results Any to mypy.
-    nu_dot: np.ndarray = rhs / inertia
-    return nu_dot
+    rhs: np.ndarray = tau - cross(nu, inertia * nu) - gyroscopic_torque(nu, omega, p)
+    out: np.ndarray = rhs / inertia
+    return out
 
 
 @kernel(aot="a2, f8, f8, f8 -> a1")

@@ -20,7 +20,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-import numpy.typing as npt
 
 from firmware_sim.vehicle.kernels import kernel
 
@@ -28,31 +27,48 @@ if TYPE_CHECKING:
     from firmware_sim.vehicle.params import VehicleParams
 
 
+#: Four rotors' values (one per rotor, in order), as the compiled physics passes them.
+Quad = tuple[float, float, float, float]
+Triple = tuple[float, float, float]
+
+
+@kernel
+def rotor_hubs(p: VehicleParams) -> tuple[Triple, Triple, Triple, Triple]:
+    """``rotor_positions`` as a tuple of rows."""
+    arm, z = p.arm_length_m, -p.rotor_height_m
+    return (arm, 0.0, z), (0.0, arm, z), (-arm, 0.0, z), (0.0, -arm, z)
+
+
+@kernel
+def rotor_spins_tuple(p: VehicleParams) -> Quad:
+    """``rotor_spins`` as a tuple."""
+    s = p.rotor_spin_13
+    return s, -s, s, -s
+
+
 @kernel
 def rotor_positions(p: VehicleParams) -> np.ndarray:
     """(4, 3) rotor hub positions in the body frame (m)."""
-    arm, h = p.arm_length_m, p.rotor_height_m
-    r = np.zeros((4, 3))
-    r[0, 0] = arm
-    r[1, 1] = arm
-    r[2, 0] = -arm
-    r[3, 1] = -arm
+    hubs = rotor_hubs(p)
+    r = np.empty((4, 3))
     for i in range(4):
-        r[i, 2] = -h
+        for j in range(3):
+            r[i, j] = hubs[i][j]
     return r
 
 
 @kernel
 def rotor_spins(p: VehicleParams) -> np.ndarray:
     """Spin sense of each rotor about body z (+1 clockwise seen from above)."""
-    s = p.rotor_spin_13
-    return np.array([s, -s, s, -s])
+    s = rotor_spins_tuple(p)
+    return np.array([s[0], s[1], s[2], s[3]])
 
 
 @kernel(aot="a1, P -> a1")
-def rotor_thrusts(omega: npt.NDArray[np.float64], p: VehicleParams) -> npt.NDArray[np.float64]:
+def rotor_thrusts(omega: np.ndarray, p: VehicleParams) -> np.ndarray:
     """Eq. 12: f_i = k ω_i² (N)."""
-    return p.lift_constant * omega * omega
+    f: np.ndarray = p.lift_constant * omega * omega
+    return f
 
 
 @kernel(aot="a1, P -> f8")
@@ -61,19 +77,35 @@ def total_thrust(omega: np.ndarray, p: VehicleParams) -> float:
     return float(np.sum(rotor_thrusts(omega, p)))
 
 
+@kernel
+def rotor_torques_tuple(omega: Quad, omega_dot: Quad, air: Quad, p: VehicleParams
+                        ) -> tuple[float, float, float]:
+    """``rotor_torques`` on tuples (no arrays to allocate)."""
+    hubs = rotor_hubs(p)
+    spins = rotor_spins_tuple(p)
+    tau0 = 0.0
+    tau1 = 0.0
+    tau2 = 0.0
+    for i in range(4):
+        f = p.lift_constant * omega[i] * omega[i] * air[i]
+        tau0 -= hubs[i][1] * f
+        tau1 += hubs[i][0] * f
+        tau_m = p.drag_constant * omega[i] * omega[i] * air[i] + p.rotor_inertia * omega_dot[i]
+        tau2 -= spins[i] * tau_m
+    return tau0, tau1, tau2
+
+
 @kernel(aot="a1, a1, a1, P -> a1")
 def rotor_torques(omega: np.ndarray, omega_dot: np.ndarray, air: np.ndarray, p: VehicleParams
                   ) -> np.ndarray:
     """Eq. 16 with correct signs: body torque (τ_x, τ_y, τ_z) in FRD (N m)."""
-    r = rotor_positions(p)
-    s = rotor_spins(p)
-    f = rotor_thrusts(omega, p) * air
-    tau = np.zeros(3)
-    for i in range(4):
-        tau[0] -= r[i, 1] * f[i]
-        tau[1] += r[i, 0] * f[i]
-        tau_m = p.drag_constant * omega[i] * omega[i] * air[i] + p.rotor_inertia * omega_dot[i]
-        tau[2] -= s[i] * tau_m
+    t = rotor_torques_tuple((omega[0], omega[1], omega[2], omega[3]),
+                            (omega_dot[0], omega_dot[1], omega_dot[2], omega_dot[3]),
+                            (air[0], air[1], air[2], air[3]), p)
+    tau = np.empty(3)
+    tau[0] = t[0]
+    tau[1] = t[1]
+    tau[2] = t[2]
     return tau
 
 
