@@ -3,12 +3,14 @@ vehicle the plan describes, in one process on one simulated clock (``gcs.lockste
 
 - ``lockstep_bridge_inspection``: simulated seconds per wall second over the whole flight
   (from the start of the lockstep run to the summary; the plan loaded before), the median of
-  three runs in a fresh process (target 25x, goal 100x).
-- where the time goes: one more run with a timer around each part of a step (the physics
-  with its batteries, the sensors, the estimator, the autopilot, the vehicle's endpoint
-  service at 100 Hz, the ground station's handling of what it receives); the rest is the
-  ground station's timers, the sequencer and the event loop. The timers add a little.
-- ``estimator_update_us``: the median cost of one ``Estimator.update`` in that flight.
+  three runs in a fresh process (target 60x, goal 100x).
+- where the time goes: one more run with a timer around each part (the fused fast loop's
+  compiled runs, and at its ticks the slow sensors, the estimator, the autopilot, the
+  batteries, the vehicle's endpoint service at 100 Hz, the ground station's handling of what
+  it receives); the rest is the ground station's timers, the sequencer and the event loop.
+  The timers add a little.
+- ``estimator_update_us``: the median cost of the estimator's work at a tick in that flight
+  (the IMU sample, prediction and finish through their kernels, the slow sensors' updates).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ for _ in range(3):
 
 # Where the time goes: a timer around each part.
 from firmware_sim.autopilot.autopilot import Autopilot
-from firmware_sim.estimation.estimator import Estimator
+from firmware_sim.autopilot.closed_loop import ClosedLoop
 from firmware_sim.sensors.suite import SensorSuite
 from firmware_sim.sitl.vehicle import Sitl
 from firmware_sim.vehicle.sim import VehicleSim
@@ -56,10 +58,11 @@ def timed(cls, name, part, keep=None):
                 keep.append(dt)
     setattr(cls, name, wrapper)
 
-timed(VehicleSim, "step", "physics and batteries")
-timed(SensorSuite, "sample", "sensors")
-timed(Estimator, "update", "estimator", est_costs)
-timed(Autopilot, "update", "autopilot")
+timed(ClosedLoop, "_run", "fused fast loop (compiled: IMU, estimator, inner loops, physics)")
+timed(SensorSuite, "sample_slow", "slow sensors (Python, when due)")
+timed(ClosedLoop, "_estimate", "estimator at ticks (Python and its kernels)", est_costs)
+timed(Autopilot, "tick", "autopilot: 50 Hz outer layer and bookkeeping")
+timed(VehicleSim, "discharge", "batteries (50 Hz)")
 timed(Sitl, "service_links", "vehicle endpoints (100 Hz)")
 timed(GroundStation, "_on_data", "ground station receiving")
 t0 = time.perf_counter()
@@ -80,7 +83,7 @@ def run() -> dict[str, dict]:
     r = json.loads(out.stdout.strip().splitlines()[-1])
     return {
         "lockstep_bridge_inspection": {
-            "value": round(r["speedup"], 1), "unit": "x real time", "target": 25.0,
+            "value": round(r["speedup"], 1), "unit": "x real time", "target": 60.0,
             "goal": 100.0, "peer": None, "runs": r["runs"], "simulated_s": r["sim_s"],
             "where_the_time_goes_pct": r["share_pct"]},
         "estimator_update_us": {"value": round(r["estimator_us"], 1), "unit": "us",

@@ -2,10 +2,10 @@
 at their default rates, sending UDP to sinks on loopback.
 
 - flat out: simulated seconds per wall second over 60 s of simulated time after a warm-up,
-  measured in a fresh process (target 25x);
+  measured in a fresh process (target 80x);
 - at real time: a SITL subprocess (``amphib-sitl`` as ``python -m firmware_sim``, what a user
   runs) for 20 wall seconds after start-up; its CPU time over that window from /proc (target at
-  most 10 % of a core) and its resident memory, VmRSS of /proc/<pid>/status at the end of the
+  most 3 % of a core) and its resident memory, VmRSS of /proc/<pid>/status at the end of the
   window (target 80 MB), with its peak (VmHWM) and which compiled physics it mapped (the AOT
   extension, or numba's JIT and LLVM).
 """
@@ -104,11 +104,11 @@ def run() -> dict[str, dict]:
         real = _real_time(Path(tmp))
     return {
         "sitl_speedup_flat_out": {"value": round(flat["speedup"], 1), "unit": "x real time",
-                                  "target": 25.0, "peer": None,
+                                  "target": 80.0, "goal": 100.0, "peer": None,
                                   "step_us": round(flat["step_us"], 1),
                                   "physics": flat["physics"]},
         "sitl_cpu_at_real_time": {"value": round(real["cpu_pct"], 1), "unit": "% of a core",
-                                  "target": 10.0, "peer": None},
+                                  "target": 3.0, "peer": None},
         "sitl_rss_at_real_time": {"value": round(real["rss_mb"], 1), "unit": "MB",
                                   "target": 80.0, "peer": None,
                                   "peak_mb": round(real["peak_mb"], 1),

@@ -54,7 +54,7 @@ from firmware_sim.fastloop.loop import (
 )
 from firmware_sim.sensors.depth import DepthSample
 from firmware_sim.sensors.gps import GpsSample
-from firmware_sim.sensors.suite import SensorParams, SensorSuite
+from firmware_sim.sensors.suite import Samples, SensorParams, SensorSuite
 from firmware_sim.vehicle.params import DEFAULT_PARAMS, VehicleParams
 from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
@@ -143,28 +143,19 @@ class ClosedLoop:
 
     def _tick(self) -> None:
         """The step's slow work at the step's time: A, B, C and D of ``fastloop.loop``."""
-        sim, est, ap = self.sim, self.estimator, self.ap
+        sim, ap = self.sim, self.ap
         now = sim.time_s
         if self.heartbeat_links and now + 1e-9 >= self._next_hb:
             for link in self.heartbeat_links:
                 ap.gcs_heartbeat(link, now)
             self._next_hb = now + 1.0
-        x, xdot, w = sim.state, sim.xdot, sim.world_params
-        samples = self.sensors.sample_slow(x, xdot, sim.diag, w, now)
+        samples = self.sensors.sample_slow(sim.state, sim.xdot, sim.diag, sim.world_params,
+                                           now)
         if samples.gps is not None:
             self.last_gps = samples.gps
         if samples.depth is not None:
             self.last_depth = samples.depth
-        imu = self.sensors.imu
-        if self.sensors.imu_schedule.due(now):
-            imu.reserve(1)
-            imu_sample(imu.state, imu.consts, imu.noise, est.imu, x, xdot, w.gravity, now)
-        dt = sim.dt_s
-        if est.begin_step(samples):
-            estimator_predict(est.state, est.consts, est.imu, dt, now)
-            est.measure(samples)
-            estimator_finish(est.state, est.consts, self.u, dt, now)
-        self.estimate = e = est.current()
+        self.estimate = e = self._estimate(samples)
         # The inner loops of this step run compiled, with the time step tick worked out from
         # the step before (``_run`` hands that step's time to the kernel).
         self._before_tick = ap.last_step_s
@@ -173,6 +164,22 @@ class ClosedLoop:
         self.ap_time_s += time.perf_counter() - t0
         self.ap_calls += 1
         self.events.extend(ap.take_events())
+
+    def _estimate(self, samples: Samples) -> Estimate:
+        """The estimator's step at a tick: the IMU sample if due, the prediction, the slow
+        sensors' ``samples``, the finish (A, B and C of ``fastloop.loop``)."""
+        sim, est, imu = self.sim, self.estimator, self.sensors.imu
+        now = samples.time_s
+        if self.sensors.imu_schedule.due(now):
+            imu.reserve(1)
+            imu_sample(imu.state, imu.consts, imu.noise, est.imu, sim.state, sim.xdot,
+                       sim.world_params.gravity, now)
+        dt = sim.dt_s
+        if est.begin_step(samples):
+            estimator_predict(est.state, est.consts, est.imu, dt, now)
+            est.measure(samples)
+            estimator_finish(est.state, est.consts, self.u, dt, now)
+        return est.current()
 
     def _due_s(self) -> float:
         """When Python next has work (the next tick's time, to 1 ns)."""
