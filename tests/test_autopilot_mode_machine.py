@@ -146,7 +146,7 @@ def test_a_refusal_met_by_a_trigger_not_the_operators_is_a_bug_and_raises(trigge
 # ---------------------------------------------------------------------- the failsafe table
 def test_every_failsafe_has_an_action_everywhere_and_the_priority_is_the_enums_order():
     assert tuple(Failsafe) == PRIORITY
-    assert PRIORITY[-3:] == (Failsafe.GCS, Failsafe.FENCE, Failsafe.DEPTH)
+    assert PRIORITY[-4:] == (Failsafe.GCS, Failsafe.FENCE, Failsafe.EKF, Failsafe.DEPTH)
     for fs in Failsafe:
         assert set(ACTIONS[fs]) == set(Where), fs
         for where, response in ACTIONS[fs].items():
@@ -170,6 +170,13 @@ def test_the_gcs_decisions_end_in_the_modes_of_their_cell():
             d = failsafe.gcs_decision(where == Where.FLYING, _MEDIUM[where], mode, running,
                                       enable, aqua)
             assert d.mode in ACTIONS[Failsafe.GCS][where].modes, (where, mode, enable, d)
+
+
+def test_the_ekf_decisions_end_in_the_modes_of_their_cell():
+    for where in Where:
+        for mode, action in itertools.product(_modes_of(where), range(1, 4)):
+            d = failsafe.ekf_decision(where == Where.FLYING, mode, action)
+            assert d.mode in ACTIONS[Failsafe.EKF][where].modes, (where, mode, action, d)
 
 
 def test_the_battery_decisions_end_in_the_modes_of_their_cell():

@@ -32,8 +32,8 @@ import numpy as np
 from firmware_sim.autopilot.autopilot import Autopilot
 from firmware_sim.autopilot.events import Event
 from firmware_sim.autopilot.flight import Drive
-from firmware_sim.autopilot.param_store import ParamTable
-from firmware_sim.autopilot.params import autopilot_param_specs
+from firmware_sim.autopilot.param_store import ParamSpec, ParamTable
+from firmware_sim.autopilot.params import INT8, autopilot_param_specs
 from firmware_sim.control.design import design_gains
 from firmware_sim.estimation.estimator import Estimate, Estimator, EstimatorParams
 from firmware_sim.fastloop.estimation import estimator_finish, estimator_predict, imu_sample
@@ -60,6 +60,14 @@ from firmware_sim.vehicle.sim import VehicleSim, standing_state
 from firmware_sim.vehicle.state import make_state
 from world.geo import DEFAULT_HOME, Home
 from world.world import World
+
+
+def simulation_param_specs() -> list[ParamSpec]:
+    """The simulator's own parameters, beside the autopilot's (ArduPilot SITL's SIM_*)."""
+    return [ParamSpec("SIM_GPS_DISABLE", 0, INT8, 0, 1,
+                      "Simulation: 1 switches the GPS receiver off (no fix until switched on "
+                      "and reacquired)")]
+
 
 DRIVES = {Drive.NONE: DRIVE_NONE, Drive.AIR: DRIVE_AIR, Drive.WATER: DRIVE_WATER}
 MAX_RUN_STEPS = 400  # steps of one fused run at most (the IMU's draws are reserved for them)
@@ -103,7 +111,7 @@ class ClosedLoop:
         suite = SensorSuite(np.random.default_rng(seed), sensors, home=home)
         est = Estimator(EstimatorParams.for_vehicle(vehicle, suite.params), home,
                         initial_position_ned_m=position_ned)
-        table = ParamTable(autopilot_param_specs())
+        table = ParamTable(autopilot_param_specs() + simulation_param_specs())
         for name, value in (params or {}).items():
             result = table.set(name, value)
             if not result.accepted:
@@ -149,6 +157,7 @@ class ClosedLoop:
             for link in self.heartbeat_links:
                 ap.gcs_heartbeat(link, now)
             self._next_hb = now + 1.0
+        self.sensors.gps.disabled = self.params.get("SIM_GPS_DISABLE", 0.0) != 0.0
         samples = self.sensors.sample_slow(sim.state, sim.xdot, sim.diag, sim.world_params,
                                            now)
         if samples.gps is not None:

@@ -69,10 +69,12 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from firmware_sim.autopilot.modes import Mode
+from firmware_sim.autopilot.modes import MODES, Mode
 from firmware_sim.autopilot.params import (
     ACTION_NONE,
     ACTION_RTL,
+    FS_EKF_ALT_HOLD,
+    FS_EKF_LAND_EVEN_STABILIZE,
     FS_GCS_DISABLED,
     FS_GCS_LAND,
     FS_GCS_RTL_OR_CONTINUE,
@@ -312,6 +314,74 @@ def gcs_decision(flying: bool, medium: Medium, mode: Mode, mission_running: bool
             return Decision("hold", Mode.AQUA_DEPTH_HOLD)
         return Decision("hold")
     return Decision("disarm", disarm=True)
+
+
+EKF_CHECK_PERIOD_S = 0.1  # ArduCopter's ekf_check runs at 10 Hz ...
+EKF_CHECK_ITERATIONS = 10  # ... and fires after 10 bad checks in a row: 1 s
+
+
+class EkfMonitor:
+    """ArduCopter's ``ekf_check``: every EKF_CHECK_PERIOD_S a check counts up while the
+    estimate is bad and down while it is good; at EKF_CHECK_ITERATIONS the failsafe fires, and
+    it clears when the count is back at zero. Only while armed, with the failsafe enabled and
+    after the estimator has had a position (an origin); otherwise it is reset."""
+
+    __slots__ = ("bad", "count", "next_s")
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.bad = False
+        self.next_s = -math.inf
+
+    def update(self, over: bool, active: bool, now: float) -> bool | None:
+        """One step at ``now`` (s): True when the failsafe fires, False when it clears, None
+        otherwise. ``over``: the estimate is bad now; ``active``: the check applies."""
+        if not active:
+            was = self.bad
+            self.count, self.bad, self.next_s = 0, False, -math.inf
+            return False if was else None
+        if now + 1e-9 < self.next_s:
+            return None
+        self.next_s = now + EKF_CHECK_PERIOD_S
+        if over:
+            if not self.bad:
+                self.count += 1
+                if self.count >= EKF_CHECK_ITERATIONS:
+                    self.count = EKF_CHECK_ITERATIONS
+                    self.bad = True
+                    return True
+        elif self.count > 0:
+            self.count -= 1
+            if self.bad and self.count == 0:
+                self.bad = False
+                return False
+        return None
+
+
+def ekf_over_threshold(position_ratio: float, velocity_ratio: float, position_ok: bool,
+                       thresh: float) -> bool:
+    """ArduCopter's ``ekf_over_threshold`` on what this estimator has: the GPS position and
+    velocity innovations' test ratios (|innovation| over the gate, ``Estimate``) both at or
+    over ``thresh`` (ArduCopter: two of compass, velocity and position; this estimator has no
+    compass innovation), or no position estimate at all."""
+    if thresh <= 0.0:
+        return False
+    return (position_ratio >= thresh and velocity_ratio >= thresh) or not position_ok
+
+
+def ekf_decision(flying: bool, mode: Mode, action: int) -> Decision:
+    """The estimator failsafe's action: in flight, in a mode that needs a position (or any
+    aerial mode with FS_EKF_ACTION 3), LAND or ALT_HOLD; elsewhere a warning (in the water
+    dead reckoning is the position, and on the ground there is nothing to fly)."""
+    if not flying:
+        return Decision("warn")
+    if mode == Mode.LAND:
+        return Decision("LAND")
+    if not MODES[mode].needs_position and action != FS_EKF_LAND_EVEN_STABILIZE:
+        return Decision("warn")
+    if action == FS_EKF_ALT_HOLD:
+        return Decision("ALT_HOLD", Mode.ALT_HOLD)
+    return Decision("LAND", Mode.LAND)
 
 
 def battery_decision(index: int, level: int, act: int, flying: bool, in_water_use: bool,

@@ -5,17 +5,21 @@ vehicle is and the parameters, are ``failsafe.py``'s; the mode changes go throug
 machine (``mode_machine.Trigger.FS_*``).
 
 Priority. Each 50 Hz step the failsafes are evaluated in ``PRIORITY`` order: the batteries
-(their readings come at 10 Hz, the LiPo's first), the GCS link, the fence, the depth. Each
-sees the mode the ones before it left, so when two fire in the same step the later one's
-mode change is the one that stays: the depth limit last, above all (a vehicle too deep is
-surfaced whatever else happened). A failsafe fires once when its condition begins, acts only
-while armed, and clears when the condition clears; the mode is not restored (ArduPilot's way).
+(their readings come at 10 Hz, the LiPo's first), the GCS link, the fence, the estimator
+(EKF), the depth. Each sees the mode the ones before it left, so when two fire in the same
+step the later one's mode change is the one that stays: the estimator's LAND over the
+fence's RTL (an RTL needs the position the estimator no longer has), the depth limit last,
+above all (a vehicle too deep is surfaced whatever else happened). A failsafe fires once
+when its condition begins, acts only while armed, and clears when the condition clears; the
+mode is not restored (ArduPilot's way).
 A decision keeps a mode at least as safe as its own: the GCS and a low LiPo leave RTL and
 LAND as they are, the surfacing ones leave AQUA_SURFACE. The fence does not: its FENCE_ACTION
 is flown even out of a battery failsafe's LAND, as ArduPilot does.
 
-There is no estimator (EKF) failsafe: the estimator's health gates arming and the modes that
-need a position (``arming``, ``modes.check_mode_change``); in flight nothing watches it.
+The estimator failsafe is ArduCopter's ``ekf_check`` (``failsafe.EkfMonitor``): at 10 Hz,
+bad when the estimate has no horizontal position (no GPS in the air; under water dead
+reckoning is one) or when the GPS position and velocity innovations' test ratios are both at
+FS_EKF_THRESH or over; 1 s of it fires, and it clears when as many good checks have passed.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ class Failsafe(StrEnum):
     BATTERY2_CRITICAL = "battery2_critical"
     GCS = "gcs"  # no GCS heartbeat on any link for FS_GCS_TIMEOUT
     FENCE = "fence"  # FENCE_TYPE's limits and the uploaded zones
+    EKF = "ekf"  # the estimate bad for 1 s (FS_EKF_THRESH): no position, or GPS disagreeing
     DEPTH = "depth"  # deeper than AQUA_DEPTH_MAX
 
 
@@ -133,6 +138,13 @@ ACTIONS: dict[Failsafe, dict[Where, Response]] = {
                           "; aerial mode: report", None, Mode.AQUA_SURFACE),
         Where.SUBMERGED: _r("aquatic mode: FENCE_ACTION 0 report, else " + _SURFACE +
                             "; aerial mode: report", None, Mode.AQUA_SURFACE)},
+    Failsafe.EKF: {
+        Where.FLYING: _r("in a mode that needs a position: FS_EKF_ACTION 1 LAND, 2 ALT_HOLD, "
+                         "3 LAND (3: in any aerial mode); in LAND: stays; else warn",
+                         None, Mode.LAND, Mode.ALT_HOLD),
+        Where.GROUND: _WARN,
+        Where.SURFACE: _r("warn (dead reckoning is the position in the water)", None),
+        Where.SUBMERGED: _r("warn (dead reckoning is the position in the water)", None)},
     Failsafe.DEPTH: {
         Where.FLYING: _NOT_IN_WATER, Where.GROUND: _NOT_IN_WATER,
         Where.SURFACE: _r(_SURFACE, None, Mode.AQUA_SURFACE),
@@ -166,6 +178,7 @@ class Failsafes:
         # fired and not cleared; the fence is not counted (its breach is the geofence's)
         self.active: set[Failsafe] = set()
         self.takeoff = FsTakeoff.NONE
+        self.ekf = failsafe.EkfMonitor()
 
     @property
     def critical(self) -> bool:
@@ -187,10 +200,27 @@ class Failsafes:
             ap.modes.fire(FAILSAFE_TRIGGERS[decision.mode], kind=kind.value)
 
     def check(self, est: Estimate, now: float) -> None:
-        """The GCS link, the fence and the depth (the batteries: ``battery_changed``)."""
+        """The GCS link, the fence, the estimator and the depth, in ``PRIORITY`` order (the
+        batteries: ``battery_changed``)."""
         self._check_gcs(now)
         self._check_fence(est)
+        self._check_ekf(est, now)
         self._check_depth(est)
+
+    def _check_ekf(self, est: Estimate, now: float) -> None:
+        ap, p = self.ap, self.ap.params_si
+        thresh = p["FS_EKF_THRESH"]
+        over = failsafe.ekf_over_threshold(est.position_ratio, est.velocity_ratio,
+                                           ap.position_ok(), thresh)
+        change = self.ekf.update(over, ap.armed and thresh > 0.0 and est.has_origin, now)
+        if change is True:
+            self.active.add(Failsafe.EKF)
+            d = failsafe.ekf_decision(ap.flying, ap.mode, int(p["FS_EKF_ACTION"]))
+            self._apply(Failsafe.EKF, d, f"EKF variance: {d.action}", CRITICAL)
+        elif change is False and Failsafe.EKF in self.active:
+            self.active.discard(Failsafe.EKF)
+            ap.emit(StatusText(INFO, "EKF variance cleared"))
+            ap.emit(FailsafeCleared(Failsafe.EKF.value))
 
     def _check_gcs(self, now: float) -> None:
         ap, p = self.ap, self.ap.params_si

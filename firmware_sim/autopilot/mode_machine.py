@@ -70,6 +70,7 @@ class Trigger(enum.Enum):
     FS_RTL = "failsafe: RTL"
     FS_LAND = "failsafe: LAND"
     FS_BRAKE = "failsafe: BRAKE"
+    FS_ALT_HOLD = "failsafe: ALT_HOLD"
     FS_SURFACE = "failsafe: surface"
     FS_HOLD = "failsafe: hold"
     FS_TAKEOFF = "failsafe: take off"
@@ -122,6 +123,7 @@ _AIR_ROW: dict[Trigger, Target] = {
     Trigger.FS_RTL: Mode.RTL,
     Trigger.FS_LAND: Mode.LAND,
     Trigger.FS_BRAKE: Mode.BRAKE,
+    Trigger.FS_ALT_HOLD: Mode.ALT_HOLD,
     # an aerial mode in the water (a splashdown in it, its plunge under): the recovery
     Trigger.FS_SURFACE: Mode.AQUA_SURFACE,
     Trigger.FS_HOLD: Refusal("the GCS failsafe holds in an aquatic mode only"),
@@ -139,6 +141,7 @@ _WATER_ROW: dict[Trigger, Target] = {
     Trigger.FS_RTL: _NO_AIR_ACTION,
     Trigger.FS_LAND: _NO_AIR_ACTION,
     Trigger.FS_BRAKE: _NO_AIR_ACTION,
+    Trigger.FS_ALT_HOLD: _NO_AIR_ACTION,
     Trigger.FS_SURFACE: Mode.AQUA_SURFACE,
     Trigger.FS_HOLD: Mode.AQUA_DEPTH_HOLD,
     # the sinking NiMH's way out, once surfaced: GUIDED, take off on the LiPo, RTL
@@ -156,6 +159,7 @@ TRANSITIONS: dict[tuple[Mode, Trigger], Target] = {
 # The mode a failsafe's decision switches to -> its trigger.
 FAILSAFE_TRIGGERS: dict[Mode, Trigger] = {
     Mode.RTL: Trigger.FS_RTL, Mode.LAND: Trigger.FS_LAND, Mode.BRAKE: Trigger.FS_BRAKE,
+    Mode.ALT_HOLD: Trigger.FS_ALT_HOLD,
     Mode.AQUA_SURFACE: Trigger.FS_SURFACE, Mode.AQUA_DEPTH_HOLD: Trigger.FS_HOLD,
     Mode.GUIDED: Trigger.FS_TAKEOFF,
 }

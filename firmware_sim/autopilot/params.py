@@ -68,6 +68,10 @@ FS_GCS_DISABLED = 0
 FS_GCS_RTL = 1
 FS_GCS_RTL_OR_CONTINUE = 2  # continue the mission in AUTO, RTL otherwise
 FS_GCS_LAND = 5
+# FS_EKF_ACTION (ArduCopter's values)
+FS_EKF_LAND = 1
+FS_EKF_ALT_HOLD = 2
+FS_EKF_LAND_EVEN_STABILIZE = 3
 
 # Battery 1's capacity thresholds (module docstring; land_reserve.thresholds_mah derives them
 # and a test keeps the two equal).
@@ -121,6 +125,12 @@ def autopilot_param_specs() -> list[ParamSpec]:
                   "else RTL, 3 and 4 as 1 (no SmartRTL), 5 LAND"),
         ParamSpec("FS_GCS_TIMEOUT", 5.0, REAL, 2.0, 120.0,
                   "GCS failsafe after no GCS HEARTBEAT on any link for this long", "s"),
+        ParamSpec("FS_EKF_ACTION", FS_EKF_LAND, INT8, 1, 3,
+                  "Estimator failsafe in flight, in a mode that needs a position: 1 LAND, "
+                  "2 ALT_HOLD, 3 LAND in any aerial mode"),
+        ParamSpec("FS_EKF_THRESH", 0.8, REAL, 0.0, 1.0,
+                  "Estimator failsafe threshold on the GPS innovations' test ratios (0 "
+                  "disables the failsafe); it also fires without a position estimate"),
         ParamSpec("FS_AQUA_GCS", 0, INT8, 0, 1,
                   "GCS failsafe under water: 0 finish the aquatic mission, then surface "
                   "(surface at once outside AQUA_AUTO), 1 surface at once"),

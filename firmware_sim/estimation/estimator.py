@@ -122,10 +122,21 @@ class Estimate(NamedTuple):
     dead_reckoning: bool
     in_water: bool
     home: Home = DEFAULT_HOME
+    # The last GPS fusion's innovation test ratios (|innovation| / (gate · its σ), the worst
+    # axis; 1: at the gate), and whether the estimator has ever had a horizontal position
+    # (the origin): what the estimator failsafe reads (autopilot.failsafe.EkfMonitor).
+    position_ratio: float = 0.0
+    velocity_ratio: float = 0.0
+    has_origin: bool = False
 
     def geodetic(self) -> tuple[float, float, float]:
         """(lat_deg, lon_deg, alt_amsl_m) of ``position_ned_m``."""
         return self.home.ned_to_geodetic(*self.position_ned_m)
+
+
+def _ratio(innovation: float, variance: float, gate: float) -> float:
+    """An innovation's test ratio: its size over the gate's (``gate`` σ of its variance)."""
+    return abs(innovation) / (gate * math.sqrt(variance)) if variance > 0.0 else 0.0
 
 
 _NO_INPUT = np.empty(0)  # estimator_finish's "no command": no dead-reckoning model
@@ -145,6 +156,8 @@ class Estimator:
                  initial_position_ned_m: Vec3 | None = None) -> None:
         self.params = p = params or EstimatorParams()
         self.home = home
+        self.position_ratio = 0.0  # the last GPS fusion's innovation test ratios (Estimate)
+        self.velocity_ratio = 0.0
         self.state = E = np.zeros(fe.E_N)
         self.consts = K = np.zeros(fe.K_N)
         self.attitude = AttitudeFilter(p.attitude, E[fe.E_ATT:fe.E_ATT + fe.ATT_N],
@@ -327,6 +340,12 @@ class Estimator:
         else:
             self._propagate()
             g, k = p.gate_sigma, p.gate_reset_count
+            vd_var = p.gps_vertical_velocity_sigma_m_s ** 2
+            self.position_ratio = max(_ratio(pn - n.p, n.P00 + pos_var, g),
+                                      _ratio(pe - e.p, e.P00 + pos_var, g))
+            self.velocity_ratio = max(_ratio(vn - n.v, n.P11 + vel_var, g),
+                                      _ratio(ve - e.v, e.P11 + vel_var, g),
+                                      _ratio(vd - d.v, d.P11 + vd_var, g))
             n.update_position(pn, pos_var, g, k)
             e.update_position(pe, pos_var, g, k)
             n.update_velocity(vn, vel_var, g, k)
@@ -368,7 +387,8 @@ class Estimator:
             (s[fe.E_VEL_N], s[fe.E_VEL_E], s[fe.E_VEL_D]), q, fe.euler_from_quat(*q),
             (s[fe.E_RATES], s[fe.E_RATES + 1], s[fe.E_RATES + 2]), -pd, pd, eph,
             math.sqrt(max(0.0, s[fe.E_AX_D + fe.AX_P00])), gps_ok, dr,
-            s[fe.E_IN_WATER] != 0.0, self.home)
+            s[fe.E_IN_WATER] != 0.0, self.home, self.position_ratio, self.velocity_ratio,
+            s[fe.E_H_INIT] != 0.0)
 
     @property
     def gyro_bias_rad_s(self) -> Vec3:

@@ -150,6 +150,9 @@ class Gps:
         self._last_t: float | None = None
         self._dry_since: float | None = None  # time the antenna was first seen dry
         self._satellites = 0
+        # The receiver switched off (the SITL's SIM_GPS_DISABLE): no fix, as with the antenna
+        # under water, until switched on and reacquired.
+        self.disabled = False
 
     @property
     def position_error_ned_m(self) -> Vec3:
@@ -169,7 +172,7 @@ class Gps:
                 self._err[2].step(dt, n[2]))
         r = rotation(x)
         antenna = point_ned(x, p.antenna_body_m, r)
-        if submerged(antenna, w):
+        if self.disabled or submerged(antenna, w):
             self._dry_since = None
             self._satellites = 0
             return GpsSample(t, FIX_NONE, 0, None, None, None, None, None, None, None, None,
