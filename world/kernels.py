@@ -78,6 +78,7 @@ def use_aot(loader: Callable[[], ModuleType | None]) -> None:
     for k in REGISTRY.values():
         k._aot = None
         k._impl = None
+        k._unchecked = None
 
 
 def _find_provider() -> None:
@@ -214,6 +215,7 @@ class Kernel(Generic[Args, Result]):
         self._dispatcher: Any = None
         self._aot: Callable[..., Result] | None = None
         self._impl: Callable[..., Result] | None = None
+        self._unchecked: Callable[..., Result] | None = None
         if self.name in REGISTRY:
             raise ValueError(f"two kernels named {self.name}")
         REGISTRY[self.name] = self
@@ -249,6 +251,27 @@ class Kernel(Generic[Args, Result]):
                 params = list(inspect.signature(self.py_func).parameters)
                 self._aot = _checked_call(self.name, fn, params, self.aot_signature[0])
         return self._aot
+
+    @property
+    def unchecked(self) -> Callable[..., Result]:
+        """The compilation ``__call__`` runs, without the AOT argument checks: for a caller
+        that owns its arguments and made them right once (float64, C-contiguous, the declared
+        dimensions; parameter tuples that passed a checked call), in a loop where the checks
+        cost more than the kernel (the fused fast loop's calls)."""
+        fn = self._unchecked
+        if fn is None:
+            fn = self._unchecked = self._resolve_unchecked()
+        return fn
+
+    def _resolve_unchecked(self) -> Callable[..., Result]:
+        if self.aot_signature is not None:
+            module = aot_module()
+            fn = getattr(module, self.name, None) if module is not None else None
+            if fn is not None:
+                return fn  # type: ignore[no-any-return]  # the extension's functions are untyped
+            if mode() == "aot":
+                self._resolve()  # raises AotUnavailableError, as a call would
+        return self.jit  # type: ignore[no-any-return]  # numba's dispatcher is untyped
 
     @property
     def jit(self) -> Any:

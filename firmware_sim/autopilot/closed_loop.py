@@ -41,6 +41,7 @@ from firmware_sim.fastloop.loop import (
     DRIVE_AIR,
     DRIVE_NONE,
     DRIVE_WATER,
+    R_BEGIN,
     R_DRIVE,
     R_DUE,
     R_IMU_NEXT,
@@ -142,8 +143,10 @@ class ClosedLoop:
         Returns the steps run."""
         done = 0
         while done < n:
-            self._tick()
-            done += self._run(n - done, due_s)
+            begin = not self._python_due()
+            if not begin:
+                self._tick()
+            done += self._run(n - done, due_s, begin)
             if self.sim.time_s + 1e-9 >= due_s:
                 break
         self._settle()
@@ -181,14 +184,21 @@ class ClosedLoop:
         now = samples.time_s
         if self.sensors.imu_schedule.due(now):
             imu.reserve(1)
-            imu_sample(imu.state, imu.consts, imu.noise, est.imu, sim.state, sim.xdot,
-                       sim.world_params.gravity, now)
+            imu_sample.unchecked(imu.state, imu.consts, imu.noise, est.imu, sim.state,
+                                 sim.xdot, sim.world_params.gravity, now)
         dt = sim.dt_s
         if est.begin_step(samples):
-            estimator_predict(est.state, est.consts, est.imu, dt, now)
+            # Unchecked: the arrays are the estimator's and the IMU's own (float64, made once).
+            estimator_predict.unchecked(est.state, est.consts, est.imu, dt, now)
             est.measure(samples)
-            estimator_finish(est.state, est.consts, self.u, dt, now)
+            estimator_finish.unchecked(est.state, est.consts, self.u, dt, now)
         return est.current()
+
+    def _python_due(self) -> bool:
+        """Whether the step now has Python work (a tick), or could be the compiled run's."""
+        now = self.sim.time_s
+        return (now + 1e-9 >= self._due_s() or self.ap.last_step_s is None
+                or not self.estimator.attitude.aligned)
 
     def _due_s(self) -> float:
         """When Python next has work (the next tick's time, to 1 ns)."""
@@ -197,16 +207,18 @@ class ClosedLoop:
             due = min(due, self._next_hb)
         return due
 
-    def _run(self, n: int, due_s: float = math.inf) -> int:
-        """``fastloop.loop.run_fast`` from the tick just done: at most ``n`` steps, none
-        reaching ``due_s`` or the next tick."""
+    def _run(self, n: int, due_s: float = math.inf, begin: bool = False) -> int:
+        """``fastloop.loop.run_fast`` from the tick just done (``begin``: from a step with no
+        tick, whose A and C the run does): at most ``n`` steps, none reaching ``due_s`` or
+        the next tick."""
         sim, est, ap, imu = self.sim, self.estimator, self.ap, self.sensors.imu
         R = self._r
         n = min(n, MAX_RUN_STEPS)
         R[R_N_MAX] = n
         R[R_DUE] = min(self._due_s(), due_s)
-        last = self._before_tick
+        last = ap.last_step_s if begin else self._before_tick
         R[R_LAST_NOW] = math.nan if last is None else last
+        R[R_BEGIN] = 1.0 if begin else 0.0
         R[R_DRIVE] = DRIVES[ap.drive]
         sched = self.sensors.imu_schedule
         R[R_IMU_NEXT] = sched.next_s
@@ -215,7 +227,7 @@ class ClosedLoop:
         # Fresh arrays for each run: a caller may keep the last state, input or ẋ.
         x, xdot, diag, u = sim.state.copy(), sim.xdot.copy(), sim.diag.copy(), self.u.copy()
         air, water = ap.air_ctrl, ap.water_ctrl
-        steps = run_fast(R, x, xdot, diag, u, sim.clock, imu.state, imu.consts, imu.noise,
+        steps = run_fast.unchecked(R, x, xdot, diag, u, sim.clock, imu.state, imu.consts, imu.noise,
                          est.imu, est.state, est.consts, air.state, air.consts, water.state,
                          water.consts, ap.water.sp.array, sim.params, sim.world_params)
         sim.state, sim.xdot, sim.diag, sim.input, self.u = x, xdot, diag, u, u

@@ -12,7 +12,9 @@ One step of the closed loop at time t is, in order (``autopilot.closed_loop``):
 A tick is a step at which Python has work: a slow sensor, the outer layer, a heartbeat or the
 caller's own (the SITL's link service) is due, or the batteries were due at the step before.
 ``run_fast`` does E of the tick's step, then A, C and E of each following step, and returns
-before the A of the next tick; Python does that tick and calls it again. The arithmetic and its
+before the A of the next tick; Python does that tick and calls it again. A run asked for at a
+step where Python has nothing to do (the SITL's link service falls between ticks) begins
+with that step's A and C (``R_BEGIN``). The arithmetic and its
 order are the step-by-step loop's, so a fused run flies the same flight to the last bit
 (``tests/test_fastloop_flights.py``).
 
@@ -58,7 +60,8 @@ R_LAST_NOW = 4  # s: the autopilot's last step (NaN before the first)
 R_DRIVE = 5  # DRIVE_*: which controller drives
 R_IMU_NEXT = 6  # s: the IMU's next sample (the sensor suite's schedule)
 R_IMU_PERIOD = 7  # s
-N_R = 8
+R_BEGIN = 8  # 1: Python had nothing to do at the first step, the run begins with its A and C
+N_R = 9
 
 STOP_BUDGET = 0.0  # R_N_MAX steps run
 STOP_DUE = 1.0  # Python's work is due at the next step
@@ -117,6 +120,19 @@ def inner_loops(R: np.ndarray, E: np.ndarray, AC: np.ndarray, AK: np.ndarray,
             u[i] = 0.0
 
 
+@kernel
+def sense(R: np.ndarray, x: np.ndarray, xdot: np.ndarray, imu_s: np.ndarray,
+          imu_k: np.ndarray, noise: np.ndarray, imu: np.ndarray, E: np.ndarray,
+          EK: np.ndarray, u: np.ndarray, dt: float, t: float, gravity: float) -> None:
+    """A and C of a step at ``t`` with nothing due in Python: the IMU if due, the
+    estimator's prediction with it, its finish (``Estimator.update`` without samples)."""
+    if imu_due(R, t):
+        imu_sample(imu_s, imu_k, noise, imu, x, xdot, gravity, t)
+    E[E_TIME] = t
+    estimator_predict(E, EK, imu, dt, t)
+    estimator_finish(E, EK, u, dt, t)
+
+
 @kernel(aot="a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, a1, P, W -> i8")
 def run_fast(R: np.ndarray, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray,
              u: np.ndarray, clock: np.ndarray, imu_s: np.ndarray, imu_k: np.ndarray,
@@ -131,6 +147,8 @@ def run_fast(R: np.ndarray, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray,
     dt = clock[C_DT]
     steps = 0
     stop = STOP_BUDGET
+    if R[R_BEGIN] != 0.0:
+        sense(R, x, xdot, imu_s, imu_k, noise, imu, E, EK, u, dt, clock[C_TIME], w.gravity)
     while True:
         inner_loops(R, E, AC, AK, WC, WK, SP, u, clock[C_TIME])
         battery = plant_step(x, xdot, diag, u, clock, p, w)
@@ -144,11 +162,7 @@ def run_fast(R: np.ndarray, x: np.ndarray, xdot: np.ndarray, diag: np.ndarray,
         if t + _EPS_S >= R[R_DUE]:
             stop = STOP_DUE
             break
-        if imu_due(R, t):
-            imu_sample(imu_s, imu_k, noise, imu, x, xdot, w.gravity, t)
-        E[E_TIME] = t
-        estimator_predict(E, EK, imu, dt, t)
-        estimator_finish(E, EK, u, dt, t)
+        sense(R, x, xdot, imu_s, imu_k, noise, imu, E, EK, u, dt, t, w.gravity)
     R[R_STEPS] = steps
     R[R_STOP] = stop
     return steps

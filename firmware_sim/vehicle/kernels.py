@@ -51,11 +51,11 @@ PACKAGE = "firmware_sim.vehicle"
 # (``control.gains_cache`` hashes them); the fast loop's are the firmware's compiled loop; the
 # build's are this file and the builder.
 BUILD_SOURCES = (
+    "world/kernels.py",
     "firmware_sim/vehicle/kernels.py",
     "firmware_sim/vehicle/aot.py",
 )
 PHYSICS_SOURCES = (
-    "world/kernels.py",
     "firmware_sim/vehicle/state.py",
     "firmware_sim/vehicle/rotation.py",
     "firmware_sim/vehicle/rotors.py",
