@@ -56,6 +56,12 @@ pytestmark = pytest.mark.timeout(900)
 FLOAT_Z = floating_equilibrium(P, 1000.0).centre_of_mass_depth_m
 
 
+# The fields the reference estimator has: the innovation test ratios and the origin flag the
+# estimator failsafe reads came later (tests/test_autopilot_ekf_failsafe.py checks them).
+COMPARED = tuple(f for f in Estimate._fields
+                 if f not in ("position_ratio", "velocity_ratio", "has_origin"))
+
+
 @dataclass
 class Flight:
     """One closed-loop flight: what the estimator was given and gave at every step, and the
@@ -184,9 +190,9 @@ def _replay(flight: Flight, est: Any) -> list[Estimate]:
 def _assert_same(a: list[Estimate], b: list[Estimate]) -> None:
     assert len(a) == len(b)
     for k, (x, y) in enumerate(zip(a, b, strict=True)):
-        if x != y:  # the first difference, field by field
-            diff = {f: (getattr(x, f), getattr(y, f)) for f in Estimate._fields
-                    if getattr(x, f) != getattr(y, f)}
+        diff = {f: (getattr(x, f), getattr(y, f)) for f in COMPARED
+                if getattr(x, f) != getattr(y, f)}
+        if diff:  # the first difference, field by field
             raise AssertionError(f"step {k}: {diff}")
 
 
@@ -245,7 +251,7 @@ def test_estimator_without_input_and_before_the_imu_equals_the_reference(water: 
         out.append(est.update(s, None, dt))
         want.append(ref.update(s, None, dt))
     _assert_same(out, want)
-    assert est.current() == ref.current()
+    _assert_same([est.current()], [ref.current()])
 
 
 # --- the IMU ---------------------------------------------------------------------------------

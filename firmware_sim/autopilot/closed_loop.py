@@ -134,8 +134,11 @@ class ClosedLoop:
         return -float(self.sim.state[2])
 
     def step(self) -> None:
-        """One step."""
-        self.run_steps(1)
+        """One step, its slow work in Python whether due or not (what a test that watches the
+        Python objects step by step expects); the compiled run does only its E."""
+        self._tick()
+        self._run(1)
+        self._settle()
 
     def run_steps(self, n: int, due_s: float = math.inf) -> int:
         """``n`` steps, fused between ticks; ``due_s``: a time at which the caller has work
