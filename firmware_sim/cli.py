@@ -1,6 +1,6 @@
 """``amphib-sitl``: the simulated vehicle's command line.
 
-    amphib-sitl [--instance I] [--home LAT,LON,ALT,HDG] [--water TYPE|none] [--world PLAN] ...
+    amphib-sitl [--instance I] [--fleet N] [--home LAT,LON,ALT,HDG] [--water TYPE|none] ...
     amphib-sitl model-report [--json] [--param NAME=VALUE ...]
     amphib-sitl control-report [--json] [--param NAME=VALUE ...] [--water TYPE]
     amphib-sitl demo [--param NAME=VALUE ...] [--water TYPE]
@@ -242,9 +242,12 @@ def _run_config(args: argparse.Namespace) -> SitlConfig:
         problems.extend(exc.lines)
     except ParameterError as exc:
         problems.extend(exc.problems)
+    fleet = getattr(args, "fleet", None)
+    if fleet is not None and fleet < 1:
+        problems.append(f"--fleet {fleet}: must be 1 or more")
     if problems:
         raise UsageError(problems)
-    return SitlConfig(sysid=sysid, instance=args.instance, speedup=speedup, home=home,
+    config = SitlConfig(sysid=sysid, instance=args.instance, speedup=speedup, home=home,
                       water=water, world=world, antennas=antennas,
                       state_dir=Path(args.state_dir) if args.state_dir else None,
                       wipe=args.wipe, seed=args.seed, signing_key=key, gcs_host=args.gcs_host,
@@ -253,6 +256,13 @@ def _run_config(args: argparse.Namespace) -> SitlConfig:
                       zenoh=not args.no_zenoh,
                       zenoh_listen=tuple(args.zenoh_listen) if args.zenoh_listen else None,
                       zenoh_connect=tuple(args.zenoh_connect), zenoh_auth=zenoh_auth)
+    if fleet is not None:
+        from firmware_sim.sitl.fleet import FleetError, fleet_configs
+        try:
+            fleet_configs(config, fleet)  # every vehicle's instance and sysid, before anything
+        except FleetError as exc:
+            raise UsageError([str(exc)]) from None
+    return config
 
 
 def _zenoh_auth(args: argparse.Namespace) -> PlaneAuth | None:
@@ -301,9 +311,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     config = _run_config(args)
     try:
         return run.run(config, duration_s=args.duration,
-                       ready=Path(args.ready_file) if args.ready_file else None)
+                       ready=Path(args.ready_file) if args.ready_file else None,
+                       fleet=args.fleet)
     except ClaimTakenError as exc:
-        raise UsageError([f"instance {config.instance} is busy: another SITL already sends "
+        instance = config.instance + exc.sysid - config.sysid  # the fleet's vehicle that is
+        raise UsageError([f"instance {instance} is busy: another SITL already sends "
                           f"as sysid {exc.sysid} to {exc.ground} ({exc.link}); start this one "
                           "with another --instance (or --sysid)"]) from None
     except BindError as exc:
@@ -395,6 +407,10 @@ def build_parser(parser_class: type[argparse.ArgumentParser] = argparse.Argument
                      help="simulation plane: a zenoh JSON5 configuration to start from (TLS, "
                           "access control); where to listen and connect still come from the "
                           "options above")
+    run.add_argument("--fleet", type=int, default=None, metavar="N",
+                     help="run N vehicles in this process: vehicle k is instance I + k with "
+                          "sysid S + k, its own ports, plane endpoint and --state-dir "
+                          "subdirectory instance-<I+k> (docs/sitl.md, Fleets)")
     run.add_argument("--duration", type=float, default=None, metavar="S",
                      help="stop after S simulated seconds")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -12,10 +12,20 @@ nothing::
      "zenoh": ["tcp/127.0.0.1:7450"]}                 # or null: no simulation plane
 
 ``vehicle`` is the vehicle's own socket for the link, ``ground`` where it sends.
+
+A fleet (``--fleet N``) writes the same fields for its first vehicle, so a reader of one
+vehicle reads it unchanged, and adds ``fleet``: every vehicle, the first included, in order::
+
+     "fleet": [{"sysid": 1, "instance": 0, "links": {...}, "zenoh": [...]},
+               {"sysid": 2, "instance": 1, "links": {...}, "zenoh": [...]}, ...]
+
+(``links`` and ``zenoh`` as above). A single vehicle started without ``--fleet`` has no
+``fleet`` field.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -40,16 +50,26 @@ class Readiness:
     vehicle: dict[str, Address]  # link -> the vehicle's own socket
     ground: dict[str, Address]  # link -> where it sends
     zenoh: tuple[str, ...] | None  # where its simulation plane listens; None: no plane
+    # Every vehicle of a fleet (this one first), each a Readiness without a fleet of its own;
+    # None: started as a single vehicle.
+    fleet: tuple[Readiness, ...] | None = None
 
-    def to_json(self) -> str:
+    def _vehicle_fields(self) -> dict[str, Any]:
         links = {name: {"vehicle": list(self.vehicle[name]), "ground": list(self.ground[name])}
                  for name in self.vehicle}
-        return json.dumps({
-            "format": FORMAT, "version": VERSION, "pid": self.pid, "sysid": self.sysid,
-            "instance": self.instance,
+        return {"sysid": self.sysid, "instance": self.instance, "links": links,
+                "zenoh": None if self.zenoh is None else list(self.zenoh)}
+
+    def to_json(self) -> str:
+        fields = self._vehicle_fields()
+        data: dict[str, Any] = {
+            "format": FORMAT, "version": VERSION, "pid": self.pid, "sysid": fields["sysid"],
+            "instance": fields["instance"],
             "speedup": "max" if math.isinf(self.speedup) else self.speedup,
-            "links": links, "zenoh": None if self.zenoh is None else list(self.zenoh)},
-            indent=1) + "\n"
+            "links": fields["links"], "zenoh": fields["zenoh"]}
+        if self.fleet is not None:
+            data["fleet"] = [each._vehicle_fields() for each in self.fleet]
+        return json.dumps(data, indent=1) + "\n"
 
     @classmethod
     def from_json(cls, text: str) -> Readiness:
@@ -59,16 +79,23 @@ class Readiness:
             raise ValueError(f"not an {FORMAT} file")
         if data.get("version") != VERSION:
             raise ValueError(f"{FORMAT} version {data.get('version')!r}; this reads {VERSION}")
-        links = data["links"]
         speed = data["speedup"]
-        return cls(pid=int(data["pid"]), sysid=int(data["sysid"]),
-                   instance=int(data["instance"]),
-                   speedup=math.inf if speed == "max" else float(speed),
-                   vehicle={n: (str(v["vehicle"][0]), int(v["vehicle"][1]))
-                            for n, v in links.items()},
-                   ground={n: (str(v["ground"][0]), int(v["ground"][1]))
-                           for n, v in links.items()},
-                   zenoh=None if data["zenoh"] is None else tuple(data["zenoh"]))
+        pid, speedup = int(data["pid"]), math.inf if speed == "max" else float(speed)
+        fleet = None
+        if data.get("fleet") is not None:
+            fleet = tuple(_vehicle(each, pid, speedup) for each in data["fleet"])
+        return dataclasses.replace(_vehicle(data, pid, speedup), fleet=fleet)
+
+
+def _vehicle(data: Any, pid: int, speedup: float) -> Readiness:
+    links = data["links"]
+    return Readiness(pid=pid, sysid=int(data["sysid"]), instance=int(data["instance"]),
+                     speedup=speedup,
+                     vehicle={n: (str(v["vehicle"][0]), int(v["vehicle"][1]))
+                              for n, v in links.items()},
+                     ground={n: (str(v["ground"][0]), int(v["ground"][1]))
+                             for n, v in links.items()},
+                     zenoh=None if data["zenoh"] is None else tuple(data["zenoh"]))
 
 
 def write(path: Path, readiness: Readiness) -> None:

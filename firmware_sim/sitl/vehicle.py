@@ -767,14 +767,18 @@ def _gps_report(gps: GpsSample | None) -> tuple[float, float, float, float, floa
 
 
 def build_sitl(config: SitlConfig, *, seams: dict[str, LinkSeam] | None = None,
-               wall_epoch_us: int = 0, log: Callable[[str], None] | None = None) -> Sitl:
+               wall_epoch_us: int = 0, log: Callable[[str], None] | None = None,
+               claims: Claims | None = None) -> Sitl:
     """A ``Sitl`` with its I/O opened: the state directory (``config.state_dir``) and one UDP
     socket per link, bound to ``config.binds`` (default an ephemeral port on 127.0.0.1) and
     sending to ``config.ground_address``, once it holds its claims on those (``claims``).
-    ClaimTakenError, PortInUseError, StateDirError: nothing left open."""
+    ClaimTakenError, PortInUseError, StateDirError: nothing left open. ``claims``: those
+    already taken for ``config`` (a fleet takes every vehicle's first), held from here on."""
     # The claims come first: a second SITL as the same vehicle to the same ground station
     # (the same --instance) stops here, before its state directory is opened (or wiped).
-    claims = Claims.take(config.sysid, ((link, config.ground_address(link)) for link in LINKS))
+    if claims is None:
+        claims = Claims.take(config.sysid, ((link, config.ground_address(link))
+                                            for link in LINKS))
     ports: dict[str, UdpEndpoint] = {}
     state_dir = None
     try:
