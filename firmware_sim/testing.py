@@ -193,3 +193,147 @@ class SitlProcess:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.stop()
+
+
+def free_instances(n: int, *, tries: int = 200) -> int:
+    """The first of ``n`` consecutive instances (1-99) whose every ground port (UDP) and zenoh
+    endpoint (TCP) on 127.0.0.1 is free right now and whose claims no SITL holds: where a
+    fleet can run its instances' default ports. Candidates are drawn at random (never 0, the
+    default a user runs), so parallel test runs seldom probe the same block; a run that loses
+    the race anyway fails to start (busy) and ``FleetProcess`` tries another block."""
+    import random
+
+    from firmware_sim.sitl.claims import Claims, ClaimTakenError
+    from firmware_sim.sitl.udp import Address
+    from link_models.zenoh_session import ZENOH_BASE_PORT
+    from protocols.vocabulary import ground_port
+
+    if not 1 <= n <= 99:
+        raise ValueError(f"no block of {n} instances within 1-99")
+    rng = random.Random()
+    for _ in range(tries):
+        first = rng.randint(1, 100 - n)
+        held: list[socket.socket | Claims] = []
+        try:
+            for instance in range(first, first + n):
+                for link in LINKS:
+                    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                    held.append(udp)
+                    udp.bind(("127.0.0.1", ground_port(link, instance)))
+                tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                held.append(tcp)
+                tcp.bind(("127.0.0.1", ZENOH_BASE_PORT + instance))
+                held.append(Claims.take(1 + instance, (
+                    (link, Address("127.0.0.1", ground_port(link, instance)))
+                    for link in LINKS)))
+            return first
+        except (OSError, ClaimTakenError):
+            continue
+        finally:
+            for each in held:
+                each.close() if isinstance(each, socket.socket) else each.release()
+    raise RuntimeError(f"no {n} consecutive free instances found in {tries} tries")
+
+
+class FleetProcess:
+    """``amphib-sitl --fleet N`` as ``python -m firmware_sim`` on ``n`` free consecutive
+    instances (``free_instances``): vehicle k is instance ``instance + k``, sysid
+    ``1 + instance + k``, on that instance's default ground ports and zenoh endpoint. The ready
+    file's ``fleet`` says where each vehicle's sockets are (``vehicles``)."""
+
+    def __init__(self, state_dir: Path, n: int, *, speedup: float = 1.0, seed: int = 0,
+                 extra_args: tuple[str, ...] = (), start_timeout_s: float = 60.0,
+                 zenoh: bool = True, attempts: int = 3) -> None:
+        self.state_dir = Path(state_dir)
+        self.n, self.speedup, self.seed = n, speedup, seed
+        self.extra_args = (*extra_args, *(() if zenoh else ("--no-zenoh",)))
+        self.start_timeout_s = start_timeout_s
+        self.attempts = attempts
+        self.ready_path = self.state_dir / "ready.json"
+        self.instance = -1  # chosen by start()
+        self.args: list[str] = []
+        self.readiness: Readiness | None = None
+        self.proc: subprocess.Popen[str] | None = None
+        self.log_lines: list[str] = []
+        self._reader: threading.Thread | None = None
+
+    @property
+    def vehicles(self) -> tuple[Readiness, ...]:
+        """Each vehicle's part of the ready file, in order."""
+        if self.readiness is None or self.readiness.fleet is None:
+            raise LookupError("the fleet has not said it is ready")
+        return self.readiness.fleet
+
+    def sysid(self, k: int) -> int:
+        return 1 + self.instance + k
+
+    def links(self, k: int, *names: str) -> dict[str, str]:
+        """Connection strings for a ground station of vehicle ``k`` (its instance's ports)."""
+        from protocols.vocabulary import ground_port
+
+        return {n: f"udpin:127.0.0.1:{ground_port(n, self.instance + k)}"
+                for n in (names or LINKS)}
+
+    def start(self) -> FleetProcess:
+        """Start it on free instances and wait for its ready file; a block taken meanwhile
+        by someone else (exit 2, busy) is given up for another, ``attempts`` times."""
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.state_dir.mkdir(parents=True, exist_ok=True)
+        for _ in range(self.attempts):
+            self.instance = free_instances(self.n)
+            self.args = [sys.executable, "-m", "firmware_sim", "--fleet", str(self.n),
+                         "--instance", str(self.instance),
+                         "--speedup", "max" if self.speedup == float("inf")
+                         else str(self.speedup), "--seed", str(self.seed),
+                         "--state-dir", str(self.state_dir), "--ready-file",
+                         str(self.ready_path), *self.extra_args]
+            self.ready_path.unlink(missing_ok=True)
+            self.log_lines = []
+            self.proc = subprocess.Popen(self.args, stdout=subprocess.DEVNULL,
+                                         stderr=subprocess.PIPE, text=True, env=env)
+            lines = self.log_lines
+
+            def drain(stream: IO[str], into: list[str] = lines) -> None:
+                for line in stream:
+                    into.append(line.rstrip())
+
+            self._reader = threading.Thread(target=drain, args=(self.proc.stderr,),
+                                            daemon=True)
+            self._reader.start()
+            deadline = time.monotonic() + self.start_timeout_s
+            while self.proc.poll() is None and time.monotonic() < deadline:
+                self.readiness = ready_file.read(self.ready_path)
+                if self.readiness is not None:
+                    return self
+                time.sleep(0.02)
+            code = self.proc.poll()
+            self.stop()
+            if code == 2 and any("is busy" in line for line in self.log_lines):
+                continue
+            raise RuntimeError(f"fleet did not start (exit {code}): "
+                               + " | ".join(self.log_lines))
+        raise RuntimeError(f"fleet did not start: busy instances {self.attempts} times")
+
+    def stop(self, timeout_s: float = 10.0, sig: int = signal.SIGTERM) -> int | None:
+        """``sig``, then SIGKILL after ``timeout_s``; returns the exit code."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout_s)
+        if self._reader is not None:
+            self._reader.join(timeout_s)
+        if self.proc.stderr is not None:
+            self.proc.stderr.close()
+        return self.proc.returncode
+
+    def __enter__(self) -> FleetProcess:
+        return self.start()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop()
