@@ -6,14 +6,15 @@ import json
 import platform
 from pathlib import Path
 
-from benchmarks import campaign, gcs, hostile, link_channel, lockstep, physics, relay, sitl
+from benchmarks import campaign, fleet, gcs, hostile, link_channel, lockstep, physics, relay, sitl
 
 OUT = Path(__file__).with_name("results.json")
 
 
 def main() -> None:
     results: dict[str, dict] = {}
-    for module in (physics, link_channel, relay, sitl, lockstep, gcs, hostile, campaign):
+    for module in (physics, link_channel, relay, sitl, fleet, lockstep, gcs, hostile,
+                   campaign):
         results.update(module.run())
     width = max(len(k) for k in results)
     print(f"benchmarks on {platform.machine()} {platform.python_version()}")

@@ -12,6 +12,10 @@ from its log. Teardown sends SIGTERM, waits, then kills. A SITL started with
 ``--zenoh-users`` wants a login: give ``zenoh_auth`` (a
 ``link_models.zenoh_session.PlaneAuth`` with ``user`` and ``password``), which
 ``open_zenoh()`` uses.
+
+``FleetProcess(state_dir, n)`` starts ``amphib-sitl --fleet n`` on ``n`` free consecutive
+instances (``free_instances``): a fleet's vehicles use their instances' own ports, so it
+cannot be moved to free ports with ``--out`` as a single SITL is.
 """
 
 from __future__ import annotations
