@@ -7,6 +7,12 @@ After start-up, for ``WINDOW_S`` wall seconds: the process's CPU time over that 
 target 600 MB) with its peak, and its lag reports ("SITL slow: ..." in its log, target none),
 with the slowest speedup they name. The datagrams the sinks received say that every vehicle
 was heard.
+
+What real time needs, apart from what the machine has left over: the same fleet flat out in
+a fresh process (``run_fleet`` at speedup max, sinks as above), its CPU time (``process_time``)
+per simulated second over 10 simulated seconds after 2 of warm-up, as % of a core. Above 100 %
+one thread cannot keep it at real time however idle the machine is; the CPU measured at real
+time is what the process got, which a busy machine (a CI run beside it) holds down.
 """
 
 from __future__ import annotations
@@ -73,6 +79,40 @@ class _Sinks:
             s.close()
 
 
+NEEDED = r"""
+import json, sys, time
+from firmware_sim.sitl.fleet import build_fleet
+from firmware_sim.sitl.vehicle import SitlConfig
+first, n = int(sys.argv[1]), int(sys.argv[2])
+sitls = build_fleet(SitlConfig(instance=first, sysid=1 + first, speedup=float("inf")), n)
+while sitls[0].time_s < 2.0:
+    for s in sitls:
+        s.advance()
+c0, w0, t0 = time.process_time(), time.perf_counter(), sitls[0].time_s
+while sitls[0].time_s < t0 + 10.0 - 1e-9:
+    for s in sitls:
+        s.advance()
+cpu, wall, sim = time.process_time() - c0, time.perf_counter() - w0, sitls[0].time_s - t0
+for s in sitls:
+    s.close()
+print(json.dumps({"cpu_per_sim_s": cpu / sim, "wall_per_sim_s": wall / sim}))
+"""
+
+
+def _needed() -> dict:
+    import json
+
+    first = free_instances(N)
+    sinks = _Sinks(range(first, first + N))
+    try:
+        out = subprocess.run([sys.executable, "-c", NEEDED, str(first), str(N)],
+                             capture_output=True, text=True, check=True, timeout=600)
+    finally:
+        sinks.close()
+    result: dict = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
 def _fleet(tmp: Path) -> dict:
     first = free_instances(N)
     sinks = _Sinks(range(first, first + N))
@@ -114,11 +154,17 @@ def _fleet(tmp: Path) -> dict:
 
 
 def run() -> dict[str, dict]:
+    needed = _needed()
     with tempfile.TemporaryDirectory() as tmp:
         r = _fleet(Path(tmp))
     common = {"vehicles": N, "window_s": WINDOW_S, "vehicles_heard": r["heard"],
               "links_heard": r["links_heard"], "start_s": round(r["start_s"], 1)}
     return {
+        "fleet50_cpu_needed_for_real_time": {
+            "value": round(100.0 * needed["cpu_per_sim_s"], 1), "unit": "% of a core",
+            "target": 95.0, "peer": None, "vehicles": N,
+            "per_vehicle_pct": round(100.0 * needed["cpu_per_sim_s"] / N, 2),
+            "flat_out_speedup": round(1.0 / needed["wall_per_sim_s"], 2)},
         "fleet50_cpu_at_real_time": {"value": round(r["cpu_pct"], 1), "unit": "% of a core",
                                      "target": None, "peer": None, **common},
         "fleet50_rss_at_real_time": {"value": round(r["rss_mb"], 1), "unit": "MB",
