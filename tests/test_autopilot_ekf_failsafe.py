@@ -101,9 +101,13 @@ def test_gps_lost_in_flight_lands() -> None:
     ap = loop.ap
     assert loop.params.set("SIM_GPS_DISABLE", 1).accepted
     t0 = loop.now
+    loop.run(3.0)
+    assert ap.mode == Mode.GUIDED  # a position lost a little while still counts
     loop.run_until(lambda: ap.mode == Mode.LAND, 5.0)
-    # the receiver says "no fix" at its next sample (5 Hz), then ten bad checks at 10 Hz
-    assert 0.9 <= loop.now - t0 <= 1.2
+    # the receiver says "no fix" at its next sample (5 Hz); the position counts for
+    # EKF_DEAD_RECKONING_S more, then ten bad checks at 10 Hz
+    lost = failsafe.EKF_DEAD_RECKONING_S
+    assert lost + 0.9 <= loop.now - t0 <= lost + 1.3
     assert ev.FailsafeTriggered("ekf", "LAND") in loop.events
     assert "EKF variance: LAND" in loop.texts()
     loop.run_until(lambda: ap.air.landed, 30.0)
@@ -119,7 +123,7 @@ def test_fs_ekf_action_2_holds_the_altitude_instead() -> None:
     ap = loop.ap
     alt = loop.truth_altitude
     loop.params.set("SIM_GPS_DISABLE", 1)
-    loop.run_until(lambda: ap.mode == Mode.ALT_HOLD, 5.0)
+    loop.run_until(lambda: ap.mode == Mode.ALT_HOLD, 10.0)
     assert ev.FailsafeTriggered("ekf", "ALT_HOLD") in loop.events
     loop.run(3.0)
     assert abs(loop.truth_altitude - alt) < 0.5 and not ap.air.landed
@@ -128,7 +132,7 @@ def test_fs_ekf_action_2_holds_the_altitude_instead() -> None:
 def test_fs_ekf_thresh_0_disables_it() -> None:
     loop = _hovering({"FS_EKF_THRESH": 0.0})
     loop.params.set("SIM_GPS_DISABLE", 1)
-    loop.run(4.0)
+    loop.run(8.0)
     assert loop.ap.mode == Mode.GUIDED
     assert not [e for e in loop.of_type(ev.FailsafeTriggered) if e.kind == "ekf"]
 

@@ -318,6 +318,9 @@ def gcs_decision(flying: bool, medium: Medium, mode: Mode, mission_running: bool
 
 EKF_CHECK_PERIOD_S = 0.1  # ArduCopter's ekf_check runs at 10 Hz ...
 EKF_CHECK_ITERATIONS = 10  # ... and fires after 10 bad checks in a row: 1 s
+# How long a position lost still counts, as an EKF's inertial dead reckoning carries it for a
+# while: longer than the receiver's reacquisition after the antenna leaves the water (3 s).
+EKF_DEAD_RECKONING_S = 5.0
 
 
 class EkfMonitor:

@@ -17,9 +17,10 @@ LAND as they are, the surfacing ones leave AQUA_SURFACE. The fence does not: its
 is flown even out of a battery failsafe's LAND, as ArduPilot does.
 
 The estimator failsafe is ArduCopter's ``ekf_check`` (``failsafe.EkfMonitor``): at 10 Hz,
-bad when the estimate has no horizontal position (no GPS in the air; under water dead
-reckoning is one) or when the GPS position and velocity innovations' test ratios are both at
-FS_EKF_THRESH or over; 1 s of it fires, and it clears when as many good checks have passed.
+bad when the estimate has had no horizontal position for EKF_DEAD_RECKONING_S (no GPS in the
+air; under water dead reckoning is one) or when the GPS position and velocity innovations'
+test ratios are both at FS_EKF_THRESH or over; 1 s of it fires, and it clears when as many
+good checks have passed.
 """
 
 from __future__ import annotations
@@ -179,6 +180,7 @@ class Failsafes:
         self.active: set[Failsafe] = set()
         self.takeoff = FsTakeoff.NONE
         self.ekf = failsafe.EkfMonitor()
+        self.position_lost_s: float | None = None  # when position_ok() last became false
 
     @property
     def critical(self) -> bool:
@@ -210,8 +212,17 @@ class Failsafes:
     def _check_ekf(self, est: Estimate, now: float) -> None:
         ap, p = self.ap, self.ap.params_si
         thresh = p["FS_EKF_THRESH"]
-        over = failsafe.ekf_over_threshold(est.position_ratio, est.velocity_ratio,
-                                           ap.position_ok(), thresh)
+        if ap.position_ok():
+            self.position_lost_s = None
+        elif self.position_lost_s is None:
+            self.position_lost_s = now
+        # As an EKF dead-reckons on its inertial sensors for a while after losing GPS, a
+        # position lost for less than EKF_DEAD_RECKONING_S still counts (a takeoff from the
+        # water waits a few seconds for the receiver to reacquire).
+        kept = self.position_lost_s is None or \
+            now - self.position_lost_s < failsafe.EKF_DEAD_RECKONING_S
+        over = failsafe.ekf_over_threshold(est.position_ratio, est.velocity_ratio, kept,
+                                           thresh)
         change = self.ekf.update(over, ap.armed and thresh > 0.0 and est.has_origin, now)
         if change is True:
             self.active.add(Failsafe.EKF)
