@@ -86,6 +86,26 @@ class MemoryPort:
         """Nothing to release: what is in ``inbox`` and ``sent`` stays for the test."""
 
 
+def _stop(proc: subprocess.Popen[str] | None, reader: threading.Thread | None,
+          timeout_s: float, sig: int) -> int | None:
+    """Stop a SITL process: ``sig``, then SIGKILL after ``timeout_s``; its log reader joined,
+    its stderr closed; the exit code (None if it never started)."""
+    if proc is None:
+        return None
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout_s)
+    if reader is not None:
+        reader.join(timeout_s)
+    if proc.stderr is not None:
+        proc.stderr.close()
+    return proc.returncode
+
+
 class SitlProcess:
     """``amphib-sitl`` started as ``python -m firmware_sim`` with its own ports and state."""
 
@@ -176,20 +196,7 @@ class SitlProcess:
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
         """SIGTERM, then SIGKILL after ``timeout_s``; returns the exit code."""
-        if self.proc is None:
-            return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout_s)
-        if self._reader is not None:
-            self._reader.join(timeout_s)
-        if self.proc.stderr is not None:
-            self.proc.stderr.close()
-        return self.proc.returncode
+        return _stop(self.proc, self._reader, timeout_s, signal.SIGTERM)
 
     def __enter__(self) -> SitlProcess:
         return self.start()
@@ -320,20 +327,7 @@ class FleetProcess:
 
     def stop(self, timeout_s: float = 10.0, sig: int = signal.SIGTERM) -> int | None:
         """``sig``, then SIGKILL after ``timeout_s``; returns the exit code."""
-        if self.proc is None:
-            return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout_s)
-        if self._reader is not None:
-            self._reader.join(timeout_s)
-        if self.proc.stderr is not None:
-            self.proc.stderr.close()
-        return self.proc.returncode
+        return _stop(self.proc, self._reader, timeout_s, sig)
 
     def __enter__(self) -> FleetProcess:
         return self.start()
